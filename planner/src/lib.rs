@@ -1,0 +1,1 @@
+//! lbrgrasp-planner: analytic IK, MP-TrajOpt, pose filter, grasp task, language, daemon.
