@@ -12,3 +12,14 @@
         clippy::indexing_slicing
     )
 )]
+
+pub mod dynamics;
+pub mod fri;
+pub mod model;
+pub mod msg;
+pub mod slot;
+pub mod traj;
+#[cfg(feature = "std")]
+pub mod urdf;
+
+pub use model::{JointMatrix, JointVector, Model, DOF};

@@ -1,0 +1,1 @@
+//! URDF loader (filled in by the model issue).
