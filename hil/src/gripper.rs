@@ -1,1 +1,555 @@
-//! (filled in by a later change)
+//! A parallel-jaw gripper with realistic timing and a physical grasp test.
+//!
+//! Follows DESIGN.md ("gripper/command": open/close, width, force; in HIL the scene plays the
+//! gripper) and the seed's top-down grasp (§V). Defaults are those of a common 85 mm-stroke
+//! adaptive gripper: full stroke in 0.4 s, 20–235 N grip force.
+//!
+//! # Model
+//! * The jaw width moves linearly at `stroke_m / close_time_s` (closing) or
+//!   `stroke_m / open_time_s` (opening) towards its target.
+//! * While closing, the jaws touch the object when the width reaches the object's grasp width.
+//!   At that instant the grasp is judged: the TCP must be within `position_tolerance_m` of the
+//!   object's grasp frame, within `yaw_tolerance_rad` of its yaw modulo π (the jaws are
+//!   symmetric), within `tilt_tolerance_rad` of top-down, and the speed of the TCP relative to
+//!   the grasp point must be below `relative_speed_tolerance_mps`. Otherwise the jaws close on
+//!   nothing and the miss is reported with the figures that decided it.
+//! * A grasp also needs friction to carry the weight: `2 μ F ≥ safety · m g`; otherwise the
+//!   object slips out when lifted (reported as [`GripperEventKind::Slipped`]).
+//! * A held object keeps its pose relative to the TCP and reports its mass ([`Gripper::payload`])
+//!   so the rig can load the simulated robot with it.
+//! * Opening releases the object at once; it is placed if the place box test
+//!   ([`Scene::check_place`]) passes, else dropped on the table.
+//!
+//! The TCP velocity is the finite difference of successive `step` calls (no dependency on the
+//! robot simulation); call `step` at the rig's rate (≥ 100 Hz).
+
+use nalgebra::{Isometry3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::scene::{
+    check_non_negative, check_positive, invalid, symmetric_yaw_error, ConfigError, ObjectState,
+    ObjectVelocity, Scene,
+};
+use crate::scene::{wrap_pi, yaw_of};
+
+/// Standard gravity in m/s².
+const G_MPS2: f64 = 9.81;
+
+/// Gripper parameters (`[gripper]` in `config/scene.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Maximum jaw opening in m.
+    pub stroke_m: f64,
+    /// Time in s to close over the full stroke.
+    pub close_time_s: f64,
+    /// Time in s to open over the full stroke.
+    pub open_time_s: f64,
+    /// Smallest grip force in N the gripper can apply.
+    pub min_force_n: f64,
+    /// Largest grip force in N the gripper can apply.
+    pub max_force_n: f64,
+    /// Friction coefficient between finger pads and objects (dimensionless).
+    pub friction: f64,
+    /// Safety factor on the weight the friction must carry (dimensionless, ≥ 1).
+    pub hold_safety_factor: f64,
+    /// Largest distance in m between TCP and grasp frame origin at contact for a grasp.
+    pub position_tolerance_m: f64,
+    /// Largest yaw error in rad (modulo π) at contact for a grasp.
+    pub yaw_tolerance_rad: f64,
+    /// Largest angle in rad between the TCP approach axis and straight down at contact.
+    pub tilt_tolerance_rad: f64,
+    /// Largest TCP speed in m/s relative to the grasp point at contact for a grasp.
+    pub relative_speed_tolerance_mps: f64,
+    /// Largest distance in m from the TCP at which an object counts as "between the jaws" (for
+    /// reporting which object a miss was aimed at).
+    pub capture_radius_m: f64,
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self {
+            stroke_m: 0.085,
+            close_time_s: 0.4,
+            open_time_s: 0.4,
+            min_force_n: 20.0,
+            max_force_n: 235.0,
+            friction: 0.5,
+            hold_safety_factor: 2.0,
+            position_tolerance_m: 0.012,
+            yaw_tolerance_rad: 0.20,
+            tilt_tolerance_rad: 0.15,
+            relative_speed_tolerance_mps: 0.05,
+            capture_radius_m: 0.10,
+        }
+    }
+}
+
+impl GripperConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_positive("gripper.stroke_m", self.stroke_m)?;
+        check_positive("gripper.close_time_s", self.close_time_s)?;
+        check_positive("gripper.open_time_s", self.open_time_s)?;
+        check_positive("gripper.min_force_n", self.min_force_n)?;
+        check_positive("gripper.max_force_n", self.max_force_n)?;
+        if self.max_force_n < self.min_force_n {
+            return Err(invalid(
+                "gripper.max_force_n",
+                "must be >= gripper.min_force_n",
+            ));
+        }
+        check_positive("gripper.friction", self.friction)?;
+        check_positive("gripper.hold_safety_factor", self.hold_safety_factor)?;
+        if self.hold_safety_factor < 1.0 {
+            return Err(invalid("gripper.hold_safety_factor", "must be >= 1"));
+        }
+        check_positive("gripper.position_tolerance_m", self.position_tolerance_m)?;
+        check_positive("gripper.yaw_tolerance_rad", self.yaw_tolerance_rad)?;
+        check_positive("gripper.tilt_tolerance_rad", self.tilt_tolerance_rad)?;
+        check_positive(
+            "gripper.relative_speed_tolerance_mps",
+            self.relative_speed_tolerance_mps,
+        )?;
+        check_non_negative("gripper.capture_radius_m", self.capture_radius_m)
+    }
+}
+
+/// What the planner asks of the gripper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GripperCommand {
+    /// Open fully.
+    Open,
+    /// Close with this grip force in N (clamped to the gripper's range).
+    Close {
+        /// Grip force in N.
+        force_n: f64,
+    },
+}
+
+/// The figures that decide a grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspCheck {
+    /// Distance in m between TCP and grasp frame origin.
+    pub position_error_m: f64,
+    /// Yaw error in rad modulo π.
+    pub yaw_error_rad: f64,
+    /// Angle in rad between TCP z and straight down.
+    pub tilt_rad: f64,
+    /// TCP speed in m/s relative to the grasp point.
+    pub relative_speed_mps: f64,
+}
+
+/// Why a grasp failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissReason {
+    /// No free object within the capture radius.
+    NothingBetweenJaws,
+    /// TCP too far from the grasp frame.
+    Position,
+    /// Yaw error too large.
+    Yaw,
+    /// Gripper not top-down.
+    Tilt,
+    /// TCP moving too fast relative to the object.
+    RelativeSpeed,
+}
+
+/// Something the gripper did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GripperEventKind {
+    /// The jaws closed on object `object`.
+    Grasped {
+        /// Scene index.
+        object: usize,
+        /// Figures at contact.
+        check: GraspCheck,
+    },
+    /// The jaws closed without holding anything.
+    Missed {
+        /// Scene index of the object aimed at, if any was between the jaws.
+        object: Option<usize>,
+        /// The first tolerance violated.
+        reason: MissReason,
+        /// Figures at contact (absent when nothing was between the jaws).
+        check: Option<GraspCheck>,
+    },
+    /// The grip force cannot carry the object: it stays on the table.
+    Slipped {
+        /// Scene index.
+        object: usize,
+        /// Grip force in N applied.
+        force_n: f64,
+        /// Grip force in N needed (`safety · m g / (2 μ)`).
+        required_n: f64,
+    },
+    /// Released inside the place box within tolerance.
+    Placed {
+        /// Scene index.
+        object: usize,
+        /// Horizontal error in m from the place centre.
+        error_m: f64,
+    },
+    /// Released elsewhere.
+    Dropped {
+        /// Scene index.
+        object: usize,
+        /// Horizontal error in m from the place centre.
+        error_m: f64,
+        /// Height in m of the underside above the box floor at release.
+        drop_height_m: f64,
+    },
+}
+
+/// An event with its scene time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GripperEvent {
+    /// Scene time in s.
+    pub t_s: f64,
+    /// What happened.
+    pub kind: GripperEventKind,
+}
+
+/// The object the gripper holds, as the robot dynamics need it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// Scene index.
+    pub object: usize,
+    /// Mass in kg.
+    pub mass_kg: f64,
+    /// Centre of mass in m in the TCP frame.
+    pub com_in_tcp_m: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Jaws {
+    /// Moving towards `target_m`; `force_n` is the commanded force when closing.
+    Moving {
+        width_m: f64,
+        target_m: f64,
+        force_n: f64,
+    },
+    /// Stopped on an object at its grasp width.
+    Holding {
+        width_m: f64,
+        force_n: f64,
+        object: usize,
+    },
+}
+
+/// The gripper. Starts fully open.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gripper {
+    cfg: GripperConfig,
+    jaws: Jaws,
+    last: Option<(f64, Isometry3<f64>)>,
+    tcp_velocity_mps: Vector3<f64>,
+    open_requested: bool,
+    miss_reported: bool,
+}
+
+impl Gripper {
+    /// A fully open gripper.
+    pub fn new(cfg: GripperConfig) -> Self {
+        Self {
+            cfg,
+            jaws: Jaws::Moving {
+                width_m: cfg.stroke_m,
+                target_m: cfg.stroke_m,
+                force_n: 0.0,
+            },
+            last: None,
+            tcp_velocity_mps: Vector3::zeros(),
+            open_requested: false,
+            miss_reported: false,
+        }
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &GripperConfig {
+        &self.cfg
+    }
+
+    /// Current jaw opening in m.
+    pub fn width_m(&self) -> f64 {
+        match self.jaws {
+            Jaws::Moving { width_m, .. } | Jaws::Holding { width_m, .. } => width_m,
+        }
+    }
+
+    /// Current grip force in N (0 unless holding).
+    pub fn force_n(&self) -> f64 {
+        match self.jaws {
+            Jaws::Holding { force_n, .. } => force_n,
+            Jaws::Moving { .. } => 0.0,
+        }
+    }
+
+    /// Whether the jaws are still moving.
+    pub fn is_moving(&self) -> bool {
+        matches!(self.jaws, Jaws::Moving { width_m, target_m, .. } if width_m != target_m)
+    }
+
+    /// Applies a command; its effect unfolds over the following `step` calls.
+    pub fn command(&mut self, cmd: GripperCommand) {
+        let width_m = self.width_m();
+        match cmd {
+            GripperCommand::Close { force_n } => {
+                let force_n = force_n.clamp(self.cfg.min_force_n, self.cfg.max_force_n);
+                self.open_requested = false;
+                self.jaws = match self.jaws {
+                    // Already holding: only the force changes.
+                    Jaws::Holding { object, .. } => Jaws::Holding {
+                        width_m,
+                        force_n,
+                        object,
+                    },
+                    Jaws::Moving { .. } => {
+                        self.miss_reported = false;
+                        Jaws::Moving {
+                            width_m,
+                            target_m: 0.0,
+                            force_n,
+                        }
+                    }
+                };
+            }
+            GripperCommand::Open => match self.jaws {
+                // The release is judged in the next step, which knows the TCP pose.
+                Jaws::Holding { .. } => self.open_requested = true,
+                Jaws::Moving { .. } => {
+                    self.jaws = Jaws::Moving {
+                        width_m,
+                        target_m: self.cfg.stroke_m,
+                        force_n: 0.0,
+                    }
+                }
+            },
+        }
+    }
+
+    /// The held object, if any.
+    pub fn payload(&self, scene: &Scene) -> Option<Payload> {
+        let Jaws::Holding { object, .. } = self.jaws else {
+            return None;
+        };
+        let o = scene.objects.get(object)?;
+        let ObjectState::Held { tcp_t_object, .. } = &o.state else {
+            return None;
+        };
+        Some(Payload {
+            object,
+            mass_kg: o.spec.mass_kg,
+            com_in_tcp_m: tcp_t_object.translation.vector,
+        })
+    }
+
+    /// TCP velocity in m/s estimated from the last two steps.
+    pub fn tcp_velocity_mps(&self) -> Vector3<f64> {
+        self.tcp_velocity_mps
+    }
+
+    /// The grasp test of object `i` for the TCP at `tcp` moving at the current TCP velocity.
+    pub fn check_grasp(
+        &self,
+        scene: &Scene,
+        i: usize,
+        t_s: f64,
+        tcp: &Isometry3<f64>,
+    ) -> Option<GraspCheck> {
+        let object = scene.object_pose(i, t_s)?;
+        let grasp = scene.grasp_pose(i, t_s)?;
+        let v_obj = scene.object_velocity(i, t_s)?;
+        let r = grasp.translation.vector - object.translation.vector;
+        let v_rel = self.tcp_velocity_mps - v_obj.point_velocity(&r);
+        let down = (tcp.rotation * Vector3::z()).dot(&-Vector3::z());
+        Some(GraspCheck {
+            position_error_m: (tcp.translation.vector - grasp.translation.vector).norm(),
+            yaw_error_rad: symmetric_yaw_error(tcp, &grasp),
+            tilt_rad: down.clamp(-1.0, 1.0).acos(),
+            relative_speed_mps: v_rel.norm(),
+        })
+    }
+
+    fn judge(&self, c: &GraspCheck) -> Option<MissReason> {
+        if c.position_error_m > self.cfg.position_tolerance_m {
+            Some(MissReason::Position)
+        } else if c.yaw_error_rad.abs() > self.cfg.yaw_tolerance_rad {
+            Some(MissReason::Yaw)
+        } else if c.tilt_rad > self.cfg.tilt_tolerance_rad {
+            Some(MissReason::Tilt)
+        } else if c.relative_speed_mps > self.cfg.relative_speed_tolerance_mps {
+            Some(MissReason::RelativeSpeed)
+        } else {
+            None
+        }
+    }
+
+    /// Advances the jaws to scene time `t_s` (s) with the TCP at `tcp` (base frame), moves a
+    /// held object with the TCP, and resolves contact and release. Returns what happened in this
+    /// step, if anything.
+    pub fn step(
+        &mut self,
+        t_s: f64,
+        tcp: &Isometry3<f64>,
+        scene: &mut Scene,
+    ) -> Option<GripperEvent> {
+        let mut dt = 0.0;
+        let mut yaw_rate = 0.0;
+        if let Some((t0, p0)) = self.last {
+            dt = t_s - t0;
+            if dt > 0.0 {
+                self.tcp_velocity_mps = (tcp.translation.vector - p0.translation.vector) / dt;
+                yaw_rate = wrap_pi(yaw_of(tcp) - yaw_of(&p0)) / dt;
+            }
+        }
+        self.last = Some((t_s, *tcp));
+        let dt = dt.max(0.0);
+        let event = |kind| Some(GripperEvent { t_s, kind });
+        match self.jaws {
+            Jaws::Holding { object, .. } if self.open_requested => {
+                self.open_requested = false;
+                self.jaws = Jaws::Moving {
+                    width_m: self.width_m(),
+                    target_m: self.cfg.stroke_m,
+                    force_n: 0.0,
+                };
+                let o = scene.objects.get(object)?;
+                let spec = o.spec;
+                let ObjectState::Held { tcp_t_object, .. } = o.state else {
+                    return None;
+                };
+                let pose = tcp * tcp_t_object;
+                let check = scene.check_place(spec, &pose);
+                let rest = scene.rest_pose(spec, &pose, check.placed);
+                if let Some(o) = scene.objects.get_mut(object) {
+                    o.state = ObjectState::Resting {
+                        pose: rest,
+                        placed: check.placed,
+                    };
+                }
+                if check.placed {
+                    event(GripperEventKind::Placed {
+                        object,
+                        error_m: check.horizontal_error_m,
+                    })
+                } else {
+                    event(GripperEventKind::Dropped {
+                        object,
+                        error_m: check.horizontal_error_m,
+                        drop_height_m: check.drop_height_m,
+                    })
+                }
+            }
+            Jaws::Holding { object, .. } => {
+                let v = self.tcp_velocity_mps;
+                if let Some(ObjectState::Held {
+                    tcp_t_object,
+                    pose,
+                    velocity,
+                }) = scene.objects.get_mut(object).map(|o| &mut o.state)
+                {
+                    *pose = tcp * *tcp_t_object;
+                    *velocity = ObjectVelocity {
+                        linear_mps: v,
+                        yaw_rate_rad_s: yaw_rate,
+                    };
+                }
+                None
+            }
+            Jaws::Moving {
+                width_m,
+                target_m,
+                force_n,
+            } => {
+                let closing = target_m < width_m;
+                let time = if closing {
+                    self.cfg.close_time_s
+                } else {
+                    self.cfg.open_time_s
+                };
+                let travel = self.cfg.stroke_m / time * dt;
+                let new_w = if closing {
+                    (width_m - travel).max(target_m)
+                } else {
+                    (width_m + travel).min(target_m)
+                };
+                self.jaws = Jaws::Moving {
+                    width_m: new_w,
+                    target_m,
+                    force_n,
+                };
+                if !closing || self.miss_reported {
+                    return None;
+                }
+                // The free object nearest the TCP whose grasp width the jaws pass in this step.
+                let tcp_p = tcp.translation.vector;
+                let contact = scene
+                    .objects
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.state == ObjectState::Free)
+                    .filter(|(_, o)| {
+                        width_m >= o.spec.grasp.width_m && new_w < o.spec.grasp.width_m
+                    })
+                    .filter_map(|(i, _)| {
+                        let g = scene.grasp_pose(i, t_s)?;
+                        Some((i, (g.translation.vector - tcp_p).norm()))
+                    })
+                    .filter(|(_, d)| *d <= self.cfg.capture_radius_m)
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i);
+                if let Some(i) = contact {
+                    let check = self.check_grasp(scene, i, t_s, tcp)?;
+                    if let Some(reason) = self.judge(&check) {
+                        self.miss_reported = true;
+                        return event(GripperEventKind::Missed {
+                            object: Some(i),
+                            reason,
+                            check: Some(check),
+                        });
+                    }
+                    let o = scene.objects.get(i)?;
+                    let required_n = self.cfg.hold_safety_factor * o.spec.mass_kg * G_MPS2
+                        / (2.0 * self.cfg.friction);
+                    if force_n < required_n {
+                        self.miss_reported = true;
+                        return event(GripperEventKind::Slipped {
+                            object: i,
+                            force_n,
+                            required_n,
+                        });
+                    }
+                    let width_m = o.spec.grasp.width_m;
+                    let object_pose = scene.object_pose(i, t_s)?;
+                    if let Some(o) = scene.objects.get_mut(i) {
+                        o.state = ObjectState::Held {
+                            tcp_t_object: tcp.inverse() * object_pose,
+                            pose: object_pose,
+                            velocity: ObjectVelocity {
+                                linear_mps: self.tcp_velocity_mps,
+                                yaw_rate_rad_s: yaw_rate,
+                            },
+                        };
+                    }
+                    self.jaws = Jaws::Holding {
+                        width_m,
+                        force_n,
+                        object: i,
+                    };
+                    return event(GripperEventKind::Grasped { object: i, check });
+                }
+                if new_w <= 0.0 {
+                    self.miss_reported = true;
+                    return event(GripperEventKind::Missed {
+                        object: None,
+                        reason: MissReason::NothingBetweenJaws,
+                        check: None,
+                    });
+                }
+                None
+            }
+        }
+    }
+}
