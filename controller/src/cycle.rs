@@ -1,0 +1,329 @@
+//! The controller cycle (DESIGN.md data flow inside `lbr-controller`): decode FRI monitoring →
+//! session state → robot clock → velocity estimate → swap in the pending segment at its start
+//! time → evaluate the reference → computed torque → supervisor → encode the command.
+//!
+//! Session handling (fri-protocol.md §4): entering COMMANDING_WAIT re-arms the supervisor and
+//! sets the hold reference to `ipoData.jointPosition` (updated every WAIT cycle, so ACTIVE starts
+//! exactly where the robot's interpolator is); in COMMANDING_ACTIVE the reference comes from the
+//! active segment (or that hold); leaving COMMANDING_ACTIVE latches
+//! [`Fault::SessionLeft`](crate::supervisor::Fault::SessionLeft). In TORQUE mode the command
+//! carries `q_d` as joint position and the computed torque; with the recommended zero joint
+//! impedance stiffness the position only feeds the robot's own monitoring.
+//!
+//! Cost: one decode (~1 µs), one RNEA (~1 µs), one encode (~0.1 µs) and a few hundred flops;
+//! never allocates, never panics (`tests/no_alloc.rs`, `benches/cycle.rs`).
+
+use crate::client::{FriClient, Setpoint};
+use crate::config::ControllerConfig;
+use crate::law::{ComputedTorque, Gains};
+use crate::reference::ReferenceManager;
+use crate::supervisor::{flags, Fault, Supervisor};
+use crate::time::{RobotClock, RobotTime};
+use crate::velocity::VelocityEstimator;
+use crate::Joints;
+use lbrgrasp_shared::fri::{
+    decode_monitoring, encode_command, ClientCommandMode, FriError, Monitoring, SessionState,
+};
+use lbrgrasp_shared::msg::ControllerState;
+use lbrgrasp_shared::traj::{Reference, Segment};
+use lbrgrasp_shared::Model;
+
+/// Why a cycle produced no reply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CycleError {
+    /// The datagram was not a valid monitoring message (not answered, like the SDK).
+    Decode(FriError),
+    /// The command did not fit the output buffer.
+    Encode(FriError),
+}
+
+impl CycleError {
+    /// Reason code: the FRI codec's code (+1000 for encode errors).
+    pub fn code(&self) -> u16 {
+        match self {
+            Self::Decode(e) => e.code(),
+            Self::Encode(e) => e.code().saturating_add(1000),
+        }
+    }
+}
+
+/// The whole RT-side controller. Construct once at start-up (it is ~16 KB; keep it in a `Box` or
+/// a static on small stacks); then call [`on_datagram`](Self::on_datagram) for every datagram.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    cfg: ControllerConfig,
+    clock: RobotClock,
+    velocity: VelocityEstimator,
+    law: ComputedTorque,
+    supervisor: Supervisor,
+    refs: ReferenceManager,
+    client: FriClient,
+    q: Joints,
+    have_q: bool,
+    last_t: Option<RobotTime>,
+    stopping: bool,
+    decode_errors: u64,
+    last_reference: Reference,
+    last_command_torque: Joints,
+    state: ControllerState,
+}
+
+impl Controller {
+    /// A controller for `model` with the (validated) configuration `cfg`.
+    pub fn new(cfg: &ControllerConfig, model: &Model) -> Self {
+        let gains = Gains::from_omega(&cfg.omega, cfg.zeta);
+        Self {
+            cfg: *cfg,
+            clock: RobotClock::default(),
+            velocity: VelocityEstimator::new(cfg.velocity_cutoff_hz),
+            law: ComputedTorque::new(model, gains, !cfg.gravity_compensated_by_robot),
+            supervisor: Supervisor::new(cfg.supervisor),
+            refs: ReferenceManager::new(cfg.segment_limits, cfg.splice),
+            client: FriClient::default(),
+            q: [0.0; 7],
+            have_q: false,
+            last_t: None,
+            stopping: false,
+            decode_errors: 0,
+            last_reference: Reference::default(),
+            last_command_torque: [0.0; 7],
+            state: ControllerState::default(),
+        }
+    }
+
+    /// One cycle for the received datagram `rx`: decodes it, offers `segment` (a newly arrived
+    /// segment from the slot, if any), runs the law and supervisor, and writes the reply into
+    /// `tx`. Returns the reply length, or `Ok(None)` when this message is not answered (IDLE, or
+    /// not the `receiveMultiplier`-th). Never allocates, never panics.
+    pub fn on_datagram(
+        &mut self,
+        rx: &[u8],
+        segment: Option<&Segment>,
+        tx: &mut [u8],
+    ) -> Result<Option<usize>, CycleError> {
+        let m = match decode_monitoring(rx) {
+            Ok(m) => m,
+            Err(e) => {
+                self.decode_errors += 1;
+                return Err(CycleError::Decode(e));
+            }
+        };
+        self.on_monitoring(&m, segment, tx)
+    }
+
+    /// The cycle after decoding (used by [`on_datagram`](Self::on_datagram); public for tests).
+    pub fn on_monitoring(
+        &mut self,
+        m: &Monitoring,
+        segment: Option<&Segment>,
+        tx: &mut [u8],
+    ) -> Result<Option<usize>, CycleError> {
+        let now = self.clock.update(
+            m.timestamp.map(|t| t.as_nanos()),
+            m.send_period_ms,
+            self.cfg.max_clock_step_ns,
+        );
+        let dt_s = self.last_t.map_or(1e-3, |t| now.seconds_since(t));
+        self.last_t = Some(now);
+        let prev = self.client.observe(m.session_state);
+        let new = m.session_state;
+
+        let measured = m
+            .measured_position
+            .filter(|q| q.iter().all(|x| x.is_finite()));
+        let qd = match measured {
+            Some(q) => {
+                self.q = q;
+                self.have_q = true;
+                self.velocity.update(now, &q)
+            }
+            None => self.velocity.get(),
+        };
+        let ipo = m.ipo_position.or(measured).unwrap_or(self.q);
+
+        let commanding = matches!(
+            new,
+            SessionState::CommandingWait | SessionState::CommandingActive
+        );
+        let was_commanding = matches!(
+            prev,
+            SessionState::CommandingWait | SessionState::CommandingActive
+        );
+        if commanding && !was_commanding {
+            self.supervisor.rearm();
+            if self.stopping {
+                self.supervisor.set_flag(flags::STOPPING);
+            }
+        }
+        if new == SessionState::CommandingWait {
+            // Hold where commanding begins: the robot's interpolator position, exactly.
+            self.refs.hold_at(now, &ipo);
+            self.supervisor.reset_rate([0.0; 7]);
+        }
+        if prev == SessionState::CommandingActive && new != prev {
+            self.supervisor.trip(Fault::SessionLeft);
+            self.refs.hold_at(now, &self.q);
+        }
+
+        if let Some(seg) = segment {
+            let accepting = commanding && self.supervisor.fault().is_none() && !self.stopping;
+            let _ = self.refs.offer(seg, now, accepting);
+        }
+
+        let mut sp = Setpoint {
+            position: ipo,
+            torque: [0.0; 7],
+        };
+        if new == SessionState::CommandingActive {
+            if measured.is_none() {
+                self.trip_and_hold(Fault::StaleInput, now);
+            }
+            let mut r = self.refs.reference(now);
+            let tracking = self.supervisor.fault().is_none() && !self.stopping;
+            if self
+                .supervisor
+                .check_state(&self.q, &qd, &r.q, tracking)
+                .is_some()
+            {
+                self.refs.hold_at(now, &self.q);
+                r = self.refs.reference(now);
+            }
+            let torque_mode = m.client_command_mode == Some(ClientCommandMode::Torque);
+            if torque_mode {
+                let mut tau = self.law.torque(&self.q, &qd, &r);
+                if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
+                    self.refs.hold_at(now, &self.q);
+                    r = self.refs.reference(now);
+                    tau = self.law.torque(&self.q, &qd, &r);
+                    let _ = self.supervisor.filter_torque(&mut tau, dt_s);
+                }
+                sp.torque = tau;
+            }
+            sp.position = r.q;
+            self.last_reference = r;
+        } else {
+            self.last_reference = Reference {
+                q: ipo,
+                ..Reference::default()
+            };
+        }
+        self.last_command_torque = sp.torque;
+
+        let mut reply = None;
+        if new != SessionState::Idle && self.client.due(m.receive_multiplier) {
+            if let Some(c) = self.client.command(m, &sp) {
+                let n = encode_command(&c, tx).map_err(CycleError::Encode)?;
+                reply = Some(n);
+            }
+        }
+        self.fill_state(m, now, &qd);
+        Ok(reply)
+    }
+
+    fn trip_and_hold(&mut self, f: Fault, now: RobotTime) {
+        if self.supervisor.trip(f) {
+            self.refs.hold_at(now, &self.q);
+        }
+    }
+
+    fn fill_state(&mut self, m: &Monitoring, now: RobotTime, qd: &Joints) {
+        let word = self.supervisor_word();
+        let s = &mut self.state;
+        s.t_ns = now.as_nanos();
+        s.session_state = m.session_state.to_wire() as u32;
+        s.quality = m.quality.to_wire() as u32;
+        s.q = self.q;
+        s.qd = *qd;
+        s.q_d = self.last_reference.q;
+        s.qd_d = self.last_reference.qd;
+        s.tau = self.last_command_torque;
+        s.active_segment_id = self.refs.active_id();
+        s.pending_segment_id = self.refs.pending_id();
+        s.rejections = self.refs.rejections();
+        s.last_rejection = u32::from(self.refs.last_rejection());
+        s.supervisor_flags = word;
+        s.cycles += 1;
+    }
+
+    /// `supervisor_flags` as published: the [`flags`] bits, with the latched fault's reason code
+    /// in bits 16..24 (0 = none).
+    pub fn supervisor_word(&self) -> u32 {
+        let code = self.supervisor.fault().map_or(0, |f| u32::from(f.code()));
+        (self.supervisor.flags() & !(0xFF << 16)) | ((code & 0xFF) << 16)
+    }
+
+    /// Called by the RT loop when no datagram arrived for `supervisor.stale_timeout_ns`: latches
+    /// [`Fault::StaleInput`] if the session was commanding. Nothing is sent (the robot only gets
+    /// answers).
+    pub fn on_receive_timeout(&mut self) {
+        if matches!(
+            self.client.last_state(),
+            SessionState::CommandingActive | SessionState::CommandingWait
+        ) {
+            let now = self.clock.now();
+            self.trip_and_hold(Fault::StaleInput, now);
+            self.state.supervisor_flags = self.supervisor_word();
+        }
+    }
+
+    /// SIGINT/SIGTERM: switch to a damped hold at the current measured pose and refuse new
+    /// segments; [`is_at_rest`](Self::is_at_rest) tells when it is safe to exit.
+    pub fn request_stop(&mut self) {
+        if !self.stopping {
+            self.stopping = true;
+            self.supervisor.set_flag(flags::STOPPING);
+            let now = self.clock.now();
+            self.refs.hold_at(now, &self.q);
+        }
+    }
+
+    /// True when not commanding, or every estimated joint speed is below `rest_velocity`.
+    pub fn is_at_rest(&self) -> bool {
+        let commanding = matches!(
+            self.client.last_state(),
+            SessionState::CommandingActive | SessionState::CommandingWait
+        );
+        !commanding
+            || self
+                .velocity
+                .get()
+                .iter()
+                .all(|v| v.abs() < self.cfg.rest_velocity)
+    }
+
+    /// The state sample of the last cycle (`monotonic_ns` and the timing fields are the RT loop's
+    /// to fill).
+    pub fn state(&self) -> &ControllerState {
+        &self.state
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.supervisor.fault()
+    }
+
+    /// Current controller time.
+    pub fn now(&self) -> RobotTime {
+        self.clock.now()
+    }
+
+    /// The reference of the last commanding cycle.
+    pub fn reference(&self) -> &Reference {
+        &self.last_reference
+    }
+
+    /// Datagrams that failed to decode.
+    pub fn decode_errors(&self) -> u64 {
+        self.decode_errors
+    }
+
+    /// Robot clock jumps seen.
+    pub fn clock_jumps(&self) -> u64 {
+        self.clock.jumps()
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+}

@@ -1,0 +1,117 @@
+//! Reference manager: active and pending trajectory segments and the atomic swap (DESIGN.md
+//! "Time, segments and the atomic swap").
+//!
+//! A new segment is checked when it is offered — intrinsic validity (`Segment::validate`), order
+//! and lateness (`check_timing`), and agreement with the active reference at its `t0`
+//! (`check_splice`) — and then held as *pending* (a newer offer replaces it). It becomes active
+//! in the first cycle with `t ≥ t0`. With no segment the reference is a hold: the pose where
+//! commanding began, or the last segment's final pose (a segment evaluates to its last sample at
+//! rest after its end). Rejections are counted with the last reason code, never applied.
+
+use crate::time::RobotTime;
+use crate::Joints;
+use lbrgrasp_shared::traj::{Reference, Segment, SegmentLimits, SpliceTolerance};
+
+/// Rejection code when the controller is in a fault hold or stopping (not a `SegmentError`).
+pub const REJECT_NOT_ACCEPTING: u16 = 100;
+
+/// The manager. Holds two segments (≈ 14 KB); never allocates.
+#[derive(Clone, Debug)]
+pub struct ReferenceManager {
+    active: Segment,
+    pending: Option<Segment>,
+    last_id: u64,
+    rejections: u64,
+    last_rejection: u16,
+    limits: SegmentLimits,
+    splice: SpliceTolerance,
+}
+
+impl ReferenceManager {
+    /// Empty manager (holding at zero until [`hold_at`](Self::hold_at) is called).
+    pub fn new(limits: SegmentLimits, splice: SpliceTolerance) -> Self {
+        Self {
+            active: Segment::hold(0, 0, [0.0; 7]),
+            pending: None,
+            last_id: 0,
+            rejections: 0,
+            last_rejection: 0,
+            limits,
+            splice,
+        }
+    }
+
+    /// Replaces everything with a hold at `q` (rad) from `now`; drops the pending segment.
+    /// Segment ids keep their order (a later segment must still have a larger id).
+    pub fn hold_at(&mut self, now: RobotTime, q: &Joints) {
+        self.active = Segment::hold(0, now.as_nanos(), *q);
+        self.pending = None;
+    }
+
+    /// Offers a segment at time `now`; `accepting = false` rejects it with
+    /// [`REJECT_NOT_ACCEPTING`]. Returns the reason code on rejection. Bounded cost (validation
+    /// ≈ a few µs for a full segment).
+    pub fn offer(&mut self, seg: &Segment, now: RobotTime, accepting: bool) -> Result<(), u16> {
+        let r = if accepting {
+            self.check(seg, now)
+        } else {
+            Err(REJECT_NOT_ACCEPTING)
+        };
+        match r {
+            Ok(()) => {
+                self.last_id = seg.id;
+                self.pending = Some(*seg);
+                Ok(())
+            }
+            Err(code) => {
+                self.rejections += 1;
+                self.last_rejection = code;
+                Err(code)
+            }
+        }
+    }
+
+    fn check(&self, seg: &Segment, now: RobotTime) -> Result<(), u16> {
+        seg.validate(&self.limits).map_err(|e| e.code())?;
+        seg.check_timing(self.last_id, now.as_nanos())
+            .map_err(|e| e.code())?;
+        let at = self.active.eval(seg.t0_ns);
+        seg.check_splice(&at, &self.splice).map_err(|e| e.code())
+    }
+
+    /// Swaps the pending segment in if `now ≥ t0`, then evaluates the reference at `now`.
+    pub fn reference(&mut self, now: RobotTime) -> Reference {
+        if let Some(p) = self.pending.as_ref() {
+            if now.as_nanos() >= p.t0_ns {
+                self.active = *p;
+                self.pending = None;
+            }
+        }
+        self.active.eval(now.as_nanos())
+    }
+
+    /// Id of the active segment (0 = hold).
+    pub fn active_id(&self) -> u64 {
+        self.active.id
+    }
+
+    /// Id of the pending segment (0 = none).
+    pub fn pending_id(&self) -> u64 {
+        self.pending.as_ref().map_or(0, |p| p.id)
+    }
+
+    /// Rejected offers so far.
+    pub fn rejections(&self) -> u64 {
+        self.rejections
+    }
+
+    /// Reason code of the last rejection (0 = none yet).
+    pub fn last_rejection(&self) -> u16 {
+        self.last_rejection
+    }
+
+    /// The active segment.
+    pub fn active(&self) -> &Segment {
+        &self.active
+    }
+}
