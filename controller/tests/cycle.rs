@@ -1,0 +1,150 @@
+//! The cycle against an in-process robot: FRI client rules, hold, tracking, segment swap.
+mod common;
+
+use common::*;
+use lbrgrasp_controller::supervisor::flags;
+use lbrgrasp_shared::fri::{ClientCommandMode, SessionState, MAX_DATAGRAM_LEN};
+
+#[test]
+fn client_rules_per_session_state() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    let mut rx = [0u8; MAX_DATAGRAM_LEN];
+    let mut tx = [0u8; MAX_DATAGRAM_LEN];
+
+    robot.state = SessionState::Idle;
+    let n = robot.datagram(&mut rx);
+    assert_eq!(
+        ctrl.on_datagram(&rx[..n], None, &mut tx).unwrap(),
+        None,
+        "IDLE: no reply"
+    );
+    robot.step(None);
+
+    robot.state = SessionState::MonitoringWait;
+    let c = cycle(&mut robot, &mut ctrl, None).expect("MONITORING: a reply");
+    assert_eq!(c.joint_position, None, "header only");
+    assert_eq!(c.joint_torque, None);
+    assert_eq!(c.sequence_counter, 0);
+    assert_eq!(c.reflected_sequence_counter, robot.seq - 1);
+
+    robot.state = SessionState::CommandingWait;
+    robot.ipo = Q0.map(|x| x + 1e-3);
+    let c = cycle(&mut robot, &mut ctrl, None).unwrap();
+    assert_eq!(
+        c.joint_position,
+        Some(robot.ipo),
+        "WAIT mirrors ipo exactly"
+    );
+    assert_eq!(
+        c.joint_torque,
+        Some([0.0; 7]),
+        "WAIT: zero torque in TORQUE mode"
+    );
+    assert_eq!(c.sequence_counter, 1);
+
+    robot.state = SessionState::CommandingActive;
+    let c = cycle(&mut robot, &mut ctrl, None).unwrap();
+    assert_eq!(
+        c.joint_position,
+        Some(robot.ipo),
+        "ACTIVE starts holding where WAIT was"
+    );
+    assert!(c.joint_torque.is_some());
+
+    robot.mode = ClientCommandMode::Position;
+    let c = cycle(&mut robot, &mut ctrl, None).unwrap();
+    assert!(c.joint_position.is_some());
+    assert_eq!(c.joint_torque, None, "POSITION mode: no torque");
+}
+
+#[test]
+fn answers_every_receive_multiplier_th_message() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    robot.state = SessionState::MonitoringReady;
+    robot.receive_multiplier = 3;
+    let replies: Vec<bool> = (0..9)
+        .map(|_| cycle(&mut robot, &mut ctrl, None).is_some())
+        .collect();
+    assert_eq!(
+        replies,
+        [false, false, true, false, false, true, false, false, true]
+    );
+}
+
+#[test]
+fn holds_pose_without_segment() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    let mut max_err: f64 = 0.0;
+    let mut max_tau: f64 = 0.0;
+    for _ in 0..2000 {
+        let c = cycle(&mut robot, &mut ctrl, None).unwrap();
+        let tau = c.joint_torque.unwrap();
+        max_tau = tau.iter().fold(max_tau, |a, t| a.max(t.abs()));
+        let e = robot
+            .q
+            .iter()
+            .zip(Q0)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        max_err = max_err.max(e);
+    }
+    assert!(max_err < 1e-6, "hold error {max_err} rad");
+    assert!(max_tau < 1e-3, "hold torque {max_tau} N·m");
+    assert_eq!(ctrl.fault(), None);
+    assert_eq!(ctrl.state().active_segment_id, 0);
+}
+
+#[test]
+fn tracks_a_segment_and_swaps_at_t0() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    cycle(&mut robot, &mut ctrl, None);
+    let t0 = ctrl.now().as_nanos() + 50 * PERIOD_NS;
+    let seg = rest_to_rest(1, t0, Q0, 30.0, 100_000_000);
+    cycle(&mut robot, &mut ctrl, Some(&seg));
+    assert_eq!(ctrl.state().pending_segment_id, 1, "held as pending");
+    assert_eq!(ctrl.state().rejections, 0);
+    let mut sq = 0.0;
+    let mut n = 0;
+    let mut swapped_at = None;
+    for _ in 0..800 {
+        cycle(&mut robot, &mut ctrl, None);
+        if swapped_at.is_none() && ctrl.state().active_segment_id == 1 {
+            swapped_at = Some(ctrl.now().as_nanos());
+        }
+        // Compare the robot's position after this cycle with the reference at that time.
+        let r = seg.eval(ctrl.now().as_nanos() + PERIOD_NS);
+        for j in 0..7 {
+            sq += (robot.q[j] - r.q[j]).powi(2);
+            n += 1;
+        }
+    }
+    assert_eq!(
+        swapped_at,
+        Some(t0),
+        "swapped in the first cycle with t ≥ t0"
+    );
+    let rms = (sq / n as f64).sqrt();
+    let end = seg.samples[seg.n as usize - 1].q;
+    assert!((end[0] - Q0[0]).abs() > 0.01, "the segment moves");
+    assert!(rms < 2e-4, "RMS tracking error {rms} rad");
+    assert_eq!(ctrl.fault(), None);
+    // After the end: holds the final pose.
+    for _ in 0..200 {
+        cycle(&mut robot, &mut ctrl, None);
+    }
+    let e = robot
+        .q
+        .iter()
+        .zip(end)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(e < 1e-5, "holds the final pose ({e} rad)");
+    assert_eq!(ctrl.reference().qd, [0.0; 7]);
+    assert_eq!(ctrl.state().supervisor_flags & flags::FAULTED, 0);
+}
