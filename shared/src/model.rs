@@ -59,6 +59,32 @@ pub struct Link {
     pub inertia: Matrix3<f64>,
 }
 
+impl Link {
+    /// This link and `other` (given in the same frame) as one rigid body: masses add, the COM is
+    /// the mass-weighted mean, inertias are shifted to it by the parallel-axis theorem. `other`
+    /// may have a negative mass to remove a body lumped in before. `None` if the total mass is not
+    /// positive or an input is not finite (no physical body).
+    pub fn lumped_with(&self, other: &Link) -> Option<Link> {
+        let finite = |l: &Link| {
+            l.mass.is_finite() && l.com.iter().chain(l.inertia.iter()).all(|v| v.is_finite())
+        };
+        let mass = self.mass + other.mass;
+        if !finite(self) || !finite(other) || mass <= 0.0 {
+            return None;
+        }
+        let com = (self.com * self.mass + other.com * other.mass) / mass;
+        let shift = |l: &Link| {
+            let d = l.com - com;
+            (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * l.mass
+        };
+        Some(Link {
+            mass,
+            com,
+            inertia: self.inertia + shift(self) + other.inertia + shift(other),
+        })
+    }
+}
+
 /// The serial chain: joints, the links they move, the flange and gravity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Model {
@@ -209,27 +235,15 @@ impl Model {
         let Some(last) = out.links.last_mut() else {
             return out;
         };
-        let finite = mass_kg.is_finite()
-            && com_in_flange.iter().all(|v| v.is_finite())
-            && inertia.iter().all(|v| v.is_finite());
-        let total = last.mass + mass_kg;
-        if !finite || total <= 0.0 || mass_kg == 0.0 {
-            return out;
-        }
         let r = self.flange.rotation.to_rotation_matrix();
-        let c_p = self.flange * nalgebra::Point3::from(com_in_flange);
-        let i_p = r.matrix() * inertia * r.matrix().transpose();
-        let com = (last.com * last.mass + c_p.coords * mass_kg) / total;
-        // Parallel-axis shift of each body's inertia to the common COM; with a negative mass
-        // this exactly undoes an earlier addition.
-        let shift =
-            |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m;
-        last.inertia = last.inertia
-            + shift(last.mass, last.com - com)
-            + i_p
-            + shift(mass_kg, c_p.coords - com);
-        last.mass = total;
-        last.com = com;
+        let payload = Link {
+            mass: mass_kg,
+            com: (self.flange * nalgebra::Point3::from(com_in_flange)).coords,
+            inertia: r.matrix() * inertia * r.matrix().transpose(),
+        };
+        if let Some(l) = last.lumped_with(&payload) {
+            *last = l;
+        }
         out
     }
 }
