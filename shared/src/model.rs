@@ -62,7 +62,7 @@ pub struct Link {
 impl Link {
     /// This link and `other` (given in the same frame) as one rigid body: masses add, the COM is
     /// the mass-weighted mean, inertias are shifted to it by the parallel-axis theorem. `other`
-    /// may have a negative mass to remove a body lumped in before. `None` if the total mass is not
+    /// may have a negative mass (and negated inertia) to remove a body lumped in before. `None` if the total mass is not
     /// positive or an input is not finite (no physical body).
     pub fn lumped_with(&self, other: &Link) -> Option<Link> {
         let finite = |l: &Link| {
@@ -239,7 +239,8 @@ impl Model {
         let payload = Link {
             mass: mass_kg,
             com: (self.flange * nalgebra::Point3::from(com_in_flange)).coords,
-            inertia: r.matrix() * inertia * r.matrix().transpose(),
+            // Removing a payload subtracts its inertia as well as its mass.
+            inertia: r.matrix() * inertia * r.matrix().transpose() * mass_kg.signum(),
         };
         if let Some(l) = last.lumped_with(&payload) {
             *last = l;
