@@ -24,8 +24,9 @@
 //! # Guarantees
 //! * Every motion is a pure function of `(config, kind, speed, seed)`: the same inputs give the
 //!   same `pose_at(t)` bit for bit, whatever order `t` is queried in.
-//! * Every moving object stays inside the configured workspace rectangle (minus the object's
-//!   half-diagonal as a margin), for all `t ≥ 0`.
+//! * Every object's grasp point stays inside the configured workspace rectangle for all
+//!   `t ≥ 0` (the object centre keeps the grasp offset's horizontal length from the edges, so
+//!   this holds for every yaw).
 //! * `velocity_at(t)` is the time derivative of `pose_at(t)` (exact where the motion is smooth,
 //!   the forward difference of the sampled path for the random walk).
 
@@ -165,14 +166,14 @@ pub struct TableConfig {
     pub y_m: [f64; 2],
 }
 
-/// The rectangle on the table in which objects appear and move: reachable for a top-down grasp
-/// by the iiwa 14 in front of it.
+/// The rectangle on the table in which the objects' grasp points stay: reachable for a top-down
+/// grasp by the iiwa 14 in front of it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorkspaceConfig {
-    /// Object-centre range along base x in m, `[min, max]`.
+    /// Grasp-point range along base x in m, `[min, max]`.
     pub x_m: [f64; 2],
-    /// Object-centre range along base y in m, `[min, max]`.
+    /// Grasp-point range along base y in m, `[min, max]`.
     pub y_m: [f64; 2],
 }
 
@@ -250,8 +251,8 @@ impl Default for SceneConfig {
                 y_m: [-0.35, 0.35],
             },
             place: PlaceConfig {
-                center_m: [0.40, -0.50, 0.0],
-                half_extent_m: [0.12, 0.12],
+                center_m: [0.40, -0.55, 0.0],
+                half_extent_m: [0.15, 0.15],
                 wall_height_m: 0.08,
                 tolerance_m: 0.08,
                 max_drop_height_m: 0.12,
@@ -800,7 +801,14 @@ impl Path2 {
                 let (s, ds) = min_jerk((t - at) / duration);
                 let moving = t > at && t < at + duration;
                 let rate = if moving { ds / duration } else { 0.0 };
-                let p = |j: usize| from[j] + s * (to[j] - from[j]);
+                // Exactly the end pose once the move is over (no rounding drift).
+                let p = |j: usize| {
+                    if t >= at + duration {
+                        to[j]
+                    } else {
+                        from[j] + s * (to[j] - from[j])
+                    }
+                };
                 let v = |j: usize| rate * (to[j] - from[j]);
                 Planar {
                     x: p(0),
@@ -836,7 +844,8 @@ impl ObjectMotion {
     ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let m = &cfg.motion;
-        let margin = object.footprint_radius_m();
+        // Keep the grasp point inside the workspace whatever the yaw.
+        let margin = object.grasp.offset_m[0].hypot(object.grasp.offset_m[1]);
         let shrink = |r: [f64; 2]| {
             let c = 0.5 * (r[0] + r[1]);
             let lo = (r[0] + margin).min(c);
@@ -881,7 +890,12 @@ impl ObjectMotion {
                 }
             }
             MotionKind::Circular => {
-                let r = m.circular_radius_m;
+                // A large radius on a narrow band shrinks to fit.
+                let r = m
+                    .circular_radius_m
+                    .min(0.5 * (bx[1] - bx[0]))
+                    .min(0.5 * (by[1] - by[0]))
+                    .max(1e-3);
                 let cx = uniform(&mut rng, [bx[0] + r, (bx[1] - r).max(bx[0] + r)]);
                 let cy = uniform(&mut rng, [by[0] + r, (by[1] - r).max(by[0] + r)]);
                 Path2::Circular {
@@ -1160,9 +1174,13 @@ impl Scene {
         let dy = c.y - p.center_m[1];
         let horizontal = dx.hypot(dy);
         let drop = c.z - 0.5 * spec.size_m[2] - p.center_m[2];
-        let r = spec.footprint_radius_m();
-        let inside = dx.abs() + r.min(p.half_extent_m[0]) <= p.half_extent_m[0] + 1e-9
-            && dy.abs() + r.min(p.half_extent_m[1]) <= p.half_extent_m[1] + 1e-9;
+        // Half-extents of the object's footprint along the box axes at its yaw.
+        let (s, co) = yaw_of(pose).sin_cos();
+        let (hx, hy) = (0.5 * spec.size_m[0], 0.5 * spec.size_m[1]);
+        let ex = co.abs() * hx + s.abs() * hy;
+        let ey = s.abs() * hx + co.abs() * hy;
+        let inside = dx.abs() + ex <= p.half_extent_m[0] + 1e-9
+            && dy.abs() + ey <= p.half_extent_m[1] + 1e-9;
         PlaceCheck {
             horizontal_error_m: horizontal,
             drop_height_m: drop,
