@@ -3,6 +3,7 @@
 pub mod daemon;
 pub mod filter;
 pub mod ik;
+pub mod ipc;
 pub mod language;
 pub mod mpc;
 pub mod task;

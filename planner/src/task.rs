@@ -1,1 +1,574 @@
-//! (filled in by a later change)
+//! Grasp-and-place state machine of the seed (§ "Planning", last paragraphs; DESIGN "Task"):
+//!
+//! ```text
+//! Idle → Searching → Approach → Grasp → Transport → Release → Retreat → Done
+//!            │           │                   │                    │
+//!            └───────────┴──── Failed(reason) ───────────────────┘
+//! ```
+//!
+//! - Approach: waypoint = pre-grasp 0.05 m above the object, goal = grasp; the TCP points down
+//!   (top-down grasp), its yaw follows the object's yaw, and because a parallel gripper is
+//!   symmetric under a half turn the yaw is folded by kπ to the one nearest the previous one.
+//! - Re-targeting: when the filtered pose moves beyond a tolerance, waypoint and goal are
+//!   recomputed by IK near the previous solutions and the goal `version` increases, which tells
+//!   the MPC to reset `N_s`/`N` (the seed's remark on changing scenes, mp-trajopt.md §1.3).
+//! - Object lost during Approach: hover at the last pre-grasp; resume on re-acquire; fail after
+//!   `lost_timeout_s`. Not seen while Searching within `search_timeout_s`: fail.
+//! - Any IK failure is `Failed(Unreachable(..))` with the reason; nothing is guessed.
+//!
+//! The machine is pure logic: it sees the world through [`TaskInput`] and the robot's kinematics
+//! through the [`Kinematics`] trait (analytic IK in the daemon, fakes in tests), and it hands out a
+//! joint-space [`MotionGoal`] and gripper actions. It never blocks and never panics.
+
+use crate::filter::{MonoNs, PoseEstimate};
+use lbrgrasp_shared::model::JointVector;
+use lbrgrasp_shared::msg::{FailureCode, TaskStateCode};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+
+/// Robot kinematics as the task needs it.
+pub trait Kinematics {
+    /// Joint solution (rad) for a TCP pose (base frame, m) nearest to `q_near` (rad).
+    fn ik(
+        &mut self,
+        tcp_pose: &Isometry3<f64>,
+        q_near: &JointVector,
+    ) -> Result<JointVector, String>;
+    /// TCP pose (base frame, m) of a configuration (rad).
+    fn fk(&mut self, q: &JointVector) -> Isometry3<f64>;
+}
+
+/// A place to put the object: position of the object origin in m (base frame), yaw in rad.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Place {
+    /// Object origin position at the place in m, base frame.
+    pub position: [f64; 3],
+    /// Object yaw at the place in rad.
+    pub yaw: f64,
+}
+
+/// Task parameters (config section `[task]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Height of the pre-grasp waypoint above the grasp pose in m (seed: 0.05).
+    pub pre_grasp_height_m: f64,
+    /// Height of the TCP at grasp above the object origin in m.
+    pub grasp_height_m: f64,
+    /// Height of the pre-place waypoint above the place pose in m.
+    pub pre_place_height_m: f64,
+    /// Height to retreat to above the place pose after release in m.
+    pub retreat_height_m: f64,
+    /// Yaw of the gripper relative to the object's yaw in rad.
+    pub grasp_yaw_offset_rad: f64,
+    /// Whether the gripper is symmetric under a half turn (yaw folded by kπ).
+    pub symmetric_gripper: bool,
+    /// Object motion in m beyond which waypoint and goal are recomputed.
+    pub retarget_position_m: f64,
+    /// Object yaw change in rad beyond which waypoint and goal are recomputed.
+    pub retarget_yaw_rad: f64,
+    /// Time in s the object may stay unseen while Searching.
+    pub search_timeout_s: f64,
+    /// Time in s the object may stay lost during Approach (hovering) before failing.
+    pub lost_timeout_s: f64,
+    /// Time in s to wait for the gripper to close.
+    pub grasp_wait_s: f64,
+    /// Time in s to wait for the gripper to open.
+    pub release_wait_s: f64,
+    /// Gripper width in m when open.
+    pub gripper_open_width_m: f64,
+    /// Gripper force in N when closing.
+    pub gripper_force_n: f64,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            pre_grasp_height_m: 0.05,
+            grasp_height_m: 0.0,
+            pre_place_height_m: 0.10,
+            retreat_height_m: 0.10,
+            grasp_yaw_offset_rad: 0.0,
+            symmetric_gripper: true,
+            retarget_position_m: 0.01,
+            retarget_yaw_rad: 0.1,
+            search_timeout_s: 10.0,
+            lost_timeout_s: 3.0,
+            grasp_wait_s: 0.8,
+            release_wait_s: 0.6,
+            gripper_open_width_m: 0.08,
+            gripper_force_n: 40.0,
+        }
+    }
+}
+
+/// Why the task failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FailReason {
+    /// Not seen within the search timeout.
+    NotFound,
+    /// Lost for longer than the lost timeout.
+    ObjectLost,
+    /// No IK solution for the named pose, with the IK's reason.
+    Unreachable(String),
+    /// The trajectory optimiser failed, with its reason.
+    PlannerError(String),
+    /// No controller state.
+    ControllerLost,
+    /// Stopped by command.
+    Cancelled,
+}
+
+impl FailReason {
+    /// Wire code.
+    pub fn code(&self) -> FailureCode {
+        match self {
+            Self::NotFound => FailureCode::NotFound,
+            Self::ObjectLost => FailureCode::ObjectLost,
+            Self::Unreachable(_) => FailureCode::Unreachable,
+            Self::PlannerError(_) => FailureCode::PlannerError,
+            Self::ControllerLost => FailureCode::ControllerLost,
+            Self::Cancelled => FailureCode::Cancelled,
+        }
+    }
+}
+
+impl std::fmt::Display for FailReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotFound => f.write_str("object not found"),
+            Self::ObjectLost => f.write_str("object lost"),
+            Self::Unreachable(w) => write!(f, "unreachable: {w}"),
+            Self::PlannerError(w) => write!(f, "planner error: {w}"),
+            Self::ControllerLost => f.write_str("no controller state"),
+            Self::Cancelled => f.write_str("cancelled"),
+        }
+    }
+}
+
+/// Task state.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskState {
+    /// No task.
+    Idle,
+    /// Waiting for the object.
+    Searching,
+    /// Moving to pre-grasp and grasp (hovering at pre-grasp while the object is lost).
+    Approach,
+    /// Gripper closing.
+    Grasp,
+    /// Moving to pre-place and place.
+    Transport,
+    /// Gripper opening.
+    Release,
+    /// Moving up from the place.
+    Retreat,
+    /// Finished.
+    Done,
+    /// Failed with a reason.
+    Failed(FailReason),
+}
+
+impl TaskState {
+    /// Wire code.
+    pub fn code(&self) -> TaskStateCode {
+        match self {
+            Self::Idle => TaskStateCode::Idle,
+            Self::Searching => TaskStateCode::Searching,
+            Self::Approach => TaskStateCode::Approach,
+            Self::Grasp => TaskStateCode::Grasp,
+            Self::Transport => TaskStateCode::Transport,
+            Self::Release => TaskStateCode::Release,
+            Self::Retreat => TaskStateCode::Retreat,
+            Self::Done => TaskStateCode::Done,
+            Self::Failed(_) => TaskStateCode::Failed,
+        }
+    }
+
+    /// Idle, Done or Failed.
+    pub fn is_terminal(&self) -> bool {
+        matches!(self, Self::Idle | Self::Done | Self::Failed(_))
+    }
+}
+
+/// Joint-space target for the MPC.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotionGoal {
+    /// Waypoint `q_w` in rad (pre-grasp / pre-place); `None` = go straight to the goal.
+    pub waypoint: Option<JointVector>,
+    /// Goal `q_g` in rad.
+    pub goal: JointVector,
+    /// Increases whenever waypoint or goal change: the MPC resets `N_s`/`N` on a new version.
+    pub version: u64,
+}
+
+/// Gripper action requested by the task.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GripperAction {
+    /// Open to this width in m.
+    Open {
+        /// Width in m.
+        width_m: f64,
+    },
+    /// Close with this force limit in N.
+    Close {
+        /// Force in N.
+        force_n: f64,
+    },
+}
+
+/// What the task sees at one step.
+#[derive(Clone, Copy, Debug)]
+pub struct TaskInput<'a> {
+    /// Now, host monotonic time.
+    pub now: MonoNs,
+    /// Filtered object pose predicted to `now`; `None` while the object is not tracked.
+    pub object: Option<&'a PoseEstimate>,
+    /// Joint position in rad the next plan starts from (IK seed).
+    pub q: JointVector,
+    /// The robot is at rest at the current goal (judged by the daemon from controller state).
+    pub at_goal: bool,
+}
+
+/// What one step changed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TaskOutput {
+    /// The state changed during this step.
+    pub state_changed: bool,
+    /// The motion goal changed (new version).
+    pub goal_changed: bool,
+    /// A gripper command to send.
+    pub gripper: Option<GripperAction>,
+}
+
+/// The grasp-and-place task.
+#[derive(Clone, Debug)]
+pub struct Task {
+    cfg: TaskConfig,
+    state: TaskState,
+    object: String,
+    place: Place,
+    goal: Option<MotionGoal>,
+    version: u64,
+    /// Object pose (position m, yaw rad) the current Approach goal was computed from.
+    target: Option<(Vector3<f64>, f64)>,
+    /// Last gripper yaw in rad (fold reference).
+    grasp_yaw: Option<f64>,
+    /// Last pre-grasp solution in rad (hover target).
+    q_pre: Option<JointVector>,
+    /// Since when in the current state / since when unseen.
+    since: MonoNs,
+    lost_since: Option<MonoNs>,
+}
+
+/// Yaw in rad of a top-down TCP (angle of its x axis in the base xy plane).
+pub fn tcp_yaw(pose: &Isometry3<f64>) -> f64 {
+    let x = pose.rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+/// Top-down TCP pose: z axis pointing down, x axis at `yaw` (rad), at `position` (m).
+pub fn top_down(position: &Vector3<f64>, yaw: f64) -> Isometry3<f64> {
+    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+    Isometry3::from_parts(Translation3::from(*position), r)
+}
+
+/// `yaw + kπ` (rad) nearest to `reference` when `symmetric`, else `yaw` wrapped near it.
+pub fn fold_yaw(yaw: f64, reference: f64, symmetric: bool) -> f64 {
+    let period = if symmetric { PI } else { 2.0 * PI };
+    let d = (yaw - reference).rem_euclid(period);
+    let d = if d > 0.5 * period { d - period } else { d };
+    reference + d
+}
+
+impl Task {
+    /// An idle task.
+    pub fn new(cfg: TaskConfig, default_place: Place) -> Self {
+        Self {
+            cfg,
+            state: TaskState::Idle,
+            object: String::new(),
+            place: default_place,
+            goal: None,
+            version: 0,
+            target: None,
+            grasp_yaw: None,
+            q_pre: None,
+            since: MonoNs(0),
+            lost_since: None,
+        }
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &TaskState {
+        &self.state
+    }
+
+    /// Current object phrase ("" when none).
+    pub fn object(&self) -> &str {
+        &self.object
+    }
+
+    /// Current motion goal.
+    pub fn goal(&self) -> Option<&MotionGoal> {
+        self.goal.as_ref()
+    }
+
+    /// Object position (m) and gripper yaw (rad) of the current grasp target.
+    pub fn target(&self) -> Option<(Vector3<f64>, f64)> {
+        self.target.map(|(p, _)| (p, self.grasp_yaw.unwrap_or(0.0)))
+    }
+
+    /// Whether the robot is hovering at the pre-grasp because the object is lost.
+    pub fn hovering(&self) -> bool {
+        self.state == TaskState::Approach && self.lost_since.is_some()
+    }
+
+    /// Starts a task for `object`, placed at `place`. Refused while the object is held.
+    pub fn start(&mut self, object: &str, place: Place, now: MonoNs) -> Result<(), String> {
+        if matches!(
+            self.state,
+            TaskState::Grasp | TaskState::Transport | TaskState::Release | TaskState::Retreat
+        ) {
+            return Err(format!(
+                "busy: {:?} with \"{}\"; say \"stop\" first",
+                self.state.code(),
+                self.object
+            ));
+        }
+        self.object = object.to_string();
+        self.place = place;
+        self.target = None;
+        self.grasp_yaw = None;
+        self.q_pre = None;
+        self.lost_since = None;
+        self.enter(TaskState::Searching, now);
+        Ok(())
+    }
+
+    /// Stops: hold at `q` (rad) and end as `Failed(Cancelled)`.
+    pub fn stop(&mut self, q: &JointVector, now: MonoNs) {
+        self.set_goal(None, *q);
+        self.enter(TaskState::Failed(FailReason::Cancelled), now);
+    }
+
+    /// Fails from outside (planner error, controller lost); the robot holds at `q` (rad).
+    pub fn fail(&mut self, reason: FailReason, q: &JointVector, now: MonoNs) {
+        if !self.state.is_terminal() {
+            self.set_goal(None, *q);
+            self.enter(TaskState::Failed(reason), now);
+        }
+    }
+
+    fn enter(&mut self, s: TaskState, now: MonoNs) {
+        self.state = s;
+        self.since = now;
+    }
+
+    fn set_goal(&mut self, waypoint: Option<JointVector>, goal: JointVector) {
+        self.version += 1;
+        self.goal = Some(MotionGoal {
+            waypoint,
+            goal,
+            version: self.version,
+        });
+    }
+
+    fn fail_now(&mut self, reason: FailReason, out: &mut TaskOutput, now: MonoNs) {
+        // The current goal stays: every segment ends at rest, so the robot stops where the
+        // last plan ends; the daemon additionally re-plans to hold (`fail` sets the hold goal).
+        self.enter(TaskState::Failed(reason), now);
+        out.state_changed = true;
+    }
+
+    /// Grasp and pre-grasp for the object estimate; IK near `q_near` / the previous solutions.
+    fn approach_goal(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        q_near: &JointVector,
+    ) -> Result<(JointVector, JointVector, f64), String> {
+        let reference = match self.grasp_yaw {
+            Some(y) => y,
+            None => tcp_yaw(&kin.fk(q_near)),
+        };
+        let yaw = fold_yaw(
+            obj.euler.x + self.cfg.grasp_yaw_offset_rad,
+            reference,
+            self.cfg.symmetric_gripper,
+        );
+        let grasp_p = obj.position + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
+        let seed_pre = self.q_pre.unwrap_or(*q_near);
+        let q_w = kin
+            .ik(&top_down(&pre_p, yaw), &seed_pre)
+            .map_err(|e| format!("pre-grasp {:.3?}: {e}", pre_p.as_slice()))?;
+        let q_g = kin
+            .ik(&top_down(&grasp_p, yaw), &q_w)
+            .map_err(|e| format!("grasp {:.3?}: {e}", grasp_p.as_slice()))?;
+        Ok((q_w, q_g, yaw))
+    }
+
+    fn retarget(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        q: &JointVector,
+        out: &mut TaskOutput,
+        now: MonoNs,
+    ) -> bool {
+        match self.approach_goal(kin, obj, q) {
+            Ok((q_w, q_g, yaw)) => {
+                self.q_pre = Some(q_w);
+                self.grasp_yaw = Some(yaw);
+                self.target = Some((obj.position, obj.euler.x));
+                self.set_goal(Some(q_w), q_g);
+                out.goal_changed = true;
+                true
+            }
+            Err(e) => {
+                self.fail_now(FailReason::Unreachable(e), out, now);
+                false
+            }
+        }
+    }
+
+    fn moved(&self, obj: &PoseEstimate) -> bool {
+        match self.target {
+            None => true,
+            Some((p, yaw)) => {
+                (obj.position - p).norm() > self.cfg.retarget_position_m
+                    || crate::filter::wrap_angle(obj.euler.x - yaw).abs()
+                        > self.cfg.retarget_yaw_rad
+            }
+        }
+    }
+
+    /// Place-side goal: waypoint above `place` at `pre_height`, goal at the place + `height`.
+    fn place_goal(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        q: &JointVector,
+        waypoint_height: Option<f64>,
+        goal_height: f64,
+    ) -> Result<(Option<JointVector>, JointVector), String> {
+        let p =
+            Vector3::from(self.place.position) + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let reference = self.grasp_yaw.unwrap_or_else(|| tcp_yaw(&kin.fk(q)));
+        let yaw = fold_yaw(
+            self.place.yaw + self.cfg.grasp_yaw_offset_rad,
+            reference,
+            self.cfg.symmetric_gripper,
+        );
+        let q_w = match waypoint_height {
+            Some(h) => {
+                let pw = p + Vector3::new(0.0, 0.0, h);
+                Some(
+                    kin.ik(&top_down(&pw, yaw), q)
+                        .map_err(|e| format!("pre-place {:.3?}: {e}", pw.as_slice()))?,
+                )
+            }
+            None => None,
+        };
+        let pg = p + Vector3::new(0.0, 0.0, goal_height);
+        let q_g = kin
+            .ik(&top_down(&pg, yaw), &q_w.unwrap_or(*q))
+            .map_err(|e| format!("place {:.3?}: {e}", pg.as_slice()))?;
+        self.grasp_yaw = Some(yaw);
+        Ok((q_w, q_g))
+    }
+
+    /// Advances the machine by one step.
+    pub fn step(&mut self, kin: &mut dyn Kinematics, input: &TaskInput<'_>) -> TaskOutput {
+        let mut out = TaskOutput::default();
+        let now = input.now;
+        let in_state_s = now.secs_since(self.since);
+        match self.state.clone() {
+            TaskState::Idle | TaskState::Done | TaskState::Failed(_) => {}
+            TaskState::Searching => {
+                if let Some(obj) = input.object {
+                    if self.retarget(kin, obj, &input.q, &mut out, now) {
+                        self.enter(TaskState::Approach, now);
+                        out.state_changed = true;
+                    }
+                } else if in_state_s > self.cfg.search_timeout_s {
+                    self.fail_now(FailReason::NotFound, &mut out, now);
+                }
+            }
+            TaskState::Approach => match input.object {
+                Some(obj) => {
+                    let reacquired = self.lost_since.take().is_some();
+                    if reacquired || self.moved(obj) {
+                        self.retarget(kin, obj, &input.q, &mut out, now);
+                    } else if input.at_goal {
+                        out.gripper = Some(GripperAction::Close {
+                            force_n: self.cfg.gripper_force_n,
+                        });
+                        self.enter(TaskState::Grasp, now);
+                        out.state_changed = true;
+                    }
+                }
+                None => match self.lost_since {
+                    None => {
+                        self.lost_since = Some(now);
+                        if let Some(q_pre) = self.q_pre {
+                            // Hover at the last pre-grasp until the object is seen again.
+                            self.set_goal(None, q_pre);
+                            out.goal_changed = true;
+                        }
+                    }
+                    Some(t) if now.secs_since(t) > self.cfg.lost_timeout_s => {
+                        self.fail_now(FailReason::ObjectLost, &mut out, now);
+                    }
+                    Some(_) => {}
+                },
+            },
+            TaskState::Grasp => {
+                if in_state_s >= self.cfg.grasp_wait_s {
+                    let pre = self.cfg.pre_place_height_m;
+                    match self.place_goal(kin, &input.q, Some(pre), 0.0) {
+                        Ok((q_w, q_g)) => {
+                            self.set_goal(q_w, q_g);
+                            out.goal_changed = true;
+                            self.enter(TaskState::Transport, now);
+                            out.state_changed = true;
+                        }
+                        Err(e) => self.fail_now(FailReason::Unreachable(e), &mut out, now),
+                    }
+                }
+            }
+            TaskState::Transport => {
+                if input.at_goal {
+                    out.gripper = Some(GripperAction::Open {
+                        width_m: self.cfg.gripper_open_width_m,
+                    });
+                    self.enter(TaskState::Release, now);
+                    out.state_changed = true;
+                }
+            }
+            TaskState::Release => {
+                if in_state_s >= self.cfg.release_wait_s {
+                    let h = self.cfg.retreat_height_m;
+                    match self.place_goal(kin, &input.q, None, h) {
+                        Ok((_, q_g)) => {
+                            self.set_goal(None, q_g);
+                            out.goal_changed = true;
+                            self.enter(TaskState::Retreat, now);
+                            out.state_changed = true;
+                        }
+                        Err(e) => self.fail_now(FailReason::Unreachable(e), &mut out, now),
+                    }
+                }
+            }
+            TaskState::Retreat => {
+                if input.at_goal {
+                    self.enter(TaskState::Done, now);
+                    out.state_changed = true;
+                }
+            }
+        }
+        out
+    }
+}

@@ -603,3 +603,98 @@ impl GripperCommand {
         Ok(())
     }
 }
+
+/// Name (below the prefix) and creator QoS of one service. Every process opens a service with
+/// exactly these values (`open_or_create`), so whichever starts first creates it compatibly;
+/// iceoryx2 refuses an opener asking for more than the creator set (realtime-and-ipc.md §1.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ServiceSpec {
+    /// Service name below the prefix, e.g. "vision/query" (full: "lbrgrasp/vision/query").
+    pub name: &'static str,
+    /// Stable payload type name.
+    pub type_name: &'static str,
+    /// Samples a late subscriber receives on connect.
+    pub history_size: usize,
+    /// Samples buffered per subscriber.
+    pub subscriber_max_buffer_size: usize,
+    /// Publishers allowed at once.
+    pub max_publishers: usize,
+    /// Subscribers allowed at once.
+    pub max_subscribers: usize,
+    /// Full buffer: replace the oldest sample (true) instead of refusing the new one.
+    pub safe_overflow: bool,
+}
+
+/// Default service prefix (DESIGN "IPC").
+pub const DEFAULT_PREFIX: &str = "lbrgrasp";
+
+/// `vision/query`: the current query survives for a vision node that starts later.
+pub const SERVICE_VISION_QUERY: ServiceSpec = ServiceSpec {
+    name: "vision/query",
+    type_name: TYPE_NAME_VISION_QUERY,
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    max_publishers: 1,
+    max_subscribers: 4,
+    safe_overflow: true,
+};
+/// `vision/object_pose`: ≈30 Hz stream; the planner drains it every loop.
+pub const SERVICE_OBJECT_POSE: ServiceSpec = ServiceSpec {
+    name: "vision/object_pose",
+    type_name: TYPE_NAME_OBJECT_POSE,
+    history_size: 0,
+    subscriber_max_buffer_size: 16,
+    max_publishers: 2,
+    max_subscribers: 4,
+    safe_overflow: true,
+};
+/// `planner/command`: any number of short-lived `lbr-planner say` publishers.
+pub const SERVICE_PLANNER_COMMAND: ServiceSpec = ServiceSpec {
+    name: "planner/command",
+    type_name: TYPE_NAME_PLANNER_COMMAND,
+    history_size: 0,
+    subscriber_max_buffer_size: 8,
+    max_publishers: 4,
+    max_subscribers: 2,
+    safe_overflow: true,
+};
+/// `planner/status`: replies and periodic status.
+pub const SERVICE_PLANNER_STATUS: ServiceSpec = ServiceSpec {
+    name: "planner/status",
+    type_name: TYPE_NAME_PLANNER_STATUS,
+    history_size: 1,
+    subscriber_max_buffer_size: 16,
+    max_publishers: 1,
+    max_subscribers: 8,
+    safe_overflow: true,
+};
+/// `controller/segment`: latest value (buffer 1, history 1, overwrite).
+pub const SERVICE_SEGMENT: ServiceSpec = ServiceSpec {
+    name: "controller/segment",
+    type_name: TYPE_NAME_SEGMENT,
+    history_size: 1,
+    subscriber_max_buffer_size: 1,
+    max_publishers: 1,
+    max_subscribers: 4,
+    safe_overflow: true,
+};
+/// `controller/state`: ≥ 100 Hz; readers want the newest.
+pub const SERVICE_CONTROLLER_STATE: ServiceSpec = ServiceSpec {
+    name: "controller/state",
+    type_name: TYPE_NAME_CONTROLLER_STATE,
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    max_publishers: 1,
+    max_subscribers: 4,
+    safe_overflow: true,
+};
+/// `gripper/command`.
+pub const SERVICE_GRIPPER_COMMAND: ServiceSpec = ServiceSpec {
+    name: "gripper/command",
+    type_name: TYPE_NAME_GRIPPER_COMMAND,
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    max_publishers: 1,
+    max_subscribers: 4,
+    safe_overflow: true,
+};

@@ -1,0 +1,371 @@
+//! Grasp task: every transition and every failure path, with a fake kinematics whose joint
+//! vector is just (x, y, z, yaw, 0, 0, 0) of a top-down TCP and whose reach is a 0.9 m sphere.
+
+use lbrgrasp_planner::filter::{from_euler_zyx, MonoNs, PoseEstimate};
+use lbrgrasp_planner::task::{
+    fold_yaw, tcp_yaw, top_down, FailReason, GripperAction, Kinematics, Place, Task, TaskConfig,
+    TaskInput, TaskState,
+};
+use lbrgrasp_shared::model::JointVector;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+
+#[derive(Default)]
+struct FakeKin {
+    /// Every pose asked for, with its seed.
+    asked: Vec<(Isometry3<f64>, JointVector)>,
+}
+
+impl Kinematics for FakeKin {
+    fn ik(&mut self, pose: &Isometry3<f64>, q_near: &JointVector) -> Result<JointVector, String> {
+        self.asked.push((*pose, *q_near));
+        let p = pose.translation.vector;
+        if p.norm() > 0.9 {
+            return Err(format!("|p| = {:.2} m beyond reach", p.norm()));
+        }
+        // Top-down only: the TCP z axis must point down.
+        let z = pose.rotation * Vector3::z();
+        if (z + Vector3::z()).norm() > 1e-9 {
+            return Err("not top-down".into());
+        }
+        Ok(JointVector::from_column_slice(&[
+            p.x,
+            p.y,
+            p.z,
+            tcp_yaw(pose),
+            0.0,
+            0.0,
+            0.0,
+        ]))
+    }
+    fn fk(&mut self, q: &JointVector) -> Isometry3<f64> {
+        top_down(&Vector3::new(q[0], q[1], q[2]), q[3])
+    }
+}
+
+fn obj(x: f64, y: f64, yaw: f64) -> PoseEstimate {
+    let euler = Vector3::new(yaw, 0.0, 0.0);
+    PoseEstimate {
+        position: Vector3::new(x, y, 0.02),
+        velocity: Vector3::zeros(),
+        euler,
+        orientation: from_euler_zyx(&euler),
+        age_s: 0.0,
+        std_position: 0.001,
+    }
+}
+
+const PLACE: Place = Place {
+    position: [0.3, -0.4, 0.05],
+    yaw: 0.0,
+};
+
+fn ms(t: u64) -> MonoNs {
+    MonoNs(t * 1_000_000)
+}
+
+fn home() -> JointVector {
+    JointVector::from_column_slice(&[0.4, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+}
+
+fn input(now: MonoNs, o: Option<&PoseEstimate>, at_goal: bool) -> TaskInput<'_> {
+    TaskInput {
+        now,
+        object: o,
+        q: home(),
+        at_goal,
+    }
+}
+
+fn started() -> (Task, FakeKin) {
+    let mut t = Task::new(TaskConfig::default(), PLACE);
+    t.start("orange drill", PLACE, ms(0)).unwrap();
+    (t, FakeKin::default())
+}
+
+#[test]
+fn happy_path_through_every_state() {
+    let (mut t, mut k) = started();
+    assert_eq!(*t.state(), TaskState::Searching);
+    assert_eq!(t.object(), "orange drill");
+    let o = obj(0.5, 0.1, 0.3);
+    // Nothing seen yet: still searching, no goal.
+    let out = t.step(&mut k, &input(ms(100), None, false));
+    assert!(!out.state_changed && t.goal().is_none());
+
+    // Seen: Approach with waypoint = pre-grasp 0.05 m above grasp, both top-down at the yaw.
+    let out = t.step(&mut k, &input(ms(200), Some(&o), false));
+    assert!(out.state_changed && out.goal_changed);
+    assert_eq!(*t.state(), TaskState::Approach);
+    let g = *t.goal().unwrap();
+    let qw = g.waypoint.unwrap();
+    assert!(
+        (qw[2] - (0.02 + 0.05)).abs() < 1e-12,
+        "pre-grasp z {}",
+        qw[2]
+    );
+    assert!((g.goal[2] - 0.02).abs() < 1e-12);
+    assert!((qw[0] - 0.5).abs() < 1e-12 && (g.goal[1] - 0.1).abs() < 1e-12);
+    assert!((g.goal[3] - 0.3).abs() < 1e-12, "yaw {}", g.goal[3]);
+    // The grasp IK is seeded with the pre-grasp solution (nearest to the previous one).
+    assert_eq!(k.asked.last().unwrap().1, qw);
+
+    // Not at the goal yet: stays.
+    let out = t.step(&mut k, &input(ms(300), Some(&o), false));
+    assert_eq!(out, Default::default());
+    // At the grasp: close the gripper.
+    let out = t.step(&mut k, &input(ms(400), Some(&o), true));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    assert!(matches!(out.gripper, Some(GripperAction::Close { force_n }) if force_n > 0.0));
+    // Waits for the gripper (0.8 s), object pose no longer matters.
+    t.step(&mut k, &input(ms(900), None, true));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    let out = t.step(&mut k, &input(ms(1300), None, true));
+    assert_eq!(*t.state(), TaskState::Transport);
+    assert!(out.goal_changed);
+    let g = *t.goal().unwrap();
+    assert!(
+        (g.waypoint.unwrap()[2] - (0.05 + 0.10)).abs() < 1e-12,
+        "pre-place"
+    );
+    assert!((g.goal[0] - 0.3).abs() < 1e-12 && (g.goal[2] - 0.05).abs() < 1e-12);
+    // Placed: open.
+    let out = t.step(&mut k, &input(ms(3000), None, true));
+    assert_eq!(*t.state(), TaskState::Release);
+    assert!(matches!(out.gripper, Some(GripperAction::Open { .. })));
+    t.step(&mut k, &input(ms(3700), None, true));
+    assert_eq!(*t.state(), TaskState::Retreat);
+    let g = *t.goal().unwrap();
+    assert!(g.waypoint.is_none() && (g.goal[2] - 0.15).abs() < 1e-12);
+    t.step(&mut k, &input(ms(3800), None, false));
+    assert_eq!(*t.state(), TaskState::Retreat);
+    t.step(&mut k, &input(ms(4500), None, true));
+    assert_eq!(*t.state(), TaskState::Done);
+    // A new task may start after Done.
+    assert!(t.start("plier", PLACE, ms(5000)).is_ok());
+}
+
+#[test]
+fn symmetric_gripper_yaw_folds_to_the_nearer_one() {
+    assert!((fold_yaw(3.0, 0.0, true) - (3.0 - PI)).abs() < 1e-12);
+    assert!((fold_yaw(-3.0, 0.0, true) - (PI - 3.0)).abs() < 1e-12);
+    assert!((fold_yaw(3.0, 0.0, false) - 3.0).abs() < 1e-12);
+    assert!((fold_yaw(0.1 + 2.0 * PI, 0.0, false) - 0.1).abs() < 1e-12);
+    // In the task: object yaw 3.0 rad with the TCP at yaw 0 → grasp at 3.0 − π.
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 3.0);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    assert!((t.goal().unwrap().goal[3] - (3.0 - PI)).abs() < 1e-9);
+    // The object turns through π: the fold follows continuously (no half-turn jump).
+    let o2 = obj(0.5, 0.1, -3.1);
+    t.step(&mut k, &input(ms(20), Some(&o2), false));
+    let y = t.goal().unwrap().goal[3];
+    assert!((y - (-3.1 + PI)).abs() < 1e-9, "{y}");
+    assert!((y - (3.0 - PI)).abs() < 0.2);
+}
+
+#[test]
+fn retargets_only_beyond_tolerance_with_ik_near_previous() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let v1 = t.goal().unwrap().version;
+    let qw1 = t.goal().unwrap().waypoint.unwrap();
+    // 5 mm and 0.05 rad: inside the tolerances (10 mm, 0.1 rad) → no new goal.
+    let small = obj(0.505, 0.1, 0.35);
+    let out = t.step(&mut k, &input(ms(20), Some(&small), false));
+    assert!(!out.goal_changed);
+    assert_eq!(t.goal().unwrap().version, v1);
+    // 3 cm: re-target, new version (MPC resets N_s/N), pre-grasp IK seeded at the old pre-grasp.
+    let n_asked = k.asked.len();
+    let moved = obj(0.53, 0.1, 0.3);
+    let out = t.step(&mut k, &input(ms(30), Some(&moved), false));
+    assert!(out.goal_changed && !out.state_changed);
+    let g = *t.goal().unwrap();
+    assert!(g.version > v1);
+    assert!((g.goal[0] - 0.53).abs() < 1e-12);
+    assert_eq!(k.asked[n_asked].1, qw1);
+    // Yaw beyond tolerance also re-targets.
+    let turned = obj(0.53, 0.1, 0.5);
+    assert!(
+        t.step(&mut k, &input(ms(40), Some(&turned), false))
+            .goal_changed
+    );
+    // at_goal together with a move: the move wins (no grasp on a stale goal).
+    let moved2 = obj(0.56, 0.1, 0.5);
+    let out = t.step(&mut k, &input(ms(50), Some(&moved2), true));
+    assert!(out.goal_changed && out.gripper.is_none());
+    assert_eq!(*t.state(), TaskState::Approach);
+}
+
+#[test]
+fn lost_object_hovers_at_pre_grasp_and_resumes() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let qw = t.goal().unwrap().waypoint.unwrap();
+    let out = t.step(&mut k, &input(ms(20), None, false));
+    assert!(out.goal_changed && t.hovering());
+    let g = *t.goal().unwrap();
+    assert_eq!(g.goal, qw);
+    assert!(g.waypoint.is_none());
+    // While hovering, reaching the hover point does not grasp.
+    let out = t.step(&mut k, &input(ms(1000), None, true));
+    assert!(out.gripper.is_none() && t.hovering());
+    // Re-acquired (even unmoved): approach resumes with waypoint and goal.
+    let v = t.goal().unwrap().version;
+    let out = t.step(&mut k, &input(ms(1500), Some(&o), false));
+    assert!(out.goal_changed && !t.hovering());
+    assert!(t.goal().unwrap().version > v && t.goal().unwrap().waypoint.is_some());
+    assert_eq!(*t.state(), TaskState::Approach);
+}
+
+#[test]
+fn lost_too_long_fails() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    t.step(&mut k, &input(ms(20), None, false));
+    t.step(&mut k, &input(ms(3000), None, false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    let out = t.step(&mut k, &input(ms(3100), None, false));
+    assert!(out.state_changed);
+    assert_eq!(*t.state(), TaskState::Failed(FailReason::ObjectLost));
+    // Terminal: nothing more happens.
+    assert_eq!(
+        t.step(&mut k, &input(ms(4000), Some(&o), true)),
+        Default::default()
+    );
+}
+
+#[test]
+fn not_found_fails_after_search_timeout() {
+    let (mut t, mut k) = started();
+    t.step(&mut k, &input(ms(9_999), None, false));
+    assert_eq!(*t.state(), TaskState::Searching);
+    t.step(&mut k, &input(ms(10_001), None, false));
+    assert_eq!(*t.state(), TaskState::Failed(FailReason::NotFound));
+    assert_eq!(t.state().code() as u32, 8);
+}
+
+#[test]
+fn unreachable_object_fails_with_reason() {
+    let (mut t, mut k) = started();
+    let far = obj(1.2, 0.0, 0.0);
+    t.step(&mut k, &input(ms(10), Some(&far), false));
+    match t.state() {
+        TaskState::Failed(FailReason::Unreachable(why)) => {
+            assert!(
+                why.contains("pre-grasp") && why.contains("beyond reach"),
+                "{why}"
+            )
+        }
+        s => panic!("{s:?}"),
+    }
+    // Moving out of reach during Approach fails too.
+    let (mut t, mut k) = started();
+    t.step(&mut k, &input(ms(10), Some(&obj(0.5, 0.0, 0.0)), false));
+    t.step(&mut k, &input(ms(20), Some(&far), false));
+    assert!(matches!(
+        t.state(),
+        TaskState::Failed(FailReason::Unreachable(_))
+    ));
+}
+
+#[test]
+fn unreachable_place_fails_after_grasp() {
+    let far = Place {
+        position: [0.0, 0.95, 0.05],
+        yaw: 0.0,
+    };
+    let mut t = Task::new(TaskConfig::default(), PLACE);
+    let mut k = FakeKin::default();
+    t.start("blue block", far, ms(0)).unwrap();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    t.step(&mut k, &input(ms(20), Some(&o), true));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    t.step(&mut k, &input(ms(1000), None, true));
+    match t.state() {
+        TaskState::Failed(FailReason::Unreachable(why)) => {
+            assert!(why.contains("pre-place"), "{why}")
+        }
+        s => panic!("{s:?}"),
+    }
+    // Retreat unreachable (place reachable, retreat point not).
+    let edge = Place {
+        position: [0.0, 0.0, 0.82],
+        yaw: 0.0,
+    };
+    let cfg = TaskConfig {
+        pre_place_height_m: 0.0,
+        ..TaskConfig::default()
+    };
+    let mut t = Task::new(cfg, edge);
+    t.start("blue block", edge, ms(0)).unwrap();
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    t.step(&mut k, &input(ms(20), Some(&o), true));
+    t.step(&mut k, &input(ms(1000), None, true));
+    assert_eq!(*t.state(), TaskState::Transport);
+    t.step(&mut k, &input(ms(2000), None, true));
+    t.step(&mut k, &input(ms(3000), None, true));
+    assert!(
+        matches!(t.state(), TaskState::Failed(FailReason::Unreachable(w)) if w.contains("place"))
+    );
+}
+
+#[test]
+fn stop_holds_and_busy_refuses_a_new_task() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    t.step(&mut k, &input(ms(20), Some(&o), true));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    let err = t.start("plier", PLACE, ms(30)).unwrap_err();
+    assert!(err.contains("busy"), "{err}");
+    let q = home();
+    t.stop(&q, ms(40));
+    assert_eq!(*t.state(), TaskState::Failed(FailReason::Cancelled));
+    let g = *t.goal().unwrap();
+    assert_eq!(g.goal, q);
+    assert!(g.waypoint.is_none());
+    // Restart is allowed after a failure; during Searching/Approach a new command re-targets.
+    assert!(t.start("plier", PLACE, ms(50)).is_ok());
+    t.step(&mut k, &input(ms(60), Some(&o), false));
+    assert!(t.start("black tool", PLACE, ms(70)).is_ok());
+    assert_eq!(*t.state(), TaskState::Searching);
+}
+
+#[test]
+fn outside_failures_hold_the_robot() {
+    let (mut t, mut k) = started();
+    t.step(&mut k, &input(ms(10), Some(&obj(0.5, 0.1, 0.3)), false));
+    let q = home();
+    t.fail(
+        FailReason::PlannerError("solver diverged".into()),
+        &q,
+        ms(20),
+    );
+    assert!(matches!(
+        t.state(),
+        TaskState::Failed(FailReason::PlannerError(_))
+    ));
+    assert_eq!(t.goal().unwrap().goal, q);
+    assert_eq!(t.state().code() as u32, 8);
+    // fail() on a terminal task changes nothing.
+    let v = t.goal().unwrap().version;
+    t.fail(FailReason::ControllerLost, &q, ms(30));
+    assert_eq!(t.goal().unwrap().version, v);
+}
+
+#[test]
+fn top_down_pose_points_down_at_yaw() {
+    let p = top_down(&Vector3::new(0.1, 0.2, 0.3), 0.7);
+    assert!((p.rotation * Vector3::z() + Vector3::z()).norm() < 1e-12);
+    assert!((tcp_yaw(&p) - 0.7).abs() < 1e-12);
+    let q = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.0),
+        UnitQuaternion::from_euler_angles(PI, 0.0, -2.0),
+    );
+    assert!((tcp_yaw(&q) + 2.0).abs() < 1e-12);
+}
