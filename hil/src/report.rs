@@ -607,14 +607,14 @@ pub fn write_report(record: &RunRecord, dir: &Path) -> Result<ReportFiles, Repor
         &record.solve_times_s,
         1e3,
         "MP-TrajOpt solve time",
-        "solve time (ms)",
+        "ms",
         &next(),
     )?;
     plot_histogram(
         &record.cycle_latency_s,
         1e6,
         "Controller cycle latency",
-        "latency (µs)",
+        "µs",
         &next(),
     )?;
     let trace_csv_path = dir.join("trace.csv");
@@ -862,7 +862,7 @@ fn plot_histogram(
     values_s: &[f64],
     scale: f64,
     title: &str,
-    x_desc: &str,
+    unit: &str,
     path: &Path,
 ) -> Result<(), ReportError> {
     let v: Vec<f64> = values_s
@@ -889,7 +889,7 @@ fn plot_histogram(
         let st = Stats::of(v.iter().copied());
         let caption = match st {
             Some(st) => format!(
-                "{title}: median {:.3}, p99 {:.3}, max {:.3} (n = {})",
+                "{title}: median {:.3}, p99 {:.3}, max {:.3} {unit} (n = {})",
                 st.median, st.p99, st.max, st.n
             ),
             None => title.to_string(),
@@ -903,8 +903,9 @@ fn plot_histogram(
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
-            .x_desc(x_desc)
+            .x_desc(format!("{} ({unit})", title.to_lowercase()))
             .y_desc("count")
+            .y_label_formatter(&|c| format!("{c:.0}"))
             .label_style((FONT, 18))
             .axis_desc_style((FONT, 20))
             .draw()
