@@ -1,0 +1,328 @@
+//! The MP-TrajOpt step as a Clarabel SOCP (mp-trajopt.md §1.2, §2.5), for one joint or for all
+//! seven joints coupled by the linearised table-plane constraint.
+//!
+//! Variables per joint and sample `k = 0..N−1`: `q_k, q̇_k, q̈_k, u_k` and the epigraph variable
+//! `s_k` of the smooth-L1 cost, plus (coupled form only) one table slack `ς_k ≥ 0` per sample.
+//! Rows, in cone order:
+//! - zero cone: initial condition `x_0, u_0`; FOH dynamics `x_{k+1} = Φ x_k + Γ1 u_k + Γ2 u_{k+1}`;
+//!   terminal equilibrium `q̇_{N−1} = q̈_{N−1} = u_{N−1} = 0`;
+//! - non-negative cone: boxes on `q_k` (joint limits, tightened to the tolerance box `Q_w`/`Q_g`
+//!   at the waypoint/goal index), `q̇_k`, `q̈_k`; table rows `g_kᵀ q_k + ς_k ≥ z_min − z̄_k + g_kᵀ q̄_k`
+//!   and `ς_k ≥ 0`;
+//! - one SOC(3) per sample `k ≥ 1`: `(s_k, q_k − q*_k, γ) ∈ K_soc`, i.e. `s_k ≥ sqrt((q_k − q*_k)² + γ²)`,
+//!   so `w_k (s_k − γ)` is exactly the paper's smooth-L1 `l(x_k)` (the constant `−γ` is dropped).
+//!
+//! Cost: `Σ w_k s_k + Σ ‖u_k‖² (+ ρ Σ ς_k)`. The sparsity of `P` and `A` depends only on the
+//! structure (N, number of joints, table or not); everything a step changes (initial state,
+//! targets, boxes, weights, table linearisation) is in `q`, `b` and the values of `A`, so a solver
+//! built once per structure is updated in place (presolve off, mp-trajopt.md §2.3).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+/// Fields per joint and sample: q, q̇, q̈, u, s.
+const F: usize = 5;
+
+/// Problem data of one joint for one step (all in rad, rad/s, rad/s², rad/s³).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct JointData {
+    /// `(q_0, q̇_0, q̈_0)`.
+    pub x0: [f64; 3],
+    /// `u_0` in rad/s³.
+    pub u0: f64,
+    /// Position box per sample (lower), rad; length N.
+    pub q_lo: Vec<f64>,
+    /// Position box per sample (upper), rad; length N.
+    pub q_hi: Vec<f64>,
+    /// Velocity bound (symmetric) in rad/s.
+    pub v_max: f64,
+    /// Acceleration bound (symmetric) in rad/s².
+    pub a_max: f64,
+    /// Cost target `q*_k` per sample, rad; length N.
+    pub target: Vec<f64>,
+    /// Cost weight `w_k` per sample (1/rad); length N.
+    pub weight: Vec<f64>,
+}
+
+/// Linearised table constraint for the coupled form.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct TableData {
+    /// `∇z(q̄_k)` per sample `k = 1..N−1` (m/rad).
+    pub grad: Vec<[f64; 7]>,
+    /// Right-hand side `z_min − z(q̄_k) + ∇z(q̄_k)ᵀ q̄_k` per sample `k = 1..N−1` (m).
+    pub rhs: Vec<f64>,
+    /// Penalty ρ on the slack (1/m).
+    pub slack_weight: f64,
+}
+
+/// The solver-independent layout of one structure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Structure {
+    /// Samples N (≥ 2).
+    pub n: usize,
+    /// Joints in this problem (1, or 7 for the coupled form).
+    pub joints: usize,
+    /// Whether the table rows and slacks are present.
+    pub table: bool,
+}
+
+impl Structure {
+    fn var(&self, j: usize, k: usize, f: usize) -> usize {
+        (j * self.n + k) * F + f
+    }
+    fn slack(&self, k: usize) -> usize {
+        self.joints * self.n * F + (k - 1)
+    }
+    fn n_vars(&self) -> usize {
+        self.joints * self.n * F + if self.table { self.n - 1 } else { 0 }
+    }
+}
+
+/// Assembled data in Clarabel's form.
+pub(crate) struct Assembled {
+    pub p: CscMatrix<f64>,
+    pub q: Vec<f64>,
+    pub a: CscMatrix<f64>,
+    pub b: Vec<f64>,
+    pub cones: Vec<SupportedConeT<f64>>,
+}
+
+/// Rows of one cone section: triplets with local row numbers and the right-hand side.
+#[derive(Default)]
+struct Section {
+    i: Vec<usize>,
+    j: Vec<usize>,
+    v: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Section {
+    fn row(&mut self, entries: &[(usize, f64)], b: f64) {
+        let r = self.b.len();
+        for &(col, val) in entries {
+            self.i.push(r);
+            self.j.push(col);
+            self.v.push(val);
+        }
+        self.b.push(b);
+    }
+}
+
+/// Builds `P, q, A, b` and the cone list. Deterministic: the same structure always gives the same
+/// sparsity (explicit zeros are kept), so the vectors can be handed to `update_*`.
+pub(crate) fn assemble(
+    s: Structure,
+    joints: &[JointData],
+    table: Option<&TableData>,
+    h: f64,
+    gamma: f64,
+) -> Assembled {
+    let n = s.n;
+    let nv = s.n_vars();
+    let (mut zero, mut nonneg, mut soc) =
+        (Section::default(), Section::default(), Section::default());
+    let mut q = vec![0.0; nv];
+    let (h2, h3) = (h * h, h * h * h);
+    for (j, d) in joints.iter().enumerate().take(s.joints) {
+        let x = |k: usize, f: usize| s.var(j, k, f);
+        // Initial condition x_{0|n} = x_{1|n−1}, u_{0|n} = u_{1|n−1}.
+        for (f, val) in [d.x0[0], d.x0[1], d.x0[2], d.u0].into_iter().enumerate() {
+            zero.row(&[(x(0, f), 1.0)], val);
+        }
+        // FOH dynamics, written as x_{k+1} − Φ x_k − Γ1 u_k − Γ2 u_{k+1} = 0.
+        for k in 0..n - 1 {
+            zero.row(
+                &[
+                    (x(k + 1, 0), 1.0),
+                    (x(k, 0), -1.0),
+                    (x(k, 1), -h),
+                    (x(k, 2), -0.5 * h2),
+                    (x(k, 3), -h3 / 8.0),
+                    (x(k + 1, 3), -h3 / 24.0),
+                ],
+                0.0,
+            );
+            zero.row(
+                &[
+                    (x(k + 1, 1), 1.0),
+                    (x(k, 1), -1.0),
+                    (x(k, 2), -h),
+                    (x(k, 3), -h2 / 3.0),
+                    (x(k + 1, 3), -h2 / 6.0),
+                ],
+                0.0,
+            );
+            zero.row(
+                &[
+                    (x(k + 1, 2), 1.0),
+                    (x(k, 2), -1.0),
+                    (x(k, 3), -0.5 * h),
+                    (x(k + 1, 3), -0.5 * h),
+                ],
+                0.0,
+            );
+        }
+        // Terminal equilibrium x_{N−1} = Φ x_{N−1}, u_{N−1} = 0.
+        for f in 1..4 {
+            zero.row(&[(x(n - 1, f), 1.0)], 0.0);
+        }
+        for k in 1..n {
+            let lo = d.q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY);
+            let hi = d.q_hi.get(k).copied().unwrap_or(f64::INFINITY);
+            nonneg.row(&[(x(k, 0), 1.0)], hi);
+            nonneg.row(&[(x(k, 0), -1.0)], -lo);
+            nonneg.row(&[(x(k, 1), 1.0)], d.v_max);
+            nonneg.row(&[(x(k, 1), -1.0)], d.v_max);
+            nonneg.row(&[(x(k, 2), 1.0)], d.a_max);
+            nonneg.row(&[(x(k, 2), -1.0)], d.a_max);
+            let target = d.target.get(k).copied().unwrap_or(0.0);
+            soc.row(&[(x(k, 4), -1.0)], 0.0);
+            soc.row(&[(x(k, 0), -1.0)], -target);
+            soc.row(&[], gamma);
+            if let Some(slot) = q.get_mut(x(k, 4)) {
+                *slot = d.weight.get(k).copied().unwrap_or(0.0);
+            }
+        }
+    }
+    if let (true, Some(t)) = (s.table, table) {
+        for k in 1..n {
+            let g = t.grad.get(k - 1).copied().unwrap_or([0.0; 7]);
+            // −gᵀq_k − ς_k ≤ −rhs  ⇔  gᵀ q_k + ς_k ≥ rhs.
+            let mut row: Vec<(usize, f64)> = (0..s.joints)
+                .map(|j| (s.var(j, k, 0), -g.get(j).copied().unwrap_or(0.0)))
+                .collect();
+            row.push((s.slack(k), -1.0));
+            nonneg.row(&row, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
+            nonneg.row(&[(s.slack(k), -1.0)], 0.0);
+            if let Some(slot) = q.get_mut(s.slack(k)) {
+                *slot = t.slack_weight;
+            }
+        }
+    }
+    let (nz, nn, ns) = (zero.b.len(), nonneg.b.len(), soc.b.len());
+    let mut ii = zero.i;
+    ii.extend(nonneg.i.iter().map(|r| r + nz));
+    ii.extend(soc.i.iter().map(|r| r + nz + nn));
+    let mut jj = zero.j;
+    jj.extend(nonneg.j);
+    jj.extend(soc.j);
+    let mut vv = zero.v;
+    vv.extend(nonneg.v);
+    vv.extend(soc.v);
+    let mut b = zero.b;
+    b.extend(nonneg.b);
+    b.extend(soc.b);
+    let a = CscMatrix::new_from_triplets(nz + nn + ns, nv, ii, jj, vv);
+    // ‖u_k‖²: P = 2 I on the jerk entries (Clarabel minimises ½ xᵀPx + qᵀx).
+    let p_idx: Vec<usize> = (0..s.joints)
+        .flat_map(|j| (0..n).map(move |k| s.var(j, k, 3)))
+        .collect();
+    let p =
+        CscMatrix::new_from_triplets(nv, nv, p_idx.clone(), p_idx.clone(), vec![2.0; p_idx.len()]);
+    let mut cones = vec![
+        SupportedConeT::ZeroConeT(nz),
+        SupportedConeT::NonnegativeConeT(nn),
+    ];
+    cones.extend((0..ns / 3).map(|_| SupportedConeT::SecondOrderConeT(3)));
+    Assembled { p, q, a, b, cones }
+}
+
+/// Values of a joint's variables from a solution vector.
+pub(crate) fn joint_values(s: Structure, x: &[f64], j: usize) -> Vec<[f64; 4]> {
+    (0..s.n)
+        .map(|k| {
+            let g = |f: usize| x.get(s.var(j, k, f)).copied().unwrap_or(f64::NAN);
+            [g(0), g(1), g(2), g(3)]
+        })
+        .collect()
+}
+
+/// Solver settings for every MPC solve; validated once when the planner is built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// Interior-point iteration cap.
+    pub max_iter: u32,
+    /// Wall-clock cap per solve in s.
+    pub time_limit_s: f64,
+    /// Clarabel `tol_gap_abs` = `tol_gap_rel`.
+    pub tol_gap: f64,
+    /// Clarabel `tol_feas`.
+    pub tol_feas: f64,
+    /// Clarabel `equilibrate_enable`.
+    pub equilibrate: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            max_iter: 60,
+            time_limit_s: 0.05,
+            tol_gap: 1e-7,
+            tol_feas: 1e-8,
+            equilibrate: true,
+        }
+    }
+}
+
+impl SolverSettings {
+    pub(crate) fn clarabel(&self) -> DefaultSettings<f64> {
+        DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            max_iter: self.max_iter,
+            time_limit: self.time_limit_s,
+            tol_gap_abs: self.tol_gap,
+            tol_gap_rel: self.tol_gap,
+            tol_feas: self.tol_feas,
+            equilibrate_enable: self.equilibrate,
+            max_threads: 1,
+            ..DefaultSettings::default()
+        }
+    }
+}
+
+/// A Clarabel solver for one structure, updated in place.
+pub(crate) struct StructuredSolver {
+    pub structure: Structure,
+    pub solver: DefaultSolver<f64>,
+}
+
+impl StructuredSolver {
+    pub fn new(
+        structure: Structure,
+        data: &Assembled,
+        settings: &SolverSettings,
+    ) -> Result<Self, String> {
+        let solver = DefaultSolver::new(
+            &data.p,
+            &data.q,
+            &data.a,
+            &data.b,
+            &data.cones,
+            settings.clarabel(),
+        )
+        .map_err(|e| e.to_string())?;
+        if !solver.is_data_update_allowed() {
+            return Err("clarabel refuses data updates (presolve active?)".into());
+        }
+        Ok(StructuredSolver { structure, solver })
+    }
+
+    /// Replaces `q`, `b` (and `A`'s values if `with_a`) and solves.
+    pub fn update_and_solve(
+        &mut self,
+        data: &Assembled,
+        with_a: bool,
+    ) -> Result<SolverStatus, String> {
+        self.solver.update_q(&data.q).map_err(|e| e.to_string())?;
+        self.solver.update_b(&data.b).map_err(|e| e.to_string())?;
+        if with_a {
+            self.solver
+                .update_A(&data.a.nzval)
+                .map_err(|e| e.to_string())?;
+        }
+        self.solver.solve();
+        Ok(self.solver.solution.status)
+    }
+}
