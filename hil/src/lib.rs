@@ -4,3 +4,9 @@ pub mod gripper;
 pub mod report;
 pub mod scene;
 pub mod vision;
+
+// Mock FRI robot, its simulation and link faults; `lbr-hil` subcommands.
+pub mod cli;
+pub mod fault;
+pub mod robot;
+pub mod sim;

@@ -1,0 +1,153 @@
+//! `lbr-hil mock-fri`: run the mock FRI robot until `--duration-s` or Ctrl-C, logging session
+//! changes to stderr, and print period statistics with the jitter histogram at exit.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::robot::{HilConfig, MockRobot, Mode};
+
+/// Arguments of `mock-fri`; each overrides the matching field of the config file.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Local address to send from and receive on (IP:PORT; port 0 = any).
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// Address of the FRI client (IP:PORT).
+    #[arg(long)]
+    pub client: Option<String>,
+    /// Send period, in ms.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=5))]
+    pub send_period_ms: Option<u32>,
+    /// Client command mode of the overlay.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Initial joint positions A1..A7 in rad, comma-separated.
+    #[arg(long, value_delimiter = ',', num_args = 7, allow_hyphen_values = true)]
+    pub initial_q: Option<Vec<f64>>,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Start the overlay this long after MONITORING_READY, in ms (default: from config).
+    #[arg(long)]
+    pub auto_overlay_after_ms: Option<u64>,
+    /// Use the FRI 2.7 frame.
+    #[arg(long)]
+    pub frame27: bool,
+    /// hil.toml to read (its `[mock_fri]` table).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+fn load(args: &Args) -> Result<HilConfig, String> {
+    let mut cfg = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            HilConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?
+        }
+        None => HilConfig::default(),
+    };
+    let m = &mut cfg.mock_fri;
+    if let Some(v) = &args.listen {
+        m.listen.clone_from(v);
+    }
+    if let Some(v) = &args.client {
+        m.client.clone_from(v);
+    }
+    if let Some(v) = args.send_period_ms {
+        m.session.send_period_ms = v;
+    }
+    if let Some(v) = args.mode {
+        m.session.mode = v;
+    }
+    if let Some(q) = &args.initial_q {
+        m.dynamics.initial_q = q
+            .as_slice()
+            .try_into()
+            .map_err(|_| "--initial-q needs 7 values".to_string())?;
+    }
+    if let Some(v) = args.auto_overlay_after_ms {
+        m.session.auto_overlay_after_ms = Some(v);
+    }
+    if args.frame27 {
+        m.frame27 = true;
+    }
+    m.validate()?;
+    Ok(cfg)
+}
+
+/// Run the subcommand.
+pub fn run(args: Args) -> ExitCode {
+    let cfg = match load(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("lbr-hil mock-fri: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let duration = match args.duration_s {
+        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => {
+            eprintln!("lbr-hil mock-fri: --duration-s {s} must be > 0");
+            return ExitCode::from(2);
+        }
+        None => None,
+    };
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&interrupted)) {
+            eprintln!("lbr-hil mock-fri: cannot handle signal {sig}: {e}");
+        }
+    }
+    let mut robot = match MockRobot::spawn_for(cfg.mock_fri.clone(), duration) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("lbr-hil mock-fri: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    eprintln!(
+        "mock-fri: sending from {} to {} every {} ms ({:?} mode{})",
+        robot.local_addr(),
+        robot.client_addr(),
+        cfg.mock_fri.session.send_period_ms,
+        cfg.mock_fri.session.mode,
+        if cfg.mock_fri.frame27 {
+            ", FRI 2.7 frame"
+        } else {
+            ""
+        }
+    );
+    let mut last = None;
+    while !robot.is_finished() && !interrupted.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+        let s = robot.state();
+        let now = (s.session, s.quality.quality, s.safety);
+        if last != Some(now) {
+            eprintln!(
+                "mock-fri: t = {:.3} s  session {:?}  quality {:?} (timely {:.2})  safety {:?}",
+                s.sim_time_ns as f64 * 1e-9,
+                s.session,
+                s.quality.quality,
+                s.quality.timely_fraction,
+                s.safety
+            );
+            last = Some(now);
+        }
+    }
+    robot.stop();
+    let s = robot.state();
+    let c = s.counters;
+    println!(
+        "mock-fri: sent {}  received {}  decode errors {}  invalid commands {}  commanding entries {}  aborts {}  safety stops {}",
+        c.sent, c.received, c.decode_errors, c.invalid_commands, c.commanding_entries, c.commanding_aborts, c.safety_stops
+    );
+    let f = robot.fault_counters();
+    if cfg.mock_fri.faults.is_active() {
+        println!("mock-fri: faults {f:?}");
+    }
+    print!("{}", robot.period_stats().report());
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,34 @@
+//! `lbr-hil` command line: one module per subcommand, each with its own `Args` and `run`.
+//!
+//! To add a subcommand: create `cli/<name>.rs` with `pub struct Args` (clap `Args`) and
+//! `pub fn run(args: Args) -> ExitCode`, add `pub mod <name>;` and a variant to [`Command`], and
+//! one arm to [`run`].
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod mock_fri;
+
+/// The hardware-in-the-loop rig of lbrgrasp.
+#[derive(Debug, Parser)]
+#[command(name = "lbr-hil", version, about)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Mock FRI robot: the robot side of KUKA FRI over UDP, with dynamics and fault injection.
+    MockFri(mock_fri::Args),
+}
+
+/// Run the parsed command line.
+pub fn run(cli: Cli) -> ExitCode {
+    match cli.command {
+        Command::MockFri(a) => mock_fri::run(a),
+    }
+}

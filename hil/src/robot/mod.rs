@@ -1,0 +1,419 @@
+//! Mock FRI robot: the Sunrise side of the wire over a real UDP socket, in-process.
+//!
+//! [`MockRobot::spawn`] binds `listen` (port 0 allowed), and a thread then sends a monitoring
+//! message to `client` every send period (absolute deadlines, [`timing`]) and receives the
+//! client's commands in between. The robot logic is [`core::RobotCore`] (session state machine,
+//! validation, dynamics, docs/fri-protocol.md §4, §5, §8); link faults come from
+//! [`crate::fault`]; everything sent and received is in the [`recorder`]. The
+//! [`MockRobotHandle`] reads state, requests overlay start/stop, sets a payload, changes faults,
+//! and stops the robot when dropped.
+//!
+//! Time domains: the robot clock is simulated time (`sim_time_ns`, advanced by exactly one send
+//! period per cycle, and the source of `monitorData.timestamp`); host time ([`Instant`]) is used
+//! only for deadlines, latency and the recorder's `host_ns`.
+
+pub mod config;
+pub mod core;
+pub mod quality;
+pub mod recorder;
+pub mod timing;
+
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use lbrgrasp_shared::fri;
+
+pub use self::config::{HilConfig, MockFriConfig, Mode};
+pub use self::core::{AbortReason, Counters, Invalid, Request, RobotCore, RobotState};
+use self::recorder::{Direction, Event, Recorder};
+use self::timing::PeriodStats;
+use crate::fault::{FaultCounters, FaultInjector};
+
+/// Errors of starting the mock robot.
+#[derive(Debug, thiserror::Error)]
+pub enum MockError {
+    /// Invalid configuration.
+    #[error("mock FRI config: {0}")]
+    Config(String),
+    /// Socket set-up failed.
+    #[error("mock FRI socket: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Receive phase ends this long before each deadline, leaving time for the final sleep + spin.
+const RECV_GUARD: Duration = Duration::from_micros(150);
+
+/// Most intervals kept for period statistics (≈ 2.8 h at 1 ms).
+const MAX_PERIOD_SAMPLES: usize = 10_000_000;
+
+#[derive(Debug)]
+struct Shared {
+    stop: AtomicBool,
+    requests: Mutex<Vec<Request>>,
+    state: Mutex<RobotState>,
+    recorder: Mutex<Recorder>,
+    stats: Mutex<PeriodStats>,
+    faults: Mutex<FaultCounters>,
+    /// Run time limit, if any.
+    duration: Option<Duration>,
+    finished: AtomicBool,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic in the robot thread must not hide the state from the test: take it anyway.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The mock robot (namespace for [`MockRobot::spawn`]).
+#[derive(Debug)]
+pub struct MockRobot;
+
+impl MockRobot {
+    /// Bind the socket and start the robot thread. The robot sends first; the client needs no
+    /// set-up beyond listening on `cfg.client`.
+    pub fn spawn(cfg: MockFriConfig) -> Result<MockRobotHandle, MockError> {
+        Self::spawn_for(cfg, None)
+    }
+
+    /// Like [`MockRobot::spawn`], stopping by itself after `duration`.
+    pub fn spawn_for(
+        cfg: MockFriConfig,
+        duration: Option<Duration>,
+    ) -> Result<MockRobotHandle, MockError> {
+        cfg.validate().map_err(MockError::Config)?;
+        let listen: SocketAddr = cfg
+            .listen
+            .parse()
+            .map_err(|e| MockError::Config(format!("listen: {e}")))?;
+        let client: SocketAddr = cfg
+            .client
+            .parse()
+            .map_err(|e| MockError::Config(format!("client: {e}")))?;
+        let socket = UdpSocket::bind(listen)?;
+        let local = socket.local_addr()?;
+        let epoch_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let core = RobotCore::new(cfg.clone(), epoch_ns).map_err(MockError::Config)?;
+        let shared = Arc::new(Shared {
+            stop: AtomicBool::new(false),
+            requests: Mutex::new(Vec::new()),
+            state: Mutex::new(core.state()),
+            recorder: Mutex::new(Recorder::new(
+                cfg.recorder.capacity,
+                cfg.recorder.keep_bytes,
+            )),
+            stats: Mutex::new(PeriodStats::new(MAX_PERIOD_SAMPLES)),
+            faults: Mutex::new(FaultCounters::default()),
+            duration,
+            finished: AtomicBool::new(false),
+        });
+        let faults = FaultInjector::new(cfg.faults);
+        let sh = Arc::clone(&shared);
+        let thread = std::thread::Builder::new()
+            .name("mock-fri".into())
+            .spawn(move || {
+                run(core, socket, client, faults, &sh);
+                sh.finished.store(true, Ordering::Release);
+            })?;
+        Ok(MockRobotHandle {
+            shared,
+            thread: Some(thread),
+            local,
+            client,
+        })
+    }
+}
+
+/// Handle of a running mock robot; stops it when dropped.
+#[derive(Debug)]
+pub struct MockRobotHandle {
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+    local: SocketAddr,
+    client: SocketAddr,
+}
+
+impl MockRobotHandle {
+    /// Address the robot sends from and receives on.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Address the robot sends to.
+    pub fn client_addr(&self) -> SocketAddr {
+        self.client
+    }
+
+    /// Latest robot state (updated every cycle).
+    pub fn state(&self) -> RobotState {
+        *lock(&self.shared.state)
+    }
+
+    /// Queue a request; it is applied at the start of the next cycle.
+    pub fn request(&self, r: Request) {
+        lock(&self.shared.requests).push(r);
+    }
+
+    /// Start the overlay (→ COMMANDING_WAIT once MONITORING_READY).
+    pub fn start_overlay(&self) {
+        self.request(Request::StartOverlay);
+    }
+
+    /// Stop the overlay (→ MONITORING_*).
+    pub fn stop_overlay(&self) {
+        self.request(Request::StopOverlay);
+    }
+
+    /// Put an unmodelled payload on the flange (mass in kg, COM in m in the flange frame).
+    pub fn set_payload(&self, mass_kg: f64, com: [f64; 3]) {
+        self.request(Request::SetPayload { mass_kg, com });
+    }
+
+    /// Replace the link faults.
+    pub fn set_faults(&self, f: crate::fault::FaultConfig) {
+        self.request(Request::SetFaults(f));
+    }
+
+    /// Copy of the recorded events.
+    pub fn events(&self) -> Vec<Event> {
+        lock(&self.shared.recorder).events()
+    }
+
+    /// Take the recorded events.
+    pub fn take_events(&self) -> Vec<Event> {
+        lock(&self.shared.recorder).take()
+    }
+
+    /// Period statistics so far.
+    pub fn period_stats(&self) -> PeriodStats {
+        lock(&self.shared.stats).clone()
+    }
+
+    /// What the fault injector did so far.
+    pub fn fault_counters(&self) -> FaultCounters {
+        *lock(&self.shared.faults)
+    }
+
+    /// Wait until `pred(state)` holds or `timeout` passes; returns the last state and whether it held.
+    pub fn wait_for(
+        &self,
+        timeout: Duration,
+        pred: impl Fn(&RobotState) -> bool,
+    ) -> (RobotState, bool) {
+        let end = Instant::now() + timeout;
+        loop {
+            let s = self.state();
+            if pred(&s) {
+                return (s, true);
+            }
+            if Instant::now() >= end || self.is_finished() {
+                return (s, false);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Whether the robot thread has ended (duration reached or stopped).
+    pub fn is_finished(&self) -> bool {
+        self.shared.finished.load(Ordering::Acquire)
+    }
+
+    /// Block until the robot ends by itself (needs a duration) or `stop` is called elsewhere.
+    pub fn join(mut self) -> PeriodStats {
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.period_stats()
+    }
+
+    /// Stop the robot and wait for its thread.
+    pub fn stop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for MockRobotHandle {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn record(
+    shared: &Shared,
+    core: &RobotCore,
+    start: Instant,
+    now: Instant,
+    direction: Direction,
+    bytes: &[u8],
+    seq: (Option<u32>, Option<u32>),
+    error_code: Option<u16>,
+) {
+    let s = core.state();
+    lock(&shared.recorder).push(Event {
+        host_ns: now.saturating_duration_since(start).as_nanos() as u64,
+        sim_ns: s.sim_time_ns,
+        direction,
+        len: bytes.len(),
+        bytes: bytes.to_vec(),
+        sequence_counter: seq.0,
+        reflected_sequence_counter: seq.1,
+        error_code,
+        session: s.session,
+        quality: s.quality.quality,
+        safety: s.safety,
+        q: s.q,
+        qd: s.qd,
+    });
+}
+
+fn receive_one(
+    core: &mut RobotCore,
+    socket: &UdpSocket,
+    faults: &mut FaultInjector,
+    shared: &Shared,
+    start: Instant,
+    buf: &mut [u8],
+) -> bool {
+    match socket.recv_from(buf) {
+        Ok((n, _from)) => {
+            let now = Instant::now();
+            let data = buf.get(..n).unwrap_or_default();
+            if faults.drop_incoming() {
+                return true;
+            }
+            let r = core.on_datagram(now, data);
+            record(
+                shared,
+                core,
+                start,
+                now,
+                Direction::Received,
+                data,
+                (
+                    r.command.map(|c| c.sequence_counter),
+                    r.command.map(|c| c.reflected_sequence_counter),
+                ),
+                r.error_code(),
+            );
+            true
+        }
+        // Timeout / nothing pending, or an ICMP "port unreachable" from a client not yet
+        // listening (Linux reports it on the next receive): neither is the robot's problem.
+        Err(e)
+            if matches!(
+                e.kind(),
+                ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::ConnectionRefused
+            ) =>
+        {
+            false
+        }
+        Err(_) => false,
+    }
+}
+
+fn flush(
+    faults: &mut FaultInjector,
+    socket: &UdpSocket,
+    client: SocketAddr,
+    out: &mut Vec<Vec<u8>>,
+) {
+    faults.due(Instant::now(), out);
+    for d in out.drain(..) {
+        // A client that is not there yet is normal (the robot sends first): ignore send errors.
+        let _ = socket.send_to(&d, client);
+    }
+}
+
+fn run(
+    mut core: RobotCore,
+    socket: UdpSocket,
+    client: SocketAddr,
+    mut faults: FaultInjector,
+    shared: &Shared,
+) {
+    let period = core.period();
+    let start = Instant::now() + faults.late_start();
+    let end = shared.duration.map(|d| start + d);
+    let mut rx = [0u8; 2048];
+    let mut tx = [0u8; fri::MAX_DATAGRAM_LEN];
+    let mut out = Vec::new();
+    let mut k: u64 = 0;
+    let mut last_k: Option<u64> = None;
+    while !shared.stop.load(Ordering::Acquire) {
+        let deadline = start + period * k as u32;
+        if end.is_some_and(|e| deadline > e) {
+            break;
+        }
+        // Receive until shortly before the deadline, sending delayed datagrams when due.
+        loop {
+            flush(&mut faults, &socket, client, &mut out);
+            let now = Instant::now();
+            if now + RECV_GUARD >= deadline || shared.stop.load(Ordering::Acquire) {
+                break;
+            }
+            let mut wait = deadline - RECV_GUARD - now;
+            if let Some(due) = faults.next_due() {
+                wait = wait.min(due.saturating_duration_since(now));
+            }
+            // Short waits so a stop request is seen within ~20 ms even at long periods.
+            let wait = wait.clamp(Duration::from_micros(20), Duration::from_millis(20));
+            if socket.set_read_timeout(Some(wait)).is_err() {
+                break;
+            }
+            receive_one(&mut core, &socket, &mut faults, shared, start, &mut rx);
+        }
+        timing::sleep_until(deadline);
+        // Whatever arrived during the final sleep belongs to this cycle.
+        if socket.set_nonblocking(true).is_ok() {
+            while receive_one(&mut core, &socket, &mut faults, shared, start, &mut rx) {}
+            let _ = socket.set_nonblocking(false);
+        }
+        let now = Instant::now();
+        for r in lock(&shared.requests).drain(..) {
+            if let Request::SetFaults(f) = r {
+                faults.set_config(f);
+            }
+            core.request(&r, now);
+        }
+        let periods = last_k.map_or(1, |l| (k - l) as u32);
+        last_k = Some(k);
+        if let Some(m) = core.tick(deadline, periods) {
+            if let Ok(n) = core.encode(&m, &mut tx) {
+                let bytes = tx.get(..n).unwrap_or_default();
+                let sent_at = Instant::now();
+                lock(&shared.stats).record(deadline, sent_at);
+                record(
+                    shared,
+                    &core,
+                    start,
+                    sent_at,
+                    Direction::Sent,
+                    bytes,
+                    (Some(m.sequence_counter), Some(m.reflected_sequence_counter)),
+                    None,
+                );
+                faults.submit(sent_at, bytes.to_vec());
+                flush(&mut faults, &socket, client, &mut out);
+            }
+        }
+        *lock(&shared.state) = core.state();
+        *lock(&shared.faults) = faults.counters;
+        // Next deadline; if the host overran by whole periods, skip them (no burst), and the
+        // simulation covers the skipped time in the next tick.
+        k += 1;
+        let now = Instant::now();
+        let next = start + period * k as u32;
+        if now > next + period {
+            let behind = (now - next).as_nanos() / period.as_nanos().max(1);
+            k += behind as u64;
+        }
+    }
+}

@@ -1,0 +1,322 @@
+//! Rigid-body simulation of the iiwa behind the mock FRI robot.
+//!
+//! Follows docs/fri-protocol.md §5 (torque overlay semantics) and issue 3: the drives apply
+//!
+//! `τ_motor = g_robot(q) + K (q_cmd − q) − D q̇ + τ_FRI`
+//!
+//! where `g_robot` is the robot's own gravity compensation, computed from the robot's *belief*
+//! model (the true model, optionally perturbed or without an attached payload), `K`, `D` the joint
+//! impedance (0 for pure torque control) and `τ_FRI` the commanded overlay torque. The simulated
+//! arm feels the true model, true gravity and friction `τ_f = −(b q̇ + c · tanh(q̇ / v_s))`
+//! (viscous `b`, Coulomb `c` smoothed over `v_s`), so with a perfect belief model gravity cancels:
+//!
+//! `M_true(q) q̈ + C_true(q, q̇) q̇ + g_true(q) = τ_motor + τ_f`.
+//!
+//! Integration: linearly implicit Euler on `(q, q̇)` (see [`Sim::step`]) with the FRI torque and
+//! set-point held over the FRI period (zero-order hold, one set-point per cycle); `step` splits
+//! a period into sub-steps of at most `max_dt` (default 0.5 ms: 2 kHz) whatever the FRI period.
+//!
+//! Reported torques (consistent by construction):
+//! - `commanded` = `τ_motor` (what the drives were asked for), N·m;
+//! - `measured` = `τ_motor + τ_f` (what the joint torque sensors between gear and link see), N·m;
+//! - `external` = `measured − (M q̈ + C q̇ + g)` of the belief model, N·m: zero with a perfect
+//!   belief model and no contact, the payload's weight with an unmodelled payload.
+
+use lbrgrasp_shared::dynamics::{gravity, mass_matrix, rnea};
+use lbrgrasp_shared::{JointVector, Model};
+
+/// Joint friction of the simulated arm, per joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction {
+    /// Viscous coefficient `b`, in N·m·s/rad.
+    pub viscous: JointVector,
+    /// Coulomb torque `c`, in N·m.
+    pub coulomb: JointVector,
+    /// Velocity over which the Coulomb term is smoothed (`tanh(q̇ / v_s)`), in rad/s (> 0).
+    pub smoothing_velocity: f64,
+}
+
+impl Friction {
+    /// No friction.
+    pub fn none() -> Self {
+        Self {
+            viscous: JointVector::zeros(),
+            coulomb: JointVector::zeros(),
+            smoothing_velocity: 1e-3,
+        }
+    }
+
+    /// Friction torque `τ_f(q̇)` in N·m (opposes motion).
+    pub fn torque(&self, qd: &JointVector) -> JointVector {
+        let vs = self.smoothing_velocity.max(1e-9);
+        JointVector::from_fn(|i, _| {
+            -(self.viscous[i] * qd[i] + self.coulomb[i] * (qd[i] / vs).tanh())
+        })
+    }
+}
+
+/// Drive set-points for one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveInput {
+    /// Impedance set-point `q_cmd`, in rad.
+    pub q_cmd: JointVector,
+    /// Joint stiffness `K`, in N·m/rad.
+    pub stiffness: JointVector,
+    /// Joint damping `D`, in N·m·s/rad.
+    pub damping: JointVector,
+    /// Overlay torque `τ_FRI`, in N·m.
+    pub tau_fri: JointVector,
+}
+
+/// Torques of the last step, in N·m (see the module doc for their definitions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Torques {
+    /// `τ_motor`, N·m.
+    pub commanded: JointVector,
+    /// `τ_motor + τ_f`, N·m.
+    pub measured: JointVector,
+    /// `measured − ID_belief(q, q̇, q̈)`, N·m.
+    pub external: JointVector,
+}
+
+/// The simulated arm: true model, the robot's belief model and the state.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    /// What the physics uses (incl. any payload), SI units.
+    pub true_model: Model,
+    /// What the robot's gravity compensation and external-torque estimate use.
+    pub belief_model: Model,
+    /// Friction of the arm.
+    pub friction: Friction,
+    /// Joint positions, in rad.
+    pub q: JointVector,
+    /// Joint velocities, in rad/s.
+    pub qd: JointVector,
+    /// Joint accelerations of the last step, in rad/s².
+    pub qdd: JointVector,
+    /// Simulated time since start, in ns.
+    pub time_ns: u64,
+    /// Largest integration step, in s (≤ 1e-3 gives ≥ 1 kHz; default 5e-4).
+    pub max_dt: f64,
+}
+
+impl Sim {
+    /// A resting arm at `q0` (rad).
+    pub fn new(
+        true_model: Model,
+        belief_model: Model,
+        friction: Friction,
+        q0: JointVector,
+    ) -> Self {
+        Self {
+            true_model,
+            belief_model,
+            friction,
+            q: q0,
+            qd: JointVector::zeros(),
+            qdd: JointVector::zeros(),
+            time_ns: 0,
+            max_dt: 5e-4,
+        }
+    }
+
+    /// Motor torque `τ_motor` in N·m for the state `(q, q̇)`.
+    pub fn motor_torque(&self, q: &JointVector, qd: &JointVector, u: &DriveInput) -> JointVector {
+        gravity(&self.belief_model, q) + u.stiffness.component_mul(&(u.q_cmd - q))
+            - u.damping.component_mul(qd)
+            + u.tau_fri
+    }
+
+    /// Friction torque and its derivative `∂τ_f/∂q̇` (diagonal, ≤ 0), N·m and N·m·s/rad.
+    fn friction_and_slope(&self, qd: &JointVector) -> (JointVector, JointVector) {
+        let f = &self.friction;
+        let vs = f.smoothing_velocity.max(1e-9);
+        let slope = JointVector::from_fn(|i, _| {
+            let c = (qd[i] / vs).cosh();
+            -(f.viscous[i] + f.coulomb[i] / (vs * c * c))
+        });
+        (f.torque(qd), slope)
+    }
+
+    /// Advance by `period_ns` with the drive input held, in sub-steps of at most `max_dt`.
+    ///
+    /// Each sub-step is linearly implicit (semi-implicit) Euler: the stiff linear terms — joint
+    /// stiffness `K`, damping `D` and the friction slope — are taken at the end of the step,
+    ///
+    /// `(M + h (D − ∂τ_f/∂q̇) + h² K) Δq̇ = h (F(q, q̇) − h K q̇)`,  `q̇⁺ = q̇ + Δq̇`,  `q⁺ = q + h q̇⁺`,
+    ///
+    /// with `F = τ_motor + τ_f − (C q̇ + g)_true` the full explicit force. This is
+    /// unconditionally stable for the impedance and friction terms, which matters because the
+    /// distal joints have tiny inertia (A7 ≈ 3·10⁻⁴ kg·m²: an explicit method at 1 kHz diverges
+    /// for D ≳ 1 N·m·s/rad), and exact for a constant torque on a resting arm to first order.
+    /// Returns the torques at the end of the period.
+    pub fn step(&mut self, period_ns: u64, u: &DriveInput) -> Torques {
+        let period = period_ns as f64 * 1e-9;
+        let n = (period / self.max_dt).ceil().max(1.0) as u32;
+        let h = period / f64::from(n);
+        for _ in 0..n {
+            let (q, v) = (self.q, self.qd);
+            let (tau_f, slope) = self.friction_and_slope(&v);
+            let tau_motor = self.motor_torque(&q, &v, u);
+            let bias = rnea(&self.true_model, &q, &v, &JointVector::zeros());
+            let force = tau_motor + tau_f - bias;
+            let mut a = mass_matrix(&self.true_model, &q);
+            for i in 0..7 {
+                a[(i, i)] += h * (u.damping[i] - slope[i]) + h * h * u.stiffness[i];
+            }
+            let rhs = (force - u.stiffness.component_mul(&v) * h) * h;
+            let dv = match a.cholesky() {
+                Some(ch) => ch.solve(&rhs),
+                None => JointVector::repeat(f64::NAN),
+            };
+            self.qd = v + dv;
+            self.q = q + self.qd * h;
+            self.qdd = dv / h;
+        }
+        self.time_ns += period_ns;
+        let commanded = self.motor_torque(&self.q, &self.qd, u);
+        let measured = commanded + self.friction.torque(&self.qd);
+        let external = measured - rnea(&self.belief_model, &self.q, &self.qd, &self.qdd);
+        Torques {
+            commanded,
+            measured,
+            external,
+        }
+    }
+
+    /// Stop the arm where it is (brakes after a safety stop): q̇ = q̈ = 0.
+    pub fn brake(&mut self) {
+        self.qd = JointVector::zeros();
+        self.qdd = JointVector::zeros();
+    }
+
+    /// Advance the clock by `period_ns` without moving (braked arm).
+    pub fn hold(&mut self, period_ns: u64) -> Torques {
+        self.time_ns += period_ns;
+        let g = gravity(&self.true_model, &self.q);
+        let gb = gravity(&self.belief_model, &self.q);
+        Torques {
+            commanded: gb,
+            measured: g,
+            external: g - gb,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lbrgrasp_shared::dynamics::{forward_dynamics, kinetic_energy};
+
+    fn q0() -> JointVector {
+        JointVector::from_column_slice(&[0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2])
+    }
+
+    fn free(q_cmd: JointVector, tau: JointVector) -> DriveInput {
+        DriveInput {
+            q_cmd,
+            stiffness: JointVector::zeros(),
+            damping: JointVector::zeros(),
+            tau_fri: tau,
+        }
+    }
+
+    #[test]
+    fn perfect_gravity_compensation_floats() {
+        let m = Model::iiwa14();
+        let mut s = Sim::new(m, m, Friction::none(), q0());
+        for _ in 0..500 {
+            let t = s.step(1_000_000, &free(q0(), JointVector::zeros()));
+            assert!(t.external.norm() < 1e-9);
+        }
+        assert!(
+            (s.q - q0()).norm() < 1e-9,
+            "drifted {}",
+            (s.q - q0()).norm()
+        );
+        assert_eq!(s.time_ns, 500_000_000);
+    }
+
+    #[test]
+    fn unmodelled_payload_sags_and_shows_as_external_torque() {
+        let m = Model::iiwa14();
+        let heavy = m.with_payload(
+            2.0,
+            nalgebra::Vector3::new(0.0, 0.0, 0.05),
+            nalgebra::Matrix3::zeros(),
+        );
+        let mut s = Sim::new(heavy, m, Friction::none(), q0());
+        let t = s.step(1_000_000, &free(q0(), JointVector::zeros()));
+        assert!(t.external.norm() > 0.5, "payload not seen: {}", t.external);
+        for _ in 0..200 {
+            s.step(1_000_000, &free(q0(), JointVector::zeros()));
+        }
+        assert!((s.q - q0()).norm() > 1e-3, "arm did not sag");
+    }
+
+    #[test]
+    fn stiff_impedance_holds_against_payload() {
+        let m = Model::iiwa14();
+        let heavy = m.with_payload(
+            2.0,
+            nalgebra::Vector3::new(0.0, 0.0, 0.05),
+            nalgebra::Matrix3::zeros(),
+        );
+        let mut friction = Friction::none();
+        friction.viscous = JointVector::repeat(0.5);
+        let mut s = Sim::new(heavy, m, friction, q0());
+        let u = DriveInput {
+            q_cmd: q0(),
+            stiffness: JointVector::repeat(2000.0),
+            damping: JointVector::repeat(50.0),
+            tau_fri: JointVector::zeros(),
+        };
+        for _ in 0..2000 {
+            s.step(1_000_000, &u);
+        }
+        // Static error = payload torque / K: small, and at rest.
+        assert!((s.q - q0()).norm() < 0.02);
+        assert!(s.qd.norm() < 1e-3);
+    }
+
+    #[test]
+    fn torque_on_a7_matches_forward_dynamics() {
+        let m = Model::iiwa14();
+        let mut s = Sim::new(m, m, Friction::none(), q0());
+        let mut tau = JointVector::zeros();
+        tau[6] = 0.5;
+        let expected = forward_dynamics(
+            &m,
+            &q0(),
+            &JointVector::zeros(),
+            &(gravity(&m, &q0()) + tau),
+        );
+        s.step(10_000_000, &free(q0(), tau));
+        let a = s.qd[6] / 0.01;
+        assert!(
+            (a - expected[6]).abs() < 0.01 * expected[6].abs(),
+            "{a} vs {}",
+            expected[6]
+        );
+    }
+
+    #[test]
+    fn viscous_friction_dissipates() {
+        let m = Model::iiwa14();
+        let mut friction = Friction::none();
+        friction.viscous = JointVector::repeat(2.0);
+        friction.coulomb = JointVector::repeat(0.5);
+        let mut s = Sim::new(m, m, friction, q0());
+        s.qd[6] = 1.0;
+        let e0 = kinetic_energy(&m, &s.q, &s.qd);
+        let mut last = e0;
+        for _ in 0..3000 {
+            s.step(1_000_000, &free(q0(), JointVector::zeros()));
+            let e = kinetic_energy(&m, &s.q, &s.qd);
+            // Friction only removes energy (gravity is compensated exactly); allow integrator noise.
+            assert!(e <= last * (1.0 + 1e-5) + 1e-12, "energy grew {last} -> {e}");
+            last = e;
+        }
+        assert!(last < 0.05 * e0, "kinetic energy {last} J of {e0} J left");
+    }
+}
