@@ -29,6 +29,9 @@
 
 use std::collections::VecDeque;
 
+pub mod ipc;
+pub use ipc::{spawn_ipc, SceneClock, VisionIpc, VisionIpcError, VisionIpcStats};
+
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -195,7 +198,7 @@ pub struct PoseObservation {
     /// The object phrase it answers (the query's label).
     pub label: String,
     /// Id of the query it answers.
-    pub query_id: u32,
+    pub query_id: u64,
     /// Scene time in s at which the image was captured.
     pub capture_time_s: f64,
     /// Scene time in s at which the pose is published.
@@ -216,7 +219,7 @@ pub struct PoseObservation {
 struct Track {
     object: usize,
     label: String,
-    query_id: u32,
+    query_id: u64,
     next_capture_s: f64,
     dropout_left: u32,
     pos_err: Vector3<f64>,
@@ -294,7 +297,7 @@ impl VisionSim {
         &mut self,
         now_s: f64,
         phrase: &str,
-        query_id: u32,
+        query_id: u64,
         scene: &Scene,
     ) -> QueryOutcome {
         self.track = None;
