@@ -1,1 +1,950 @@
-//! (filled in by a later change)
+//! The planner daemon (issue 6; DESIGN "Time, segments and the atomic swap", "Planner details"):
+//! command text → phrase → `vision/query`; `vision/object_pose` → [`PoseFilter`] → [`Task`] →
+//! IK → trajectory optimiser → `controller/segment`, with replies and state on `planner/status`
+//! and gripper actions on `gripper/command`.
+//!
+//! Timing (all on the controller's clock, [`RobotNs`], mapped from host time with the latest
+//! `controller/state` pair `(t, monotonic)`):
+//! - the chain: plan n+1 starts at `t0_{n+1} = t0_n + h` from plan n's sample there (the
+//!   optimiser does that from its current plan);
+//! - *advance*: as soon as the pending segment has become active (controller time ≥ its t0),
+//!   the next one is planned and published, so it is out nearly a whole period before its t0;
+//! - *re-solve*: while a segment is still pending and more than `publish_lead_s` ahead, a new
+//!   motion goal (re-target after the object moved) is planned again for the same t0 from the
+//!   same base (optimiser snapshot/restore) and replaces it — this is what makes pose → segment
+//!   latency a solve time, not a period;
+//! - *re-base*: if the next t0 is already closer than `publish_lead_s` (the daemon was late),
+//!   the start moves forward on the active segment's sample grid to the first sample at least
+//!   `publish_lead_s` ahead; the splice there is exact because the optimiser starts from the
+//!   active plan's own sample.
+//!
+//! [`Core`] is the whole logic without IPC (unit-testable with fakes); [`run`] wires it to
+//! iceoryx2 through [`crate::ipc`].
+
+use crate::filter::{FilterConfig, MonoNs, PoseFilter, UpdateOutcome};
+use crate::ipc::{Bus, IpcError, Prefix};
+use crate::language::{self, Command};
+use crate::task::{FailReason, GripperAction, Kinematics, Place, Task, TaskConfig, TaskInput};
+use lbrgrasp_shared::model::JointVector;
+use lbrgrasp_shared::msg::{
+    self, ControllerState, FailureCode, GripperCommand, ObjectPose, Phrase, PlannerCommand,
+    PlannerStatus, SegmentMsg, StatusText, VisionQuery,
+};
+use lbrgrasp_shared::traj::Segment;
+use nalgebra::{UnitQuaternion, Vector3};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// Controller trajectory time in ns (robot clock).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Default)]
+pub struct RobotNs(pub u64);
+
+/// What one optimiser step produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepOut {
+    /// The plan as a segment (id and t0 are set by the daemon / optimiser).
+    pub segment: Segment,
+    /// Wall time of the solve in s.
+    pub solve_time_s: f64,
+    /// Horizon N.
+    pub n: usize,
+    /// Split N_s (waypoint index + 1), if the waypoint box is imposed.
+    pub n_s: Option<usize>,
+}
+
+/// The trajectory optimiser as the daemon drives it (MP-TrajOpt in production, fakes in tests).
+pub trait Optimizer {
+    /// Opaque saved state (plan, clock, horizon bookkeeping).
+    type Snapshot;
+    /// Sample spacing h in ns.
+    fn h_ns(&self) -> u64;
+    /// At rest at `q` (rad); the first plan starts at `t0` (controller clock).
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String>;
+    /// New waypoint/goal (rad); resets N_s and N.
+    fn set_targets(
+        &mut self,
+        waypoint: Option<&JointVector>,
+        goal: &JointVector,
+    ) -> Result<(), String>;
+    /// Controller time at which the next plan starts.
+    fn next_t0(&self) -> RobotNs;
+    /// Moves the next start forward to `t0` (must be on the current plan's sample grid).
+    /// `Err` if the optimiser cannot re-base.
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), String>;
+    /// Saves the state; `None` if the optimiser cannot rewind (then no same-t0 re-solve).
+    fn snapshot(&self) -> Option<Self::Snapshot>;
+    /// Restores a saved state.
+    fn restore(&mut self, s: &Self::Snapshot);
+    /// Plans from the current plan at `next_t0`, advances `next_t0` by h.
+    fn step(&mut self) -> Result<StepOut, String>;
+    /// The state (q, q̇, q̈ per joint) the next plan starts from.
+    fn next_q(&self) -> JointVector;
+}
+
+/// Daemon timing and supervision (config section `[daemon]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// Replanning period in s; must equal the optimiser's h (default 0.1 s as in the seed).
+    pub replan_period_s: f64,
+    /// A segment must be published at least this long (s) before its t0; closer means late.
+    pub publish_lead_s: f64,
+    /// Period of the unsolicited `planner/status` in s.
+    pub status_period_s: f64,
+    /// The task fails (ControllerLost) after this long (s) without `controller/state`.
+    pub controller_timeout_s: f64,
+    /// Joint distance (rad, max over joints) of the reference to the goal that counts as arrived.
+    pub at_goal_tol_rad: f64,
+    /// Reference joint speed (rad/s, max over joints) below which the robot counts as at rest.
+    pub at_rest_tol_rad_s: f64,
+    /// Consecutive optimiser failures after which the task fails.
+    pub max_solve_failures: u32,
+    /// Idle sleep of the loop in s (poll interval of the subscribers).
+    pub poll_s: f64,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            replan_period_s: 0.1,
+            publish_lead_s: 0.01,
+            status_period_s: 0.2,
+            controller_timeout_s: 0.5,
+            at_goal_tol_rad: 2e-3,
+            at_rest_tol_rad_s: 0.01,
+            max_solve_failures: 3,
+            poll_s: 0.0005,
+        }
+    }
+}
+
+/// TCP in the flange frame (config section `[tcp]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TcpConfig {
+    /// TCP position in the flange frame in m.
+    pub position: [f64; 3],
+    /// TCP rotation about the flange z axis in rad.
+    pub yaw: f64,
+}
+
+impl Default for TcpConfig {
+    fn default() -> Self {
+        Self {
+            position: [0.0, 0.0, 0.15],
+            yaw: 0.0,
+        }
+    }
+}
+
+/// The whole `config/planner.toml`.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Service prefix (overridden by `--prefix`).
+    #[serde(default = "default_prefix")]
+    pub prefix: String,
+    /// Timing.
+    #[serde(default)]
+    pub daemon: DaemonConfig,
+    /// Pose filter.
+    #[serde(default)]
+    pub filter: FilterConfig,
+    /// Task.
+    #[serde(default)]
+    pub task: TaskConfig,
+    /// TCP.
+    #[serde(default)]
+    pub tcp: TcpConfig,
+    /// Name of the place used when the command names none.
+    pub default_place: String,
+    /// Named places ("box", "tray", …).
+    pub places: BTreeMap<String, Place>,
+}
+
+fn default_prefix() -> String {
+    msg::DEFAULT_PREFIX.to_string()
+}
+
+/// Invalid configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// File unreadable.
+    #[error("cannot read {path}: {why}")]
+    Read {
+        /// Path.
+        path: String,
+        /// OS reason.
+        why: String,
+    },
+    /// TOML invalid or fields wrong.
+    #[error("config: {0}")]
+    Parse(String),
+    /// A value is out of range.
+    #[error("config: {0}")]
+    Invalid(String),
+}
+
+impl PlannerConfig {
+    /// Parses and validates TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: PlannerConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Reads and validates a file.
+    pub fn load(path: &str) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+            path: path.to_string(),
+            why: e.to_string(),
+        })?;
+        Self::from_toml(&text)
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let d = &self.daemon;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid(format!("{name} must be positive")))
+            }
+        };
+        pos("daemon.replan_period_s", d.replan_period_s)?;
+        pos("daemon.publish_lead_s", d.publish_lead_s)?;
+        pos("daemon.status_period_s", d.status_period_s)?;
+        pos("daemon.controller_timeout_s", d.controller_timeout_s)?;
+        pos("daemon.at_goal_tol_rad", d.at_goal_tol_rad)?;
+        pos("daemon.at_rest_tol_rad_s", d.at_rest_tol_rad_s)?;
+        pos("daemon.poll_s", d.poll_s)?;
+        if d.publish_lead_s >= d.replan_period_s {
+            return Err(ConfigError::Invalid(
+                "daemon.publish_lead_s must be below replan_period_s".into(),
+            ));
+        }
+        PoseFilter::new(self.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        if !self.places.contains_key(&self.default_place) {
+            return Err(ConfigError::Invalid(format!(
+                "default_place \"{}\" is not in [places]",
+                self.default_place
+            )));
+        }
+        for (name, p) in &self.places {
+            if !(p.position.iter().all(|v| v.is_finite()) && p.yaw.is_finite()) {
+                return Err(ConfigError::Invalid(format!("place \"{name}\" not finite")));
+            }
+        }
+        Prefix::new(&self.prefix).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// What a [`Core`] call asks the IPC side to publish.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Outbox {
+    /// Segment for `controller/segment`.
+    pub segment: Option<Segment>,
+    /// Query for `vision/query`.
+    pub query: Option<VisionQuery>,
+    /// Command for `gripper/command`.
+    pub gripper: Option<GripperCommand>,
+    /// Status messages for `planner/status`.
+    pub status: Vec<PlannerStatus>,
+}
+
+/// Counters for diagnostics and tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Segments published.
+    pub segments: u64,
+    /// Of which re-solves for a still-pending t0.
+    pub resolves: u64,
+    /// Of which re-based after being late.
+    pub rebased: u64,
+    /// Optimiser failures.
+    pub solve_failures: u64,
+    /// Invalid samples dropped (any service).
+    pub invalid_input: u64,
+    /// Poses gated out by the filter.
+    pub poses_rejected: u64,
+    /// Poses with another label or query id.
+    pub poses_ignored: u64,
+}
+
+/// The pending segment (published, not yet active).
+#[derive(Clone, Copy, Debug)]
+struct Pending<S> {
+    /// Start of the pending segment on the controller clock.
+    t0: RobotNs,
+    /// Optimiser state before that segment was planned (for re-solves).
+    base: Option<S>,
+    /// Goal version the optimiser had in `base`.
+    base_version: u64,
+    /// Goal version the pending segment plans to.
+    planned_version: u64,
+    /// Optimiser state right after planning it (restored when a re-solve fails).
+    after: Option<S>,
+}
+
+/// The daemon logic without IPC.
+pub struct Core<O: Optimizer, K: Kinematics> {
+    cfg: PlannerConfig,
+    opt: O,
+    kin: K,
+    filter: PoseFilter,
+    task: Task,
+    /// Latest controller state and the host time it was received.
+    ctrl: Option<ControllerState>,
+    ctrl_rx: MonoNs,
+    started: bool,
+    pending: Option<Pending<O::Snapshot>>,
+    /// Goal version the optimiser currently has.
+    opt_version: u64,
+    next_id: u64,
+    query_id: u64,
+    status_seq: u64,
+    gripper_seq: u64,
+    last_status: MonoNs,
+    last_solve_s: f64,
+    horizon: (u32, u32),
+    solve_failures: u32,
+    segment_id: u64,
+    /// Capture time of the latest accepted pose, and of the one behind the current goal.
+    last_pose_capture: u64,
+    goal_capture: u64,
+    segment_capture: u64,
+    counters: Counters,
+}
+
+fn gripper_msg(seq: u64, a: GripperAction) -> GripperCommand {
+    match a {
+        GripperAction::Open { width_m } => GripperCommand {
+            seq,
+            action: GripperCommand::OPEN,
+            reserved: 0,
+            width_m,
+            force_n: 0.0,
+        },
+        GripperAction::Close { force_n } => GripperCommand {
+            seq,
+            action: GripperCommand::CLOSE,
+            reserved: 0,
+            width_m: 0.0,
+            force_n,
+        },
+    }
+}
+
+impl<O: Optimizer, K: Kinematics> Core<O, K> {
+    /// A daemon core; the optimiser's h must equal `daemon.replan_period_s`.
+    pub fn new(cfg: PlannerConfig, opt: O, kin: K) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let h_s = opt.h_ns() as f64 * 1e-9;
+        if (h_s - cfg.daemon.replan_period_s).abs() > 1e-9 {
+            return Err(ConfigError::Invalid(format!(
+                "daemon.replan_period_s = {} s differs from the optimiser's h = {h_s} s",
+                cfg.daemon.replan_period_s
+            )));
+        }
+        let filter =
+            PoseFilter::new(cfg.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        let place = cfg
+            .places
+            .get(&cfg.default_place)
+            .copied()
+            .ok_or_else(|| ConfigError::Invalid("default place missing".into()))?;
+        Ok(Self {
+            task: Task::new(cfg.task, place),
+            cfg,
+            opt,
+            kin,
+            filter,
+            ctrl: None,
+            ctrl_rx: MonoNs(0),
+            started: false,
+            pending: None,
+            opt_version: 0,
+            next_id: 1,
+            query_id: 0,
+            status_seq: 0,
+            gripper_seq: 0,
+            last_status: MonoNs(0),
+            last_solve_s: 0.0,
+            horizon: (0, 0),
+            solve_failures: 0,
+            segment_id: 0,
+            last_pose_capture: 0,
+            goal_capture: 0,
+            segment_capture: 0,
+            counters: Counters::default(),
+        })
+    }
+
+    /// Counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Controller time at host time `now`, from the latest controller state.
+    pub fn robot_now(&self, now: MonoNs) -> Option<RobotNs> {
+        let c = self.ctrl.as_ref()?;
+        let dt = i128::from(now.0) - i128::from(c.monotonic_ns);
+        let t = i128::from(c.t_ns) + dt;
+        Some(RobotNs(u64::try_from(t.max(0)).unwrap_or(0)))
+    }
+
+    fn status(
+        &mut self,
+        now: MonoNs,
+        in_reply_to: u64,
+        failure: FailureCode,
+        text: &str,
+    ) -> PlannerStatus {
+        self.status_seq += 1;
+        let (pos, yaw) = self
+            .task
+            .target()
+            .map(|(p, y)| ([p.x, p.y, p.z], y))
+            .unwrap_or(([0.0; 3], 0.0));
+        let state = self.task.state();
+        let failure = match (failure, state) {
+            (FailureCode::None, crate::task::TaskState::Failed(r)) => r.code(),
+            (f, _) => f,
+        };
+        let text = if text.is_empty() {
+            match state {
+                crate::task::TaskState::Failed(r) => r.to_string(),
+                s if self.task.hovering() => format!("{:?}: object lost, hovering", s.code()),
+                s => format!("{:?}", s.code()),
+            }
+        } else {
+            text.to_string()
+        };
+        PlannerStatus {
+            seq: self.status_seq,
+            in_reply_to,
+            monotonic_ns: now.0,
+            state: state.code() as u32,
+            failure: failure as u32,
+            segment_id: self.segment_id,
+            trigger_capture_ns: self.segment_capture,
+            target_position: pos,
+            target_yaw: yaw,
+            last_solve_s: self.last_solve_s,
+            horizon_n: self.horizon.0,
+            horizon_ns: self.horizon.1,
+            target: Phrase::new_truncated(self.task.object()),
+            message: StatusText::new_truncated(&text),
+        }
+    }
+
+    /// A command from `planner/command`; the reply goes to `out.status`.
+    pub fn on_command(&mut self, cmd: &PlannerCommand, now: MonoNs, out: &mut Outbox) {
+        let text = match cmd.validate() {
+            Ok(t) => t.to_string(),
+            Err(e) => {
+                self.counters.invalid_input += 1;
+                let s = self.status(
+                    now,
+                    cmd.seq,
+                    FailureCode::NotUnderstood,
+                    &format!("invalid command: {e}"),
+                );
+                out.status.push(s);
+                return;
+            }
+        };
+        let reply = match language::parse(&text) {
+            Err(e) => self.status(now, cmd.seq, FailureCode::NotUnderstood, &e.to_string()),
+            Ok(Command::Stop) => {
+                let q = self.hold_q();
+                self.task.stop(&q, now);
+                self.query_id += 1;
+                out.query = Some(VisionQuery {
+                    query_id: self.query_id,
+                    action: VisionQuery::ACTION_STOP,
+                    reserved: 0,
+                    phrase: Phrase::empty(),
+                });
+                self.status(now, cmd.seq, FailureCode::Cancelled, "stopped; holding")
+            }
+            Ok(Command::Grasp { object, place }) => {
+                let place_name = place.unwrap_or_else(|| self.cfg.default_place.clone());
+                match self.cfg.places.get(&place_name).copied() {
+                    None => {
+                        let known: Vec<&str> = self.cfg.places.keys().map(String::as_str).collect();
+                        self.status(
+                            now,
+                            cmd.seq,
+                            FailureCode::NotUnderstood,
+                            &format!(
+                                "unknown place \"{place_name}\"; known: {}",
+                                known.join(", ")
+                            ),
+                        )
+                    }
+                    Some(p) => {
+                        match self.task.start(&object, p, now) {
+                            Err(e) => self.status(now, cmd.seq, FailureCode::Rejected, &e),
+                            Ok(()) => match VisionQuery::track(self.query_id + 1, &object) {
+                                Err(e) => self.status(
+                                    now,
+                                    cmd.seq,
+                                    FailureCode::NotUnderstood,
+                                    &e.to_string(),
+                                ),
+                                Ok(q) => {
+                                    self.query_id += 1;
+                                    self.filter.reset();
+                                    out.query = Some(q);
+                                    self.status(
+                                    now,
+                                    cmd.seq,
+                                    FailureCode::None,
+                                    &format!("ok: grasping \"{object}\", placing at \"{place_name}\""),
+                                )
+                                }
+                            },
+                        }
+                    }
+                }
+            }
+        };
+        out.status.push(reply);
+    }
+
+    /// A pose from `vision/object_pose`.
+    pub fn on_pose(&mut self, pose: &ObjectPose) {
+        if pose.validate().is_err() {
+            self.counters.invalid_input += 1;
+            return;
+        }
+        let label_ok = pose.label.as_str().is_ok_and(|l| l == self.task.object());
+        let query_ok = pose.query_id == 0 || pose.query_id == self.query_id;
+        if !label_ok || !query_ok || self.task.state().is_terminal() {
+            self.counters.poses_ignored += 1;
+            return;
+        }
+        let [w, x, y, z] = pose.orientation;
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        match self
+            .filter
+            .update(MonoNs(pose.capture_ns), &Vector3::from(pose.position), &q)
+        {
+            Ok(UpdateOutcome::Rejected { .. }) => self.counters.poses_rejected += 1,
+            Ok(_) => self.last_pose_capture = pose.capture_ns,
+            Err(_) => self.counters.invalid_input += 1,
+        }
+    }
+
+    /// A state from `controller/state`, received at host time `now`.
+    pub fn on_controller_state(&mut self, s: &ControllerState, now: MonoNs) {
+        if s.validate().is_err() {
+            self.counters.invalid_input += 1;
+            return;
+        }
+        if self.ctrl.is_some_and(|c| s.t_ns < c.t_ns) {
+            // Out of order or a restarted controller: take it, but re-plan from scratch.
+            self.started = false;
+            self.pending = None;
+        }
+        self.ctrl = Some(*s);
+        self.ctrl_rx = now;
+    }
+
+    /// Where to hold: the start of the next plan if planning, else the controller's reference.
+    fn hold_q(&self) -> JointVector {
+        if self.started {
+            self.opt.next_q()
+        } else {
+            self.ctrl
+                .map(|c| JointVector::from(c.q_d))
+                .unwrap_or_else(JointVector::zeros)
+        }
+    }
+
+    fn at_goal(&self) -> bool {
+        let (Some(c), Some(g)) = (self.ctrl.as_ref(), self.task.goal()) else {
+            return false;
+        };
+        let d = &self.cfg.daemon;
+        let close = c
+            .q_d
+            .iter()
+            .zip(g.goal.iter())
+            .all(|(a, b)| (a - b).abs() <= d.at_goal_tol_rad);
+        let rest = c.qd_d.iter().all(|v| v.abs() <= d.at_rest_tol_rad_s);
+        close && rest
+    }
+
+    fn fail_task(&mut self, reason: FailReason, now: MonoNs, out: &mut Outbox) {
+        let q = self.hold_q();
+        self.task.fail(reason, &q, now);
+        let s = self.status(now, 0, FailureCode::None, "");
+        out.status.push(s);
+    }
+
+    /// Plans and publishes: a re-solve of the pending t0 from its base when a segment is pending,
+    /// else the next segment of the chain (re-based if late).
+    fn plan(
+        &mut self,
+        goal: crate::task::MotionGoal,
+        t_ctrl: RobotNs,
+        lead: u64,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) {
+        let previous = self.pending.take();
+        let resolving = previous.is_some();
+        let mut prev_state = None;
+        let (base, base_version) = match previous {
+            Some(p) => {
+                // Only reached with a base (see `tick`): rewind to before the pending plan.
+                if let Some(b) = &p.base {
+                    self.opt.restore(b);
+                }
+                self.opt_version = p.base_version;
+                prev_state = Some((p.t0, p.after, p.planned_version));
+                (p.base, p.base_version)
+            }
+            None => {
+                let next = self.opt.next_t0();
+                if next.0 < t_ctrl.0 + lead {
+                    let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
+                    if let Err(e) = self.opt.rebase(RobotNs(next.0 + k * h)) {
+                        self.fail_task(
+                            FailReason::PlannerError(format!("late and cannot re-base: {e}")),
+                            now,
+                            out,
+                        );
+                        return;
+                    }
+                    self.counters.rebased += 1;
+                }
+                (self.opt.snapshot(), self.opt_version)
+            }
+        };
+        if goal.version != self.opt_version {
+            if let Err(e) = self.opt.set_targets(goal.waypoint.as_ref(), &goal.goal) {
+                self.fail_task(FailReason::Unreachable(e), now, out);
+                return;
+            }
+            self.opt_version = goal.version;
+        }
+        let t0 = self.opt.next_t0();
+        match self.opt.step() {
+            Ok(s) => {
+                self.solve_failures = 0;
+                let mut seg = s.segment;
+                seg.id = self.next_id;
+                seg.t0_ns = t0.0;
+                self.next_id += 1;
+                self.segment_id = seg.id;
+                self.segment_capture = self.goal_capture;
+                self.last_solve_s = s.solve_time_s;
+                self.horizon = (
+                    u32::try_from(s.n).unwrap_or(u32::MAX),
+                    u32::try_from(s.n_s.unwrap_or(0)).unwrap_or(u32::MAX),
+                );
+                self.counters.segments += 1;
+                if resolving {
+                    self.counters.resolves += 1;
+                }
+                out.segment = Some(seg);
+                self.pending = Some(Pending {
+                    t0,
+                    base,
+                    base_version,
+                    planned_version: goal.version,
+                    after: self.opt.snapshot(),
+                });
+                // A status per segment carries the latency stamp.
+                let st = self.status(now, 0, FailureCode::None, "");
+                out.status.push(st);
+                self.last_status = now;
+            }
+            Err(e) => {
+                self.counters.solve_failures += 1;
+                self.solve_failures += 1;
+                if let Some((t0_prev, after, planned)) = prev_state {
+                    // The published pending plan stays valid: go back to the state after it,
+                    // so the chain continues from what the controller will run.
+                    if let Some(a) = &after {
+                        self.opt.restore(a);
+                        self.opt_version = planned;
+                    }
+                    self.pending = Some(Pending {
+                        t0: t0_prev,
+                        base,
+                        base_version,
+                        planned_version: planned,
+                        after,
+                    });
+                }
+                if self.solve_failures >= self.cfg.daemon.max_solve_failures {
+                    self.fail_task(FailReason::PlannerError(e), now, out);
+                }
+            }
+        }
+    }
+
+    /// One loop iteration at host time `now`: task, planning, periodic status.
+    pub fn tick(&mut self, now: MonoNs, out: &mut Outbox) {
+        let Some(t_ctrl) = self.robot_now(now) else {
+            return;
+        };
+        let lead = (self.cfg.daemon.publish_lead_s * 1e9) as u64;
+        let h = self.opt.h_ns().max(1);
+        if now.secs_since(self.ctrl_rx) > self.cfg.daemon.controller_timeout_s {
+            if !self.task.state().is_terminal() {
+                let q = self.hold_q();
+                self.task.fail(FailReason::ControllerLost, &q, now);
+                out.status.push(self.status(now, 0, FailureCode::None, ""));
+            }
+            // Nothing can be planned on a clock we no longer see.
+            self.started = false;
+            self.pending = None;
+            return;
+        }
+        if !self.started {
+            let Some(c) = self.ctrl else { return };
+            let q = JointVector::from(c.q_d);
+            // First plan one full period (at least the lead) ahead.
+            let t0 = RobotNs(t_ctrl.0 + lead + h);
+            match self.opt.reset(&q, t0) {
+                Ok(()) => {
+                    self.started = true;
+                    self.opt_version = 0;
+                    self.pending = None;
+                }
+                Err(e) => {
+                    self.task.fail(FailReason::PlannerError(e), &q, now);
+                    return;
+                }
+            }
+        }
+
+        // Task.
+        let est = if self.filter.is_tracking(now) {
+            self.filter.estimate_at(now)
+        } else {
+            None
+        };
+        let input = TaskInput {
+            now,
+            object: est.as_ref(),
+            q: self.opt.next_q(),
+            at_goal: self.at_goal(),
+        };
+        let step = self.task.step(&mut self.kin, &input);
+        if let Some(a) = step.gripper {
+            self.gripper_seq += 1;
+            out.gripper = Some(gripper_msg(self.gripper_seq, a));
+        }
+        if step.goal_changed {
+            self.goal_capture = self.last_pose_capture;
+        }
+        if step.state_changed {
+            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        }
+
+        // Planning.
+        if let Some(goal) = self.task.goal().copied() {
+            // The pending segment became active: the next one can be planned.
+            if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
+                self.pending = None;
+            }
+            let plan_now = match &self.pending {
+                None => true,
+                Some(p) => {
+                    goal.version != p.planned_version
+                        && p.base.is_some()
+                        && p.t0.0 > t_ctrl.0 + lead
+                }
+            };
+            if plan_now {
+                self.plan(goal, t_ctrl, lead, h, now, out);
+            }
+        }
+        if now.secs_since(self.last_status) >= self.cfg.daemon.status_period_s {
+            self.last_status = now;
+            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        }
+    }
+}
+
+/// iceoryx2 ports of the daemon.
+pub struct Ports {
+    query: crate::ipc::Pub<VisionQuery>,
+    segment: crate::ipc::Pub<SegmentMsg>,
+    status: crate::ipc::Pub<PlannerStatus>,
+    gripper: crate::ipc::Pub<GripperCommand>,
+    command: crate::ipc::Sub<PlannerCommand>,
+    pose: crate::ipc::Sub<ObjectPose>,
+    state: crate::ipc::Sub<ControllerState>,
+}
+
+impl Ports {
+    /// Opens every service of the daemon.
+    pub fn open(bus: &Bus) -> Result<Self, IpcError> {
+        Ok(Self {
+            query: bus.publisher(&msg::SERVICE_VISION_QUERY)?,
+            segment: bus.publisher(&msg::SERVICE_SEGMENT)?,
+            status: bus.publisher(&msg::SERVICE_PLANNER_STATUS)?,
+            gripper: bus.publisher(&msg::SERVICE_GRIPPER_COMMAND)?,
+            command: bus.subscriber(&msg::SERVICE_PLANNER_COMMAND)?,
+            pose: bus.subscriber(&msg::SERVICE_OBJECT_POSE)?,
+            state: bus.subscriber(&msg::SERVICE_CONTROLLER_STATE)?,
+        })
+    }
+
+    fn publish(&self, out: &mut Outbox) -> Result<(), IpcError> {
+        if let Some(s) = out.segment.take() {
+            self.segment.send(SegmentMsg { segment: s })?;
+        }
+        if let Some(q) = out.query.take() {
+            self.query.send(q)?;
+        }
+        if let Some(g) = out.gripper.take() {
+            self.gripper.send(g)?;
+        }
+        for s in out.status.drain(..) {
+            self.status.send(s)?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the daemon loop until `stop()` returns true or a termination signal arrives.
+pub fn run<O: Optimizer, K: Kinematics>(
+    bus: &Bus,
+    core: &mut Core<O, K>,
+    mut stop: impl FnMut(&Core<O, K>) -> bool,
+) -> Result<(), IpcError> {
+    let ports = Ports::open(bus)?;
+    let poll = Duration::from_secs_f64(core.cfg.daemon.poll_s);
+    let mut out = Outbox::default();
+    while !stop(core) {
+        let now = MonoNs::now();
+        while let Some(s) = ports.state.recv()? {
+            core.on_controller_state(&s, now);
+        }
+        while let Some(c) = ports.command.recv()? {
+            core.on_command(&c, now, &mut out);
+        }
+        while let Some(p) = ports.pose.recv()? {
+            core.on_pose(&p);
+        }
+        // The tick right after the poses: a re-target is planned and published in this pass.
+        core.tick(MonoNs::now(), &mut out);
+        ports.publish(&mut out)?;
+        match bus.wait(poll) {
+            Ok(()) => {}
+            Err(IpcError::Terminated) => return Ok(()),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+/// The analytic IK of `crate::ik` as the task's [`Kinematics`], with the configured TCP.
+pub struct AnalyticIk {
+    tcp: nalgebra::Isometry3<f64>,
+}
+
+impl AnalyticIk {
+    /// IK for a TCP in the flange frame.
+    pub fn new(tcp: &TcpConfig) -> Self {
+        Self {
+            tcp: nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::from(Vector3::from(tcp.position)),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tcp.yaw),
+            ),
+        }
+    }
+}
+
+impl Kinematics for AnalyticIk {
+    fn ik(
+        &mut self,
+        tcp_pose: &nalgebra::Isometry3<f64>,
+        q_near: &JointVector,
+    ) -> Result<JointVector, String> {
+        crate::ik::nearest(tcp_pose, &self.tcp, q_near)
+            .map(|s| s.q)
+            .map_err(|e| e.to_string())
+    }
+
+    fn fk(&mut self, q: &JointVector) -> nalgebra::Isometry3<f64> {
+        crate::ik::fk(q) * self.tcp
+    }
+}
+
+/// MP-TrajOpt (`crate::mpc::Planner`) as the daemon's [`Optimizer`].
+///
+/// The planner's public API has no snapshot/restore and no way to move its next start time, so
+/// with it the daemon runs the chain in advance mode only (one plan per period, published right
+/// after the previous one became active): no same-t0 re-solve, and a late plan fails the task
+/// instead of being re-based.
+pub struct MpcOptimizer {
+    planner: crate::mpc::Planner,
+}
+
+impl MpcOptimizer {
+    /// Builds the planner (all solver structures) from its parameters.
+    pub fn new(params: crate::mpc::Params) -> Result<Self, String> {
+        crate::mpc::Planner::new(params)
+            .map(|planner| Self { planner })
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl Optimizer for MpcOptimizer {
+    type Snapshot = ();
+
+    fn h_ns(&self) -> u64 {
+        (self.planner.params().h_s * 1e9).round() as u64
+    }
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
+        self.planner.reset(q, t0.0).map_err(|e| e.to_string())
+    }
+    fn set_targets(
+        &mut self,
+        waypoint: Option<&JointVector>,
+        goal: &JointVector,
+    ) -> Result<(), String> {
+        self.planner
+            .set_targets(waypoint, goal)
+            .map_err(|e| e.to_string())
+    }
+    fn next_t0(&self) -> RobotNs {
+        RobotNs(self.planner.next_t0_ns())
+    }
+    fn rebase(&mut self, _t0: RobotNs) -> Result<(), String> {
+        Err("mpc::Planner cannot move its next start time".into())
+    }
+    fn snapshot(&self) -> Option<()> {
+        None
+    }
+    fn restore(&mut self, _s: &()) {}
+    fn step(&mut self) -> Result<StepOut, String> {
+        let r = self.planner.step().map_err(|e| e.to_string())?;
+        Ok(StepOut {
+            segment: self.planner.plan().segment,
+            solve_time_s: r.solve_time_s,
+            n: r.n,
+            n_s: r.waypoint_index.map(|k| k + 1),
+        })
+    }
+    fn next_q(&self) -> JointVector {
+        JointVector::from(self.planner.next_initial_state().q)
+    }
+}

@@ -373,7 +373,8 @@ impl PoseFilter {
         self.x = x_pred;
         self.p = p_pred;
         self.t = Some(t);
-        if !(nis <= self.cfg.gate_nis) {
+        // `nis > gate` written so that a NaN NIS is rejected too.
+        if nis.is_nan() || nis > self.cfg.gate_nis {
             self.rejects_in_row += 1;
             return Ok(UpdateOutcome::Rejected { nis });
         }

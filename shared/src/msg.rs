@@ -453,6 +453,9 @@ pub struct PlannerStatus {
     pub failure: u32,
     /// Id of the last published segment (0 = none).
     pub segment_id: u64,
+    /// Capture time (ns, host CLOCK_MONOTONIC) of the pose sample whose target that segment
+    /// plans to (0 = none); lets a peer measure pose → segment latency.
+    pub trigger_capture_ns: u64,
     /// Filtered target position in m, base frame (zero when none).
     pub target_position: [f64; 3],
     /// Target (grasp) yaw in rad about the base z axis.
