@@ -114,6 +114,9 @@ pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
 impl Bus {
     /// Creates a node named `name` (shown by `iox2 node list`).
     pub fn new(name: &str, prefix: Prefix) -> Result<Self, IpcError> {
+        // iceoryx2 warns on stderr that no config file exists; defaults are what we want.
+        // `IOX2_LOG_LEVEL` still overrides this.
+        set_log_level_from_env_or(LogLevel::Error);
         let node_name =
             NodeName::new(name).map_err(|e| IpcError::Node(format!("name {name:?}: {e:?}")))?;
         let node = NodeBuilder::new()

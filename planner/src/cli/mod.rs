@@ -13,6 +13,8 @@ use clap::{Parser, Subcommand};
 mod ik;
 mod model;
 mod plan;
+mod run;
+mod say;
 
 /// An error for the user: printed as one line, exit code 2.
 #[derive(Debug)]
@@ -46,6 +48,10 @@ enum Command {
     Ik(ik::Args),
     /// One MP-TrajOpt step, or the receding-horizon loop until the goal.
     Plan(plan::Args),
+    /// The planner daemon: language, vision query, pose filter, grasp task, replanning.
+    Run(run::Args),
+    /// Send a command to a running daemon and print its answer.
+    Say(say::Args),
 }
 
 /// Collapses a message onto one line (clap's and some library errors span several).
@@ -76,6 +82,8 @@ pub fn run() -> ExitCode {
         Command::Model(args) => model::run(args),
         Command::Ik(args) => ik::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Say(args) => say::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,38 @@
+//! `lbr-planner run [--config config/planner.toml] [--prefix P]`: the planner daemon (issue 6;
+//! `planner::daemon`). Runs until SIGINT/SIGTERM; one start-up line on stderr.
+
+use lbrgrasp_planner::daemon::{self, AnalyticIk, Core, MpcOptimizer, PlannerConfig};
+use lbrgrasp_planner::ipc::{Bus, Prefix};
+use lbrgrasp_planner::mpc::Params;
+
+use super::{CliError, CliResult};
+
+/// Arguments of `lbr-planner run`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Planner configuration (TOML).
+    #[arg(long, default_value = "config/planner.toml")]
+    config: String,
+    /// Service prefix; overrides `prefix` of the config.
+    #[arg(long)]
+    prefix: Option<String>,
+}
+
+/// Runs the daemon.
+pub fn run(args: &Args) -> CliResult {
+    let cfg = PlannerConfig::load(&args.config)?;
+    let prefix = Prefix::new(args.prefix.as_deref().unwrap_or(&cfg.prefix))?;
+    let mut params = Params::iiwa14();
+    params.h_s = cfg.daemon.replan_period_s;
+    let opt = MpcOptimizer::new(params).map_err(CliError)?;
+    let kin = AnalyticIk::new(&cfg.tcp);
+    let mut core = Core::new(cfg, opt, kin)?;
+    let bus = Bus::new("lbr-planner", prefix.clone())?;
+    eprintln!(
+        "lbr-planner: running on \"{}/…\" (config {})",
+        prefix.as_str(),
+        args.config
+    );
+    daemon::run(&bus, &mut core, |_| false)?;
+    Ok(())
+}
