@@ -23,6 +23,7 @@
 //! The TCP velocity is the finite difference of successive `step` calls (no dependency on the
 //! robot simulation); call `step` at the rig's rate (≥ 100 Hz).
 
+use lbrgrasp_shared::msg;
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -125,6 +126,19 @@ pub enum GripperCommand {
         /// Grip force in N.
         force_n: f64,
     },
+}
+
+impl GripperCommand {
+    /// The command carried by a `gripper/command` payload, after validating it (the payload's
+    /// width is the planner's expectation and is not needed by the simulated jaws).
+    pub fn from_msg(m: &msg::GripperCommand) -> Result<Self, msg::MsgError> {
+        m.validate()?;
+        Ok(if m.action == msg::GripperCommand::CLOSE {
+            GripperCommand::Close { force_n: m.force_n }
+        } else {
+            GripperCommand::Open
+        })
+    }
 }
 
 /// The figures that decide a grasp.

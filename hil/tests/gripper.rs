@@ -341,3 +341,37 @@ fn release_away_from_the_box_drops_the_object() {
     let spec = ObjectKind::Scissors.spec();
     assert!((rest.translation.z - (scene.cfg.table.top_z_m + 0.5 * spec.size_m[2])).abs() < 1e-12);
 }
+
+#[test]
+fn commands_come_from_validated_payloads() {
+    use lbrgrasp_shared::msg;
+    let close = msg::GripperCommand {
+        seq: 1,
+        action: msg::GripperCommand::CLOSE,
+        reserved: 0,
+        width_m: 0.04,
+        force_n: 80.0,
+    };
+    assert_eq!(
+        GripperCommand::from_msg(&close),
+        Ok(GripperCommand::Close { force_n: 80.0 })
+    );
+    let open = msg::GripperCommand {
+        action: msg::GripperCommand::OPEN,
+        ..close
+    };
+    assert_eq!(GripperCommand::from_msg(&open), Ok(GripperCommand::Open));
+    for bad in [
+        msg::GripperCommand { action: 7, ..close },
+        msg::GripperCommand {
+            force_n: f64::NAN,
+            ..close
+        },
+        msg::GripperCommand {
+            width_m: -1.0,
+            ..close
+        },
+    ] {
+        assert!(GripperCommand::from_msg(&bad).is_err(), "{bad:?}");
+    }
+}

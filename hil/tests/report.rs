@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use lbrgrasp_hil::report::{
-    csv_header, write_atomic, write_campaign, write_report, CampaignSummary, RunEvent, RunOutcome,
-    RunRecord, Sample, Stats, TrialSummary, PLOT_FILES,
+    csv_header, report_markdown, trace_csv, write_atomic, write_campaign, write_report,
+    CampaignSummary, RunEvent, RunOutcome, RunRecord, Sample, Stats, TrialSummary, PLOT_FILES,
 };
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
@@ -185,8 +185,8 @@ fn empty_and_odd_records_still_give_a_report() {
     rec.samples[10].q_rad[3] = f64::NAN;
     rec.samples[11].object_m = None;
     rec.solve_times_s.push(f64::INFINITY);
-    let files = write_report(&rec, &out_dir("odd")).unwrap_or_else(|e| panic!("{e}"));
-    let csv = std::fs::read_to_string(&files.trace_csv).unwrap_or_default();
+    let csv = trace_csv(&rec);
+    assert!(report_markdown(&rec).contains("| Success rate | 1.00 |"));
     assert!(csv.lines().nth(11).is_some_and(|l| l.contains("NaN")));
     assert!(csv.lines().nth(12).is_some_and(|l| l.contains(",,,")));
 }
