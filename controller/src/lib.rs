@@ -21,6 +21,8 @@
 pub mod client;
 pub mod config;
 pub mod cycle;
+#[cfg(feature = "std")]
+pub mod host;
 pub mod law;
 pub mod reference;
 pub mod supervisor;

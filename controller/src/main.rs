@@ -1,5 +1,86 @@
-//! `lbr-controller`: RT set-up, FRI socket, IPC bridge, configuration.
+//! `lbr-controller`: argument parsing and wiring only; the logic lives in the library
+//! (`lbrgrasp_controller::host` for the host side, the no_std core for the cycle).
+use clap::Parser;
+use lbrgrasp_controller::host::config::File;
+use lbrgrasp_controller::host::rt::RtMode;
+use lbrgrasp_controller::host::run::{run, Options};
+use lbrgrasp_shared::Model;
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// Hard-real-time FRI computed-torque controller for the KUKA LBR iiwa 14 R820.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    /// The robot controller's address (KONI), e.g. 192.170.10.2:30200; replies go to the sender
+    /// of the last datagram; datagrams from any other address are dropped and counted.
+    #[arg(long)]
+    robot: SocketAddr,
+    /// Local UDP port to bind.
+    #[arg(long, default_value_t = 30200)]
+    port: u16,
+    /// Local IP to bind.
+    #[arg(long, default_value = "0.0.0.0")]
+    bind: IpAddr,
+    /// Real-time set-up: require (exit if not permitted), try (warn), off.
+    #[arg(long, default_value = "try")]
+    rt: RtMode,
+    /// SCHED_FIFO priority of the RT thread (1..=98).
+    #[arg(long, default_value_t = 80)]
+    priority: i32,
+    /// CPU core to pin the RT thread to.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Configuration file (TOML).
+    #[arg(long, default_value = "config/controller.toml")]
+    config: PathBuf,
+    /// iceoryx2 service prefix (overrides `ipc.prefix` of the config file).
+    #[arg(long)]
+    ipc_prefix: Option<String>,
+    /// Run without iceoryx2 (hold only; for FRI-side tests).
+    #[arg(long)]
+    no_ipc: bool,
+}
+
 fn main() {
-    eprintln!("lbr-controller: not yet implemented");
-    std::process::exit(2);
+    let args = Args::parse();
+    match real_main(&args) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("lbr-controller: {e}");
+            std::process::exit(2);
+        }
+    }
+}
+
+fn real_main(args: &Args) -> Result<i32, String> {
+    let text = std::fs::read_to_string(&args.config)
+        .map_err(|e| format!("read {}: {e}", args.config.display()))?;
+    let file = File::parse(&text)?;
+    let mut settings = file.resolve(&Model::iiwa14())?;
+    if let Some(p) = &args.ipc_prefix {
+        settings.prefix = p.clone();
+    }
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("signal: {e}"))?;
+    }
+    let opts = Options {
+        robot: args.robot,
+        bind: SocketAddr::new(args.bind, args.port),
+        rt: args.rt,
+        priority: args.priority,
+        cpu: args.cpu,
+        no_ipc: args.no_ipc,
+    };
+    eprintln!(
+        "lbr-controller: listening on {} for robot {} (prefix {})",
+        opts.bind, opts.robot, settings.prefix
+    );
+    let summary = run(&opts, &settings, stop)?;
+    eprint!("{}", summary.report());
+    Ok(if summary.stopped_at_rest { 0 } else { 1 })
 }

@@ -1,0 +1,187 @@
+//! Real-time set-up (realtime-and-ipc.md §2; DESIGN.md "RT set-up"): `mlockall`, SCHED_FIFO for
+//! the calling thread only, optional CPU affinity, pre-faulted stack.
+//!
+//! `--rt require` refuses to start when any step is not permitted; `try` warns and carries on
+//! (e.g. without CAP_SYS_NICE / RLIMIT_RTPRIO on a development VM); `off` does nothing.
+#![allow(unsafe_code)]
+#![deny(clippy::undocumented_unsafe_blocks)]
+
+use std::fmt;
+
+/// How hard to insist on real-time scheduling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RtMode {
+    /// Every step must succeed, else exit.
+    Require,
+    /// Warn on failure and continue.
+    Try,
+    /// No RT set-up.
+    Off,
+}
+
+impl std::str::FromStr for RtMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "require" => Ok(Self::Require),
+            "try" => Ok(Self::Try),
+            "off" => Ok(Self::Off),
+            _ => Err(format!("--rt must be require|try|off, not {s:?}")),
+        }
+    }
+}
+
+/// What was achieved.
+#[derive(Clone, Debug, Default)]
+pub struct RtReport {
+    /// Memory locked.
+    pub memory_locked: bool,
+    /// SCHED_FIFO priority in effect, if any.
+    pub fifo_priority: Option<i32>,
+    /// CPU the thread is pinned to.
+    pub cpu: Option<usize>,
+    /// Steps that failed under `try`.
+    pub warnings: Vec<String>,
+}
+
+impl fmt::Display for RtReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "rt: mlockall={} fifo={} cpu={}",
+            self.memory_locked,
+            self.fifo_priority
+                .map_or("no".to_string(), |p| p.to_string()),
+            self.cpu.map_or("any".to_string(), |c| c.to_string())
+        )?;
+        for w in &self.warnings {
+            write!(f, "; warning: {w}")?;
+        }
+        Ok(())
+    }
+}
+
+fn errno_text() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+fn outcome(
+    mode: RtMode,
+    report: &mut RtReport,
+    what: &str,
+    ok: Result<(), String>,
+) -> Result<bool, String> {
+    match ok {
+        Ok(()) => Ok(true),
+        Err(e) if mode == RtMode::Require => Err(format!("--rt require: {what} failed: {e}")),
+        Err(e) => {
+            report.warnings.push(format!("{what}: {e}"));
+            Ok(false)
+        }
+    }
+}
+
+/// Locks all current and future pages (process-wide). Call once, early, before the RT thread
+/// starts.
+pub fn lock_memory(mode: RtMode, report: &mut RtReport) -> Result<(), String> {
+    if mode == RtMode::Off {
+        return Ok(());
+    }
+    // SAFETY: mlockall has no memory-safety preconditions; it only changes paging behaviour.
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    let r = if rc == 0 { Ok(()) } else { Err(errno_text()) };
+    report.memory_locked = outcome(mode, report, "mlockall(MCL_CURRENT|MCL_FUTURE)", r)?;
+    Ok(())
+}
+
+/// Makes the calling thread the RT thread: pins it to `cpu`, sets SCHED_FIFO at `priority`
+/// (1..=98) and pre-faults `stack_bytes` of its stack. Call at the start of the RT thread, after
+/// every helper thread has been spawned.
+pub fn make_current_thread_rt(
+    mode: RtMode,
+    priority: i32,
+    cpu: Option<usize>,
+    report: &mut RtReport,
+) -> Result<(), String> {
+    if mode == RtMode::Off {
+        return Ok(());
+    }
+    if !(1..=98).contains(&priority) {
+        return Err(format!(
+            "--priority must be in 1..=98 (below 99), not {priority}"
+        ));
+    }
+    if let Some(c) = cpu {
+        let r = pin(c);
+        if outcome(mode, report, &format!("pin to CPU {c}"), r)? {
+            report.cpu = Some(c);
+        }
+    }
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `pthread_self()` is the calling thread; `param` is a valid, initialised struct that
+    // outlives the call.
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    let r = if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc).to_string())
+    };
+    if outcome(mode, report, &format!("SCHED_FIFO priority {priority}"), r)? {
+        report.fifo_priority = Some(priority);
+    }
+    prefault_stack();
+    Ok(())
+}
+
+fn pin(cpu: usize) -> Result<(), String> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(format!("CPU {cpu} out of range"));
+    }
+    // SAFETY: cpu_set_t is plain data; zeroed is the empty set. CPU_SET writes inside the set
+    // (cpu < CPU_SETSIZE checked above). pthread_setaffinity_np reads `size_of::<cpu_set_t>()`
+    // bytes of it.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::pthread_setaffinity_np(
+            libc::pthread_self(),
+            std::mem::size_of::<libc::cpu_set_t>(),
+            &set,
+        )
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc).to_string())
+    }
+}
+
+/// Bytes of stack touched up front so the RT loop never page-faults on its stack (with
+/// `MCL_FUTURE` the pages then stay resident).
+pub const PREFAULT_STACK_BYTES: usize = 256 * 1024;
+
+#[inline(never)]
+fn prefault_stack() {
+    let mut buf = [0u8; PREFAULT_STACK_BYTES];
+    // Volatile writes, one per page, so the optimiser cannot drop the touch.
+    for i in (0..PREFAULT_STACK_BYTES).step_by(4096) {
+        if let Some(b) = buf.get_mut(i) {
+            // SAFETY: `b` is a valid, aligned, exclusive reference into `buf`.
+            unsafe { std::ptr::write_volatile(b, 1) };
+        }
+    }
+    std::hint::black_box(&buf);
+}
+
+/// Host CLOCK_MONOTONIC in ns (for `controller/state`); never allocates.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid out-parameter; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    (ts.tv_sec as u64).saturating_mul(1_000_000_000) + ts.tv_nsec as u64
+}
