@@ -8,11 +8,15 @@
 //! * The jaw width moves linearly at `stroke_m / close_time_s` (closing) or
 //!   `stroke_m / open_time_s` (opening) towards its target.
 //! * While closing, the jaws touch the object when the width reaches the object's grasp width.
-//!   At that instant the grasp is judged: the TCP must be within `position_tolerance_m` of the
-//!   object's grasp frame, within `yaw_tolerance_rad` of its yaw modulo π (the jaws are
-//!   symmetric), within `tilt_tolerance_rad` of top-down, and the speed of the TCP relative to
-//!   the grasp point must be below `relative_speed_tolerance_mps`. Otherwise the jaws close on
-//!   nothing and the miss is reported with the figures that decided it.
+//!   At that instant the grasp is judged on the TCP's offset from the object's grasp frame,
+//!   expressed in that frame: across the jaws (x, the finger pads' width) within
+//!   `across_jaw_tolerance_m`, along the approach axis (z) within `height_tolerance_m`, and along
+//!   the closing axis (y) anywhere the closing jaws still push the object to the centre: up to
+//!   half the free opening, `(w₀ − w_object)/2 − closing_margin_m`, with `w₀` the opening when
+//!   closing began. The yaw must be within `yaw_tolerance_rad` modulo π (the jaws are
+//!   symmetric), the approach axis within `tilt_tolerance_rad` of straight down, and the speed of
+//!   the TCP relative to the grasp point below `relative_speed_tolerance_mps`. Otherwise the
+//!   jaws close on nothing and the miss is reported with the figures that decided it.
 //! * A grasp also needs friction to carry the weight: `2 μ F ≥ safety · m g`; otherwise the
 //!   object slips out when lifted (reported as [`GripperEventKind::Slipped`]).
 //! * A held object keeps its pose relative to the TCP and reports its mass ([`Gripper::payload`])
@@ -54,8 +58,13 @@ pub struct GripperConfig {
     pub friction: f64,
     /// Safety factor on the weight the friction must carry (dimensionless, ≥ 1).
     pub hold_safety_factor: f64,
-    /// Largest distance in m between TCP and grasp frame origin at contact for a grasp.
-    pub position_tolerance_m: f64,
+    /// Largest TCP offset in m from the grasp frame across the jaws (grasp frame x, the finger
+    /// pads' width direction) at contact.
+    pub across_jaw_tolerance_m: f64,
+    /// Largest TCP offset in m from the grasp frame along the approach axis (grasp frame z).
+    pub height_tolerance_m: f64,
+    /// Margin in m kept from the half free opening along the closing axis (grasp frame y).
+    pub closing_margin_m: f64,
     /// Largest yaw error in rad (modulo π) at contact for a grasp.
     pub yaw_tolerance_rad: f64,
     /// Largest angle in rad between the TCP approach axis and straight down at contact.
@@ -77,7 +86,9 @@ impl Default for GripperConfig {
             max_force_n: 235.0,
             friction: 0.5,
             hold_safety_factor: 2.0,
-            position_tolerance_m: 0.012,
+            across_jaw_tolerance_m: 0.015,
+            height_tolerance_m: 0.015,
+            closing_margin_m: 0.005,
             yaw_tolerance_rad: 0.20,
             tilt_tolerance_rad: 0.15,
             relative_speed_tolerance_mps: 0.05,
@@ -105,7 +116,12 @@ impl GripperConfig {
         if self.hold_safety_factor < 1.0 {
             return Err(invalid("gripper.hold_safety_factor", "must be >= 1"));
         }
-        check_positive("gripper.position_tolerance_m", self.position_tolerance_m)?;
+        check_positive(
+            "gripper.across_jaw_tolerance_m",
+            self.across_jaw_tolerance_m,
+        )?;
+        check_positive("gripper.height_tolerance_m", self.height_tolerance_m)?;
+        check_non_negative("gripper.closing_margin_m", self.closing_margin_m)?;
         check_positive("gripper.yaw_tolerance_rad", self.yaw_tolerance_rad)?;
         check_positive("gripper.tilt_tolerance_rad", self.tilt_tolerance_rad)?;
         check_positive(
@@ -146,6 +162,11 @@ impl GripperCommand {
 pub struct GraspCheck {
     /// Distance in m between TCP and grasp frame origin.
     pub position_error_m: f64,
+    /// TCP offset in m from the grasp frame origin in grasp-frame axes `[x across the jaws,
+    /// y closing, z approach]`.
+    pub offset_in_grasp_m: [f64; 3],
+    /// Allowed |offset| in m along the closing axis for this object and opening.
+    pub closing_allowance_m: f64,
     /// Yaw error in rad modulo π.
     pub yaw_error_rad: f64,
     /// Angle in rad between TCP z and straight down.
@@ -261,6 +282,8 @@ pub struct Gripper {
     tcp_velocity_mps: Vector3<f64>,
     open_requested: bool,
     miss_reported: bool,
+    /// Jaw opening in m when the current close began.
+    closing_from_m: f64,
 }
 
 impl Gripper {
@@ -277,6 +300,7 @@ impl Gripper {
             tcp_velocity_mps: Vector3::zeros(),
             open_requested: false,
             miss_reported: false,
+            closing_from_m: cfg.stroke_m,
         }
     }
 
@@ -321,6 +345,7 @@ impl Gripper {
                     },
                     Jaws::Moving { .. } => {
                         self.miss_reported = false;
+                        self.closing_from_m = width_m;
                         Jaws::Moving {
                             width_m,
                             target_m: 0.0,
@@ -378,8 +403,14 @@ impl Gripper {
         let r = grasp.translation.vector - object.translation.vector;
         let v_rel = self.tcp_velocity_mps - v_obj.point_velocity(&r);
         let down = (tcp.rotation * Vector3::z()).dot(&-Vector3::z());
+        let d = tcp.translation.vector - grasp.translation.vector;
+        let local = grasp.rotation.inverse() * d;
+        let width = scene.objects.get(i)?.spec.grasp.width_m;
         Some(GraspCheck {
-            position_error_m: (tcp.translation.vector - grasp.translation.vector).norm(),
+            position_error_m: d.norm(),
+            offset_in_grasp_m: [local.x, local.y, local.z],
+            closing_allowance_m: (0.5 * (self.closing_from_m - width) - self.cfg.closing_margin_m)
+                .max(0.0),
             yaw_error_rad: symmetric_yaw_error(tcp, &grasp),
             tilt_rad: down.clamp(-1.0, 1.0).acos(),
             relative_speed_mps: v_rel.norm(),
@@ -387,7 +418,11 @@ impl Gripper {
     }
 
     fn judge(&self, c: &GraspCheck) -> Option<MissReason> {
-        if c.position_error_m > self.cfg.position_tolerance_m {
+        let [ex, ey, ez] = c.offset_in_grasp_m;
+        if ex.abs() > self.cfg.across_jaw_tolerance_m
+            || ey.abs() > c.closing_allowance_m
+            || ez.abs() > self.cfg.height_tolerance_m
+        {
             Some(MissReason::Position)
         } else if c.yaw_error_rad.abs() > self.cfg.yaw_tolerance_rad {
             Some(MissReason::Yaw)

@@ -648,8 +648,9 @@ struct Planar {
 
 /// Sample period in s of the precomputed random-walk path.
 const WALK_DT_S: f64 = 0.01;
-/// Length in s of the precomputed random-walk path; after it the object rests.
-const WALK_HORIZON_S: f64 = 300.0;
+/// Length in s of the precomputed random-walk path (a trial lasts well under it); after it the
+/// object rests where the walk ended.
+const WALK_HORIZON_S: f64 = 120.0;
 
 #[derive(Debug, Clone, PartialEq)]
 enum Path2 {

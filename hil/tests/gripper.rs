@@ -183,26 +183,45 @@ fn tolerances_decide_the_grasp() {
     let cfg = GripperConfig::default();
     let scene = static_scene(ObjectKind::Hammer);
     let grasp = grasp_at(&scene, 0.0);
-    let shifted = |dx: f64| {
-        Isometry3::from_parts(Translation3::new(dx, 0.0, 0.0), UnitQuaternion::identity()) * grasp
-    };
+    // Offsets in the grasp frame: x across the jaws, y along the closing axis, z approach.
+    let shifted = |x: f64, y: f64, z: f64| grasp * Translation3::new(x, y, z);
     let yawed = |a: f64| grasp * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a);
     let tilted = |a: f64| grasp * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a);
     let first = |ev: Vec<GripperEvent>| ev.into_iter().next().map(|e| e.kind);
 
     let ok = |k: Option<GripperEventKind>| matches!(k, Some(GripperEventKind::Grasped { .. }));
     let miss = |k: Option<GripperEventKind>, r: MissReason| matches!(k, Some(GripperEventKind::Missed { reason, object: Some(0), .. }) if reason == r);
-    assert!(ok(first(close_with_tcp(
-        ObjectKind::Hammer,
-        shifted(0.8 * cfg.position_tolerance_m)
-    ))));
+    let hammer = |tcp| first(close_with_tcp(ObjectKind::Hammer, tcp));
+    let (tx, tz) = (cfg.across_jaw_tolerance_m, cfg.height_tolerance_m);
+    assert!(ok(hammer(shifted(0.8 * tx, 0.0, 0.0))));
+    assert!(miss(
+        hammer(shifted(1.5 * tx, 0.0, 0.0)),
+        MissReason::Position
+    ));
+    assert!(ok(hammer(shifted(0.0, 0.0, -0.8 * tz))));
+    assert!(miss(
+        hammer(shifted(0.0, 0.0, 1.5 * tz)),
+        MissReason::Position
+    ));
+    // Along the closing axis the jaws centre the handle while it lies between them:
+    // (0.085 - 0.028) / 2 - 0.005 = 0.0235 m for the hammer.
+    assert!(ok(hammer(shifted(0.0, 0.022, 0.0))));
+    assert!(ok(hammer(shifted(0.0, -0.022, 0.0))));
+    assert!(miss(hammer(shifted(0.0, 0.026, 0.0)), MissReason::Position));
+    // A 64 mm block leaves only (0.085 - 0.064) / 2 - 0.005 = 0.0055 m.
+    let block = static_scene(ObjectKind::GreenBlock);
+    let g = grasp_at(&block, 0.0);
     assert!(miss(
         first(close_with_tcp(
-            ObjectKind::Hammer,
-            shifted(1.5 * cfg.position_tolerance_m)
+            ObjectKind::GreenBlock,
+            g * Translation3::new(0.0, 0.008, 0.0)
         )),
         MissReason::Position
     ));
+    assert!(ok(first(close_with_tcp(
+        ObjectKind::GreenBlock,
+        g * Translation3::new(0.0, 0.004, 0.0)
+    ))));
     assert!(ok(first(close_with_tcp(
         ObjectKind::Hammer,
         yawed(0.8 * cfg.yaw_tolerance_rad)
@@ -228,7 +247,7 @@ fn tolerances_decide_the_grasp() {
         MissReason::Tilt
     ));
     // After a miss the jaws close fully and report nothing more.
-    let all = close_with_tcp(ObjectKind::Hammer, shifted(0.03));
+    let all = close_with_tcp(ObjectKind::Hammer, shifted(0.03, 0.0, 0.0));
     assert_eq!(all.len(), 1, "{all:?}");
 }
 

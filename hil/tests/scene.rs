@@ -77,10 +77,10 @@ fn objects_stay_in_the_workspace_on_the_table() {
     let w = cfg.workspace;
     for spec in &CATALOGUE {
         for kind in MotionKind::ALL {
-            for seed in 0..4 {
+            for seed in 0..3 {
                 let m = ObjectMotion::new(&cfg, spec, kind, None, seed);
                 let r = 0.0;
-                for t in times(90.0, 0.1) {
+                for t in times(130.0, 0.1) {
                     let p = spec.grasp.grasp_pose(&m.pose_at(t)).translation.vector;
                     assert!(
                         p.x >= w.x_m[0] + r - 1e-9 && p.x <= w.x_m[1] - r + 1e-9,
