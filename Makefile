@@ -4,7 +4,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 NOSTD_TARGET := thumbv7em-none-eabihf
 
-.PHONY: all setup demo test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean
+.PHONY: all setup demo test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup
 
 all: test
 
@@ -12,6 +12,11 @@ setup:
 	@rustup target list --installed 2>/dev/null | grep -qx $(NOSTD_TARGET) || rustup target add $(NOSTD_TARGET)
 	@rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 	@rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup component add rustfmt
+
+# Official iceoryx2 Python bindings, same release as the Rust crate (examples/vision_node.py and
+# the planner's end-to-end test with it).
+python-setup:
+	@python3 -c "import iceoryx2" 2>/dev/null || python3 -m pip install --quiet "iceoryx2==0.10.0"
 
 demo: setup
 	$(CARGO) build --release -p lbrgrasp-planner

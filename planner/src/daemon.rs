@@ -77,8 +77,10 @@ pub trait Optimizer {
     fn restore(&mut self, s: &Self::Snapshot);
     /// Plans from the current plan at `next_t0`, advances `next_t0` by h.
     fn step(&mut self) -> Result<StepOut, String>;
-    /// The state (q, q̇, q̈ per joint) the next plan starts from.
+    /// The joint position (rad) the next plan starts from.
     fn next_q(&self) -> JointVector;
+    /// Controller time at which the current plan ends (at rest from then on).
+    fn plan_end(&self) -> RobotNs;
 }
 
 /// Daemon timing and supervision (config section `[daemon]`).
@@ -271,6 +273,8 @@ pub struct Counters {
     pub poses_rejected: u64,
     /// Poses with another label or query id.
     pub poses_ignored: u64,
+    /// Re-solves dropped because they finished too close to their t0.
+    pub late_dropped: u64,
 }
 
 /// The pending segment (published, not yet active).
@@ -619,7 +623,16 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 let next = self.opt.next_t0();
                 if next.0 < t_ctrl.0 + lead {
                     let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
-                    if let Err(e) = self.opt.rebase(RobotNs(next.0 + k * h)) {
+                    let t0 = RobotNs(next.0 + k * h);
+                    let rebased = if self.opt.plan_end() <= next {
+                        // The plan has ended at rest: any later start is continuous with it.
+                        let q = self.opt.next_q();
+                        self.opt_version = 0;
+                        self.opt.reset(&q, t0)
+                    } else {
+                        self.opt.rebase(t0)
+                    };
+                    if let Err(e) = rebased {
                         self.fail_task(
                             FailReason::PlannerError(format!("late and cannot re-base: {e}")),
                             now,
@@ -640,7 +653,37 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.opt_version = goal.version;
         }
         let t0 = self.opt.next_t0();
-        match self.opt.step() {
+        let result = self.opt.step();
+        // A segment that would reach the controller after (or too close to) its t0 is rejected
+        // there; never publish one. `lead / 2` leaves room for the IPC hop.
+        let late = self
+            .robot_now(MonoNs::now())
+            .is_some_and(|t| t0.0 < t.0 + lead / 2);
+        let result = match result {
+            Ok(_) if late => Err(format!("plan for t0 = {} ns finished too late", t0.0)),
+            r => r,
+        };
+        if late && resolving {
+            // Dropped re-solve: the published pending plan stays; continue after it.
+            self.counters.late_dropped += 1;
+            if let Some((t0_prev, after, planned)) = prev_state {
+                if let Some(a) = &after {
+                    self.opt.restore(a);
+                    self.opt_version = planned;
+                }
+                self.pending = Some(Pending {
+                    t0: t0_prev,
+                    base,
+                    base_version,
+                    // Marked as planned for the current goal so the next tick does not retry a
+                    // re-solve that cannot make it; the next advance plans to the new goal.
+                    planned_version: goal.version,
+                    after,
+                });
+            }
+            return;
+        }
+        match result {
             Ok(s) => {
                 self.solve_failures = 0;
                 let mut seg = s.segment;
@@ -670,6 +713,18 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 let st = self.status(now, 0, FailureCode::None, "");
                 out.status.push(st);
                 self.last_status = now;
+            }
+            Err(e) if late => {
+                // Unpublished advance: rewind so the chain continues from what the controller
+                // runs; an optimiser that cannot rewind has lost the chain.
+                self.counters.late_dropped += 1;
+                match &base {
+                    Some(b) => {
+                        self.opt.restore(b);
+                        self.opt_version = base_version;
+                    }
+                    None => self.fail_task(FailReason::PlannerError(e), now, out),
+                }
             }
             Err(e) => {
                 self.counters.solve_failures += 1;
@@ -946,5 +1001,8 @@ impl Optimizer for MpcOptimizer {
     }
     fn next_q(&self) -> JointVector {
         JointVector::from(self.planner.next_initial_state().q)
+    }
+    fn plan_end(&self) -> RobotNs {
+        RobotNs(self.planner.plan().segment.end_ns())
     }
 }
