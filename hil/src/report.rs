@@ -132,6 +132,33 @@ pub struct RunRecord {
     pub events: Vec<RunEvent>,
     /// Result.
     pub outcome: RunOutcome,
+    /// Place box and workspace for the top-view plot, if known.
+    pub outline: Option<TopViewOutline>,
+}
+
+/// Rectangles drawn in the top view, in m of the base frame, each `[x_min, x_max, y_min, y_max]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TopViewOutline {
+    /// The place box's inner extent.
+    pub place_box_m: [f64; 4],
+    /// The workspace the grasp points stay in.
+    pub workspace_m: [f64; 4],
+}
+
+impl From<&crate::scene::SceneConfig> for TopViewOutline {
+    fn from(c: &crate::scene::SceneConfig) -> Self {
+        let [px, py, _] = c.place.center_m;
+        let [hx, hy] = c.place.half_extent_m;
+        Self {
+            place_box_m: [px - hx, px + hx, py - hy, py + hy],
+            workspace_m: [
+                c.workspace.x_m[0],
+                c.workspace.x_m[1],
+                c.workspace.y_m[0],
+                c.workspace.y_m[1],
+            ],
+        }
+    }
 }
 
 /// Order statistics of a series (nearest-rank percentiles; non-finite values ignored).
@@ -655,6 +682,12 @@ fn finite_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Axis tick text with one decimal and no "-0.0".
+fn tick(v: f64) -> String {
+    let v = if v.abs() < 5e-3 { 0.0 } else { v };
+    format!("{v:.1}")
+}
+
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 fn draw_png(
@@ -787,6 +820,17 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
             .iter()
             .flat_map(|x| [Some(x.tcp_m[1]), x.object_m.map(|o| o[1])])
             .flatten();
+        let rects: Vec<[f64; 4]> = record
+            .outline
+            .map(|o| vec![o.place_box_m, o.workspace_m])
+            .unwrap_or_default();
+        // The robot base (origin) is always in view, to orient the reader.
+        let xs = xs
+            .chain(rects.iter().flat_map(|r| [r[0], r[1]]))
+            .chain([0.0]);
+        let ys = ys
+            .chain(rects.iter().flat_map(|r| [r[2], r[3]]))
+            .chain([0.0]);
         let (x0, x1) = finite_range(xs);
         let (y0, y1) = finite_range(ys);
         // Equal scale on both axes: a top view must not distort the paths.
@@ -806,12 +850,48 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
         chart
             .configure_mesh()
             .x_desc("base y (m), left is +y")
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .y_desc("base x (m), forward")
             .label_style((FONT, 18))
             .axis_desc_style((FONT, 20))
             .draw()
             .map_err(|e| e.to_string())?;
         let orange = RGBColor(230, 120, 0);
+        let green = RGBColor(0, 150, 60);
+        let grey = RGBColor(120, 120, 120);
+        if let Some(o) = record.outline {
+            // (y, x) corners: the horizontal axis is base y.
+            let closed = |r: [f64; 4]| {
+                vec![
+                    (r[2], r[0]),
+                    (r[3], r[0]),
+                    (r[3], r[1]),
+                    (r[2], r[1]),
+                    (r[2], r[0]),
+                ]
+            };
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    closed(o.workspace_m),
+                    grey.stroke_width(1),
+                )))
+                .map_err(|e| e.to_string())?
+                .label("workspace")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1))
+                });
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    closed(o.place_box_m),
+                    green.stroke_width(3),
+                )))
+                .map_err(|e| e.to_string())?
+                .label("place box")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(3))
+                });
+        }
         chart
             .draw_series(LineSeries::new(
                 decimate(samples, MAX_POINTS)
@@ -835,6 +915,15 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
             .map_err(|e| e.to_string())?
             .label("TCP")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (0.0, 0.0),
+                10,
+                BLACK.filled(),
+            )))
+            .map_err(|e| e.to_string())?
+            .label("robot base")
+            .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
         if let Some(first) = samples.first() {
             chart
                 .draw_series(std::iter::once(Circle::new(

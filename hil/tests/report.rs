@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 
 use lbrgrasp_hil::report::{
     csv_header, report_markdown, trace_csv, write_atomic, write_campaign, write_report,
-    CampaignSummary, RunEvent, RunOutcome, RunRecord, Sample, Stats, TrialSummary, PLOT_FILES,
+    CampaignSummary, RunEvent, RunOutcome, RunRecord, Sample, Stats, TopViewOutline, TrialSummary,
+    PLOT_FILES,
 };
+use lbrgrasp_hil::scene::SceneConfig;
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
 
@@ -77,6 +79,7 @@ fn synthetic_run() -> RunRecord {
             replans: 48,
             failure: None,
         },
+        outline: Some(TopViewOutline::from(&SceneConfig::default())),
     }
 }
 
