@@ -18,10 +18,25 @@ setup:
 python-setup:
 	@python3 -c "import iceoryx2" 2>/dev/null || python3 -m pip install --quiet "iceoryx2==0.10.0"
 
+# Release binaries of the rig; TARGET_DIR follows CARGO_TARGET_DIR when it is set.
+TARGET_DIR ?= $(or $(CARGO_TARGET_DIR),target)
+RIG_BINS := -p lbrgrasp-controller -p lbrgrasp-planner -p lbrgrasp-hil
+
+# One grasp-and-place trial on the full rig (real controller + planner processes) with an object
+# on a linear conveyor; ends with a RESULT line and leaves target/hil/<run>/report.md with plots.
 demo: setup
-	$(CARGO) build --release -p lbrgrasp-planner
-	./target/release/lbr-planner model fk --q 0.3,-0.5,0.7,1.0,-0.4,0.8,-0.2
-	./target/release/lbr-planner model gravity --q 0.3,-0.5,0.7,1.0,-0.4,0.8,-0.2
+	$(CARGO) build --release $(RIG_BINS)
+	$(TARGET_DIR)/release/lbr-hil run --object "orange drill" --motion linear --seed 1 \
+		--bin-dir $(TARGET_DIR)/release --config-dir config
+
+# The seed's 10 objects x 5 motions on the rig; issue 7's JSON in target/hil/campaign.json and,
+# with the per-trial reports, in target/hil/campaign-50/.
+campaign: setup
+	$(CARGO) build --release $(RIG_BINS)
+	@mkdir -p target/hil
+	$(TARGET_DIR)/release/lbr-hil campaign --trials 50 --seed 1 --json --out target/hil/campaign-50 \
+		--bin-dir $(TARGET_DIR)/release --config-dir config > target/hil/campaign.json
+	@cat target/hil/campaign-50/campaign.md
 
 fmt-check: setup
 	$(CARGO) fmt --all -- --check

@@ -5,6 +5,10 @@ pub mod report;
 pub mod scene;
 pub mod vision;
 
+// The HIL rig (one trial with the real binaries) and trial campaigns.
+pub mod campaign;
+pub mod rig;
+
 // Mock FRI robot, its simulation and link faults; `lbr-hil` subcommands.
 pub mod cli;
 pub mod fault;

@@ -1,1 +1,66 @@
 //! End-to-end test helpers (the tests live in `tests/tests/`).
+//!
+//! The end-to-end tests start the real `lbr-hil`, `lbr-controller` and `lbr-planner` binaries.
+//! Cargo only builds the binaries of the package under test (`CARGO_BIN_EXE_*` is per package),
+//! so [`release_binaries`] runs `cargo build --release` for the three packages into the same
+//! target folder as the test itself: a no-op when `make` or an earlier test already built them,
+//! and always the binaries of the current sources otherwise. Release, because the controller
+//! and the mock robot run a 1 kHz loop that a debug build does not keep up with reliably.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The target folder of this test run: the test executable lives in
+/// `<target>/<profile>/deps/`.
+pub fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.ancestors()
+        .nth(3)
+        .map(Path::to_path_buf)
+        .expect("test executable is inside <target>/<profile>/deps/")
+}
+
+/// Repository root (the workspace of this crate).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .expect("tests/ sits in the workspace root")
+}
+
+/// Builds the three rig binaries in release into [`target_dir`] and returns
+/// `<target>/release`. Panics with cargo's output if the build fails.
+pub fn release_binaries() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let target = target_dir();
+    let out = Command::new(cargo)
+        .current_dir(repo_root())
+        .args([
+            "build",
+            "--release",
+            "-p",
+            "lbrgrasp-controller",
+            "-p",
+            "lbrgrasp-planner",
+            "-p",
+            "lbrgrasp-hil",
+            "--target-dir",
+        ])
+        .arg(&target)
+        .output()
+        .expect("cargo runs");
+    assert!(
+        out.status.success(),
+        "cargo build --release of the rig binaries failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bin = target.join("release");
+    for b in ["lbr-hil", "lbr-controller", "lbr-planner"] {
+        assert!(
+            bin.join(b).is_file(),
+            "{} missing after the build",
+            bin.join(b).display()
+        );
+    }
+    bin
+}

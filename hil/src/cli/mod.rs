@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod campaign;
 pub mod mock_fri;
+pub mod run;
 
 /// The hardware-in-the-loop rig of lbrgrasp.
 #[derive(Debug, Parser)]
@@ -24,11 +26,17 @@ pub struct Cli {
 pub enum Command {
     /// Mock FRI robot: the robot side of KUKA FRI over UDP, with dynamics and fault injection.
     MockFri(mock_fri::Args),
+    /// One grasp-and-place trial on the full rig (real controller and planner processes).
+    Run(run::Args),
+    /// N rig trials over objects × motions; issue 7's JSON with --json.
+    Campaign(campaign::Args),
 }
 
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> ExitCode {
     match cli.command {
         Command::MockFri(a) => mock_fri::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Campaign(a) => campaign::run(a),
     }
 }

@@ -1,0 +1,193 @@
+//! Trial campaigns (issue 7 "lbr-hil campaign"): N rig trials over the seed's ten objects and
+//! the five motions, like the seed's 10 objects × 5 trials, summarised as issue 7's JSON
+//! ([`crate::report::CampaignSummary`]).
+//!
+//! Trial `i = 10 a + b` uses object `b` and motion `(a + b) mod 5` of [`MOTION_ORDER`], so 50
+//! trials cover every object × motion pair exactly once, and any 10 consecutive trials cover all
+//! ten objects and every motion twice. Trial `i` has seed `seed + i`, so a campaign is
+//! reproducible and any single trial can be re-run with `lbr-hil run … --seed`.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use crate::report::{self, CampaignSummary, TrialSummary};
+use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
+use crate::scene::{MotionKind, ObjectKind};
+
+/// Motion order of the campaign: moving motions first, so short campaigns move.
+pub const MOTION_ORDER: [MotionKind; 5] = [
+    MotionKind::Linear,
+    MotionKind::Circular,
+    MotionKind::RandomWalk,
+    MotionKind::MovedOnce,
+    MotionKind::Static,
+];
+
+/// Object and motion of trial `i` (see the module documentation).
+pub fn trial_plan(i: usize) -> (ObjectKind, MotionKind) {
+    let b = i % ObjectKind::ALL.len();
+    let a = i / ObjectKind::ALL.len();
+    let object = ObjectKind::ALL
+        .get(b)
+        .copied()
+        .unwrap_or(ObjectKind::ALL[0]);
+    let motion = MOTION_ORDER
+        .get((a + b) % MOTION_ORDER.len())
+        .copied()
+        .unwrap_or(MotionKind::Linear);
+    (object, motion)
+}
+
+/// Campaign settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CampaignSpec {
+    /// Number of trials.
+    pub trials: usize,
+    /// Seed of trial 0.
+    pub seed: u64,
+    /// Factor on every trial's drawn speed, dimensionless.
+    pub speed_scale: f64,
+    /// Longest time in s of one trial.
+    pub timeout_s: f64,
+    /// Campaign folder; trial `i` writes `<dir>/<i>-<object>-<motion>/`.
+    pub dir: PathBuf,
+}
+
+/// A campaign's per-trial results and its summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CampaignResult {
+    /// Issue 7's JSON content.
+    pub summary: CampaignSummary,
+    /// Rig figures per trial (absent where the rig could not start the trial).
+    pub results: Vec<Option<TrialResult>>,
+}
+
+/// Folder-friendly trial name.
+pub fn trial_name(i: usize, object: ObjectKind, motion: MotionKind) -> String {
+    format!(
+        "{i:02}-{}-{}",
+        object.phrase().replace(' ', "-"),
+        motion.name().replace(' ', "-")
+    )
+}
+
+/// The issue-7 summary of one trial, with the rig's own failures (safety stop, session loss)
+/// overriding a success the record alone would show.
+pub fn summarise(r: &TrialResult) -> TrialSummary {
+    let mut s = r.record.trial_summary();
+    if s.failure.is_none() && !r.succeeded() {
+        s.failure = Some(if r.safety_stop {
+            "safety stop of the robot".into()
+        } else {
+            "FRI session lost".into()
+        });
+    }
+    s
+}
+
+/// Runs the campaign; `progress` gets one line per trial event and one result line per trial.
+pub fn run_campaign(
+    paths: &RigPaths,
+    spec: &CampaignSpec,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<CampaignResult, String> {
+    std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
+    let mut trials = Vec::with_capacity(spec.trials);
+    let mut results = Vec::with_capacity(spec.trials);
+    for i in 0..spec.trials {
+        if stop.load(std::sync::atomic::Ordering::Acquire) {
+            progress("campaign interrupted");
+            break;
+        }
+        let (object, motion) = trial_plan(i);
+        let name = trial_name(i, object, motion);
+        let t = TrialSpec {
+            name: name.clone(),
+            object,
+            motion,
+            speed_mps: None,
+            speed_scale: spec.speed_scale,
+            seed: spec.seed.wrapping_add(i as u64),
+            timeout_s: spec.timeout_s,
+            out_dir: spec.dir.join(&name),
+        };
+        progress(&format!(
+            "trial {}/{}: {} {} (seed {})",
+            i + 1,
+            spec.trials,
+            object.phrase(),
+            motion.name(),
+            t.seed
+        ));
+        let mut sub = |line: &str| progress(&format!("  {line}"));
+        match rig::run_trial(paths, &t, stop, &mut sub) {
+            Ok(r) => {
+                let s = summarise(&r);
+                progress(&format!(
+                    "trial {}/{}: {} grasped={} placed={} time_to_grasp={} replans={} \
+                     wall={:.1}s{}",
+                    i + 1,
+                    spec.trials,
+                    if s.succeeded() { "OK  " } else { "FAIL" },
+                    yes(s.grasped),
+                    yes(s.placed),
+                    s.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
+                    s.replans,
+                    r.wall_s,
+                    s.failure
+                        .as_deref()
+                        .map_or(String::new(), |f| format!(" failure: {f}"))
+                ));
+                trials.push(s);
+                results.push(Some(r));
+            }
+            Err(e) => {
+                // A set-up error (missing binary or config) would fail every trial the same way.
+                return Err(format!("trial {}: {e}", i + 1));
+            }
+        }
+    }
+    let summary = CampaignSummary::from_trials(trials);
+    report::write_campaign(&summary, &spec.dir).map_err(|e| e.to_string())?;
+    Ok(CampaignResult { summary, results })
+}
+
+/// "yes" / "no".
+pub fn yes(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "no"
+    }
+}
+
+/// Default campaign folder: `target/hil/campaign-<unix seconds>`.
+pub fn default_dir(root: &Path) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    root.join(format!("campaign-{secs}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    #[test]
+    fn fifty_trials_cover_every_pair_once() {
+        let pairs: HashSet<_> = (0..50).map(trial_plan).collect();
+        assert_eq!(pairs.len(), 50);
+        for i in 0..10 {
+            let (o, _) = trial_plan(i);
+            assert_eq!(o, ObjectKind::ALL[i]);
+        }
+        // Ten consecutive trials use every motion twice.
+        let motions: Vec<_> = (10..20).map(|i| trial_plan(i).1).collect();
+        for m in MOTION_ORDER {
+            assert_eq!(motions.iter().filter(|x| **x == m).count(), 2);
+        }
+        assert_eq!(trial_plan(0).1, MotionKind::Linear);
+    }
+}

@@ -1,0 +1,97 @@
+//! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::campaign`]); progress per
+//! trial on stderr; issue 7's JSON on stdout with `--json`, the summary table otherwise. The
+//! JSON and the table are also written to `<dir>/campaign.{json,md}`. Exit 0 when the campaign
+//! ran (whatever its success rate), 2 when it could not.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::campaign::{default_dir, run_campaign, CampaignSpec};
+use crate::cli::run::stop_flag;
+use crate::rig::RigPaths;
+
+/// Arguments of `campaign`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Number of trials (50 = the seed's 10 objects × 5).
+    #[arg(long, default_value_t = 50)]
+    pub trials: usize,
+    /// Seed of trial 0 (trial i uses seed + i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Factor on every trial's object speed.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed_scale: f64,
+    /// Print issue 7's JSON on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Campaign folder (default: target/hil/campaign-<unix seconds>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Longest time in s of one trial.
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Folder of the configuration files (default: ./config).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+/// Runs `lbr-hil campaign`.
+pub fn run(a: Args) -> ExitCode {
+    if a.trials == 0 || !(a.speed_scale.is_finite() && a.speed_scale >= 0.0) || !(a.timeout_s > 0.0)
+    {
+        eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
+        return ExitCode::from(2);
+    }
+    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("lbr-hil campaign: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let spec = CampaignSpec {
+        trials: a.trials,
+        seed: a.seed,
+        speed_scale: a.speed_scale,
+        timeout_s: a.timeout_s,
+        dir: a
+            .out
+            .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
+    };
+    let stop = stop_flag();
+    let started = std::time::Instant::now();
+    let mut progress = |line: &str| eprintln!("{line}");
+    match run_campaign(&paths, &spec, &stop, &mut progress) {
+        Err(e) => {
+            eprintln!("lbr-hil campaign: {e}");
+            ExitCode::from(2)
+        }
+        Ok(r) => {
+            let (moving, moved) = r.summary.moving_replanned();
+            eprintln!(
+                "campaign: {} trials, success rate {:.3}, replanned in {moved}/{moving} moving \
+                 trials, safety stops {}, session losses {}, {:.0} s; {}",
+                r.summary.trials.len(),
+                r.summary.success_rate,
+                r.results.iter().flatten().filter(|t| t.safety_stop).count(),
+                r.results
+                    .iter()
+                    .flatten()
+                    .map(|t| t.session_losses)
+                    .sum::<u64>(),
+                started.elapsed().as_secs_f64(),
+                spec.dir.join("campaign.json").display()
+            );
+            if a.json {
+                println!("{}", r.summary.to_json());
+            } else {
+                println!("{}", r.summary.markdown());
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! `lbr-hil run`: one grasp-and-place trial on the full rig ([`crate::rig`]), progress on
+//! stdout, a final `RESULT …` line, exit 0 on grasp + place, 1 on a failed trial, 2 when the rig
+//! cannot start (missing binary, bad config).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use crate::campaign::yes;
+use crate::rig::{run_trial, RigPaths, TrialSpec};
+use crate::scene::{MotionKind, ObjectKind};
+
+/// Arguments of `run`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Object phrase, e.g. "orange drill".
+    #[arg(long)]
+    pub object: String,
+    /// Motion: static, linear, circular, random_walk, moved_once.
+    #[arg(long, default_value = "linear")]
+    pub motion: String,
+    /// Object speed in m/s (default: drawn from config/scene.toml's range).
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// Seed of the scene motion and the vision stand-in.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Report folder (default: target/hil/<run-id>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Longest trial time in s from the command to Done.
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Folder of the configuration files (default: ./config).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+/// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children
+/// and writes what it has).
+pub fn stop_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
+    }
+    flag
+}
+
+/// Run id: `<object>-<motion>-s<seed>-<unix seconds>`.
+fn run_id(object: ObjectKind, motion: MotionKind, seed: u64) -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    format!(
+        "{}-{}-s{seed}-{secs}",
+        object.phrase().replace(' ', "-"),
+        motion.name().replace(' ', "-")
+    )
+}
+
+/// Runs `lbr-hil run`.
+pub fn run(a: Args) -> ExitCode {
+    let Some(object) = ObjectKind::from_phrase(&a.object) else {
+        let known: Vec<&str> = ObjectKind::ALL.iter().map(|o| o.phrase()).collect();
+        eprintln!(
+            "lbr-hil run: unknown object \"{}\" (known: {})",
+            a.object,
+            known.join(", ")
+        );
+        return ExitCode::from(2);
+    };
+    let motion: MotionKind = match a.motion.parse() {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("lbr-hil run: --motion: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !(a.timeout_s > 0.0) {
+        eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
+        return ExitCode::from(2);
+    }
+    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("lbr-hil run: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let name = run_id(object, motion, a.seed);
+    let out = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("target/hil").join(&name));
+    let spec = TrialSpec {
+        name,
+        object,
+        motion,
+        speed_mps: a.speed,
+        speed_scale: 1.0,
+        seed: a.seed,
+        timeout_s: a.timeout_s,
+        out_dir: out,
+    };
+    let stop = stop_flag();
+    let mut progress = |line: &str| println!("{line}");
+    match run_trial(&paths, &spec, &stop, &mut progress) {
+        Err(e) => {
+            eprintln!("lbr-hil run: {e}");
+            ExitCode::from(2)
+        }
+        Ok(r) => {
+            let o = &r.record.outcome;
+            if let Some(e) = &r.report_error {
+                eprintln!("lbr-hil run: {e}");
+            }
+            let lat = crate::report::Stats::of(r.record.cycle_latency_s.iter().copied());
+            println!(
+                "RESULT grasped={} placed={} time_to_grasp={} replans={} \
+                 max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
+                 session_losses={} wall={:.1}s report={}{}",
+                yes(o.grasped),
+                yes(o.placed),
+                o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
+                o.replans,
+                r.record.max_tracking_error_rad(),
+                lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
+                r.robot.safety_stops,
+                r.session_losses,
+                r.wall_s,
+                spec.out_dir.join("report.md").display(),
+                o.failure
+                    .as_deref()
+                    .map_or(String::new(), |f| format!(" failure=\"{f}\""))
+            );
+            if r.succeeded() && r.report.is_some() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}

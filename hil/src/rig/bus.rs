@@ -1,0 +1,181 @@
+//! The rig's iceoryx2 ports (DESIGN.md "IPC"): it publishes `planner/command` (the user) and
+//! subscribes `planner/status`, `controller/state` (for q_d and the controller's figures) and
+//! `gripper/command` (the rig plays the gripper driver). Creator QoS comes from
+//! `shared::msg::SERVICE_*`, so whichever process opens a service first creates it identically.
+//!
+//! Every received payload is validated before use; invalid ones are counted and dropped.
+//! iceoryx2 `ipc::Service` ports are single-threaded: the rig's world loop owns this struct.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use lbrgrasp_shared::msg::{
+    ControllerState, GripperCommand, PlannerCommand, PlannerStatus, ServiceSpec,
+    SERVICE_CONTROLLER_STATE, SERVICE_GRIPPER_COMMAND, SERVICE_PLANNER_COMMAND,
+    SERVICE_PLANNER_STATUS,
+};
+
+type Svc = ipc::Service;
+type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+
+/// Counters of the rig's IPC side.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BusCounters {
+    /// Received payloads that failed validation (dropped).
+    pub invalid: u64,
+    /// Failed receives or sends.
+    pub transfer_errors: u64,
+}
+
+/// Node and ports of one rig run.
+pub struct RigBus {
+    _node: Node<Svc>,
+    command: Publisher<Svc, PlannerCommand, ()>,
+    status: Subscriber<Svc, PlannerStatus, ()>,
+    state: Subscriber<Svc, ControllerState, ()>,
+    gripper: Subscriber<Svc, GripperCommand, ()>,
+    _services: (
+        Factory<PlannerCommand>,
+        Factory<PlannerStatus>,
+        Factory<ControllerState>,
+        Factory<GripperCommand>,
+    ),
+    /// What was dropped.
+    pub counters: BusCounters,
+}
+
+impl std::fmt::Debug for RigBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RigBus")
+            .field("counters", &self.counters)
+            .finish_non_exhaustive()
+    }
+}
+
+fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Svc>,
+    prefix: &str,
+    spec: &ServiceSpec,
+) -> Result<Factory<T>, String> {
+    let name = format!("{prefix}/{}", spec.name);
+    let sn = ServiceName::new(&name).map_err(|e| format!("service {name}: {e:?}"))?;
+    node.service_builder(&sn)
+        .publish_subscribe::<T>()
+        .history_size(spec.history_size)
+        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
+        .max_publishers(spec.max_publishers)
+        .max_subscribers(spec.max_subscribers)
+        .enable_safe_overflow(spec.safe_overflow)
+        .open_or_create()
+        .map_err(|e| format!("service {name}: {e:?}"))
+}
+
+impl RigBus {
+    /// Opens (or creates) the four services under `prefix` and their ports.
+    pub fn open(prefix: &str) -> Result<Self, String> {
+        let node = NodeBuilder::new()
+            .create::<Svc>()
+            .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+        let cmd = open::<PlannerCommand>(&node, prefix, &SERVICE_PLANNER_COMMAND)?;
+        let status = open::<PlannerStatus>(&node, prefix, &SERVICE_PLANNER_STATUS)?;
+        let state = open::<ControllerState>(&node, prefix, &SERVICE_CONTROLLER_STATE)?;
+        let gripper = open::<GripperCommand>(&node, prefix, &SERVICE_GRIPPER_COMMAND)?;
+        let port = |what: &str, e: String| format!("iceoryx2 port {prefix}/{what}: {e}");
+        let command = cmd
+            .publisher_builder()
+            .create()
+            .map_err(|e| port("planner/command", format!("{e:?}")))?;
+        let status_sub = status
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port("planner/status", format!("{e:?}")))?;
+        let state_sub = state
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port("controller/state", format!("{e:?}")))?;
+        let gripper_sub = gripper
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port("gripper/command", format!("{e:?}")))?;
+        Ok(Self {
+            _node: node,
+            command,
+            status: status_sub,
+            state: state_sub,
+            gripper: gripper_sub,
+            _services: (cmd, status, state, gripper),
+            counters: BusCounters::default(),
+        })
+    }
+
+    /// Publishes a command; returns the number of subscribers reached (0 = planner not there yet).
+    pub fn send_command(&mut self, cmd: PlannerCommand) -> usize {
+        match self.command.send_copy(cmd) {
+            Ok(n) => n,
+            Err(_) => {
+                self.counters.transfer_errors += 1;
+                0
+            }
+        }
+    }
+
+    /// Next valid planner status, if any.
+    pub fn next_status(&mut self) -> Option<PlannerStatus> {
+        loop {
+            match self.status.receive() {
+                Ok(Some(s)) => {
+                    let v: PlannerStatus = *s.payload();
+                    if v.validate().is_ok() {
+                        return Some(v);
+                    }
+                    self.counters.invalid += 1;
+                }
+                Ok(None) => return None,
+                Err(_) => {
+                    self.counters.transfer_errors += 1;
+                    return None;
+                }
+            }
+        }
+    }
+
+    /// Next valid controller state, if any.
+    pub fn next_state(&mut self) -> Option<ControllerState> {
+        loop {
+            match self.state.receive() {
+                Ok(Some(s)) => {
+                    let v: ControllerState = *s.payload();
+                    if v.validate().is_ok() {
+                        return Some(v);
+                    }
+                    self.counters.invalid += 1;
+                }
+                Ok(None) => return None,
+                Err(_) => {
+                    self.counters.transfer_errors += 1;
+                    return None;
+                }
+            }
+        }
+    }
+
+    /// Next valid gripper command, if any.
+    pub fn next_gripper(&mut self) -> Option<GripperCommand> {
+        loop {
+            match self.gripper.receive() {
+                Ok(Some(s)) => {
+                    let v: GripperCommand = *s.payload();
+                    if v.validate().is_ok() {
+                        return Some(v);
+                    }
+                    self.counters.invalid += 1;
+                }
+                Ok(None) => return None,
+                Err(_) => {
+                    self.counters.transfer_errors += 1;
+                    return None;
+                }
+            }
+        }
+    }
+}

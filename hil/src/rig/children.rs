@@ -1,0 +1,135 @@
+//! Child processes of a rig run (`lbr-controller`, `lbr-planner run`): started with their output
+//! captured to files in the report folder, stopped cleanly.
+//!
+//! Guarantees: a [`ChildProc`] is always reaped — [`ChildProc::stop`] sends SIGTERM, waits up to
+//! its grace period and then sends SIGKILL; dropping a `ChildProc` does the same, so an early
+//! return or a panic in the rig never leaves an orphan that keeps a UDP port or an iceoryx2
+//! service alive.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// How a child ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopOutcome {
+    /// It had already exited by itself before it was asked to stop.
+    AlreadyExited(Option<i32>),
+    /// It exited within the grace period after SIGTERM (exit code, if any).
+    Terminated(Option<i32>),
+    /// It ignored SIGTERM and was killed.
+    Killed,
+}
+
+/// A running child process with captured stdout/stderr.
+#[derive(Debug)]
+pub struct ChildProc {
+    name: String,
+    child: Option<Child>,
+    grace: Duration,
+    stdout: PathBuf,
+    stderr: PathBuf,
+}
+
+fn code(s: ExitStatus) -> Option<i32> {
+    s.code()
+}
+
+impl ChildProc {
+    /// Starts `program` with `args`; stdout and stderr go to `<dir>/<name>.stdout.log` and
+    /// `<dir>/<name>.stderr.log`. `grace` is the SIGTERM → SIGKILL wait.
+    pub fn spawn(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        dir: &Path,
+        grace: Duration,
+    ) -> Result<Self, String> {
+        let stdout = dir.join(format!("{name}.stdout.log"));
+        let stderr = dir.join(format!("{name}.stderr.log"));
+        let out = File::create(&stdout).map_err(|e| format!("{}: {e}", stdout.display()))?;
+        let err = File::create(&stderr).map_err(|e| format!("{}: {e}", stderr.display()))?;
+        let child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::from(out))
+            .stderr(Stdio::from(err))
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e}", program.display()))?;
+        Ok(Self {
+            name: name.to_string(),
+            child: Some(child),
+            grace,
+            stdout,
+            stderr,
+        })
+    }
+
+    /// Short name ("controller", "planner").
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Process id, if still owned.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
+    /// Path of the captured stderr.
+    pub fn stderr_path(&self) -> &Path {
+        &self.stderr
+    }
+
+    /// Path of the captured stdout.
+    pub fn stdout_path(&self) -> &Path {
+        &self.stdout
+    }
+
+    /// `Some(exit code)` if the child has exited (code `None` = killed by a signal).
+    pub fn exited(&mut self) -> Option<Option<i32>> {
+        let c = self.child.as_mut()?;
+        match c.try_wait() {
+            Ok(Some(s)) => Some(code(s)),
+            _ => None,
+        }
+    }
+
+    /// The last `n` non-empty lines of the captured stderr (for failure messages).
+    pub fn stderr_tail(&self, n: usize) -> String {
+        let text = std::fs::read_to_string(&self.stderr).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        let start = lines.len().saturating_sub(n);
+        lines.get(start..).unwrap_or_default().join(" | ")
+    }
+
+    /// SIGTERM, wait up to the grace period, then SIGKILL; always reaps the child.
+    pub fn stop(&mut self) -> Option<StopOutcome> {
+        let mut child = self.child.take()?;
+        if let Ok(Some(s)) = child.try_wait() {
+            return Some(StopOutcome::AlreadyExited(code(s)));
+        }
+        if let Ok(pid) = libc::pid_t::try_from(child.id()) {
+            // SAFETY: kill(2) with a pid we own and have not reaped yet (so it cannot have been
+            // reused) and a valid signal number; it has no memory effects.
+            let _ = unsafe { libc::kill(pid, libc::SIGTERM) };
+        }
+        let end = Instant::now() + self.grace;
+        while Instant::now() < end {
+            match child.try_wait() {
+                Ok(Some(s)) => return Some(StopOutcome::Terminated(code(s))),
+                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+                Err(_) => break,
+            }
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        Some(StopOutcome::Killed)
+    }
+}
+
+impl Drop for ChildProc {
+    fn drop(&mut self) {
+        let _ = self.stop();
+    }
+}

@@ -1,0 +1,941 @@
+//! The hardware-in-the-loop rig: one grasp-and-place trial with the real `lbr-controller` and
+//! `lbr-planner run` processes against the in-process mock robot, world, gripper and camera
+//! (issue 7 "lbr-hil run"; DESIGN.md "Processes and data flow").
+//!
+//! One trial ([`run_trial`]):
+//! 1. writes the run's own `controller.toml` / `planner.toml` into the report folder (the
+//!    shipped files with the run's iceoryx2 prefix, and the planner's place set to the scene's
+//!    place box), so every run is reproducible from its folder;
+//! 2. starts the [`MockRobot`] on loopback (free ports), then the controller (pointed at the
+//!    mock, `--rt try`) and the planner, their output captured to `<name>.{stdout,stderr}.log`;
+//! 3. waits for MONITORING_READY, starts the FRI overlay, waits for COMMANDING_ACTIVE and for
+//!    the first `controller/state` and `planner/status`;
+//! 4. starts scene time and the vision stand-in, sends "Please grasp the <object>" on
+//!    `planner/command`, and runs the world loop every [`WORLD_PERIOD`]: TCP pose = FK of the
+//!    mock's measured q times the planner's TCP offset, gripper commands from the planner, the
+//!    gripper's grasp/place physics, the grasped object's mass onto the simulated robot, and the
+//!    trace for the report;
+//! 5. ends on planner Done/Failed, a safety stop, an FRI session loss, a child exiting, the
+//!    timeout or an external stop request, stops the children (SIGTERM, wait, SIGKILL), and
+//!    writes the report folder.
+//!
+//! Success is judged by the world, not by the planner: grasped and placed are the gripper's
+//! events, and a trial with a safety stop or a session loss is a failure even if the object
+//! ended in the box.
+
+pub mod bus;
+pub mod children;
+
+use std::collections::HashMap;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use lbrgrasp_shared::fri::{SafetyState, SessionState};
+use lbrgrasp_shared::msg::{self, FailureCode, PlannerCommand, TaskStateCode};
+use lbrgrasp_shared::{dynamics, JointVector, Model};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use self::bus::RigBus;
+use self::children::{ChildProc, StopOutcome};
+use crate::gripper::{Gripper, GripperCommand, GripperEventKind};
+use crate::report::{self, ReportFiles, RunEvent, RunRecord, Sample};
+use crate::robot::recorder::Direction;
+use crate::robot::{Counters, HilConfig, MockRobot, MockRobotHandle, RobotState};
+use crate::scene::{MotionKind, ObjectKind, ObjectMotion, Scene, SceneFileConfig};
+use crate::vision::{spawn_ipc, SceneClock, VisionIpcStats, VisionSim};
+
+/// Period of the world loop (gripper, payload, trace): 2 ms, well above the gripper's 100 Hz.
+pub const WORLD_PERIOD: Duration = Duration::from_millis(2);
+/// Trace sample period in s.
+const SAMPLE_PERIOD_S: f64 = 0.01;
+/// Period in s of draining the mock robot's recorder for reply latencies.
+const LATENCY_PERIOD_S: f64 = 0.1;
+/// Longest wait for the controller to bring the session to MONITORING_READY and then
+/// COMMANDING_ACTIVE, and for the first planner status.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
+/// SIGTERM → SIGKILL grace of the children (the controller brings the arm to rest first).
+const CHILD_GRACE: Duration = Duration::from_secs(5);
+/// A planner target that moves by more than this (m) during the approach counts as a replan.
+const REPLAN_TARGET_STEP_M: f64 = 1e-3;
+
+/// Where the rig finds the binaries and configuration files.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RigPaths {
+    /// Folder holding `lbr-controller` and `lbr-planner` (normally target/<profile>/).
+    pub bin_dir: PathBuf,
+    /// Folder holding `controller.toml`, `planner.toml`, `scene.toml` and `hil.toml`.
+    pub config_dir: PathBuf,
+}
+
+impl RigPaths {
+    /// Resolves the folders: explicit values win; otherwise the binaries are next to the
+    /// current executable (one level up when it runs from `target/<profile>/deps/`, as test
+    /// binaries do), and the configuration is `./config`, else `<bin_dir>/../../config` (the
+    /// repository's `config/` seen from `target/<profile>/`).
+    pub fn locate(bin_dir: Option<PathBuf>, config_dir: Option<PathBuf>) -> Result<Self, String> {
+        let bin_dir = match bin_dir {
+            Some(d) => d,
+            None => {
+                let exe = std::env::current_exe()
+                    .map_err(|e| format!("cannot locate the current executable: {e}"))?;
+                let dir = exe
+                    .parent()
+                    .map(Path::to_path_buf)
+                    .ok_or("current executable has no folder")?;
+                if dir.file_name().is_some_and(|n| n == "deps") {
+                    dir.parent().map(Path::to_path_buf).unwrap_or(dir)
+                } else {
+                    dir
+                }
+            }
+        };
+        let config_dir = match config_dir {
+            Some(d) => d,
+            None => {
+                let here = PathBuf::from("config");
+                let from_bin = bin_dir.join("../../config");
+                if here.join("scene.toml").is_file() {
+                    here
+                } else if from_bin.join("scene.toml").is_file() {
+                    from_bin
+                } else {
+                    return Err("cannot find the config folder (tried ./config and \
+                                <bin_dir>/../../config); pass --config-dir"
+                        .into());
+                }
+            }
+        };
+        Ok(Self {
+            bin_dir,
+            config_dir,
+        })
+    }
+
+    /// Path of binary `name` in [`RigPaths::bin_dir`], checked to exist.
+    pub fn binary(&self, name: &str) -> Result<PathBuf, String> {
+        let p = self.bin_dir.join(name);
+        if p.is_file() {
+            Ok(p)
+        } else {
+            Err(format!(
+                "{} not found (build it: cargo build --release -p {})",
+                p.display(),
+                match name {
+                    "lbr-controller" => "lbrgrasp-controller",
+                    _ => "lbrgrasp-planner",
+                }
+            ))
+        }
+    }
+}
+
+/// One trial to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialSpec {
+    /// Run name (folder name, part of the IPC prefix).
+    pub name: String,
+    /// Target object.
+    pub object: ObjectKind,
+    /// How it moves.
+    pub motion: MotionKind,
+    /// Speed override in m/s (`None` = drawn from the scene config's range).
+    pub speed_mps: Option<f64>,
+    /// Factor applied to the (drawn or given) speed, dimensionless.
+    pub speed_scale: f64,
+    /// Seed of the scene motion and the vision stand-in.
+    pub seed: u64,
+    /// Longest trial time in s from the command to Done.
+    pub timeout_s: f64,
+    /// Report folder.
+    pub out_dir: PathBuf,
+}
+
+/// Figures of one trial beyond the [`RunRecord`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialResult {
+    /// Everything the report shows.
+    pub record: RunRecord,
+    /// The files written (absent if writing the report failed; see `report_error`).
+    pub report: Option<ReportFiles>,
+    /// Why the report could not be written.
+    pub report_error: Option<String>,
+    /// Mock robot counters at the end.
+    pub robot: Counters,
+    /// Whether the mock robot went into a safety stop.
+    pub safety_stop: bool,
+    /// Times commanding ended for a reason other than the rig's own stop (FRI session loss).
+    pub session_losses: u64,
+    /// Vision stand-in counters.
+    pub vision: VisionIpcStats,
+    /// Largest controller cycle compute time in ns reported on `controller/state`.
+    pub controller_cycle_max_ns: u64,
+    /// Segments the controller rejected.
+    pub controller_rejections: u64,
+    /// Wall time of the trial in s, set-up and report included.
+    pub wall_s: f64,
+}
+
+impl TrialResult {
+    /// Grasped, placed, no safety stop and no session loss.
+    pub fn succeeded(&self) -> bool {
+        self.record.succeeded() && !self.safety_stop && self.session_losses == 0
+    }
+}
+
+/// A run-unique iceoryx2 prefix (≤ 64 characters of `[A-Za-z0-9_.-]`).
+pub fn ipc_prefix(name: &str) -> String {
+    let clean: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    let mut p = format!("lbrhil-{}-{clean}", std::process::id());
+    p.truncate(64);
+    p.trim_end_matches('-').to_string()
+}
+
+/// A loopback UDP port that is free right now (bound and released; the small race with other
+/// processes is acceptable on a test host).
+fn free_udp_port() -> Result<u16, String> {
+    let s = UdpSocket::bind("127.0.0.1:0").map_err(|e| format!("no free UDP port: {e}"))?;
+    s.local_addr()
+        .map(|a| a.port())
+        .map_err(|e| format!("no free UDP port: {e}"))
+}
+
+fn read_table(path: &Path) -> Result<toml::Table, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.parse::<toml::Table>()
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn sub_table<'a>(t: &'a mut toml::Table, key: &str) -> Result<&'a mut toml::Table, String> {
+    let v = t
+        .entry(key.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    v.as_table_mut()
+        .ok_or_else(|| format!("`{key}` must be a table"))
+}
+
+fn floats(v: Option<&toml::Value>) -> Option<Vec<f64>> {
+    v?.as_array()?
+        .iter()
+        .map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
+        .collect()
+}
+
+/// The run's configuration files and what the rig needs from them.
+struct RunConfigs {
+    controller_toml: PathBuf,
+    planner_toml: PathBuf,
+    /// TCP in the flange frame (the planner's `[tcp]`).
+    flange_t_tcp: Isometry3<f64>,
+}
+
+/// Writes the run's `controller.toml` and `planner.toml` into `dir`.
+fn write_run_configs(
+    paths: &RigPaths,
+    dir: &Path,
+    prefix: &str,
+    scene: &SceneFileConfig,
+    object: ObjectKind,
+) -> Result<RunConfigs, String> {
+    // Controller: the shipped file (all keys optional) with the run's prefix.
+    let shipped = paths.config_dir.join("controller.toml");
+    let mut ctrl = if shipped.is_file() {
+        read_table(&shipped)?
+    } else {
+        toml::Table::new()
+    };
+    sub_table(&mut ctrl, "ipc")?.insert("prefix".into(), prefix.into());
+    let controller_toml = dir.join("controller.toml");
+    report::write_atomic(&controller_toml, ctrl.to_string().as_bytes())
+        .map_err(|e| e.to_string())?;
+
+    // Planner: prefix, and the place box of this scene as the default place (object origin
+    // just above the box floor, so the release height is within the box's drop tolerance).
+    let mut plan = read_table(&paths.config_dir.join("planner.toml"))?;
+    plan.insert("prefix".into(), prefix.into());
+    let default_place = plan
+        .get("default_place")
+        .and_then(toml::Value::as_str)
+        .ok_or("planner.toml: `default_place` missing")?
+        .to_string();
+    let [cx, cy, cz] = scene.scene.place.center_m;
+    let z = cz + 0.5 * object.spec().size_m[2] + 0.01;
+    let places = sub_table(&mut plan, "places")?;
+    let place = sub_table(places, &default_place)?;
+    place.insert(
+        "position".into(),
+        toml::Value::Array(vec![cx.into(), cy.into(), z.into()]),
+    );
+    place.insert("yaw".into(), 0.0.into());
+    let tcp = plan.get("tcp").and_then(toml::Value::as_table);
+    let pos = floats(tcp.and_then(|t| t.get("position"))).unwrap_or(vec![0.0, 0.0, 0.15]);
+    let yaw = tcp
+        .and_then(|t| t.get("yaw"))
+        .and_then(toml::Value::as_float)
+        .unwrap_or(0.0);
+    let [px, py, pz] = <[f64; 3]>::try_from(pos.as_slice())
+        .map_err(|_| "planner.toml: tcp.position needs 3 numbers")?;
+    let planner_toml = dir.join("planner.toml");
+    report::write_atomic(&planner_toml, plan.to_string().as_bytes()).map_err(|e| e.to_string())?;
+    Ok(RunConfigs {
+        controller_toml,
+        planner_toml,
+        flange_t_tcp: Isometry3::from_parts(
+            Translation3::new(px, py, pz),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        ),
+    })
+}
+
+/// Mock robot settings of a run: the shipped `[mock_fri]` on free loopback ports, overlay
+/// started by the rig, recorder without bytes (latencies only).
+fn robot_config(paths: &RigPaths, controller_port: u16) -> Result<HilConfig, String> {
+    let p = paths.config_dir.join("hil.toml");
+    let mut cfg = if p.is_file() {
+        let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        HilConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?
+    } else {
+        HilConfig::default()
+    };
+    let m = &mut cfg.mock_fri;
+    m.listen = "127.0.0.1:0".into();
+    m.client = format!("127.0.0.1:{controller_port}");
+    m.session.auto_overlay_after_ms = None;
+    m.recorder.keep_bytes = false;
+    m.recorder.capacity = 200_000;
+    m.validate()?;
+    Ok(cfg)
+}
+
+fn state_name(code: u32) -> String {
+    TaskStateCode::try_from(code).map_or_else(|_| format!("state {code}"), |s| format!("{s:?}"))
+}
+
+/// Mutable bookkeeping of the world loop.
+struct Trial {
+    record: RunRecord,
+    scene_clock: Option<SceneClock>,
+    last_state: Option<u32>,
+    last_target: Option<[f64; 3]>,
+    last_segment: u64,
+    q_d: Option<[f64; 7]>,
+    controller_cycle_max_ns: u64,
+    controller_rejections: u64,
+    supervisor_flags: u32,
+    sent_ns: HashMap<u32, u64>,
+    miss: Option<String>,
+    placed_error: Option<String>,
+}
+
+impl Trial {
+    fn t(&self) -> f64 {
+        self.scene_clock.map_or(0.0, |c| c.now_s())
+    }
+
+    fn event(&mut self, progress: &mut dyn FnMut(&str), kind: &str, detail: String) {
+        let t_s = self.t();
+        progress(&format!("[{t_s:7.2} s] {kind}: {detail}"));
+        self.record.events.push(RunEvent {
+            t_s,
+            kind: kind.into(),
+            detail,
+        });
+    }
+}
+
+/// Why the world loop ended.
+enum End {
+    Done,
+    Failed(String),
+}
+
+/// Runs one trial; see the module documentation. `Err` only for set-up problems that make the
+/// trial meaningless (missing binary or config); everything that goes wrong once the rig runs is
+/// a failed trial with its reason in `record.outcome.failure`.
+pub fn run_trial(
+    paths: &RigPaths,
+    spec: &TrialSpec,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<TrialResult, String> {
+    let wall = Instant::now();
+    let controller_bin = paths.binary("lbr-controller")?;
+    let planner_bin = paths.binary("lbr-planner")?;
+    let scene_cfg =
+        SceneFileConfig::load(&paths.config_dir.join("scene.toml")).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&spec.out_dir)
+        .map_err(|e| format!("{}: {e}", spec.out_dir.display()))?;
+    let prefix = ipc_prefix(&spec.name);
+    let cfgs = write_run_configs(paths, &spec.out_dir, &prefix, &scene_cfg, spec.object)?;
+    let controller_port = free_udp_port()?;
+    let robot_cfg = robot_config(paths, controller_port)?;
+
+    // The scene: the drawn speed times the scale (an explicit speed replaces the drawn one).
+    let drawn = ObjectMotion::new(
+        &scene_cfg.scene,
+        spec.object.spec(),
+        spec.motion,
+        spec.speed_mps,
+        spec.seed,
+    )
+    .speed_mps();
+    let speed =
+        (spec.speed_scale != 1.0 || spec.speed_mps.is_some()).then_some(drawn * spec.speed_scale);
+    let scene = Arc::new(Mutex::new(Scene::single(
+        &scene_cfg.scene,
+        spec.object,
+        spec.motion,
+        speed,
+        spec.seed,
+    )));
+    let speed_now = scene
+        .lock()
+        .map(|s| s.objects.first().map_or(0.0, |o| o.motion.speed_mps()))
+        .unwrap_or(0.0);
+
+    let mut trial = Trial {
+        record: RunRecord {
+            name: spec.name.clone(),
+            object: spec.object.phrase().to_string(),
+            motion: spec.motion.name().to_string(),
+            seed: spec.seed,
+            ..RunRecord::default()
+        },
+        scene_clock: None,
+        last_state: None,
+        last_target: None,
+        last_segment: 0,
+        q_d: None,
+        controller_cycle_max_ns: 0,
+        controller_rejections: 0,
+        supervisor_flags: 0,
+        sent_ns: HashMap::new(),
+        miss: None,
+        placed_error: None,
+    };
+    trial.event(
+        progress,
+        "start",
+        format!(
+            "{} {} at {speed_now:.3} m/s, seed {}, prefix {prefix}",
+            spec.object.phrase(),
+            spec.motion.name(),
+            spec.seed
+        ),
+    );
+
+    let mut robot = MockRobot::spawn(robot_cfg.mock_fri).map_err(|e| e.to_string())?;
+    let mut bus = RigBus::open(&prefix)?;
+    let robot_addr = robot.local_addr();
+    let mut controller = ChildProc::spawn(
+        "controller",
+        &controller_bin,
+        &[
+            "--robot".into(),
+            robot_addr.to_string(),
+            "--port".into(),
+            controller_port.to_string(),
+            "--bind".into(),
+            "127.0.0.1".into(),
+            "--rt".into(),
+            "try".into(),
+            "--config".into(),
+            cfgs.controller_toml.display().to_string(),
+            "--ipc-prefix".into(),
+            prefix.clone(),
+        ],
+        &spec.out_dir,
+        CHILD_GRACE,
+    )?;
+    let mut planner = ChildProc::spawn(
+        "planner",
+        &planner_bin,
+        &[
+            "run".into(),
+            "--config".into(),
+            cfgs.planner_toml.display().to_string(),
+            "--prefix".into(),
+            prefix.clone(),
+        ],
+        &spec.out_dir,
+        CHILD_GRACE,
+    )?;
+
+    let model = Model::iiwa14();
+    let mut vision = None;
+    let end = match startup(&robot, &mut bus, &mut [&mut controller, &mut planner], stop) {
+        Err(why) => End::Failed(why),
+        Ok(()) => {
+            trial.event(
+                progress,
+                "rig",
+                "COMMANDING_ACTIVE, controller and planner up".into(),
+            );
+            let clock = SceneClock::start_now();
+            trial.scene_clock = Some(clock);
+            match spawn_ipc(
+                &prefix,
+                VisionSim::new(scene_cfg.vision, spec.seed),
+                Arc::clone(&scene),
+                clock,
+            ) {
+                Err(e) => End::Failed(e.to_string()),
+                Ok(v) => {
+                    vision = Some(v);
+                    world_loop(
+                        &mut WorldIo {
+                            robot: &robot,
+                            bus: &mut bus,
+                            children: [&mut controller, &mut planner],
+                            scene: &scene,
+                            gripper: Gripper::new(scene_cfg.gripper),
+                            model: &model,
+                            flange_t_tcp: cfgs.flange_t_tcp,
+                            stop,
+                            timeout_s: spec.timeout_s,
+                        },
+                        &mut trial,
+                        progress,
+                    )
+                }
+            }
+        }
+    };
+
+    // Stop in dependency order: the planner (no new segments), the controller (damped stop
+    // while the robot still answers), the camera, then the robot.
+    let vision_stats = vision
+        .map(|v| v.stop().unwrap_or_default())
+        .unwrap_or_default();
+    for c in [&mut planner, &mut controller] {
+        let how = c.stop();
+        let detail = match how {
+            Some(StopOutcome::Terminated(code)) => format!("stopped (exit {code:?})"),
+            Some(StopOutcome::AlreadyExited(code)) => format!("had exited (exit {code:?})"),
+            Some(StopOutcome::Killed) => "ignored SIGTERM, killed".into(),
+            None => "not running".into(),
+        };
+        trial.record.events.push(RunEvent {
+            t_s: trial.t(),
+            kind: format!("{}_exit", c.name()),
+            detail,
+        });
+    }
+    drain_latencies(&robot, &mut trial);
+    let final_state = robot.state();
+    robot.stop();
+
+    let safety_stop = final_state.counters.safety_stops > 0;
+    let session_losses = final_state.counters.commanding_aborts;
+    let outcome = &mut trial.record.outcome;
+    outcome.failure = match end {
+        End::Failed(why) => Some(why),
+        End::Done => None,
+    };
+    if outcome.failure.is_none() {
+        outcome.failure = if safety_stop {
+            Some(format!(
+                "safety stop of the robot ({:?})",
+                final_state.last_abort
+            ))
+        } else if session_losses > 0 {
+            Some(format!("FRI session lost ({:?})", final_state.last_abort))
+        } else if !outcome.grasped {
+            Some(
+                trial
+                    .miss
+                    .clone()
+                    .unwrap_or_else(|| "planner done but nothing grasped".into()),
+            )
+        } else if !outcome.placed {
+            Some(
+                trial
+                    .placed_error
+                    .clone()
+                    .unwrap_or_else(|| "planner done but object not released".into()),
+            )
+        } else {
+            None
+        };
+    }
+    trial.record.events.push(RunEvent {
+        t_s: trial.t(),
+        kind: "rig".into(),
+        detail: format!(
+            "robot counters {:?}; vision {:?}; bus {:?}",
+            final_state.counters, vision_stats, bus.counters
+        ),
+    });
+    let (report, report_error) = match report::write_report(&trial.record, &spec.out_dir) {
+        Ok(f) => (Some(f), None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    Ok(TrialResult {
+        record: trial.record,
+        report,
+        report_error,
+        robot: final_state.counters,
+        safety_stop,
+        session_losses,
+        vision: vision_stats,
+        controller_cycle_max_ns: trial.controller_cycle_max_ns,
+        controller_rejections: trial.controller_rejections,
+        wall_s: wall.elapsed().as_secs_f64(),
+    })
+}
+
+fn child_failure(children: &mut [&mut ChildProc]) -> Option<String> {
+    children.iter_mut().find_map(|c| {
+        c.exited()
+            .map(|code| format!("{} exited (code {code:?}): {}", c.name(), c.stderr_tail(3)))
+    })
+}
+
+/// Brings the FRI session to COMMANDING_ACTIVE and waits until both children talk.
+fn startup(
+    robot: &MockRobotHandle,
+    bus: &mut RigBus,
+    children: &mut [&mut ChildProc],
+    stop: &AtomicBool,
+) -> Result<(), String> {
+    let deadline = Instant::now() + STARTUP_TIMEOUT;
+    let mut overlay_requested = false;
+    let mut have_state = false;
+    let mut have_status = false;
+    loop {
+        if let Some(why) = child_failure(children) {
+            return Err(format!("during start-up: {why}"));
+        }
+        if stop.load(Ordering::Acquire) {
+            return Err("interrupted during start-up".into());
+        }
+        let s = robot.state();
+        if s.session == SessionState::MonitoringReady && !overlay_requested {
+            robot.start_overlay();
+            overlay_requested = true;
+        }
+        have_state |= bus.next_state().is_some();
+        while bus.next_status().is_some() {
+            have_status = true;
+        }
+        if s.session == SessionState::CommandingActive && have_state && have_status {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            return Err(format!(
+                "start-up timeout after {} s: session {:?}, quality {:?}, controller state {}, \
+                 planner status {}",
+                STARTUP_TIMEOUT.as_secs(),
+                s.session,
+                s.quality.quality,
+                if have_state { "seen" } else { "never seen" },
+                if have_status { "seen" } else { "never seen" },
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Everything the world loop drives.
+struct WorldIo<'a> {
+    robot: &'a MockRobotHandle,
+    bus: &'a mut RigBus,
+    children: [&'a mut ChildProc; 2],
+    scene: &'a Mutex<Scene>,
+    gripper: Gripper,
+    model: &'a Model,
+    flange_t_tcp: Isometry3<f64>,
+    stop: &'a AtomicBool,
+    timeout_s: f64,
+}
+
+fn tcp_pose(model: &Model, flange_t_tcp: &Isometry3<f64>, q: &[f64; 7]) -> Isometry3<f64> {
+    dynamics::flange_pose(model, &JointVector::from(*q)) * flange_t_tcp
+}
+
+/// Reply latencies (robot send → matching client reply, both stamped by the robot thread) from
+/// the recorder since the last call.
+fn drain_latencies(robot: &MockRobotHandle, trial: &mut Trial) {
+    let mut newest = 0;
+    for e in robot.take_events() {
+        newest = newest.max(e.host_ns);
+        match e.direction {
+            Direction::Sent => {
+                if let Some(s) = e.sequence_counter {
+                    trial.sent_ns.insert(s, e.host_ns);
+                }
+            }
+            Direction::Received => {
+                if let Some(sent) = e
+                    .reflected_sequence_counter
+                    .and_then(|r| trial.sent_ns.remove(&r))
+                {
+                    trial
+                        .record
+                        .cycle_latency_s
+                        .push(e.host_ns.saturating_sub(sent) as f64 * 1e-9);
+                }
+            }
+        }
+    }
+    // Messages never answered within a second will not be: forget them.
+    trial
+        .sent_ns
+        .retain(|_, t| newest.saturating_sub(*t) < 1_000_000_000);
+}
+
+fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(&str)) -> End {
+    let phrase = trial.record.object.clone();
+    let text = format!("Please grasp the {phrase}");
+    let command = match PlannerCommand::new(1, &text) {
+        Ok(c) => c,
+        Err(e) => return End::Failed(format!("command text: {e:?}")),
+    };
+    let mut command_sent = false;
+    let mut next_sample = 0.0;
+    let mut next_latency = 0.0;
+    let mut payload_object: Option<usize> = None;
+    let mut next_tick = Instant::now();
+    let commanding_entries = io.robot.state().counters.commanding_entries;
+    loop {
+        next_tick += WORLD_PERIOD;
+        let t = trial.t();
+        if !command_sent {
+            if io.bus.send_command(command) > 0 {
+                command_sent = true;
+                trial.event(progress, "command", format!("\"{text}\""));
+            } else if t > 5.0 {
+                return End::Failed("the planner never subscribed to planner/command".into());
+            }
+        }
+        let s: RobotState = io.robot.state();
+        if s.safety != SafetyState::NormalOperation || s.counters.safety_stops > 0 {
+            return End::Failed(format!("safety stop of the robot ({:?})", s.last_abort));
+        }
+        if s.session != SessionState::CommandingActive
+            || s.counters.commanding_entries != commanding_entries
+        {
+            return End::Failed(format!(
+                "FRI session lost: {:?} ({:?})",
+                s.session, s.last_abort
+            ));
+        }
+        if let Some(why) = child_failure(&mut io.children) {
+            return End::Failed(why);
+        }
+        if io.stop.load(Ordering::Acquire) {
+            return End::Failed("interrupted".into());
+        }
+        if t > io.timeout_s {
+            return End::Failed(format!(
+                "timeout after {:.0} s in {}",
+                io.timeout_s,
+                trial.last_state.map_or("no state".into(), state_name)
+            ));
+        }
+
+        while let Some(c) = io.bus.next_state() {
+            trial.q_d = Some(c.q_d);
+            trial.controller_cycle_max_ns = trial.controller_cycle_max_ns.max(c.cycle_max_ns);
+            trial.controller_rejections = c.rejections;
+            if c.supervisor_flags != 0 && c.supervisor_flags != trial.supervisor_flags {
+                trial.event(
+                    progress,
+                    "supervisor",
+                    format!("fault flags {:#x}", c.supervisor_flags),
+                );
+            }
+            trial.supervisor_flags = c.supervisor_flags;
+        }
+
+        // The gripper: commands from the planner, physics at the TCP.
+        let tcp = tcp_pose(io.model, &io.flange_t_tcp, &s.q);
+        while let Some(g) = io.bus.next_gripper() {
+            let cmd = if g.action == msg::GripperCommand::CLOSE {
+                GripperCommand::Close { force_n: g.force_n }
+            } else {
+                GripperCommand::Open
+            };
+            io.gripper.command(cmd);
+            trial.event(progress, "gripper_command", format!("{cmd:?}"));
+        }
+        let (gripper_event, payload, object_m) = {
+            let mut scene = io.scene.lock().unwrap_or_else(|p| p.into_inner());
+            let ev = io.gripper.step(t, &tcp, &mut scene);
+            let payload = io.gripper.payload(&scene);
+            let object_m = scene
+                .object_pose(0, t)
+                .map(|p| [p.translation.x, p.translation.y, p.translation.z]);
+            (ev, payload, object_m)
+        };
+        if let Some(ev) = gripper_event {
+            on_gripper_event(trial, progress, &ev.kind, ev.t_s);
+        }
+        if payload.map(|p| p.object) != payload_object {
+            match payload {
+                Some(p) => {
+                    let com = io
+                        .flange_t_tcp
+                        .transform_point(&Point3::from(p.com_in_tcp_m));
+                    io.robot.set_payload(p.mass_kg, [com.x, com.y, com.z]);
+                    trial.event(
+                        progress,
+                        "payload",
+                        format!("{:.2} kg on the flange", p.mass_kg),
+                    );
+                }
+                None => {
+                    io.robot.set_payload(0.0, [0.0; 3]);
+                    trial.event(progress, "payload", "removed".into());
+                }
+            }
+            payload_object = payload.map(|p| p.object);
+        }
+
+        // The planner's story.
+        while let Some(st) = io.bus.next_status() {
+            if let Some(end) = on_status(trial, progress, &st) {
+                return end;
+            }
+        }
+
+        if t >= next_sample {
+            next_sample = t + SAMPLE_PERIOD_S;
+            trial.record.samples.push(Sample {
+                t_s: t,
+                q_rad: s.q,
+                q_d_rad: trial.q_d.unwrap_or(s.q),
+                tcp_m: [tcp.translation.x, tcp.translation.y, tcp.translation.z],
+                object_m,
+                fri_quality: s.quality.quality.to_wire() as u8,
+            });
+        }
+        if t >= next_latency {
+            next_latency = t + LATENCY_PERIOD_S;
+            drain_latencies(io.robot, trial);
+        }
+        let now = Instant::now();
+        if next_tick > now {
+            std::thread::sleep(next_tick - now);
+        } else {
+            next_tick = now;
+        }
+    }
+}
+
+fn on_gripper_event(
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+    kind: &GripperEventKind,
+    t_s: f64,
+) {
+    let detail = match kind {
+        GripperEventKind::Grasped { check, .. } => {
+            trial.record.outcome.grasped = true;
+            trial.record.outcome.time_to_grasp_s.get_or_insert(t_s);
+            format!(
+                "grasped: position error {:.1} mm, yaw error {:.3} rad, relative speed {:.3} m/s",
+                check.position_error_m * 1e3,
+                check.yaw_error_rad,
+                check.relative_speed_mps
+            )
+        }
+        GripperEventKind::Missed { reason, check, .. } => {
+            let why = match check {
+                Some(c) => format!(
+                    "grasp missed ({reason:?}): position error {:.1} mm, yaw error {:.3} rad, \
+                     tilt {:.3} rad, relative speed {:.3} m/s",
+                    c.position_error_m * 1e3,
+                    c.yaw_error_rad,
+                    c.tilt_rad,
+                    c.relative_speed_mps
+                ),
+                None => format!("grasp missed ({reason:?})"),
+            };
+            trial.miss.get_or_insert(why.clone());
+            why
+        }
+        GripperEventKind::Slipped {
+            force_n,
+            required_n,
+            ..
+        } => {
+            let why = format!("object slipped: grip {force_n:.0} N < {required_n:.0} N needed");
+            trial.miss.get_or_insert(why.clone());
+            why
+        }
+        GripperEventKind::Placed { error_m, .. } => {
+            trial.record.outcome.placed = true;
+            format!("placed {:.1} mm from the place centre", error_m * 1e3)
+        }
+        GripperEventKind::Dropped {
+            error_m,
+            drop_height_m,
+            ..
+        } => {
+            let why = format!(
+                "dropped outside the place tolerance: {:.1} mm from the centre, {:.1} mm high",
+                error_m * 1e3,
+                drop_height_m * 1e3
+            );
+            trial.placed_error.get_or_insert(why.clone());
+            why
+        }
+    };
+    trial.event(progress, "gripper", detail);
+}
+
+/// Handles one planner status; `Some` ends the trial.
+fn on_status(
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+    st: &msg::PlannerStatus,
+) -> Option<End> {
+    let message = st.message.as_str().unwrap_or("").to_string();
+    if st.segment_id != trial.last_segment {
+        trial.last_segment = st.segment_id;
+        if st.last_solve_s.is_finite() && st.last_solve_s > 0.0 {
+            trial.record.solve_times_s.push(st.last_solve_s);
+        }
+    }
+    let approach = st.state == TaskStateCode::Approach as u32;
+    if approach && st.target_position.iter().any(|v| *v != 0.0) {
+        if let Some(prev) = trial.last_target {
+            let step = Vector3::from(st.target_position) - Vector3::from(prev);
+            if step.norm() > REPLAN_TARGET_STEP_M {
+                trial.record.outcome.replans += 1;
+            }
+        }
+        trial.last_target = Some(st.target_position);
+    }
+    if trial.last_state != Some(st.state) {
+        trial.last_state = Some(st.state);
+        let p = st.target_position;
+        trial.event(
+            progress,
+            "planner",
+            format!(
+                "{} (target [{:.3}, {:.3}, {:.3}] m) {message}",
+                state_name(st.state),
+                p[0],
+                p[1],
+                p[2]
+            ),
+        );
+    }
+    if st.in_reply_to == 1 && st.failure != FailureCode::None as u32 {
+        return Some(End::Failed(format!(
+            "planner refused the command: {message}"
+        )));
+    }
+    match TaskStateCode::try_from(st.state) {
+        Ok(TaskStateCode::Done) => Some(End::Done),
+        Ok(TaskStateCode::Failed) => Some(End::Failed(format!("planner failed: {message}"))),
+        _ => None,
+    }
+}

@@ -1,0 +1,104 @@
+//! CI's short campaign (issue 7 "Must show"): `lbr-hil campaign --trials 3 --json` on the full
+//! rig — mock robot, scene, gripper and vision stand-in in `lbr-hil`, the real `lbr-controller`
+//! and `lbr-planner run` as child processes over real UDP and iceoryx2 — must grasp and place in
+//! every trial, replan in every moving trial, with no safety stop and no FRI session loss (the
+//! rig turns either into a trial failure with its reason, so `failure == null` covers both).
+//!
+//! The three trials are the campaign's first: orange drill on the linear conveyor, blue block on
+//! the turntable, orange block carried by hand (random walk). Runtime ≈ 1–2 min after the
+//! release build.
+
+use std::process::Command;
+
+use lbrgrasp_tests::{release_binaries, repo_root, target_dir};
+
+#[test]
+fn short_campaign_grasps_and_places_every_object() {
+    let bin = release_binaries();
+    let out_dir = target_dir()
+        .join("hil-e2e")
+        .join(format!("campaign-{}", std::process::id()));
+    let out = Command::new(bin.join("lbr-hil"))
+        .current_dir(repo_root())
+        .args([
+            "campaign",
+            "--trials",
+            "3",
+            "--seed",
+            "1",
+            "--json",
+            "--timeout-s",
+            "60",
+        ])
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--bin-dir")
+        .arg(&bin)
+        .arg("--config-dir")
+        .arg(repo_root().join("config"))
+        .output()
+        .expect("lbr-hil runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "lbr-hil campaign failed:\n{stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("campaign JSON does not parse ({e}); stderr:\n{stderr}"));
+    let trials = json["trials"].as_array().expect("trials array");
+    assert_eq!(trials.len(), 3, "three trials; stderr:\n{stderr}");
+    for t in trials {
+        let name = format!("{} / {}", t["object"], t["motion"]);
+        assert_eq!(
+            t["failure"],
+            serde_json::Value::Null,
+            "{name} failed; stderr:\n{stderr}"
+        );
+        assert_eq!(t["grasped"], true, "{name} not grasped");
+        assert_eq!(t["placed"], true, "{name} not placed");
+        assert!(
+            t["time_to_grasp_s"].as_f64().is_some_and(|v| v > 0.0),
+            "{name}: time to grasp"
+        );
+        if t["motion"] != "static" {
+            assert!(
+                t["replans"].as_u64().is_some_and(|r| r > 0),
+                "{name}: no replanning"
+            );
+        }
+        let err = t["max_tracking_error_rad"]
+            .as_f64()
+            .expect("tracking error");
+        assert!(
+            err.is_finite() && err < 0.1,
+            "{name}: tracking error {err} rad"
+        );
+    }
+    assert_eq!(json["success_rate"].as_f64(), Some(1.0));
+    // Every trial left a complete report folder (report.md is written last).
+    let reports = std::fs::read_dir(&out_dir)
+        .expect("campaign folder")
+        .filter_map(Result::ok)
+        .filter(|e| e.path().join("report.md").is_file())
+        .count();
+    assert_eq!(
+        reports,
+        3,
+        "per-trial report folders in {}",
+        out_dir.display()
+    );
+    assert!(out_dir.join("campaign.json").is_file());
+}
+
+#[test]
+fn run_refuses_an_unknown_object_with_a_message() {
+    let bin = release_binaries();
+    let out = Command::new(bin.join("lbr-hil"))
+        .current_dir(repo_root())
+        .args(["run", "--object", "purple unicorn", "--motion", "linear"])
+        .output()
+        .expect("lbr-hil runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("unknown object") && err.contains("orange drill"),
+        "{err}"
+    );
+}
