@@ -275,6 +275,8 @@ pub struct Counters {
     pub poses_ignored: u64,
     /// Re-solves dropped because they finished too close to their t0.
     pub late_dropped: u64,
+    /// Segments the controller reported as rejected.
+    pub controller_rejections: u64,
 }
 
 /// The pending segment (published, not yet active).
@@ -303,6 +305,8 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     ctrl: Option<ControllerState>,
     ctrl_rx: MonoNs,
     started: bool,
+    /// The optimiser's plan is not what the controller runs (rejected, no rewind).
+    resync: bool,
     pending: Option<Pending<O::Snapshot>>,
     /// Goal version the optimiser currently has.
     opt_version: u64,
@@ -368,6 +372,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             ctrl: None,
             ctrl_rx: MonoNs(0),
             started: false,
+            resync: false,
             pending: None,
             opt_version: 0,
             next_id: 1,
@@ -559,6 +564,20 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.started = false;
             self.pending = None;
         }
+        if let Some(prev) = self.ctrl.filter(|c| s.rejections > c.rejections) {
+            self.counters.controller_rejections += s.rejections - prev.rejections;
+            // The controller refused our pending segment and runs on with the active one: plan
+            // that t0 again from the state before the rejected plan, if the optimiser can rewind.
+            if let Some(p) = self.pending.take() {
+                match p.base {
+                    Some(b) => {
+                        self.opt.restore(&b);
+                        self.opt_version = p.base_version;
+                    }
+                    None => self.resync = true,
+                }
+            }
+        }
         self.ctrl = Some(*s);
         self.ctrl_rx = now;
     }
@@ -606,6 +625,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         now: MonoNs,
         out: &mut Outbox,
     ) {
+        let started_at = std::time::Instant::now();
         let previous = self.pending.take();
         let resolving = previous.is_some();
         let mut prev_state = None;
@@ -656,8 +676,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         let result = self.opt.step();
         // A segment that would reach the controller after (or too close to) its t0 is rejected
         // there; never publish one. `lead / 2` leaves room for the IPC hop.
+        // `now` plus the wall time spent since: the same clock in the daemon and in tests.
+        let spent = u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX);
         let late = self
-            .robot_now(MonoNs::now())
+            .robot_now(MonoNs(now.0.saturating_add(spent)))
             .is_some_and(|t| t0.0 < t.0 + lead / 2);
         let result = match result {
             Ok(_) if late => Err(format!("plan for t0 = {} ns finished too late", t0.0)),
@@ -769,8 +791,28 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.pending = None;
             return;
         }
+        if self.resync {
+            self.resync = false;
+            if !self.task.state().is_terminal() {
+                self.fail_task(
+                    FailReason::PlannerError("controller rejected a segment".into()),
+                    now,
+                    out,
+                );
+            }
+            // Re-start the chain from the controller's reference (the active segment runs to
+            // its end at rest; the new chain starts after it).
+            self.started = false;
+        }
         if !self.started {
             let Some(c) = self.ctrl else { return };
+            if c.qd_d
+                .iter()
+                .any(|v| v.abs() > self.cfg.daemon.at_rest_tol_rad_s)
+            {
+                // A chain can only start from rest: wait until the active segment has ended.
+                return;
+            }
             let q = JointVector::from(c.q_d);
             // First plan one full period (at least the lead) ahead.
             let t0 = RobotNs(t_ctrl.0 + lead + h);

@@ -1,0 +1,325 @@
+//! Daemon logic without IPC: command replies, the segment chain on the controller clock
+//! (advance, same-t0 re-solve, re-base after lateness, rejection), controller loss.
+
+use lbrgrasp_planner::daemon::{Core, Outbox, PlannerConfig};
+use lbrgrasp_planner::filter::MonoNs;
+use lbrgrasp_planner::task::{tcp_yaw, top_down, Kinematics};
+use lbrgrasp_shared::model::JointVector;
+use lbrgrasp_shared::msg::*;
+use lbrgrasp_shared::traj::{Segment, SpliceTolerance};
+use nalgebra::{Isometry3, Vector3};
+
+mod daemon_support;
+use daemon_support::{TestOptimizer, H_NS, Q0};
+
+/// Joint vector = (x, y, z, yaw) of the TCP added to Q0: smooth, reachable, invertible.
+struct FakeKin;
+impl Kinematics for FakeKin {
+    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, String> {
+        let p = pose.translation.vector;
+        if p.norm() > 0.9 {
+            return Err("beyond reach".into());
+        }
+        let mut q = JointVector::from(Q0);
+        q[0] += p.x * 0.1;
+        q[1] += p.y * 0.1;
+        q[2] += p.z * 0.1;
+        q[6] += tcp_yaw(pose) * 0.1;
+        Ok(q)
+    }
+    fn fk(&mut self, _q: &JointVector) -> Isometry3<f64> {
+        top_down(&Vector3::new(0.5, 0.0, 0.3), 0.0)
+    }
+}
+
+const MS: u64 = 1_000_000;
+/// Robot clock = host clock + 3 s (different time domains on purpose).
+const OFFSET: u64 = 3_000_000_000;
+
+struct Rig {
+    core: Core<TestOptimizer, FakeKin>,
+    active: Option<Segment>,
+    pending: Option<Segment>,
+    rejections: u64,
+    seen: Vec<Segment>,
+    status: Vec<PlannerStatus>,
+}
+
+fn cfg() -> PlannerConfig {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/planner.toml"
+    ))
+    .unwrap();
+    PlannerConfig::from_toml(&text).unwrap()
+}
+
+impl Rig {
+    fn new() -> Self {
+        Self {
+            core: Core::new(cfg(), TestOptimizer::new(), FakeKin).unwrap(),
+            active: None,
+            pending: None,
+            rejections: 0,
+            seen: vec![],
+            status: vec![],
+        }
+    }
+
+    /// Controller state at host time `now_ns`, then one daemon tick; returns the new segment.
+    fn tick(&mut self, now_ns: u64) -> Option<Segment> {
+        let t = now_ns + OFFSET;
+        if let Some(p) = self.pending.filter(|p| p.t0_ns <= t) {
+            self.active = Some(p);
+            self.pending = None;
+        }
+        let r = self.active.map(|s| s.eval(t));
+        let q = r.map_or(Q0, |r| r.q);
+        let qd = r.map_or([0.0; 7], |r| r.qd);
+        self.core.on_controller_state(
+            &ControllerState {
+                t_ns: t,
+                monotonic_ns: now_ns,
+                q,
+                qd,
+                q_d: q,
+                qd_d: qd,
+                rejections: self.rejections,
+                ..ControllerState::default()
+            },
+            MonoNs(now_ns),
+        );
+        let mut out = Outbox::default();
+        self.core.tick(MonoNs(now_ns), &mut out);
+        self.status.extend(out.status);
+        let s = out.segment?;
+        self.seen.push(s);
+        Some(s)
+    }
+
+    /// Accepts a segment like the controller: checks order, lateness and the splice.
+    fn accept(&mut self, s: Segment, now_ns: u64) {
+        let t = now_ns + OFFSET;
+        assert!(s.t0_ns >= t, "late segment {}", s.id);
+        let base = match (self.pending, self.active) {
+            (Some(p), _) if p.t0_ns < s.t0_ns => Some(p),
+            (_, a) => a,
+        };
+        if let Some(b) = base {
+            s.check_splice(&b.eval(s.t0_ns), &SpliceTolerance::default())
+                .unwrap_or_else(|e| panic!("segment {} splice: {e:?}", s.id));
+        }
+        self.pending = Some(s);
+    }
+
+    fn command(&mut self, seq: u64, text: &str, now_ns: u64) -> PlannerStatus {
+        let mut out = Outbox::default();
+        self.core.on_command(
+            &PlannerCommand::new(seq, text).unwrap(),
+            MonoNs(now_ns),
+            &mut out,
+        );
+        out.status
+            .into_iter()
+            .find(|s| s.in_reply_to == seq)
+            .unwrap()
+    }
+
+    fn pose(&mut self, now_ns: u64, x: f64, y: f64) {
+        self.core.on_pose(&ObjectPose {
+            query_id: 1,
+            capture_ns: now_ns,
+            position: [x, y, 0.05],
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            confidence: 0.9,
+            label: Phrase::new("plier").unwrap(),
+        });
+    }
+}
+
+#[test]
+fn replies_to_commands() {
+    let mut r = Rig::new();
+    let s = r.command(1, "make coffee", 0);
+    assert_eq!(s.failure, FailureCode::NotUnderstood as u32);
+    assert!(s.message.as_str().unwrap().contains("grasp the <object>"));
+    let s = r.command(2, "grasp the plier and put it in the sink", 0);
+    assert_eq!(s.failure, FailureCode::NotUnderstood as u32);
+    assert!(s.message.as_str().unwrap().contains("sink"));
+    let s = r.command(3, "grasp the plier and put it in the tray", 0);
+    assert_eq!(s.failure, FailureCode::None as u32);
+    assert_eq!(s.state, TaskStateCode::Searching as u32);
+    assert_eq!(s.target.as_str().unwrap(), "plier");
+    let s = r.command(4, "stop", 0);
+    assert_eq!(s.failure, FailureCode::Cancelled as u32);
+    let mut bad = PlannerCommand::new(5, "x").unwrap();
+    bad.text.len = 999;
+    let mut out = Outbox::default();
+    r.core.on_command(&bad, MonoNs(0), &mut out);
+    assert_eq!(out.status[0].failure, FailureCode::NotUnderstood as u32);
+    assert_eq!(r.core.counters().invalid_input, 1);
+}
+
+/// Drives the rig: the controller takes every segment; returns the final time.
+fn run_until(
+    r: &mut Rig,
+    from_ns: u64,
+    to_ns: u64,
+    step_ns: u64,
+    mut each: impl FnMut(&mut Rig, u64),
+) {
+    let mut t = from_ns;
+    while t < to_ns {
+        each(r, t);
+        if let Some(s) = r.tick(t) {
+            r.accept(s, t);
+        }
+        t += step_ns;
+    }
+}
+
+#[test]
+fn chain_advances_one_segment_per_period_on_the_controller_clock() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 2_000 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    assert!(r.seen.len() >= 18, "{} segments", r.seen.len());
+    for w in r.seen.windows(2) {
+        assert!(w[1].id > w[0].id);
+        assert_eq!(w[1].t0_ns - w[0].t0_ns, H_NS, "one period apart");
+    }
+    // Each segment was out well before its t0 (advance right after activation).
+    assert_eq!(r.core.counters().resolves, 0);
+    assert_eq!(r.core.counters().rebased, 0);
+}
+
+#[test]
+fn retarget_resolves_the_pending_t0_from_the_same_base() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 1_000 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    let before = r.seen.len();
+    let pending = r.pending.unwrap();
+    // The object jumps 5 cm (beyond the 1 cm tolerance) — repeatedly, so the filter re-inits.
+    let t = 1_000 * MS;
+    let mut resolved = None;
+    for k in 0..8 {
+        let tk = t + k * 5 * MS;
+        r.pose(tk, 0.5, 0.15);
+        if let Some(s) = r.tick(tk) {
+            r.accept(s, tk);
+            resolved.get_or_insert((s, tk));
+        }
+    }
+    let (s, _) = resolved.expect("a re-solved segment");
+    assert!(r.seen.len() > before);
+    if s.t0_ns == pending.t0_ns {
+        // Same start as the pending one, new id: it replaces it (splice checked in accept()).
+        assert!(s.id > pending.id);
+        assert!(r.core.counters().resolves >= 1);
+    }
+    let g = r.core.task().goal().unwrap();
+    assert!(
+        (g.goal[1] - (Q0[1] + 0.015)).abs() < 1e-9,
+        "goal follows the object"
+    );
+}
+
+#[test]
+fn late_daemon_rebases_onto_the_active_grid() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 1_000 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    let last = *r.seen.last().unwrap();
+    // The daemon stalls for 350 ms (3.5 periods): the controller swaps the pending one in and
+    // runs on; the next plan must start on the active segment's grid, after now + lead.
+    let t_late = 1_000 * MS + 350 * MS;
+    r.pose(t_late, 0.5, 0.1);
+    let s = r.tick(t_late).expect("a plan after the stall");
+    assert!(
+        s.t0_ns >= t_late + OFFSET + 10 * MS,
+        "starts after now + lead"
+    );
+    assert_eq!((s.t0_ns - last.t0_ns) % H_NS, 0, "on the sample grid");
+    assert!(s.t0_ns - last.t0_ns >= 4 * H_NS);
+    r.accept(s, t_late);
+    assert_eq!(r.core.counters().rebased, 1);
+}
+
+#[test]
+fn rejection_replans_the_same_t0() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 600 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    // Run on until a fresh segment is published, then the controller rejects it (e.g. a limit)
+    // 5 ms later: it is dropped there and the daemon must plan that t0 again from the base.
+    let mut t = 600 * MS;
+    loop {
+        if let Some(s) = r.tick(t) {
+            r.accept(s, t);
+            break;
+        }
+        t += 5 * MS;
+    }
+    let rejected = r.pending.take().unwrap();
+    r.rejections += 1;
+    let t = t + 5 * MS;
+    let s = r.tick(t).expect("re-planned");
+    assert_eq!(s.t0_ns, rejected.t0_ns);
+    assert!(s.id > rejected.id);
+    r.accept(s, t);
+    assert_eq!(r.core.counters().controller_rejections, 1);
+}
+
+#[test]
+fn controller_loss_fails_the_task() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    r.tick(0);
+    let mut out = Outbox::default();
+    r.core.tick(MonoNs(600 * MS), &mut out);
+    let st = out.status.last().expect("a status");
+    assert_eq!(st.state, TaskStateCode::Failed as u32);
+    assert_eq!(st.failure, FailureCode::ControllerLost as u32);
+    assert!(out.segment.is_none());
+}
+
+#[test]
+fn config_is_validated() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/planner.toml"
+    ))
+    .unwrap();
+    assert!(PlannerConfig::from_toml(&text).is_ok());
+    let bad = text.replace("default_place = \"box\"", "default_place = \"sink\"");
+    assert!(PlannerConfig::from_toml(&bad)
+        .unwrap_err()
+        .to_string()
+        .contains("sink"));
+    let bad = text.replace("replan_period_s = 0.1", "replan_period_s = -1.0");
+    assert!(PlannerConfig::from_toml(&bad).is_err());
+    let bad = text.replace("gate_nis = 22.46", "gate_nis = 22.46\nbogus = 1");
+    assert!(PlannerConfig::from_toml(&bad).is_err());
+    // The optimiser's h must match the replanning period.
+    let mut c = PlannerConfig::from_toml(&text).unwrap();
+    c.daemon.replan_period_s = 0.05;
+    c.daemon.publish_lead_s = 0.01;
+    assert!(Core::new(c, TestOptimizer::new(), FakeKin).is_err());
+}

@@ -1,0 +1,100 @@
+//! Shared fixtures of the daemon tests: a trajectory optimiser with snapshot/restore.
+
+use lbrgrasp_planner::daemon::{Optimizer, RobotNs, StepOut};
+use lbrgrasp_shared::model::{JointVector, DOF};
+use lbrgrasp_shared::traj::{Sample, Segment};
+
+/// Sample spacing of [`TestOptimizer`] in ns (0.1 s, the seed's h).
+pub const H_NS: u64 = 100_000_000;
+/// Start configuration of the stub robot (rad): elbow up, flange pointing down.
+pub const Q0: [f64; DOF] = [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0];
+
+/// Jerk feedback law `u = −p³ e − 3p² q̇ − 3p q̈` on the FOH model, with snapshot/restore.
+#[derive(Clone)]
+#[allow(dead_code)]
+pub struct TestOptimizer {
+    plan: Segment,
+    next_t0: u64,
+    goal: JointVector,
+}
+
+impl TestOptimizer {
+    /// At rest at [`Q0`].
+    pub fn new() -> Self {
+        Self {
+            plan: Segment::hold(1, 0, Q0),
+            next_t0: 0,
+            goal: JointVector::from(Q0),
+        }
+    }
+}
+
+impl Optimizer for TestOptimizer {
+    type Snapshot = TestOptimizer;
+    fn h_ns(&self) -> u64 {
+        H_NS
+    }
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
+        let mut rest = Sample::default();
+        rest.q.copy_from_slice(q.as_slice());
+        self.plan = Segment::from_samples(1, t0.0 - H_NS, H_NS, &[rest, rest])
+            .map_err(|e| format!("{e:?}"))?;
+        self.next_t0 = t0.0;
+        self.goal = *q;
+        Ok(())
+    }
+    fn set_targets(&mut self, _w: Option<&JointVector>, g: &JointVector) -> Result<(), String> {
+        self.goal = *g;
+        Ok(())
+    }
+    fn next_t0(&self) -> RobotNs {
+        RobotNs(self.next_t0)
+    }
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), String> {
+        self.next_t0 = t0.0;
+        Ok(())
+    }
+    fn snapshot(&self) -> Option<Self> {
+        Some(self.clone())
+    }
+    fn restore(&mut self, s: &Self) {
+        *self = s.clone();
+    }
+    fn step(&mut self) -> Result<StepOut, String> {
+        let t = std::time::Instant::now();
+        let x0 = self.plan.eval(self.next_t0);
+        let p = 3.0_f64;
+        let h = H_NS as f64 * 1e-9;
+        let mut jerks = vec![x0.jerk];
+        let mut x = x0;
+        for _ in 1..20 {
+            let mut u = [0.0; DOF];
+            for j in 0..DOF {
+                let e = x.q[j] - self.goal[j];
+                u[j] = (-(p.powi(3) * e + 3.0 * p * p * x.qd[j] + 3.0 * p * x.qdd[j]))
+                    .clamp(-50.0, 50.0);
+            }
+            let seg =
+                Segment::integrate(0, 0, H_NS, &x, &[x.jerk, u]).map_err(|e| format!("{e:?}"))?;
+            x = seg.samples[1];
+            jerks.push(u);
+        }
+        let _ = h;
+        let seg =
+            Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(|e| format!("{e:?}"))?;
+        self.plan = seg;
+        self.next_t0 += H_NS;
+        Ok(StepOut {
+            segment: seg,
+            solve_time_s: t.elapsed().as_secs_f64(),
+            n: 20,
+            n_s: None,
+        })
+    }
+    fn next_q(&self) -> JointVector {
+        JointVector::from(self.plan.eval(self.next_t0).q)
+    }
+    fn plan_end(&self) -> RobotNs {
+        RobotNs(self.plan.end_ns())
+    }
+}
