@@ -10,7 +10,7 @@
 //! * While closing, the jaws touch the object when the width reaches the object's grasp width.
 //!   At that instant the grasp is judged on the TCP's offset from the object's grasp frame,
 //!   expressed in that frame: across the jaws (x, the finger pads' width) within
-//!   `across_jaw_tolerance_m`, along the approach axis (z) within `height_tolerance_m`, and along
+//!   `across_jaw_tolerance_m` plus the object's handle half-length, along the approach axis (z) within `height_tolerance_m`, and along
 //!   the closing axis (y) anywhere the closing jaws still push the object to the centre: up to
 //!   half the free opening, `(w₀ − w_object)/2 − closing_margin_m`, with `w₀` the opening when
 //!   closing began. The yaw must be within `yaw_tolerance_rad` modulo π (the jaws are
@@ -59,7 +59,7 @@ pub struct GripperConfig {
     /// Safety factor on the weight the friction must carry (dimensionless, ≥ 1).
     pub hold_safety_factor: f64,
     /// Largest TCP offset in m from the grasp frame across the jaws (grasp frame x, the finger
-    /// pads' width direction) at contact.
+    /// pads' width direction) at contact, added to the object's handle half-length.
     pub across_jaw_tolerance_m: f64,
     /// Largest TCP offset in m from the grasp frame along the approach axis (grasp frame z).
     pub height_tolerance_m: f64,
@@ -91,7 +91,7 @@ impl Default for GripperConfig {
             closing_margin_m: 0.005,
             yaw_tolerance_rad: 0.20,
             tilt_tolerance_rad: 0.15,
-            relative_speed_tolerance_mps: 0.05,
+            relative_speed_tolerance_mps: 0.15,
             capture_radius_m: 0.10,
         }
     }
@@ -167,6 +167,8 @@ pub struct GraspCheck {
     pub offset_in_grasp_m: [f64; 3],
     /// Allowed |offset| in m along the closing axis for this object and opening.
     pub closing_allowance_m: f64,
+    /// Allowed |offset| in m across the jaws for this object.
+    pub across_allowance_m: f64,
     /// Yaw error in rad modulo π.
     pub yaw_error_rad: f64,
     /// Angle in rad between TCP z and straight down.
@@ -405,12 +407,14 @@ impl Gripper {
         let down = (tcp.rotation * Vector3::z()).dot(&-Vector3::z());
         let d = tcp.translation.vector - grasp.translation.vector;
         let local = grasp.rotation.inverse() * d;
-        let width = scene.objects.get(i)?.spec.grasp.width_m;
+        let spec = &scene.objects.get(i)?.spec.grasp;
+        let width = spec.width_m;
         Some(GraspCheck {
             position_error_m: d.norm(),
             offset_in_grasp_m: [local.x, local.y, local.z],
             closing_allowance_m: (0.5 * (self.closing_from_m - width) - self.cfg.closing_margin_m)
                 .max(0.0),
+            across_allowance_m: self.cfg.across_jaw_tolerance_m + spec.handle_half_length_m,
             yaw_error_rad: symmetric_yaw_error(tcp, &grasp),
             tilt_rad: down.clamp(-1.0, 1.0).acos(),
             relative_speed_mps: v_rel.norm(),
@@ -419,7 +423,7 @@ impl Gripper {
 
     fn judge(&self, c: &GraspCheck) -> Option<MissReason> {
         let [ex, ey, ez] = c.offset_in_grasp_m;
-        if ex.abs() > self.cfg.across_jaw_tolerance_m
+        if ex.abs() > c.across_allowance_m
             || ey.abs() > c.closing_allowance_m
             || ez.abs() > self.cfg.height_tolerance_m
         {

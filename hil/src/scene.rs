@@ -251,8 +251,8 @@ impl Default for SceneConfig {
                 y_m: [-0.35, 0.35],
             },
             place: PlaceConfig {
-                center_m: [0.40, -0.55, 0.0],
-                half_extent_m: [0.15, 0.15],
+                center_m: [0.40, -0.58, 0.0],
+                half_extent_m: [0.20, 0.20],
                 wall_height_m: 0.08,
                 tolerance_m: 0.08,
                 max_drop_height_m: 0.12,
@@ -370,6 +370,9 @@ pub struct GraspSpec {
     pub yaw_rad: f64,
     /// Object width in m between the jaws at the grasp.
     pub width_m: f64,
+    /// Half-length in m of the graspable part along the object's x axis around the grasp point
+    /// (a handle): an offset this long across the jaws still grasps it. 0 for compact objects.
+    pub handle_half_length_m: f64,
 }
 
 impl GraspSpec {
@@ -409,6 +412,7 @@ impl ObjectSpec {
     }
 }
 
+#[allow(clippy::too_many_arguments)] // one row of the catalogue table below
 const fn spec(
     kind: ObjectKind,
     phrase: &'static str,
@@ -416,6 +420,7 @@ const fn spec(
     mass_kg: f64,
     offset_m: [f64; 3],
     width_m: f64,
+    handle_half_length_m: f64,
 ) -> ObjectSpec {
     ObjectSpec {
         kind,
@@ -426,95 +431,32 @@ const fn spec(
             offset_m,
             yaw_rad: 0.0,
             width_m,
+            handle_half_length_m,
         },
     }
 }
 
+use ObjectKind as K;
+
 /// The ten objects. Sizes and masses are estimates for ordinary objects of those names (the
-/// seed gives none); each grasp point is 1 cm below the top at the part a person would pinch
-/// top-down (the drill's and hammer's handles, the pliers' and scissors' pivots), and every grasp
-/// width fits the 0.085 m stroke of the default gripper.
+/// seed gives none); each grasp point sits at the part a person would pinch top-down (the
+/// drill's and hammer's handles, the pliers' and scissors' pivots, 5–10 mm below the top), and
+/// every grasp width fits the 0.085 m stroke of the default gripper with room to spare.
+///
+/// Columns: kind, phrase, size `[x, y, z]` m, mass kg, grasp offset m, grasp width m, handle
+/// half-length m.
+#[rustfmt::skip] // a table reads better one object per row
 pub const CATALOGUE: [ObjectSpec; 10] = [
-    spec(
-        ObjectKind::OrangeDrill,
-        "orange drill",
-        [0.22, 0.08, 0.07],
-        1.30,
-        [-0.05, 0.0, 0.025],
-        0.045,
-    ),
-    spec(
-        ObjectKind::BlueBlock,
-        "blue block",
-        [0.064, 0.032, 0.029],
-        0.025,
-        [0.0, 0.0, 0.0045],
-        0.032,
-    ),
-    spec(
-        ObjectKind::OrangeBlock,
-        "orange block",
-        [0.032, 0.032, 0.029],
-        0.013,
-        [0.0, 0.0, 0.0045],
-        0.032,
-    ),
-    spec(
-        ObjectKind::GreenBlock,
-        "green block",
-        [0.064, 0.064, 0.029],
-        0.050,
-        [0.0, 0.0, 0.0045],
-        0.064,
-    ),
-    spec(
-        ObjectKind::Plier,
-        "plier",
-        [0.20, 0.06, 0.02],
-        0.25,
-        [0.0, 0.0, 0.0],
-        0.018,
-    ),
-    spec(
-        ObjectKind::Scissors,
-        "scissors",
-        [0.21, 0.08, 0.012],
-        0.09,
-        [0.02, 0.0, 0.0],
-        0.012,
-    ),
-    spec(
-        ObjectKind::Screwdriver,
-        "screwdriver",
-        [0.20, 0.03, 0.03],
-        0.08,
-        [-0.04, 0.0, 0.005],
-        0.026,
-    ),
-    spec(
-        ObjectKind::Hammer,
-        "hammer",
-        [0.30, 0.11, 0.03],
-        0.60,
-        [-0.03, 0.0, 0.005],
-        0.028,
-    ),
-    spec(
-        ObjectKind::BlackTool,
-        "black tool",
-        [0.16, 0.05, 0.025],
-        0.20,
-        [0.0, 0.0, 0.0025],
-        0.025,
-    ),
-    spec(
-        ObjectKind::Scale,
-        "scale",
-        [0.12, 0.07, 0.02],
-        0.15,
-        [0.0, 0.0, 0.0],
-        0.07,
-    ),
+    spec(K::OrangeDrill, "orange drill", [0.22, 0.08, 0.07], 1.30, [-0.05, 0.0, 0.025], 0.045, 0.03),
+    spec(K::BlueBlock, "blue block", [0.064, 0.032, 0.029], 0.025, [0.0, 0.0, 0.0045], 0.032, 0.016),
+    spec(K::OrangeBlock, "orange block", [0.032, 0.032, 0.029], 0.013, [0.0, 0.0, 0.0045], 0.032, 0.0),
+    spec(K::GreenBlock, "green block", [0.048, 0.048, 0.029], 0.035, [0.0, 0.0, 0.0045], 0.048, 0.0),
+    spec(K::Plier, "plier", [0.20, 0.06, 0.02], 0.25, [0.0, 0.0, 0.0], 0.018, 0.03),
+    spec(K::Scissors, "scissors", [0.21, 0.08, 0.012], 0.09, [0.02, 0.0, 0.0], 0.012, 0.02),
+    spec(K::Screwdriver, "screwdriver", [0.20, 0.03, 0.03], 0.08, [-0.04, 0.0, 0.005], 0.026, 0.04),
+    spec(K::Hammer, "hammer", [0.30, 0.11, 0.03], 0.60, [-0.03, 0.0, 0.005], 0.028, 0.06),
+    spec(K::BlackTool, "black tool", [0.16, 0.05, 0.025], 0.20, [0.0, 0.0, 0.0025], 0.025, 0.04),
+    spec(K::Scale, "scale", [0.10, 0.05, 0.02], 0.12, [0.0, 0.0, 0.0], 0.05, 0.0),
 ];
 
 impl ObjectKind {

@@ -193,9 +193,21 @@ fn tolerances_decide_the_grasp() {
     let miss = |k: Option<GripperEventKind>, r: MissReason| matches!(k, Some(GripperEventKind::Missed { reason, object: Some(0), .. }) if reason == r);
     let hammer = |tcp| first(close_with_tcp(ObjectKind::Hammer, tcp));
     let (tx, tz) = (cfg.across_jaw_tolerance_m, cfg.height_tolerance_m);
-    assert!(ok(hammer(shifted(0.8 * tx, 0.0, 0.0))));
+    // Across the jaws: the pad tolerance plus the hammer's 0.06 m of usable handle.
+    let hx = tx + ObjectKind::Hammer.spec().grasp.handle_half_length_m;
+    assert!(ok(hammer(shifted(0.9 * hx, 0.0, 0.0))));
     assert!(miss(
-        hammer(shifted(1.5 * tx, 0.0, 0.0)),
+        hammer(shifted(-1.2 * hx, 0.0, 0.0)),
+        MissReason::Position
+    ));
+    // A compact block has no handle: the pad tolerance alone.
+    let cube = static_scene(ObjectKind::OrangeBlock);
+    let c = grasp_at(&cube, 0.0);
+    assert!(miss(
+        first(close_with_tcp(
+            ObjectKind::OrangeBlock,
+            c * Translation3::new(1.2 * tx, 0.0, 0.0)
+        )),
         MissReason::Position
     ));
     assert!(ok(hammer(shifted(0.0, 0.0, -0.8 * tz))));
@@ -208,19 +220,19 @@ fn tolerances_decide_the_grasp() {
     assert!(ok(hammer(shifted(0.0, 0.022, 0.0))));
     assert!(ok(hammer(shifted(0.0, -0.022, 0.0))));
     assert!(miss(hammer(shifted(0.0, 0.026, 0.0)), MissReason::Position));
-    // A 64 mm block leaves only (0.085 - 0.064) / 2 - 0.005 = 0.0055 m.
+    // A 48 mm block leaves only (0.085 - 0.048) / 2 - 0.005 = 0.0135 m.
     let block = static_scene(ObjectKind::GreenBlock);
     let g = grasp_at(&block, 0.0);
     assert!(miss(
         first(close_with_tcp(
             ObjectKind::GreenBlock,
-            g * Translation3::new(0.0, 0.008, 0.0)
+            g * Translation3::new(0.0, 0.016, 0.0)
         )),
         MissReason::Position
     ));
     assert!(ok(first(close_with_tcp(
         ObjectKind::GreenBlock,
-        g * Translation3::new(0.0, 0.004, 0.0)
+        g * Translation3::new(0.0, -0.011, 0.0)
     ))));
     assert!(ok(first(close_with_tcp(
         ObjectKind::Hammer,
@@ -247,7 +259,7 @@ fn tolerances_decide_the_grasp() {
         MissReason::Tilt
     ));
     // After a miss the jaws close fully and report nothing more.
-    let all = close_with_tcp(ObjectKind::Hammer, shifted(0.03, 0.0, 0.0));
+    let all = close_with_tcp(ObjectKind::Hammer, shifted(0.0, 0.03, 0.0));
     assert_eq!(all.len(), 1, "{all:?}");
 }
 
@@ -259,7 +271,7 @@ fn relative_speed_decides_on_a_moving_object() {
             &cfg,
             ObjectKind::GreenBlock,
             MotionKind::Linear,
-            Some(0.08),
+            Some(0.2),
             4,
         )
     };

@@ -277,13 +277,16 @@ fn place_check_uses_box_and_tolerance() {
         !scene.check_place(spec, &at(0.0, 0.0, -0.01)).placed,
         "below the floor"
     );
-    // A drill longer than the tolerance circle still fits the box when centred.
-    let drill = ObjectKind::OrangeDrill.spec();
-    let c = Isometry3::translation(x, y, z + 0.02 + 0.5 * drill.size_m[2]);
-    assert!(scene.check_place(drill, &c).placed);
-    // Off-centre along its long axis, its end hits the wall.
-    let off = Isometry3::translation(0.05, 0.0, 0.0) * c;
-    assert!(!scene.check_place(drill, &off).placed);
+    // The whole footprint must fit inside the walls: a 0.30 m hammer 6 cm off-centre fits
+    // across the box but not along it.
+    let hammer = ObjectKind::Hammer.spec();
+    let yawed = |a: f64| {
+        Isometry3::translation(x + 0.06, y, z + 0.02 + 0.5 * hammer.size_m[2])
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+    };
+    assert!(scene.check_place(hammer, &yawed(PI / 2.0)).placed);
+    assert!(!scene.check_place(hammer, &yawed(0.0)).placed);
+    assert!(!scene.check_place(hammer, &yawed(PI / 4.0)).placed);
 }
 
 #[test]
