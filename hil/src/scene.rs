@@ -2,7 +2,7 @@
 //! how the target object moves.
 //!
 //! Follows the seed paper's experiment (`seed/…tex`, §V "Experimental results": ten novel objects,
-//! prompt "Please grasp the [object]", five trials each, moving objects, top-down grasp through a
+//! prompt `"Please grasp the [object]"`, five trials each, moving objects, top-down grasp through a
 //! pre-grasp waypoint 0.05 m above the object) and DESIGN.md "hil". The seed gives no object
 //! dimensions or masses; the figures in [`CATALOGUE`] are estimates for ordinary objects of those
 //! names and are documented as such.
@@ -395,7 +395,7 @@ impl GraspSpec {
 pub struct ObjectSpec {
     /// Which object.
     pub kind: ObjectKind,
-    /// The phrase the seed's prompt uses ("Please grasp the <phrase>").
+    /// The phrase the seed's prompt uses (`"Please grasp the <phrase>"`).
     pub phrase: &'static str,
     /// Bounding box in m `[x, y, z]` in the object frame (z is the height when resting).
     pub size_m: [f64; 3],

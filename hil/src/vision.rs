@@ -174,6 +174,9 @@ impl VisionConfig {
     }
 }
 
+/// ChaCha stream of the vision stand-in (the scene's motions use stream 0).
+pub const VISION_STREAM: u64 = 1;
+
 /// How a query was answered.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum QueryOutcome {
@@ -263,9 +266,13 @@ fn uniform(rng: &mut ChaCha8Rng, [lo, hi]: [f64; 2]) -> f64 {
 }
 
 impl VisionSim {
-    /// A stand-in for one trial; the per-trial detection failure is drawn here.
+    /// A stand-in for one trial; the per-trial detection failure is drawn here. The trial's seed
+    /// may be the scene's: the stand-in draws from its own stream ([`VISION_STREAM`]).
     pub fn new(cfg: VisionConfig, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // Its own ChaCha stream: the same trial seed drives the scene (stream 0) without the two
+        // sharing random numbers.
+        rng.set_stream(VISION_STREAM);
         let fails_this_trial = rng.random::<f64>() < cfg.detection_failure_probability;
         Self {
             cfg,

@@ -274,3 +274,30 @@ fn a_new_query_replaces_the_old_one() {
     v.cancel();
     assert!(collect(&mut v, &s, 4.0, 5.0).is_empty());
 }
+
+#[test]
+fn scene_and_vision_share_a_seed_without_sharing_numbers() {
+    // With one trial seed for both, the detection-failure draw must not follow the scene's
+    // first draw (the trial speed): the failures are spread over the speed range.
+    let cfg = VisionConfig {
+        detection_failure_probability: 0.3,
+        ..VisionConfig::default()
+    };
+    let scfg = SceneConfig::default();
+    let spec = ObjectKind::BlueBlock.spec();
+    let mut speeds_of_failures = Vec::new();
+    for seed in 0..400 {
+        if VisionSim::new(cfg, seed).fails_this_trial() {
+            let m =
+                lbrgrasp_hil::scene::ObjectMotion::new(&scfg, spec, MotionKind::Linear, None, seed);
+            speeds_of_failures.push(m.speed_mps());
+        }
+    }
+    let n = speeds_of_failures.len();
+    assert!((80..160).contains(&n), "{n} failures");
+    let fast = speeds_of_failures.iter().filter(|v| **v > 0.075).count();
+    assert!(
+        fast * 3 > n && fast * 3 < 2 * n,
+        "{fast} of {n} failures at high speed"
+    );
+}
