@@ -904,6 +904,11 @@ impl Ports {
     }
 
     fn publish(&self, out: &mut Outbox) -> Result<(), IpcError> {
+        // Late joiners of the history services (query, status, segment, gripper).
+        self.query.update_connections()?;
+        self.status.update_connections()?;
+        self.segment.update_connections()?;
+        self.gripper.update_connections()?;
         if let Some(s) = out.segment.take() {
             self.segment.send(SegmentMsg { segment: s })?;
         }

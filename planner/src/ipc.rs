@@ -212,6 +212,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
         })
     }
 
+    /// Connects subscribers that appeared since the last send and hands them the history
+    /// (iceoryx2 does this only inside send/loan otherwise; a late vision node would never get
+    /// the current query). Cheap when nothing changed.
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.port.update_connections().map_err(|e| IpcError::Send {
+            name: self.name.clone(),
+            why: format!("{e:?}"),
+        })
+    }
+
     /// Full service name.
     pub fn name(&self) -> &str {
         &self.name
