@@ -6,31 +6,20 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
-use lbrgrasp_hil::vision::ipc::monotonic_ns;
+use lbrgrasp_hil::vision::ipc::{monotonic_ns, open_service, Factory};
 use lbrgrasp_hil::vision::{spawn_ipc, SceneClock, VisionConfig, VisionSim};
 use lbrgrasp_shared::msg::{
     ObjectPose, ServiceSpec, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
-
-type Factory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     prefix: &str,
     spec: &ServiceSpec,
 ) -> Factory<T> {
-    let name = format!("{prefix}/{}", spec.name);
-    let sn = ServiceName::new(&name).unwrap_or_else(|e| panic!("{name}: {e:?}"));
-    node.service_builder(&sn)
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .unwrap_or_else(|e| panic!("{name}: {e:?}"))
+    open_service::<T>(node, prefix, spec)
+        .map(|(_, f)| f)
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]

@@ -140,10 +140,15 @@ impl Drop for VisionIpc {
     }
 }
 
-type Svc = ipc::Service;
-type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+/// The iceoryx2 service flavour: inter-process shared memory.
+pub type Svc = ipc::Service;
+/// Port factory of a publish-subscribe service.
+pub type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
 
-fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+/// Opens (or creates) the publish-subscribe service `spec` under `prefix` with the creator QoS
+/// from `shared::msg`, as every process of the system does. Returns the full service name and
+/// the port factory (which keeps the service alive).
+pub fn open_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<Svc>,
     prefix: &str,
     spec: &ServiceSpec,
@@ -230,8 +235,8 @@ fn worker(
         let node = NodeBuilder::new()
             .create::<Svc>()
             .map_err(|e| VisionIpcError::Node(format!("{e:?}")))?;
-        let (qname, qsvc) = open::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)?;
-        let (pname, psvc) = open::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)?;
+        let (qname, qsvc) = open_service::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)?;
+        let (pname, psvc) = open_service::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)?;
         let sub = qsvc
             .subscriber_builder()
             .create()
