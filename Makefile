@@ -55,5 +55,16 @@ test: fmt-check clippy nostd unit
 bench: setup
 	$(CARGO) bench --workspace
 
+# Coverage-guided fuzzing of the FRI decoders (libFuzzer) for FUZZ_SECONDS (default 60).
+fuzz: setup
+	bash fuzz/run.sh
+
+# Build release binaries and install them, config and systemd units on an RT host over ssh/rsync
+# (deploy/README.md "Running on a real iiwa"). Usage: make deploy HOST=user@rt-host [PREFIX=/opt/lbrgrasp]
+deploy: setup
+	@test -n "$(HOST)" || { echo "usage: make deploy HOST=user@rt-host [PREFIX=/opt/lbrgrasp]" >&2; exit 2; }
+	$(CARGO) build --release -p lbrgrasp-controller -p lbrgrasp-planner
+	bash deploy/install.sh "$(HOST)" "$(or $(PREFIX),/opt/lbrgrasp)"
+
 clean:
 	$(CARGO) clean
