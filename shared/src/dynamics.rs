@@ -274,82 +274,72 @@ fn cross_sq(v: &Vector3<f64>) -> Matrix3<f64> {
     v * v.transpose() - Matrix3::from_diagonal_element(v.norm_squared())
 }
 
-/// `[a]× [b]× + [b]× [a]×` = `a bᵀ + b aᵀ − 2 (a·b) 𝟙`, symmetric.
-#[inline(always)]
-fn cross_sym(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
-    let ab = a * b.transpose();
-    ab + ab.transpose() - Matrix3::from_diagonal_element(2.0 * a.dot(b))
-}
-
 impl Body {
+    const ZERO: Body = Body {
+        mass: 0.0,
+        h: Vector3::new(0.0, 0.0, 0.0),
+        i: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// Link `l` whose frame has rotation `r` and origin `o` (m) in the base, about the base
+    /// origin in base axes (parallel-axis theorem from the COM).
     #[inline(always)]
-    fn of_link(l: &Link) -> Body {
+    fn in_base(l: &Link, r: &Matrix3<f64>, o: &Vector3<f64>) -> Body {
+        let c = o + r * l.com;
         Body {
             mass: l.mass,
-            h: l.com * l.mass,
-            // Parallel-axis theorem from the COM to the link origin.
-            i: l.inertia - cross_sq(&l.com) * l.mass,
+            h: c * l.mass,
+            i: r * l.inertia * r.transpose() - cross_sq(&c) * l.mass,
         }
     }
 
-    /// The same body seen from the parent frame, `x` = this frame in the parent.
     #[inline(always)]
-    fn to_parent(self, x: &Local) -> Body {
-        let h = x.r * self.h;
-        let i = x.r * self.i * x.r.transpose();
-        // I_parent = R I Rᵀ − [p]×[Rh]× − [Rh]×[p]× − m [p]×²
+    fn add(&self, o: &Body) -> Body {
         Body {
-            mass: self.mass,
-            h: h + x.p * self.mass,
-            i: i - cross_sym(&x.p, &h) - cross_sq(&x.p) * self.mass,
+            mass: self.mass + o.mass,
+            h: self.h + o.h,
+            i: self.i + o.i,
         }
     }
 }
 
 /// Joint-space mass matrix `M(q)` in kg·m² (CRBA), symmetric positive definite. Never allocates.
+///
+/// Works in base coordinates about the base origin: composite inertias are then plain sums, and
+/// `M_ij = s_jᵀ I^C_i s_i` (j ≤ i) is one 6-vector dot product per entry instead of carrying a
+/// force down the chain for each (Featherstone §6.2 computes the same quantities in link frames).
 pub fn mass_matrix(m: &Model, q: &JointVector) -> JointMatrix {
     let xf = locals(m, q);
-    let mut comp = [Body {
-        mass: 0.0,
-        h: Vector3::zeros(),
-        i: Matrix3::zeros(),
-    }; DOF];
-    // Composite inertias from the tip: comp[i] = link i + comp[i + 1] seen from frame i.
-    let mut child: Option<Body> = None;
-    for ((c, x), l) in comp.iter_mut().zip(xf.iter()).zip(m.links.iter()).rev() {
-        let mut b = Body::of_link(l);
-        if let Some(ch) = child {
-            b.mass += ch.mass;
-            b.h += ch.h;
-            b.i += ch.i;
-        }
-        *c = b;
-        child = Some(b.to_parent(x));
+    let mut s = [Spatial::ZERO; DOF];
+    let mut comp = [Body::ZERO; DOF];
+    let mut r = Matrix3::identity();
+    let mut o = Vector3::zeros();
+    for (((sk, bk), x), (j, l)) in s
+        .iter_mut()
+        .zip(comp.iter_mut())
+        .zip(xf.iter())
+        .zip(m.joints.iter().zip(m.links.iter()))
+    {
+        o += r * x.p;
+        r *= x.r;
+        *sk = motion_subspace(&(r * j.axis), &o);
+        *bk = Body::in_base(l, &r, &o);
+    }
+    // Composite inertias from the tip: I^C_i = Σ_{k ≥ i} I_k.
+    let mut acc = Body::ZERO;
+    for bk in comp.iter_mut().rev() {
+        acc = acc.add(bk);
+        *bk = acc;
     }
     let mut mm = JointMatrix::zeros();
-    for (i, (c, ji)) in comp.iter().zip(m.joints.iter()).enumerate() {
-        // Force on the composite body i+ for unit rate of joint i (its origin does not move).
-        let mut f = ji.axis.cross(&c.h);
-        let mut n = c.i * ji.axis;
-        if let Some(d) = mm.get_mut((i, i)) {
-            *d = ji.axis.dot(&n);
-        }
-        // Carry it down to the base: frame k+1 -> k uses xf[k + 1], projected on axis k.
-        for (k, (x, jk)) in xf
-            .iter()
-            .take(i + 1)
-            .skip(1)
-            .zip(m.joints.iter().take(i))
-            .enumerate()
-            .rev()
-        {
-            f = x.r * f;
-            n = x.r * n + x.p.cross(&f);
-            let v = jk.axis.dot(&n);
-            if let Some(e) = mm.get_mut((i, k)) {
+    for (i, (ci, si)) in comp.iter().zip(s.iter()).enumerate() {
+        let f = ci.apply(si);
+        for (j, sj) in s.iter().enumerate().take(i + 1) {
+            let v = sj.dot(&f);
+            if let Some(e) = mm.get_mut((i, j)) {
                 *e = v;
             }
-            if let Some(e) = mm.get_mut((k, i)) {
+            if let Some(e) = mm.get_mut((j, i)) {
                 *e = v;
             }
         }
@@ -407,6 +397,16 @@ impl Spatial {
     }
 }
 
+/// Motion subspace of a revolute joint with axis `z` through `o` (m), base coordinates:
+/// `(z, o × z)`.
+#[inline(always)]
+fn motion_subspace(z: &Vector3<f64>, o: &Vector3<f64>) -> Spatial {
+    Spatial {
+        ang: *z,
+        lin: o.cross(z),
+    }
+}
+
 impl Body {
     /// Spatial inertia times motion: momentum `(I ω + h × v, m v − h × ω)`.
     #[inline(always)]
@@ -427,11 +427,7 @@ pub fn coriolis_matrix(m: &Model, q: &JointVector, qd: &JointVector) -> JointMat
     let mut s = [Spatial::ZERO; DOF];
     let mut sd = [Spatial::ZERO; DOF];
     let mut vel = [Spatial::ZERO; DOF];
-    let mut body = [Body {
-        mass: 0.0,
-        h: Vector3::zeros(),
-        i: Matrix3::zeros(),
-    }; DOF];
+    let mut body = [Body::ZERO; DOF];
     let mut v = Spatial::ZERO;
     for (((((sk, sdk), vk), bk), (f, j)), (l, &rate)) in s
         .iter_mut()
@@ -441,22 +437,13 @@ pub fn coriolis_matrix(m: &Model, q: &JointVector, qd: &JointVector) -> JointMat
         .zip(frames.iter().zip(m.joints.iter()))
         .zip(m.links.iter().zip(qd.iter()))
     {
-        let z = f.rotation * j.axis;
+        let r = f.rotation.to_rotation_matrix().into_inner();
         let o = f.translation.vector;
-        *sk = Spatial {
-            ang: z,
-            lin: o.cross(&z),
-        };
+        *sk = motion_subspace(&(r * j.axis), &o);
         v = v.add(sk.scale(rate));
         *vk = v;
         *sdk = v.cross_m(sk);
-        let r = f.rotation.to_rotation_matrix();
-        let c = o + r * l.com;
-        *bk = Body {
-            mass: l.mass,
-            h: c * l.mass,
-            i: r.matrix() * l.inertia * r.matrix().transpose() - cross_sq(&c) * l.mass,
-        };
+        *bk = Body::in_base(l, &r, &o);
     }
     let mut cm = JointMatrix::zeros();
     for (jj, (sj, sdj)) in s.iter().zip(sd.iter()).enumerate() {

@@ -62,8 +62,8 @@ pub struct Link {
 impl Link {
     /// This link and `other` (given in the same frame) as one rigid body: masses add, the COM is
     /// the mass-weighted mean, inertias are shifted to it by the parallel-axis theorem. `other`
-    /// may have a negative mass (and negated inertia) to remove a body lumped in before. `None` if the total mass is not
-    /// positive or an input is not finite (no physical body).
+    /// may have a negative mass (and negated inertia) to remove a body lumped in before. `None`
+    /// if the total mass is not positive or an input is not finite (no physical body).
     pub fn lumped_with(&self, other: &Link) -> Option<Link> {
         let finite = |l: &Link| {
             l.mass.is_finite() && l.com.iter().chain(l.inertia.iter()).all(|v| v.is_finite())

@@ -34,16 +34,18 @@ fn free_motion_conserves_energy_for_2_s() {
     let energy =
         |q: &JointVector, qd: &JointVector| kinetic_energy(&m, q, qd) + potential_energy(&m, q);
     let e0 = energy(&q, &qd);
-    let (q0, dt) = (q, 5e-4);
-    let mut worst: f64 = 0.0;
-    for _ in 0..4000 {
+    let (q0, dt) = (q, 1e-3);
+    let (mut worst, mut ke_max): (f64, f64) = (0.0, 0.0);
+    for _ in 0..2000 {
         rk4(&m, &mut q, &mut qd, dt);
         worst = worst.max((energy(&q, &qd) - e0).abs());
+        ke_max = ke_max.max(kinetic_energy(&m, &q, &qd));
     }
     // The arm falls and swings through a large motion: the test is not trivially at rest.
     assert!((q - q0).norm() > 0.5, "moved only {}", (q - q0).norm());
-    let scale = e0.abs().max(kinetic_energy(&m, &q, &qd));
-    let rel = worst / scale;
-    println!("E0 = {e0} J, worst |ΔE| = {worst:e} J, relative {rel:e}");
+    // Relative to the largest kinetic energy reached (the potential's zero is arbitrary, so |E0|
+    // would be a softer scale): 2 s of free fall converts tens of J.
+    let rel = worst / ke_max;
+    println!("E0 = {e0} J, max KE = {ke_max} J, worst |ΔE| = {worst:e} J, relative {rel:e}");
     assert!(rel < 1e-6, "relative energy drift {rel:e}");
 }
