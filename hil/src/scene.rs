@@ -867,10 +867,13 @@ impl ObjectMotion {
         };
         Self {
             kind,
-            speed_mps: if kind == MotionKind::Static {
-                0.0
-            } else {
-                speed
+            speed_mps: match &path {
+                Path2::Static { .. } => 0.0,
+                // The move's mean speed (its peak is 1.875 times that).
+                Path2::MovedOnce {
+                    from, to, duration, ..
+                } => (to[0] - from[0]).hypot(to[1] - from[1]) / duration,
+                _ => speed,
             },
             z_m: cfg.table.top_z_m + 0.5 * object.size_m[2],
             path,
@@ -882,8 +885,8 @@ impl ObjectMotion {
         self.kind
     }
 
-    /// The nominal speed in m/s of this trial (0 for static; the move's peak is faster for
-    /// "moved once").
+    /// The nominal speed in m/s of this trial: 0 for static, the mean speed of the move for
+    /// "moved once", else the drawn (or given) speed.
     pub fn speed_mps(&self) -> f64 {
         self.speed_mps
     }

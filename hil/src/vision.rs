@@ -23,9 +23,10 @@
 //!   `outlier_distance_m` (uniform, random direction) and a large rotation; these are flagged in
 //!   [`PoseObservation::outlier`] for evaluation only (the wire carries no such flag).
 //!
-//! `poll` is a pure generator: given the same seed, configuration, query times and poll times
-//! it yields bit-identical observations. It never allocates after the query except for the
-//! label string of each observation.
+//! `poll` is a pure generator: given the same seed (drawn from its own ChaCha stream,
+//! [`VISION_STREAM`]), configuration and query times it yields bit-identical observations of a
+//! free object however often it is polled; the poll times only decide when each one is handed
+//! out. (A held object is seen where the gripper last put it, so there the poll rate matters.)
 
 use std::collections::VecDeque;
 

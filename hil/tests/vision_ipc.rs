@@ -107,7 +107,8 @@ fn answers_known_phrases_and_ignores_unknown_ones() {
     // Unknown phrase: the current track is dropped and nothing answers.
     let q = VisionQuery::track(6, "purple unicorn").unwrap_or_else(|e| panic!("{e}"));
     publisher.send_copy(q).unwrap_or_else(|e| panic!("{e:?}"));
-    let _ = drain(0.1);
+    // Poses already in flight before the worker saw the new query still arrive.
+    let in_flight = drain(0.5);
     let after = drain(1.0);
     assert!(
         after.is_empty(),
@@ -126,6 +127,6 @@ fn answers_known_phrases_and_ignores_unknown_ones() {
     assert_eq!(stats.queries, 2);
     assert_eq!(stats.unknown_phrases, 1);
     assert_eq!(stats.rejected_queries, 1);
-    assert_eq!(stats.published as usize, poses.len());
+    assert_eq!(stats.published as usize, poses.len() + in_flight.len());
     assert_eq!(stats.invalid_poses, 0);
 }
