@@ -191,12 +191,11 @@ fn backward(m: &Model, xf: &[Local; DOF], w: &[Wrench; DOF]) -> JointVector {
 #[inline(always)]
 fn rnea_with(
     m: &Model,
-    q: &JointVector,
+    xf: &[Local; DOF],
     qd: &JointVector,
     qdd: Option<&JointVector>,
     g: &Vector3<f64>,
 ) -> JointVector {
-    let xf = locals(m, q);
     let mut w = [ZERO_WRENCH; DOF];
     // Angular velocity (rad/s), angular acceleration (rad/s²) and linear acceleration of the
     // frame origin (m/s², gravity included as a fictitious base acceleration −g), own frame.
@@ -220,7 +219,7 @@ fn rnea_with(
         alpha = rt * alpha + j.axis * a + omega.cross(&spin);
         *wi = link_wrench(l, &omega, &alpha, &acc);
     }
-    backward(m, &xf, &w)
+    backward(m, xf, &w)
 }
 
 /// Newton–Euler of one link: force and moment about the link origin needed for the motion.
@@ -235,7 +234,7 @@ fn link_wrench(l: &Link, omega: &Vector3<f64>, alpha: &Vector3<f64>, acc: &Vecto
 
 /// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` in N·m (RNEA). Never allocates.
 pub fn rnea(m: &Model, q: &JointVector, qd: &JointVector, qdd: &JointVector) -> JointVector {
-    rnea_with(m, q, qd, Some(qdd), &m.gravity)
+    rnea_with(m, &locals(m, q), qd, Some(qdd), &m.gravity)
 }
 
 /// Gravity torques `g(q)` in N·m. Never allocates.
@@ -256,7 +255,7 @@ pub fn gravity(m: &Model, q: &JointVector) -> JointVector {
 
 /// Coriolis and centrifugal torques `C(q, q̇) q̇` in N·m. Never allocates.
 pub fn coriolis(m: &Model, q: &JointVector, qd: &JointVector) -> JointVector {
-    rnea_with(m, q, qd, None, &Vector3::zeros())
+    rnea_with(m, &locals(m, q), qd, None, &Vector3::zeros())
 }
 
 /// Composite rigid body in one frame: mass (kg), first moment `h = m c` (kg·m) and rotational
@@ -309,7 +308,11 @@ impl Body {
 /// `M_ij = s_jᵀ I^C_i s_i` (j ≤ i) is one 6-vector dot product per entry instead of carrying a
 /// force down the chain for each (Featherstone §6.2 computes the same quantities in link frames).
 pub fn mass_matrix(m: &Model, q: &JointVector) -> JointMatrix {
-    let xf = locals(m, q);
+    mass_matrix_with(m, &locals(m, q))
+}
+
+#[inline(always)]
+fn mass_matrix_with(m: &Model, xf: &[Local; DOF]) -> JointMatrix {
     let mut s = [Spatial::ZERO; DOF];
     let mut comp = [Body::ZERO; DOF];
     let mut r = Matrix3::identity();
@@ -485,8 +488,10 @@ pub fn forward_dynamics(
     qd: &JointVector,
     tau: &JointVector,
 ) -> JointVector {
-    let bias = rnea_with(m, q, qd, None, &m.gravity);
-    let mm = mass_matrix(m, q);
+    // One set of joint transforms serves both the bias torques and the mass matrix.
+    let xf = locals(m, q);
+    let bias = rnea_with(m, &xf, qd, None, &m.gravity);
+    let mm = mass_matrix_with(m, &xf);
     match mm.cholesky() {
         Some(ch) => ch.solve(&(tau - bias)),
         None => JointVector::repeat(f64::NAN),
