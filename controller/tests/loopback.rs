@@ -1,0 +1,224 @@
+//! The real `lbr-controller` binary against the HIL mock robot (`hil::robot::MockRobot`) over
+//! loopback UDP, with segments and state over iceoryx2 under a per-test prefix: the session
+//! reaches COMMANDING_ACTIVE, the arm holds its pose with no segment, tracks a published segment,
+//! and the binary's recv → send latency histogram (printed at SIGTERM) has p99 < 100 µs under
+//! `--rt try`. One scenario per test process step, in order, because they share the binary run.
+use iceoryx2::prelude::*;
+use lbrgrasp_hil::robot::{MockFriConfig, MockRobot};
+use lbrgrasp_shared::fri::SessionState;
+use lbrgrasp_shared::msg::{
+    ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
+};
+use lbrgrasp_shared::traj::{Sample, Segment};
+use std::io::Read;
+use std::net::UdpSocket;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+type Svc = ipc::Service;
+
+fn free_udp_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Ctl(Child);
+
+impl Drop for Ctl {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn open<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Svc>,
+    prefix: &str,
+    spec: &ServiceSpec,
+) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()> {
+    let name = format!("{prefix}/{}", spec.name);
+    node.service_builder(&ServiceName::new(&name).unwrap())
+        .publish_subscribe::<T>()
+        .history_size(spec.history_size)
+        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
+        .max_publishers(spec.max_publishers)
+        .max_subscribers(spec.max_subscribers)
+        .enable_safe_overflow(spec.safe_overflow)
+        .open_or_create()
+        .unwrap()
+}
+
+/// Receives state samples for `d`, returning all of them.
+fn collect(
+    sub: &iceoryx2::port::subscriber::Subscriber<Svc, ControllerState, ()>,
+    d: Duration,
+) -> Vec<ControllerState> {
+    let end = Instant::now() + d;
+    let mut v = Vec::new();
+    while Instant::now() < end {
+        while let Some(s) = sub.receive().unwrap() {
+            v.push(*s.payload());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    v
+}
+
+#[test]
+fn controller_binary_against_mock_robot() {
+    let port = free_udp_port();
+    let mut cfg = MockFriConfig {
+        client: format!("127.0.0.1:{port}"),
+        ..MockFriConfig::default()
+    };
+    cfg.session.auto_overlay_after_ms = Some(300);
+    let robot = MockRobot::spawn(cfg).unwrap();
+    let prefix = format!("test-ctl-{}-{port}", std::process::id());
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/controller.toml");
+    let mut child = Ctl(Command::new(env!("CARGO_BIN_EXE_lbr-controller"))
+        .args([
+            "--robot",
+            &robot.local_addr().to_string(),
+            "--port",
+            &port.to_string(),
+            "--bind",
+            "127.0.0.1",
+            "--rt",
+            "try",
+            "--config",
+            config,
+            "--ipc-prefix",
+            &prefix,
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap());
+
+    // 1. The session reaches COMMANDING_ACTIVE.
+    let (s, ok) = robot.wait_for(Duration::from_secs(10), |s| {
+        s.session == SessionState::CommandingActive
+    });
+    assert!(
+        ok,
+        "never reached COMMANDING_ACTIVE: {:?} {:?}",
+        s.session, s.last_abort
+    );
+    let q_start = s.q;
+
+    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
+    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
+    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+
+    // 2. Hold with no segment: 1.5 s.
+    let hold = collect(&state_sub, Duration::from_millis(1500));
+    assert!(
+        hold.len() > 100,
+        "controller/state at ≥ 100 Hz: {} samples in 1.5 s",
+        hold.len()
+    );
+    let (mut e_max, mut tau_max) = (0.0f64, 0.0f64);
+    for s in &hold {
+        assert_eq!(s.session_state, 4);
+        assert_eq!(s.active_segment_id, 0);
+        for j in 0..7 {
+            e_max = e_max.max((s.q[j] - s.q_d[j]).abs());
+            tau_max = tau_max.max(s.tau[j].abs());
+        }
+    }
+    let q_now = robot.state().q;
+    let drift = q_now
+        .iter()
+        .zip(q_start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "hold: max |q − q_d| = {e_max:.2e} rad, max |τ| = {tau_max:.3} N·m, drift {drift:.2e} rad"
+    );
+    assert!(e_max < 1e-3, "hold tracking error {e_max} rad");
+    assert!(drift < 1e-3, "hold drift {drift} rad");
+    assert!(tau_max < 1.0, "hold torque {tau_max} N·m");
+
+    // 3. Track a published segment starting from the hold reference.
+    let last = *hold.last().unwrap();
+    let jerks: Vec<[f64; 7]> = [0.0, 1.0, -1.0, -1.0, 1.0, 0.0]
+        .iter()
+        .map(|p| core::array::from_fn(|j| p * 30.0 * (1.0 - 0.1 * j as f64)))
+        .collect();
+    let x0 = Sample {
+        q: last.q_d,
+        ..Sample::default()
+    };
+    let t0 = last.t_ns + 200_000_000;
+    let seg = Segment::integrate(1, t0, 100_000_000, &x0, &jerks).unwrap();
+    seg_pub.send_copy(SegmentMsg { segment: seg }).unwrap();
+    let run = collect(&state_sub, Duration::from_millis(1200));
+    let (mut sq, mut n, mut moved) = (0.0, 0usize, 0.0f64);
+    for s in run
+        .iter()
+        .filter(|s| s.t_ns >= t0 && s.t_ns <= seg.end_ns() + 100_000_000)
+    {
+        assert_eq!(s.active_segment_id, 1, "segment active");
+        let r = seg.eval(s.t_ns);
+        for j in 0..7 {
+            sq += (s.q[j] - r.q[j]).powi(2);
+            n += 1;
+            moved = moved.max((r.q[j] - x0.q[j]).abs());
+        }
+    }
+    assert!(n > 100 * 7, "samples during the segment: {}", n / 7);
+    let rms = (sq / n as f64).sqrt();
+    println!(
+        "track: RMS |q − q_d| = {rms:.2e} rad over {} samples, motion {moved:.3} rad",
+        n / 7
+    );
+    assert!(moved > 0.01, "the segment moves");
+    assert!(rms < 2e-3, "tracking RMS {rms} rad");
+    let end = run.last().unwrap();
+    assert_eq!(
+        end.rejections, 0,
+        "no rejection (last code {})",
+        end.last_rejection
+    );
+    assert_eq!(end.supervisor_flags, 0, "no supervisor flag");
+
+    // 4. SIGTERM: damped stop, clean exit, latency histogram printed.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.0.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    let status = loop {
+        if let Some(st) = child.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "did not exit after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut err = String::new();
+    child
+        .0
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    println!("{err}");
+    assert!(status.success(), "exit status {status}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("latency recv->send"))
+        .expect("latency line");
+    let p99: u64 = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("p99="))
+        .and_then(|v| v.trim_end_matches("us").parse().ok())
+        .expect("p99");
+    assert!(p99 < 100, "recv→send p99 {p99} µs");
+    assert!(err.contains("segments_in=1"), "bridge received the segment");
+}
