@@ -26,7 +26,7 @@ fn monitoring(k: u64, state: SessionState, q: [f64; 7]) -> Monitoring {
         number_of_joints: Some(7),
         safety_state: Some(SafetyState::NormalOperation),
         drive_state: Some([DriveState::Active; 7]),
-        operation_mode: Some(OperationMode::AutomaticMode),
+        operation_mode: Some(OperationMode::Automatic),
         control_mode: Some(ControlMode::JointImpedance),
         measured_position: Some(q),
         measured_torque: Some([1.0; 7]),
