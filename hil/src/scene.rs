@@ -441,19 +441,22 @@ use ObjectKind as K;
 /// The ten objects. Sizes and masses are estimates for ordinary objects of those names (the
 /// seed gives none); each grasp point sits at the part a person would pinch top-down (the
 /// drill's and hammer's handles, the pliers' and scissors' pivots, 5–10 mm below the top), and
-/// every grasp width fits the 0.085 m stroke of the default gripper with room to spare.
+/// every grasp width fits the 0.085 m stroke of the default gripper with room to spare. Every
+/// horizontal grasp offset lies at least 15 mm inside its handle, so a grasp aimed at the object
+/// origin (at the grasp height) still closes on the handle; the across-jaw allowance is
+/// `gripper.across_jaw_tolerance_m` plus the handle half-length.
 ///
 /// Columns: kind, phrase, size `[x, y, z]` m, mass kg, grasp offset m, grasp width m, handle
 /// half-length m.
 #[rustfmt::skip] // a table reads better one object per row
 pub const CATALOGUE: [ObjectSpec; 10] = [
-    spec(K::OrangeDrill, "orange drill", [0.22, 0.08, 0.07], 1.30, [-0.05, 0.0, 0.025], 0.045, 0.03),
+    spec(K::OrangeDrill, "orange drill", [0.22, 0.08, 0.07], 1.30, [-0.02, 0.0, 0.025], 0.045, 0.04),
     spec(K::BlueBlock, "blue block", [0.064, 0.032, 0.029], 0.025, [0.0, 0.0, 0.0045], 0.032, 0.016),
     spec(K::OrangeBlock, "orange block", [0.032, 0.032, 0.029], 0.013, [0.0, 0.0, 0.0045], 0.032, 0.0),
     spec(K::GreenBlock, "green block", [0.048, 0.048, 0.029], 0.035, [0.0, 0.0, 0.0045], 0.048, 0.0),
     spec(K::Plier, "plier", [0.20, 0.06, 0.02], 0.25, [0.0, 0.0, 0.0], 0.018, 0.03),
-    spec(K::Scissors, "scissors", [0.21, 0.08, 0.012], 0.09, [0.02, 0.0, 0.0], 0.012, 0.02),
-    spec(K::Screwdriver, "screwdriver", [0.20, 0.03, 0.03], 0.08, [-0.04, 0.0, 0.005], 0.026, 0.04),
+    spec(K::Scissors, "scissors", [0.21, 0.08, 0.012], 0.09, [0.01, 0.0, 0.0], 0.012, 0.02),
+    spec(K::Screwdriver, "screwdriver", [0.20, 0.03, 0.03], 0.08, [-0.03, 0.0, 0.005], 0.026, 0.04),
     spec(K::Hammer, "hammer", [0.30, 0.11, 0.03], 0.60, [-0.03, 0.0, 0.005], 0.028, 0.06),
     spec(K::BlackTool, "black tool", [0.16, 0.05, 0.025], 0.20, [0.0, 0.0, 0.0025], 0.025, 0.04),
     spec(K::Scale, "scale", [0.10, 0.05, 0.02], 0.12, [0.0, 0.0, 0.0], 0.05, 0.0),

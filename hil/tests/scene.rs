@@ -348,3 +348,21 @@ fn motion_names_round_trip() {
     );
     assert!("teleport".parse::<MotionKind>().is_err());
 }
+
+#[test]
+fn a_grasp_aimed_at_the_object_origin_lands_on_the_handle() {
+    // A planner that knows only the grasp height (not the horizontal offset) aims at the origin;
+    // the offset must then stay inside the across-jaw allowance with 15 mm to spare.
+    let g = lbrgrasp_hil::gripper::GripperConfig::default();
+    for s in &CATALOGUE {
+        let [x, y, _] = s.grasp.offset_m;
+        assert_eq!(y, 0.0, "{}", s.phrase);
+        let allowance = g.across_jaw_tolerance_m + s.grasp.handle_half_length_m;
+        assert!(allowance - x.abs() >= 0.015 - 1e-12, "{}", s.phrase);
+        assert!(
+            s.grasp.handle_half_length_m <= 0.5 * s.size_m[0],
+            "{}",
+            s.phrase
+        );
+    }
+}

@@ -68,7 +68,13 @@ enum Outcome {
     Failed(String),
 }
 
-fn trial(cfg: &SceneFileConfig, kind: ObjectKind, motion: MotionKind, seed: u64) -> (Outcome, f64) {
+fn trial(
+    cfg: &SceneFileConfig,
+    kind: ObjectKind,
+    motion: MotionKind,
+    seed: u64,
+    aim_at_origin: bool,
+) -> (Outcome, f64) {
     let mut scene = Scene::single(&cfg.scene, kind, motion, None, seed);
     let vcfg = VisionConfig {
         detection_failure_probability: 0.0,
@@ -118,7 +124,12 @@ fn trial(cfg: &SceneFileConfig, kind: ObjectKind, motion: MotionKind, seed: u64)
             Translation3::from(Vector3::new(tr.predict(t).x, tr.predict(t).y, z_obj)),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tr.yaw),
         );
-        let est_grasp = spec.grasp.grasp_pose(&est_obj);
+        // Like the planner, which knows only the grasp height, optionally aim at the origin.
+        let mut aim = spec.grasp;
+        if aim_at_origin {
+            aim.offset_m = [0.0, 0.0, aim.offset_m[2]];
+        }
+        let est_grasp = aim.grasp_pose(&est_obj);
         let held_offset = gripper.payload(&scene).map(|p| p.com_in_tcp_m);
         let [px, py, pz] = cfg.scene.place.center_m;
         let (target, ff) = match phase {
@@ -201,7 +212,7 @@ fn every_object_and_motion_is_graspable_through_the_vision_noise() {
     for (i, kind) in ObjectKind::ALL.iter().enumerate() {
         for (j, motion) in MotionKind::ALL.iter().enumerate() {
             let seed = (i * 5 + j) as u64;
-            let (outcome, t_grasp) = trial(&cfg, *kind, *motion, seed);
+            let (outcome, t_grasp) = trial(&cfg, *kind, *motion, seed, false);
             match outcome {
                 Outcome::Placed => {
                     ok += 1;
@@ -215,7 +226,33 @@ fn every_object_and_motion_is_graspable_through_the_vision_noise() {
     }
     let mean_t = times.iter().sum::<f64>() / times.len().max(1) as f64;
     eprintln!("scripted grasper: {ok}/50 placed, mean time to grasp {mean_t:.2} s; failures: {failures:#?}");
-    // Measured 46/50 with these seeds; the misses are this toy tracker lagging on circles and
+    // Measured 48/50 with these seeds; the misses are this toy tracker lagging on circles and
     // closing during the "moved once" move, which a Kalman filter with replanning avoids.
     assert!(ok >= 45, "{ok}/50 placed; failures: {failures:#?}");
+}
+
+#[test]
+fn aiming_at_the_object_origin_still_grasps_the_handle() {
+    // The four objects whose grasp point is off the origin, every motion.
+    let cfg = SceneFileConfig::default();
+    let mut ok = 0;
+    let mut failures = Vec::new();
+    let kinds = [
+        ObjectKind::OrangeDrill,
+        ObjectKind::Scissors,
+        ObjectKind::Screwdriver,
+        ObjectKind::Hammer,
+    ];
+    for (i, kind) in kinds.iter().enumerate() {
+        for (j, motion) in MotionKind::ALL.iter().enumerate() {
+            match trial(&cfg, *kind, *motion, 100 + (i * 5 + j) as u64, true).0 {
+                Outcome::Placed => ok += 1,
+                Outcome::Failed(r) => {
+                    failures.push(format!("{} {}: {r}", kind.phrase(), motion.name()))
+                }
+            }
+        }
+    }
+    eprintln!("aiming at the origin: {ok}/20 placed; failures: {failures:#?}");
+    assert!(ok >= 18, "{ok}/20 placed; failures: {failures:#?}");
 }
