@@ -380,3 +380,123 @@ fn error_unreadable_file() {
     assert!(matches!(e, UrdfError::Io { .. }));
     assert!(e.to_string().contains("/nonexistent/dir/robot.urdf"));
 }
+
+/// The Drake iiwa14 description (iiwa14-model.md §1b): rotated joint frames (rpy), all axes z,
+/// diagonal inertials. Same kinematics as lbr-stack, different inertials. Note: for links 2 and 4
+/// the table in §1b lists (ixx, izz, iyy) where the description behind the Pinocchio values has
+/// (ixx, iyy, izz); the figures below are in URDF order, and with the doc's order the mass
+/// matrix differs by exactly iyy − izz on those axes.
+fn drake_urdf() -> String {
+    use std::f64::consts::PI;
+    let joints: [([f64; 3], [f64; 3]); 7] = [
+        ([0.0, 0.0, 0.1575], [0.0, 0.0, 0.0]),
+        ([0.0, 0.0, 0.2025], [PI / 2.0, 0.0, PI]),
+        ([0.0, 0.2045, 0.0], [PI / 2.0, 0.0, PI]),
+        ([0.0, 0.0, 0.2155], [PI / 2.0, 0.0, 0.0]),
+        ([0.0, 0.1845, 0.0], [-PI / 2.0, PI, 0.0]),
+        ([0.0, 0.0, 0.2155], [PI / 2.0, 0.0, 0.0]),
+        ([0.0, 0.081, 0.0], [-PI / 2.0, PI, 0.0]),
+    ];
+    let links: [(f64, [f64; 3], [f64; 3]); 7] = [
+        (5.76, [0.0, -0.03, 0.12], [0.033, 0.0333, 0.0123]),
+        (6.35, [0.0003, 0.059, 0.042], [0.0305, 0.011, 0.0304]),
+        (3.5, [0.0, 0.03, 0.13], [0.025, 0.0238, 0.0076]),
+        (3.5, [0.0, 0.067, 0.034], [0.017, 0.006, 0.0164]),
+        (3.5, [0.0001, 0.021, 0.076], [0.01, 0.0087, 0.00449]),
+        (1.8, [0.0, 0.0006, 0.0004], [0.0049, 0.0047, 0.0036]),
+        (1.2, [0.0, 0.0, 0.02], [0.001, 0.001, 0.001]),
+    ];
+    let v = |a: [f64; 3]| format!("{} {} {}", a[0], a[1], a[2]);
+    let mut s = String::from(
+        "<robot name=\"drake\"><link name=\"base\"><inertial><mass value=\"5\"/>\
+         <inertia ixx=\"0.05\" ixy=\"0\" ixz=\"0\" iyy=\"0.06\" iyz=\"0\" izz=\"0.03\"/></inertial></link>\n",
+    );
+    for (k, ((xyz, rpy), (mass, com, d))) in joints.iter().zip(links.iter()).enumerate() {
+        let parent = if k == 0 {
+            "base".to_string()
+        } else {
+            format!("l{k}")
+        };
+        s += &format!(
+            "<joint name=\"j{}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{}\"/>\
+             <origin xyz=\"{}\" rpy=\"{}\"/><axis xyz=\"0 0 1\"/>\
+             <limit lower=\"-2\" upper=\"2\" velocity=\"1\" effort=\"40\"/></joint>\n",
+            k + 1,
+            k + 1,
+            v(*xyz),
+            v(*rpy)
+        );
+        s += &format!(
+            "<link name=\"l{}\"><inertial><origin xyz=\"{}\"/><mass value=\"{mass}\"/>\
+             <inertia ixx=\"{}\" ixy=\"0\" ixz=\"0\" iyy=\"{}\" iyz=\"0\" izz=\"{}\"/></inertial></link>\n",
+            k + 1,
+            v(*com),
+            d[0],
+            d[1],
+            d[2]
+        );
+    }
+    s += "<link name=\"ee\"/><joint name=\"ee\" type=\"fixed\"><parent link=\"l7\"/>\
+          <child link=\"ee\"/><origin xyz=\"0 0 0.045\" rpy=\"3.141592653589793 3.141592653589793 3.141592653589793\"/></joint></robot>";
+    s
+}
+
+#[test]
+fn rotated_joint_frames_match_pinocchio_on_the_drake_model() {
+    use lbrgrasp_shared::dynamics::rnea;
+    let m = load_str(&drake_urdf(), "base", "ee").unwrap();
+    let q = JointVector::from_row_slice(&[0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2]);
+    // Same kinematics as lbr-stack (iiwa14-model.md §1b "How the models differ").
+    let a = flange_pose(&m, &q).to_homogeneous();
+    let b = flange_pose(&Model::iiwa14(), &q).to_homogeneous();
+    assert!((a - b).norm() < 1e-12, "{a} vs {b}");
+    // Pinocchio 4.1.0 on the Drake description (pinocchio-reference-values.json, "drake").
+    let g = [
+        5.329070518200751e-15,
+        46.07130123509881,
+        6.527608286024404,
+        -22.255069223401485,
+        0.7705576544279732,
+        0.6789671432981065,
+        0.0,
+    ];
+    assert!(
+        max_diff(gravity(&m, &q).as_slice(), &g) < 1e-9,
+        "{}",
+        gravity(&m, &q)
+    );
+    let v = JointVector::from_row_slice(&[0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]);
+    let acc = JointVector::from_row_slice(&[0.5, -0.4, 0.3, -0.2, 0.1, 0.0, -0.1]);
+    let tau = [
+        0.8250332238574514,
+        45.1968795883084,
+        6.736612377881631,
+        -21.79367877178041,
+        0.7473713602880299,
+        0.6529433104237696,
+        0.001123074556341686,
+    ];
+    assert!(max_diff(rnea(&m, &q, &v, &acc).as_slice(), &tau) < 1e-9);
+    let mm = mass_matrix(&m, &q);
+    let row0 = [
+        2.1447519219458044,
+        0.6054360250902251,
+        0.9449129051130833,
+        0.4288537750292514,
+        -0.051104946877864973,
+        -0.005879352814961552,
+        0.0008204831569554918,
+    ];
+    let diag = [
+        2.1447519219458044,
+        3.9556662954249955,
+        0.5901977261107374,
+        0.8429818476844166,
+        0.018136395009072624,
+        0.016841848,
+        0.001,
+    ];
+    let got_row0: Vec<f64> = mm.row(0).iter().copied().collect();
+    assert!(max_diff(&got_row0, &row0) < 1e-9);
+    assert!(max_diff(mm.diagonal().as_slice(), &diag) < 1e-9);
+}
