@@ -247,11 +247,11 @@ impl Default for SceneConfig {
                 y_m: [-0.8, 0.8],
             },
             workspace: WorkspaceConfig {
-                x_m: [0.45, 0.75],
-                y_m: [-0.35, 0.35],
+                x_m: [0.40, 0.65],
+                y_m: [-0.30, 0.30],
             },
             place: PlaceConfig {
-                center_m: [0.40, -0.58, 0.0],
+                center_m: [0.30, -0.55, 0.0],
                 half_extent_m: [0.20, 0.20],
                 wall_height_m: 0.08,
                 tolerance_m: 0.08,

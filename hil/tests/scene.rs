@@ -366,3 +366,38 @@ fn a_grasp_aimed_at_the_object_origin_lands_on_the_handle() {
         );
     }
 }
+
+#[test]
+fn workspace_and_place_box_are_reachable_top_down() {
+    // iiwa 14 R820 (shared docs, iiwa14-model): shoulder 0.36 m above the base, d_se 0.42 m,
+    // d_ew 0.40 m, wrist centre to flange 0.126 m; TCP 0.15 m beyond the flange (planner.toml).
+    let (d_bs, reach, wrist_above_tcp) = (0.36, 0.42 + 0.40, 0.126 + 0.15);
+    let cfg = SceneConfig::default();
+    let w = cfg.workspace;
+    let wrist_distance = |x: f64, y: f64, tcp_z: f64| {
+        let dz = tcp_z + wrist_above_tcp - d_bs;
+        (x * x + y * y + dz * dz).sqrt()
+    };
+    for spec in &CATALOGUE {
+        let grasp_z = cfg.table.top_z_m + 0.5 * spec.size_m[2] + spec.grasp.offset_m[2];
+        for x in w.x_m {
+            for y in w.y_m {
+                // Grasp and the pre-grasp waypoint 5 cm above it.
+                for z in [grasp_z, grasp_z + 0.05] {
+                    let d = wrist_distance(x, y, z);
+                    assert!(
+                        d <= 0.9 * reach,
+                        "{} at ({x}, {y}, {z}): wrist {d} m",
+                        spec.phrase
+                    );
+                }
+            }
+        }
+    }
+    let [px, py, pz] = cfg.place.center_m;
+    let d = wrist_distance(px, py, pz + 0.10);
+    assert!(d <= 0.9 * reach, "place: wrist {d} m");
+    // The place box stands clear of the workspace.
+    let p = cfg.place;
+    assert!(p.center_m[1] + p.half_extent_m[1] < w.y_m[0] - 0.02);
+}
