@@ -226,8 +226,9 @@ fn every_object_and_motion_is_graspable_through_the_vision_noise() {
     }
     let mean_t = times.iter().sum::<f64>() / times.len().max(1) as f64;
     eprintln!("scripted grasper: {ok}/50 placed, mean time to grasp {mean_t:.2} s; failures: {failures:#?}");
-    // Measured 46/50 with these seeds; the misses are this toy tracker lagging on circles and
-    // closing during the "moved once" move, which a Kalman filter with replanning avoids.
+    // Measured 46/50 with these seeds. The misses come from this toy tracker (no acceleration
+    // state, no replanning: it closes during a jerk, a shuttle reversal or the "moved once" move),
+    // which the planner's Kalman filter and MPC are there to avoid.
     assert!(ok >= 45, "{ok}/50 placed; failures: {failures:#?}");
 }
 
