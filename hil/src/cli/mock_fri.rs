@@ -24,9 +24,9 @@ pub struct Args {
     /// Client command mode of the overlay.
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
-    /// Initial joint positions A1..A7 in rad, comma-separated.
-    #[arg(long, value_delimiter = ',', num_args = 7, allow_hyphen_values = true)]
-    pub initial_q: Option<Vec<f64>>,
+    /// Initial joint positions A1..A7 in rad, comma-separated (e.g. 0,0.5,0,-1.2,0,0.9,0).
+    #[arg(long, allow_hyphen_values = true)]
+    pub initial_q: Option<String>,
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long)]
     pub duration_s: Option<f64>,
@@ -62,11 +62,16 @@ fn load(args: &Args) -> Result<HilConfig, String> {
     if let Some(v) = args.mode {
         m.session.mode = v;
     }
-    if let Some(q) = &args.initial_q {
+    if let Some(text) = &args.initial_q {
+        let q: Vec<f64> = text
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("--initial-q {text:?}: {e}"))?;
         m.dynamics.initial_q = q
             .as_slice()
             .try_into()
-            .map_err(|_| "--initial-q needs 7 values".to_string())?;
+            .map_err(|_| format!("--initial-q needs 7 values, got {}", q.len()))?;
     }
     if let Some(v) = args.auto_overlay_after_ms {
         m.session.auto_overlay_after_ms = Some(v);

@@ -118,6 +118,13 @@ pub struct DynamicsConfig {
     pub coulomb_smoothing: f64,
     /// Largest integration step, in ms (≤ 1 → ≥ 1 kHz).
     pub max_step_ms: f64,
+    /// Tool on the flange that the robot knows (calibrated load data: in both the simulated and
+    /// the robot's own model), in kg; 0 = none.
+    pub tool_mass_kg: f64,
+    /// Centre of mass of the tool in the flange frame, in m.
+    pub tool_com: [f64; 3],
+    /// Principal moments of inertia of the tool about its COM, flange axes, in kg·m².
+    pub tool_inertia: [f64; 3],
     /// Payload on the flange that the robot's gravity compensation does not know, in kg.
     pub unmodelled_payload_kg: f64,
     /// Centre of mass of that payload in the flange frame, in m.
@@ -142,7 +149,10 @@ impl Default for DynamicsConfig {
             viscous_friction: [0.0; 7],
             coulomb_friction: [0.0; 7],
             coulomb_smoothing: 0.01,
-            max_step_ms: 0.5,
+            max_step_ms: 1.0,
+            tool_mass_kg: 0.0,
+            tool_com: [0.0, 0.0, 0.05],
+            tool_inertia: [0.0; 3],
             unmodelled_payload_kg: 0.0,
             unmodelled_payload_com: [0.0, 0.0, 0.05],
             belief_mass_error: 0.0,
@@ -292,9 +302,11 @@ mod tests {
         let text = include_str!("../../../config/hil.toml");
         let c = HilConfig::from_toml(text).expect("config/hil.toml parses");
         // The shipped file spells out the defaults.
-        let mut d = MockFriConfig::default();
-        d.listen = c.mock_fri.listen.clone();
-        d.client = c.mock_fri.client.clone();
+        let d = MockFriConfig {
+            listen: c.mock_fri.listen.clone(),
+            client: c.mock_fri.client.clone(),
+            ..MockFriConfig::default()
+        };
         assert_eq!(c.mock_fri, d);
     }
 }

@@ -207,6 +207,9 @@ pub struct RobotCore {
     /// Command applied in COMMANDING_ACTIVE and its position (for the step check).
     active_command: Option<Command>,
     mirror_count: u32,
+    /// `sequenceCounter` of the first monitoring message sent in the current COMMANDING_*
+    /// phase: replies to earlier (monitoring) messages are not judged as commands.
+    commanding_first_seq: Option<u32>,
     safety: SafetyState,
     last_abort: Option<AbortReason>,
     epoch_ns: u64,
@@ -222,6 +225,16 @@ impl RobotCore {
             Some(path) => lbrgrasp_shared::urdf::load_file(path, "lbr_link_0", "lbr_link_ee")
                 .map_err(|e| format!("dynamics.urdf {path}: {e}"))?,
             None => Model::iiwa14(),
+        };
+        let t = &cfg.dynamics;
+        let base_model = if t.tool_mass_kg > 0.0 {
+            base_model.with_payload(
+                t.tool_mass_kg,
+                nalgebra::Vector3::from(t.tool_com),
+                nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::from(t.tool_inertia)),
+            )
+        } else {
+            base_model
         };
         let mut belief_model = base_model;
         for l in belief_model.links.iter_mut() {
@@ -265,6 +278,7 @@ impl RobotCore {
             last_command: None,
             active_command: None,
             mirror_count: 0,
+            commanding_first_seq: None,
             safety: SafetyState::NormalOperation,
             last_abort: None,
             epoch_ns,
@@ -346,6 +360,7 @@ impl RobotCore {
         self.last_abort = Some(why);
         self.active_command = None;
         self.mirror_count = 0;
+        self.commanding_first_seq = None;
         // The overlay motion is over; holding where the arm is now.
         self.q_hold = self.sim.q;
         if is_sufficient(self.report.quality) {
@@ -386,11 +401,15 @@ impl RobotCore {
         };
         let latency = self.quality.on_reply(cmd.reflected_sequence_counter, now);
         self.reflected = cmd.sequence_counter;
-        let invalid = match self.session {
-            SessionState::CommandingWait | SessionState::CommandingActive => {
-                self.check_command(&cmd)
-            }
-            _ => None,
+        // A reply in flight while the session entered COMMANDING_* answers a monitoring
+        // message: it is judged by the state of the message it answers.
+        let answers_commanding = self
+            .commanding_first_seq
+            .is_some_and(|first| cmd.reflected_sequence_counter.wrapping_sub(first) < (1 << 31));
+        let invalid = if answers_commanding {
+            self.check_command(&cmd)
+        } else {
+            None
         };
         if let Some(why) = invalid {
             self.counters.invalid_commands += 1;
@@ -400,7 +419,7 @@ impl RobotCore {
             {
                 self.leave_commanding(AbortReason::InvalidCommand(why), now);
             }
-        } else {
+        } else if answers_commanding {
             self.last_command = Some(cmd);
             match self.session {
                 SessionState::CommandingWait => {
@@ -414,6 +433,8 @@ impl RobotCore {
                 SessionState::CommandingActive => self.active_command = Some(cmd),
                 _ => {}
             }
+        } else {
+            self.last_command = Some(cmd);
         }
         RxOutcome {
             command: Some(cmd),
@@ -528,6 +549,7 @@ impl RobotCore {
                     {
                         self.overlay_requested = false;
                         self.session = SessionState::CommandingWait;
+                        self.commanding_first_seq = Some(self.seq);
                         self.q_hold = self.sim.q;
                         self.mirror_count = 0;
                         self.active_command = None;
@@ -579,13 +601,16 @@ impl RobotCore {
         }
     }
 
-    /// One robot cycle at `now` covering `periods` send periods (1 unless the host overran):
-    /// judge quality, move the session, integrate the arm, and produce the monitoring message
-    /// (`None` in IDLE: nothing is sent).
-    pub fn tick(&mut self, now: Instant, periods: u32) -> Option<Monitoring> {
+    /// One robot cycle at `now`: judge quality, move the session, integrate the arm over one
+    /// send period, and produce the monitoring message (`None` in IDLE: nothing is sent).
+    ///
+    /// The robot clock advances exactly one period per cycle. If the host cannot keep up and
+    /// deadlines are skipped, the robot is slow rather than jumping: timestamps and physics stay
+    /// consistent with each other (the skipped time shows in the period statistics).
+    pub fn tick(&mut self, now: Instant) -> Option<Monitoring> {
         self.report = self.quality.evaluate(now);
         self.update_session(now);
-        let dt_ns = self.period.as_nanos() as u64 * u64::from(periods.max(1));
+        let dt_ns = self.period.as_nanos() as u64;
         self.torques = if self.safety == SafetyState::NormalOperation {
             let u = self.drive_input();
             self.sim.step(dt_ns, &u)
@@ -597,10 +622,16 @@ impl RobotCore {
             return None;
         }
         let m = self.monitoring();
-        self.quality.on_sent(self.seq, now);
         self.seq = self.seq.wrapping_add(1);
         self.counters.sent += 1;
         Some(m)
+    }
+
+    /// The monitoring message with `sequence_counter` went on the wire at `at` (host time):
+    /// reply latency is measured from here, so the robot's own lateness is not blamed on the
+    /// client.
+    pub fn on_sent(&mut self, sequence_counter: u32, at: Instant) {
+        self.quality.on_sent(sequence_counter, at);
     }
 
     fn monitoring(&self) -> Monitoring {
@@ -740,7 +771,8 @@ mod tests {
         let mut client_seq = 0u32;
         for k in k0..k0 + n {
             let now = t0 + p * k;
-            if let Some(m) = c.tick(now, 1) {
+            if let Some(m) = c.tick(now) {
+                c.on_sent(m.sequence_counter, now);
                 if let Some(mut cmd) = reply(&m, k) {
                     cmd.sequence_counter = client_seq;
                     cmd.reflected_sequence_counter = m.sequence_counter;
@@ -851,7 +883,7 @@ mod tests {
         let mut c = core(MockFriConfig::default());
         let t0 = Instant::now();
         for k in 0..50u32 {
-            c.tick(t0 + c.period() * k, 1);
+            let _ = c.tick(t0 + c.period() * k);
             let r = c.on_datagram(t0, &[0xff, 0x00, 0x13, k as u8]);
             assert!(r.decode_error.is_some());
         }
@@ -862,12 +894,12 @@ mod tests {
     fn close_session_stops_sending() {
         let mut c = core(MockFriConfig::default());
         let t0 = Instant::now();
-        assert!(c.tick(t0, 1).is_some());
+        assert!(c.tick(t0).is_some());
         c.request(&Request::CloseSession, t0);
-        assert!(c.tick(t0 + c.period(), 1).is_none());
+        assert!(c.tick(t0 + c.period()).is_none());
         c.request(&Request::OpenSession, t0);
         assert_eq!(
-            c.tick(t0 + c.period() * 2, 1).map(|m| m.session_state),
+            c.tick(t0 + c.period() * 2).map(|m| m.session_state),
             Some(SessionState::MonitoringWait)
         );
     }
@@ -876,8 +908,8 @@ mod tests {
     fn timestamp_follows_sim_clock() {
         let mut c = core(MockFriConfig::default());
         let t0 = Instant::now();
-        let a = c.tick(t0, 1).and_then(|m| m.timestamp).expect("ts");
-        let b = c.tick(t0, 1).and_then(|m| m.timestamp).expect("ts");
+        let a = c.tick(t0).and_then(|m| m.timestamp).expect("ts");
+        let b = c.tick(t0).and_then(|m| m.timestamp).expect("ts");
         assert_eq!(b.as_nanos() - a.as_nanos(), 1_000_000);
     }
 }

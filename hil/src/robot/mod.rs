@@ -18,7 +18,6 @@ pub mod quality;
 pub mod recorder;
 pub mod timing;
 
-use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -43,9 +42,6 @@ pub enum MockError {
     #[error("mock FRI socket: {0}")]
     Io(#[from] std::io::Error),
 }
-
-/// Receive phase ends this long before each deadline, leaving time for the final sleep + spin.
-const RECV_GUARD: Duration = Duration::from_micros(150);
 
 /// Most intervals kept for period statistics (≈ 2.8 h at 1 ms).
 const MAX_PERIOD_SAMPLES: usize = 10_000_000;
@@ -118,7 +114,6 @@ impl MockRobot {
             .name("mock-fri".into())
             .spawn(move || {
                 run(core, socket, client, faults, &sh);
-                sh.finished.store(true, Ordering::Release);
             })?;
         Ok(MockRobotHandle {
             shared,
@@ -246,26 +241,34 @@ impl Drop for MockRobotHandle {
     }
 }
 
+/// Decoded header counters and reason code of a recorded datagram.
+struct Meta {
+    seq: Option<u32>,
+    reflected: Option<u32>,
+    error_code: Option<u16>,
+}
+
+/// Queue an event for the recorder (the robot loop never waits for the recorder lock: a test
+/// copying thousands of events must not stall the robot; see [`publish_events`]).
 fn record(
-    shared: &Shared,
+    pending: &mut Vec<Event>,
     core: &RobotCore,
-    start: Instant,
+    since: Instant,
     now: Instant,
     direction: Direction,
     bytes: &[u8],
-    seq: (Option<u32>, Option<u32>),
-    error_code: Option<u16>,
+    meta: Meta,
 ) {
     let s = core.state();
-    lock(&shared.recorder).push(Event {
-        host_ns: now.saturating_duration_since(start).as_nanos() as u64,
+    pending.push(Event {
+        host_ns: now.saturating_duration_since(since).as_nanos() as u64,
         sim_ns: s.sim_time_ns,
         direction,
         len: bytes.len(),
         bytes: bytes.to_vec(),
-        sequence_counter: seq.0,
-        reflected_sequence_counter: seq.1,
-        error_code,
+        sequence_counter: meta.seq,
+        reflected_sequence_counter: meta.reflected,
+        error_code: meta.error_code,
         session: s.session,
         quality: s.quality.quality,
         safety: s.safety,
@@ -274,49 +277,80 @@ fn record(
     });
 }
 
-fn receive_one(
-    core: &mut RobotCore,
-    socket: &UdpSocket,
-    faults: &mut FaultInjector,
-    shared: &Shared,
-    start: Instant,
-    buf: &mut [u8],
-) -> bool {
-    match socket.recv_from(buf) {
-        Ok((n, _from)) => {
-            let now = Instant::now();
-            let data = buf.get(..n).unwrap_or_default();
-            if faults.drop_incoming() {
-                return true;
-            }
-            let r = core.on_datagram(now, data);
-            record(
-                shared,
-                core,
-                start,
-                now,
-                Direction::Received,
-                data,
-                (
-                    r.command.map(|c| c.sequence_counter),
-                    r.command.map(|c| c.reflected_sequence_counter),
-                ),
-                r.error_code(),
-            );
-            true
+/// Most events held back while the recorder is busy; beyond this the oldest are dropped.
+const MAX_PENDING_EVENTS: usize = 8192;
+
+/// Move queued events into the recorder if it is free right now; otherwise keep them (bounded).
+fn publish_events(shared: &Shared, pending: &mut Vec<Event>) {
+    let guard = match shared.recorder.try_lock() {
+        Ok(g) => Some(g),
+        Err(std::sync::TryLockError::Poisoned(e)) => Some(e.into_inner()),
+        Err(std::sync::TryLockError::WouldBlock) => None,
+    };
+    match guard {
+        Some(mut r) => pending.drain(..).for_each(|e| r.push(e)),
+        None if pending.len() > MAX_PENDING_EVENTS => {
+            let excess = pending.len() - MAX_PENDING_EVENTS;
+            pending.drain(..excess);
         }
-        // Timeout / nothing pending, or an ICMP "port unreachable" from a client not yet
-        // listening (Linux reports it on the next receive): neither is the robot's problem.
-        Err(e)
-            if matches!(
-                e.kind(),
-                ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::ConnectionRefused
-            ) =>
-        {
-            false
-        }
-        Err(_) => false,
+        None => {}
     }
+}
+
+/// One datagram as it arrived, time-stamped by the receiver thread.
+struct Arrival {
+    at: Instant,
+    bytes: Vec<u8>,
+}
+
+/// Receiver thread: blocks on the socket and time-stamps every datagram on arrival, so reply
+/// latency is measured from the wire and not from when the robot loop gets round to it.
+fn receiver(socket: UdpSocket, tx: std::sync::mpsc::Sender<Arrival>, shared: Arc<Shared>) {
+    // Wake up regularly to see a stop request.
+    if socket
+        .set_read_timeout(Some(Duration::from_millis(20)))
+        .is_err()
+    {
+        return;
+    }
+    let mut buf = [0u8; 2048];
+    while !shared.stop.load(Ordering::Acquire) && !shared.finished.load(Ordering::Acquire) {
+        // Errors are timeouts, or an ICMP "port unreachable" from a client not yet listening
+        // (Linux reports it on the next receive): neither is the robot's problem.
+        if let Ok((n, _from)) = socket.recv_from(&mut buf) {
+            let at = Instant::now();
+            let bytes = buf.get(..n).unwrap_or_default().to_vec();
+            if tx.send(Arrival { at, bytes }).is_err() {
+                return;
+            }
+        }
+    }
+}
+
+fn handle_arrival(
+    core: &mut RobotCore,
+    faults: &mut FaultInjector,
+    pending: &mut Vec<Event>,
+    start: Instant,
+    a: &Arrival,
+) {
+    if faults.drop_incoming() {
+        return;
+    }
+    let r = core.on_datagram(a.at, &a.bytes);
+    record(
+        pending,
+        core,
+        start,
+        a.at,
+        Direction::Received,
+        &a.bytes,
+        Meta {
+            seq: r.command.map(|c| c.sequence_counter),
+            reflected: r.command.map(|c| c.reflected_sequence_counter),
+            error_code: r.error_code(),
+        },
+    );
 }
 
 fn flush(
@@ -337,44 +371,40 @@ fn run(
     socket: UdpSocket,
     client: SocketAddr,
     mut faults: FaultInjector,
-    shared: &Shared,
+    shared: &Arc<Shared>,
 ) {
     let period = core.period();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let receiver_thread = match socket.try_clone() {
+        Ok(s) => {
+            let sh = Arc::clone(shared);
+            std::thread::Builder::new()
+                .name("mock-fri-rx".into())
+                .spawn(move || receiver(s, tx, sh))
+                .ok()
+        }
+        Err(_) => None,
+    };
     let start = Instant::now() + faults.late_start();
     let end = shared.duration.map(|d| start + d);
-    let mut rx = [0u8; 2048];
-    let mut tx = [0u8; fri::MAX_DATAGRAM_LEN];
-    let mut out = Vec::new();
-    let mut k: u64 = 0;
-    let mut last_k: Option<u64> = None;
+    let mut out_buf = [0u8; fri::MAX_DATAGRAM_LEN];
+    let mut due = Vec::new();
+    let mut pending = Vec::new();
+    let mut k: u32 = 0;
     while !shared.stop.load(Ordering::Acquire) {
-        let deadline = start + period * k as u32;
+        let deadline = start + period * k;
         if end.is_some_and(|e| deadline > e) {
             break;
         }
-        // Receive until shortly before the deadline, sending delayed datagrams when due.
-        loop {
-            flush(&mut faults, &socket, client, &mut out);
-            let now = Instant::now();
-            if now + RECV_GUARD >= deadline || shared.stop.load(Ordering::Acquire) {
-                break;
-            }
-            let mut wait = deadline - RECV_GUARD - now;
-            if let Some(due) = faults.next_due() {
-                wait = wait.min(due.saturating_duration_since(now));
-            }
-            // Short waits so a stop request is seen within ~20 ms even at long periods.
-            let wait = wait.clamp(Duration::from_micros(20), Duration::from_millis(20));
-            if socket.set_read_timeout(Some(wait)).is_err() {
-                break;
-            }
-            receive_one(&mut core, &socket, &mut faults, shared, start, &mut rx);
+        // Until the deadline: send delayed datagrams when they fall due.
+        while let Some(t) = faults.next_due().filter(|t| *t < deadline) {
+            timing::sleep_until(t);
+            flush(&mut faults, &socket, client, &mut due);
         }
         timing::sleep_until(deadline);
-        // Whatever arrived during the final sleep belongs to this cycle.
-        if socket.set_nonblocking(true).is_ok() {
-            while receive_one(&mut core, &socket, &mut faults, shared, start, &mut rx) {}
-            let _ = socket.set_nonblocking(false);
+        // Everything that arrived up to now belongs to this cycle.
+        while let Ok(a) = rx.try_recv() {
+            handle_arrival(&mut core, &mut faults, &mut pending, start, &a);
         }
         let now = Instant::now();
         for r in lock(&shared.requests).drain(..) {
@@ -383,37 +413,48 @@ fn run(
             }
             core.request(&r, now);
         }
-        let periods = last_k.map_or(1, |l| (k - l) as u32);
-        last_k = Some(k);
-        if let Some(m) = core.tick(deadline, periods) {
-            if let Ok(n) = core.encode(&m, &mut tx) {
-                let bytes = tx.get(..n).unwrap_or_default();
+        if let Some(m) = core.tick(deadline) {
+            if let Ok(n) = core.encode(&m, &mut out_buf) {
+                let bytes = out_buf.get(..n).unwrap_or_default();
                 let sent_at = Instant::now();
                 lock(&shared.stats).record(deadline, sent_at);
+                faults.submit(sent_at, bytes.to_vec());
+                flush(&mut faults, &socket, client, &mut due);
+                core.on_sent(m.sequence_counter, sent_at);
                 record(
-                    shared,
+                    &mut pending,
                     &core,
                     start,
                     sent_at,
                     Direction::Sent,
                     bytes,
-                    (Some(m.sequence_counter), Some(m.reflected_sequence_counter)),
-                    None,
+                    Meta {
+                        seq: Some(m.sequence_counter),
+                        reflected: Some(m.reflected_sequence_counter),
+                        error_code: None,
+                    },
                 );
-                faults.submit(sent_at, bytes.to_vec());
-                flush(&mut faults, &socket, client, &mut out);
             }
         }
+        publish_events(shared, &mut pending);
         *lock(&shared.state) = core.state();
         *lock(&shared.faults) = faults.counters;
-        // Next deadline; if the host overran by whole periods, skip them (no burst), and the
-        // simulation covers the skipped time in the next tick.
-        k += 1;
+        // Next deadline; if the host overran by whole periods, skip them (no burst of
+        // catch-up datagrams, as a real controller would not send one).
+        k = k.wrapping_add(1);
         let now = Instant::now();
-        let next = start + period * k as u32;
+        let next = start + period * k;
         if now > next + period {
             let behind = (now - next).as_nanos() / period.as_nanos().max(1);
-            k += behind as u64;
+            k = k.wrapping_add(u32::try_from(behind).unwrap_or(u32::MAX));
         }
+    }
+    // Whatever is still queued goes to the recorder before the handle reads it for the last time.
+    pending
+        .drain(..)
+        .for_each(|e| lock(&shared.recorder).push(e));
+    shared.finished.store(true, Ordering::Release);
+    if let Some(t) = receiver_thread {
+        let _ = t.join();
     }
 }
