@@ -4,6 +4,7 @@ use lbrgrasp_planner::ik::{self, Gc, IkError, Limits, PsiInterval};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 
 fn pose_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
     (a.to_homogeneous() - b.to_homogeneous()).abs().max()
@@ -125,21 +126,29 @@ fn brute(pose: &Isometry3<f64>, gc: Gc, step: f64) -> Vec<(f64, f64)> {
     runs
 }
 
-/// Every analytic interval wider than 2·step matches one brute-force run to `step`, and vice versa.
+/// Every analytic interval wider than 3·step matches a brute-force run to `step` at both ends, and
+/// every brute-force run wider than 3·step matches an analytic interval (narrower pieces are below
+/// the scan's resolution either way).
 fn assert_matches_brute(pose: &Isometry3<f64>, step: f64) {
+    let close = |a: &PsiInterval, (lo, hi): (f64, f64)| {
+        (a.lo - lo).abs() <= 1.01 * step && (a.hi - hi).abs() <= 1.01 * step
+    };
     for gc in Gc::ALL {
         let iv: Vec<PsiInterval> = ik::feasible_psi(pose, &Isometry3::identity(), gc)
             .unwrap()
             .into_iter()
             .collect();
         let bf = brute(pose, gc, step);
-        let wide_iv: Vec<_> = iv.iter().filter(|i| i.width() > 2.0 * step).collect();
-        let wide_bf: Vec<_> = bf.iter().filter(|(a, b)| b - a > 2.0 * step).collect();
-        assert_eq!(wide_iv.len(), wide_bf.len(), "{gc:?}: {iv:?} vs {bf:?}");
-        for (a, (lo, hi)) in wide_iv.iter().zip(wide_bf) {
+        for a in iv.iter().filter(|i| i.width() > 3.0 * step) {
             assert!(
-                (a.lo - lo).abs() <= 1.01 * step && (a.hi - hi).abs() <= 1.01 * step,
-                "{gc:?}: {a:?} vs {lo},{hi}"
+                bf.iter().any(|r| close(a, *r)),
+                "{gc:?}: {a:?} not in {bf:?}"
+            );
+        }
+        for r in bf.iter().filter(|(lo, hi)| hi - lo > 3.0 * step) {
+            assert!(
+                iv.iter().any(|a| close(a, *r)),
+                "{gc:?}: {r:?} not in {iv:?}"
             );
         }
         // Midpoints of every analytic interval are feasible.

@@ -170,11 +170,15 @@ pub struct Limits {
 impl Limits {
     /// The datasheet ranges of [`Model::iiwa14`].
     pub fn iiwa14() -> Limits {
-        let m = Model::iiwa14();
-        Limits {
-            lower: m.position_lower(),
-            upper: m.position_upper(),
-        }
+        // Built once: the model constructor is far more expensive than one IK solve.
+        static LIMITS: std::sync::OnceLock<Limits> = std::sync::OnceLock::new();
+        *LIMITS.get_or_init(|| {
+            let m = Model::iiwa14();
+            Limits {
+                lower: m.position_lower(),
+                upper: m.position_upper(),
+            }
+        })
     }
 
     /// Whether every joint of `q` is inside `[lower, upper]`.

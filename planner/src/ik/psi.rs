@@ -6,8 +6,8 @@
 //! Instead of classifying every crossing as entering or leaving (error-prone where atan2 wraps and
 //! for negative GC, as Faria notes), the breakpoints of a joint are collected in closed form —
 //! the ψ where it meets a limit (`n cos θ_l − d sin θ_l = 0`, `k = cos θ_l`), the stationary
-//! points of tan-type joints (`a_t sinψ + b_t cosψ + c_t = 0`, which also hold the singular ψ where
-//! θ jumps) and ±π — and the joint is evaluated once between consecutive breakpoints, where its
+//! points of tan-type joints near their singular condition (where θ can jump without meeting a
+//! limit) and ±π — and the joint is evaluated once between consecutive breakpoints, where its
 //! feasibility cannot change. The six per-joint sets are then intersected.
 //!
 //! Guarantees: the intervals are sorted, disjoint, inside [−π, π], with exact (closed-form)
@@ -44,6 +44,10 @@ impl PsiInterval {
 
 /// Sorted disjoint feasible intervals of one branch.
 pub type PsiIntervals = heapless::Vec<PsiInterval, PSI_INTERVALS_CAPACITY>;
+
+/// Relative closeness to the singular condition `a_t² + b_t² = c_t²` below which the stationary
+/// points become breakpoints (generous: the extra breakpoints cost one evaluation each).
+const SINGULAR_REL: f64 = 1e-3;
 
 /// Breakpoints of one joint: 2 ends, ≤ 4 limit crossings, ≤ 2 stationary points.
 type Breaks = heapless::Vec<f64, 8>;
@@ -82,18 +86,19 @@ fn breakpoints(f: &JointFn, lo: f64, hi: f64) -> Breaks {
                     &mut b,
                 );
             }
-            // dθ/dψ ∝ a_t sinψ + b_t cosψ + c_t (iiwa14-model.md §3).
+            // dθ/dψ ∝ a_t sinψ + b_t cosψ + c_t (iiwa14-model.md §3). Where
+            // a_t² + b_t² − c_t² → 0 the joint is singular at the (double) stationary point and θ
+            // may jump there without meeting a limit: make it a breakpoint. Elsewhere θ is
+            // continuous in ψ (its wrap at ±π lies outside every limit), so limits suffice.
             let at = d.b * n.c - n.b * d.c;
             let bt = n.a * d.c - d.a * n.c;
             let ct = n.a * d.b - d.a * n.b;
-            push_roots(
-                Trig {
-                    a: at,
-                    b: bt,
-                    c: ct,
-                },
-                &mut b,
-            );
+            let r2 = at * at + bt * bt;
+            if r2 - ct * ct < SINGULAR_REL * r2 {
+                // Clamp |c_t| to the amplitude so the double root is found despite rounding.
+                let c = ct.signum() * ct.abs().min(r2.sqrt());
+                push_roots(Trig { a: at, b: bt, c }, &mut b);
+            }
         }
         JointFn::Cos { k, .. } => {
             for lim in [lo, hi] {

@@ -964,6 +964,37 @@ impl Planner {
     }
 }
 
+/// Everything a [`Planner`] carries between steps except the solvers: the current plan, the
+/// clock, the id counter and the reachability bookkeeping. Restoring it replays a step exactly
+/// (benches, what-if previews).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerState {
+    plan: Plan,
+    next_t0_ns: u64,
+    next_id: u64,
+    horizon: Option<Horizon>,
+}
+
+impl Planner {
+    /// A copy of the state between steps.
+    pub fn state(&self) -> PlannerState {
+        PlannerState {
+            plan: self.plan.clone(),
+            next_t0_ns: self.next_t0_ns,
+            next_id: self.next_id,
+            horizon: self.horizon,
+        }
+    }
+
+    /// Restores a state taken with [`Planner::state`] (of a planner with the same parameters).
+    pub fn set_state(&mut self, s: &PlannerState) {
+        self.plan = s.plan.clone();
+        self.next_t0_ns = s.next_t0_ns;
+        self.next_id = s.next_id;
+        self.horizon = s.horizon;
+    }
+}
+
 /// Result of [`Planner::preview`]: the receding-horizon loop run offline under ideal tracking.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Preview {
