@@ -345,6 +345,12 @@ impl Gripper {
                         force_n,
                         object,
                     },
+                    // Already closing (a repeated command): keep the stroke's start and state.
+                    Jaws::Moving { target_m, .. } if target_m == 0.0 => Jaws::Moving {
+                        width_m,
+                        target_m,
+                        force_n,
+                    },
                     Jaws::Moving { .. } => {
                         self.miss_reported = false;
                         self.closing_from_m = width_m;

@@ -406,3 +406,23 @@ fn commands_come_from_validated_payloads() {
         assert!(GripperCommand::from_msg(&bad).is_err(), "{bad:?}");
     }
 }
+
+#[test]
+fn a_repeated_close_does_not_restart_the_stroke() {
+    // The planner may publish "close" more than once; the closing-axis allowance still counts
+    // from the opening where the stroke began, and a miss is reported once.
+    let mut g = Gripper::new(GripperConfig::default());
+    let mut scene = static_scene(ObjectKind::Hammer);
+    let grasp = grasp_at(&scene, 0.0);
+    let tcp = grasp * Translation3::new(0.0, 0.022, 0.0);
+    g.step(0.0, &tcp, &mut scene);
+    g.command(GripperCommand::Close { force_n: 100.0 });
+    let (mut events, t) = run(&mut g, &mut scene, 0.0, 0.1, |_, _| tcp);
+    g.command(GripperCommand::Close { force_n: 100.0 });
+    events.extend(run(&mut g, &mut scene, t, 0.5, |_, _| tcp).0);
+    assert_eq!(events.len(), 1, "{events:?}");
+    assert!(
+        matches!(events[0].kind, GripperEventKind::Grasped { .. }),
+        "{events:?}"
+    );
+}
