@@ -23,10 +23,6 @@ fn rest_to_rest(id: u64, t0: u64, q0: [f64; DOF], a: f64) -> Segment {
     Segment::integrate(id, t0, H_NS, &x0, &jerks).unwrap()
 }
 
-fn close(a: &[f64; DOF], b: &[f64; DOF], tol: f64) -> bool {
-    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
-}
-
 /// `a` within 1 ns of `b`: at most 2 ns × |next derivative| plus relative rounding.
 fn near(a: &[f64; DOF], b: &[f64; DOF], rate: &[f64; DOF]) -> bool {
     a.iter()
