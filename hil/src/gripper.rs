@@ -18,7 +18,9 @@
 //!   the TCP relative to the grasp point below `relative_speed_tolerance_mps`. Otherwise the
 //!   jaws close on nothing and the miss is reported with the figures that decided it.
 //! * A grasp also needs friction to carry the weight: `2 μ F ≥ safety · m g`; otherwise the
-//!   object slips out when lifted (reported as [`GripperEventKind::Slipped`]).
+//!   object slips out when lifted (reported as [`GripperEventKind::Slipped`]), at contact or
+//!   later if the force is lowered while holding. (Inertial loads while carrying are not
+//!   modelled: the safety factor covers them.)
 //! * A held object keeps its pose relative to the TCP and reports its mass ([`Gripper::payload`])
 //!   so the rig can load the simulated robot with it.
 //! * Opening releases the object at once; it is placed if the place box test
@@ -32,10 +34,9 @@ use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::scene::{
-    check_non_negative, check_positive, invalid, symmetric_yaw_error, ConfigError, ObjectState,
-    ObjectVelocity, Scene,
+    check_non_negative, check_positive, invalid, symmetric_yaw_error, wrap_pi, yaw_of, ConfigError,
+    ObjectState, ObjectVelocity, PlaceCheck, Scene,
 };
-use crate::scene::{wrap_pi, yaw_of};
 
 /// Standard gravity in m/s².
 const G_MPS2: f64 = 9.81;
@@ -427,6 +428,11 @@ impl Gripper {
         })
     }
 
+    /// Grip force in N that carries `mass_kg` with the safety factor: `k m g / (2 μ)`.
+    pub fn required_force_n(&self, mass_kg: f64) -> f64 {
+        self.cfg.hold_safety_factor * mass_kg * G_MPS2 / (2.0 * self.cfg.friction)
+    }
+
     fn judge(&self, c: &GraspCheck) -> Option<MissReason> {
         let [ex, ey, ez] = c.offset_in_grasp_m;
         if ex.abs() > c.across_allowance_m
@@ -474,20 +480,7 @@ impl Gripper {
                     target_m: self.cfg.stroke_m,
                     force_n: 0.0,
                 };
-                let o = scene.objects.get(object)?;
-                let spec = o.spec;
-                let ObjectState::Held { tcp_t_object, .. } = o.state else {
-                    return None;
-                };
-                let pose = tcp * tcp_t_object;
-                let check = scene.check_place(spec, &pose);
-                let rest = scene.rest_pose(spec, &pose, check.placed);
-                if let Some(o) = scene.objects.get_mut(object) {
-                    o.state = ObjectState::Resting {
-                        pose: rest,
-                        placed: check.placed,
-                    };
-                }
+                let check = release(scene, object, tcp)?;
                 if check.placed {
                     event(GripperEventKind::Placed {
                         object,
@@ -501,7 +494,26 @@ impl Gripper {
                     })
                 }
             }
-            Jaws::Holding { object, .. } => {
+            Jaws::Holding {
+                object, force_n, ..
+            } => {
+                // The force may have been lowered below what carries the weight.
+                let mass = scene.objects.get(object).map_or(0.0, |o| o.spec.mass_kg);
+                let required_n = self.required_force_n(mass);
+                if force_n < required_n {
+                    release(scene, object, tcp)?;
+                    self.miss_reported = true;
+                    self.jaws = Jaws::Moving {
+                        width_m: self.width_m(),
+                        target_m: 0.0,
+                        force_n,
+                    };
+                    return event(GripperEventKind::Slipped {
+                        object,
+                        force_n,
+                        required_n,
+                    });
+                }
                 let v = self.tcp_velocity_mps;
                 if let Some(ObjectState::Held {
                     tcp_t_object,
@@ -570,8 +582,7 @@ impl Gripper {
                         });
                     }
                     let o = scene.objects.get(i)?;
-                    let required_n = self.cfg.hold_safety_factor * o.spec.mass_kg * G_MPS2
-                        / (2.0 * self.cfg.friction);
+                    let required_n = self.required_force_n(o.spec.mass_kg);
                     if force_n < required_n {
                         self.miss_reported = true;
                         return event(GripperEventKind::Slipped {
@@ -611,4 +622,24 @@ impl Gripper {
             }
         }
     }
+}
+
+/// Lets go of a held object at the TCP pose `tcp`: it comes to rest in the place box if the place
+/// test passes, else on the table below. Returns the place test, `None` if it was not held.
+fn release(scene: &mut Scene, object: usize, tcp: &Isometry3<f64>) -> Option<PlaceCheck> {
+    let o = scene.objects.get(object)?;
+    let spec = o.spec;
+    let ObjectState::Held { tcp_t_object, .. } = o.state else {
+        return None;
+    };
+    let pose = tcp * tcp_t_object;
+    let check = scene.check_place(spec, &pose);
+    let rest = scene.rest_pose(spec, &pose, check.placed);
+    if let Some(o) = scene.objects.get_mut(object) {
+        o.state = ObjectState::Resting {
+            pose: rest,
+            placed: check.placed,
+        };
+    }
+    Some(check)
 }

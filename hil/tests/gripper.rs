@@ -426,3 +426,37 @@ fn a_repeated_close_does_not_restart_the_stroke() {
         "{events:?}"
     );
 }
+
+#[test]
+fn lowering_the_force_while_holding_lets_the_object_slip() {
+    let mut g = Gripper::new(GripperConfig::default());
+    let mut scene = static_scene(ObjectKind::OrangeDrill);
+    let grasp = grasp_at(&scene, 0.0);
+    g.step(0.0, &grasp, &mut scene);
+    g.command(GripperCommand::Close { force_n: 60.0 });
+    let (ev, t) = run(&mut g, &mut scene, 0.0, 0.6, |_, _| grasp);
+    assert!(matches!(
+        ev.first().map(|e| &e.kind),
+        Some(GripperEventKind::Grasped { .. })
+    ));
+    let up = Isometry3::translation(0.0, 0.0, 0.2) * grasp;
+    let (ev, t) = run(&mut g, &mut scene, t, 0.3, |_, _| up);
+    assert!(ev.is_empty(), "{ev:?}");
+    // 20 N cannot carry 1.3 kg (25.5 N needed): it falls onto the table below.
+    g.command(GripperCommand::Close { force_n: 20.0 });
+    let (ev, _) = run(&mut g, &mut scene, t, 0.3, |_, _| up);
+    assert!(
+        matches!(
+            ev.first().map(|e| &e.kind),
+            Some(GripperEventKind::Slipped { object: 0, .. })
+        ),
+        "{ev:?}"
+    );
+    assert_eq!(ev.len(), 1, "{ev:?}");
+    assert_eq!(g.payload(&scene), None);
+    assert!(matches!(
+        scene.objects[0].state,
+        ObjectState::Resting { placed: false, .. }
+    ));
+    assert!((g.required_force_n(1.3) - 25.506).abs() < 1e-3);
+}
