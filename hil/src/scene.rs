@@ -21,6 +21,27 @@
 //! * Time is scene time in seconds from the start of the trial (`t_s`), the same clock for the
 //!   scene, the gripper and the vision stand-in.
 //!
+//! # Example
+//! ```
+//! use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
+//! use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneFileConfig};
+//!
+//! let cfg = SceneFileConfig::default();
+//! let mut scene = Scene::single(&cfg.scene, ObjectKind::Hammer, MotionKind::Static, None, 7);
+//! let mut gripper = Gripper::new(cfg.gripper);
+//! let tcp = scene.grasp_pose(0, 0.0).expect("object 0 exists");
+//! gripper.command(GripperCommand::Close { force_n: 60.0 });
+//! let mut grasped = false;
+//! for k in 0..=500 {
+//!     // 1 ms steps with the TCP held at the grasp frame.
+//!     if let Some(e) = gripper.step(k as f64 * 1e-3, &tcp, &mut scene) {
+//!         grasped = matches!(e.kind, GripperEventKind::Grasped { .. });
+//!     }
+//! }
+//! assert!(grasped);
+//! assert_eq!(gripper.payload(&scene).map(|p| p.mass_kg), Some(0.60));
+//! ```
+//!
 //! # Guarantees
 //! * Every motion is a pure function of `(config, kind, speed, seed)`: the same inputs give the
 //!   same `pose_at(t)` bit for bit, whatever order `t` is queried in.
