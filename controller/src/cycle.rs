@@ -166,7 +166,11 @@ impl Controller {
         }
 
         if let Some(seg) = segment {
-            let accepting = commanding && self.supervisor.fault().is_none() && !self.stopping;
+            // Only in COMMANDING_ACTIVE: during WAIT the hold follows the ipo position every
+            // cycle, so a segment spliced onto it could be invalidated before it starts.
+            let accepting = new == SessionState::CommandingActive
+                && self.supervisor.fault().is_none()
+                && !self.stopping;
             let _ = self.refs.offer(seg, now, accepting);
         }
 

@@ -12,7 +12,8 @@ use crate::time::RobotTime;
 use crate::Joints;
 use lbrgrasp_shared::traj::{Reference, Segment, SegmentLimits, SpliceTolerance};
 
-/// Rejection code when the controller is in a fault hold or stopping (not a `SegmentError`).
+/// Rejection code when the controller does not accept segments: not in COMMANDING_ACTIVE, in a
+/// fault hold, or stopping (not a `SegmentError`).
 pub const REJECT_NOT_ACCEPTING: u16 = 100;
 
 /// The manager. Holds two segments (≈ 14 KB); never allocates.

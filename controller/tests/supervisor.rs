@@ -207,3 +207,13 @@ fn stop_request_brings_the_arm_to_rest() {
     assert_eq!(ctrl.fault(), None);
     assert_ne!(ctrl.state().supervisor_flags & flags::STOPPING, 0);
 }
+
+#[test]
+fn segments_outside_commanding_active_are_refused_with_100() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    robot.state = SessionState::CommandingWait;
+    cycle(&mut robot, &mut ctrl, None);
+    let s = good(&ctrl, 1);
+    assert_eq!(offer(&mut robot, &mut ctrl, &s), 100);
+}
