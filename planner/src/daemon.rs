@@ -990,12 +990,12 @@ impl Kinematics for AnalyticIk {
     }
 }
 
-/// MP-TrajOpt (`crate::mpc::Planner`) as the daemon's [`Optimizer`].
+/// MP-TrajOpt (`crate::mpc::Planner`) as the daemon's [`Optimizer`]; snapshots are
+/// `mpc::PlannerState` (plan, clock, horizon bookkeeping), so same-t0 re-solves replay exactly.
 ///
-/// The planner's public API has no snapshot/restore and no way to move its next start time, so
-/// with it the daemon runs the chain in advance mode only (one plan per period, published right
-/// after the previous one became active): no same-t0 re-solve, and a late plan fails the task
-/// instead of being re-based.
+/// The planner cannot move its next start time while a plan is running, so a daemon late by
+/// more than the lead mid-motion fails the task (holding) instead of re-basing; a late start
+/// after the plan has ended at rest is re-based by a reset.
 pub struct MpcOptimizer {
     planner: crate::mpc::Planner,
 }
@@ -1010,7 +1010,7 @@ impl MpcOptimizer {
 }
 
 impl Optimizer for MpcOptimizer {
-    type Snapshot = ();
+    type Snapshot = crate::mpc::PlannerState;
 
     fn h_ns(&self) -> u64 {
         (self.planner.params().h_s * 1e9).round() as u64
@@ -1033,10 +1033,12 @@ impl Optimizer for MpcOptimizer {
     fn rebase(&mut self, _t0: RobotNs) -> Result<(), String> {
         Err("mpc::Planner cannot move its next start time".into())
     }
-    fn snapshot(&self) -> Option<()> {
-        None
+    fn snapshot(&self) -> Option<crate::mpc::PlannerState> {
+        Some(self.planner.state())
     }
-    fn restore(&mut self, _s: &()) {}
+    fn restore(&mut self, s: &crate::mpc::PlannerState) {
+        self.planner.set_state(s);
+    }
     fn step(&mut self) -> Result<StepOut, String> {
         let r = self.planner.step().map_err(|e| e.to_string())?;
         Ok(StepOut {

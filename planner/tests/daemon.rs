@@ -36,8 +36,6 @@ fn config(prefix: &str, retarget_m: f64) -> PlannerConfig {
     let mut c = PlannerConfig::from_toml(&text).expect("valid config");
     c.prefix = prefix.to_string();
     c.task.retarget_position_m = retarget_m;
-    // The stub polls every 2 ms; leave the IPC hop room.
-    c.daemon.publish_lead_s = 0.02;
     c
 }
 
@@ -325,8 +323,7 @@ fn retarget_delay_s(r: &Received) -> f64 {
     let before = r
         .segments
         .iter()
-        .filter(|(_, rx)| *rx < moved)
-        .last()
+        .rfind(|(_, rx)| *rx < moved)
         .map(|(s, _)| s.samples[s.n as usize - 1].q)
         .expect("segments before the move");
     let (_, rx) = r
@@ -380,28 +377,51 @@ fn check_common(r: &Received) {
     );
 }
 
+/// p99 bound of pose → segment latency: the issue's 20 ms in optimised builds; generous in debug
+/// builds (unoptimised Clarabel and IK are ~10× slower), where only the logic is under test.
+fn latency_bound_ms() -> f64 {
+    if cfg!(debug_assertions) {
+        300.0
+    } else {
+        20.0
+    }
+}
+
 #[test]
 fn real_mpc_chain_is_continuous_and_retargets_within_one_period() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let p = prefix("mpc");
-    let cfg = config(p.as_str(), 0.01);
-    let opt = MpcOptimizer::new(Params::iiwa14()).expect("planner");
-    let r = scenario(p, cfg, opt, 4.0, 1.5, 0.08, false);
+    // 3 mm against 0.08 m/s × 33 ms = 2.7 mm per frame: a re-target every one or two poses.
+    let cfg = config(p.as_str(), 0.003);
+    let mut params = Params::iiwa14();
+    if cfg!(debug_assertions) {
+        // Unoptimised Clarabel needs more than the 50 ms release budget per solve.
+        params.solver.time_limit_s = 1.0;
+    }
+    let opt = MpcOptimizer::new(params).expect("planner");
+    let r = scenario(p, cfg, opt, 4.5, 1.5, 0.08, false);
     check_common(&r);
-    // The chain runs at one segment per period over ~3.5 s of planning.
     assert!(r.segments.len() >= 25, "{} segments", r.segments.len());
     let d = retarget_delay_s(&r);
     let mut lat = latencies(&r);
-    println!(
-        "real MPC: {} segments, all splices continuous; re-target {:.1} ms after the move; \
-         pose→segment p50 {:.1} ms p99 {:.1} ms (advance mode, n = {})",
-        r.segments.len(),
-        d * 1e3,
+    assert!(lat.len() >= 20, "{} latency samples", lat.len());
+    let (p50, p99, max) = (
         percentile(&mut lat, 0.5),
         percentile(&mut lat, 0.99),
-        lat.len()
+        percentile(&mut lat, 1.0),
     );
-    assert!(d <= 0.1 + 0.03, "re-target took {d} s");
+    let solve: Vec<f64> = r.statuses.iter().map(|s| s.last_solve_s * 1e3).collect();
+    println!(
+        "real MPC: {} segments, all splices continuous; re-target {:.1} ms after the move; \
+         pose→segment latency p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms (n = {}); \
+         last solve {:.2} ms",
+        r.segments.len(),
+        d * 1e3,
+        lat.len(),
+        solve.last().copied().unwrap_or(0.0)
+    );
+    assert!(d <= 0.1, "re-target took {d} s");
+    assert!(p99 <= latency_bound_ms(), "p99 {p99} ms");
 }
 
 #[test]
@@ -428,7 +448,7 @@ fn resolve_path_keeps_the_chain_continuous_with_low_latency() {
         lat.len()
     );
     assert!(d <= 0.1, "re-target took {d} s");
-    assert!(p99 <= 20.0, "p99 {p99} ms");
+    assert!(p99 <= latency_bound_ms(), "p99 {p99} ms");
 }
 
 #[test]

@@ -64,14 +64,13 @@ impl Optimizer for TestOptimizer {
         let t = std::time::Instant::now();
         let x0 = self.plan.eval(self.next_t0);
         let p = 3.0_f64;
-        let h = H_NS as f64 * 1e-9;
         let mut jerks = vec![x0.jerk];
         let mut x = x0;
         for _ in 1..20 {
             let mut u = [0.0; DOF];
-            for j in 0..DOF {
+            for (j, uj) in u.iter_mut().enumerate() {
                 let e = x.q[j] - self.goal[j];
-                u[j] = (-(p.powi(3) * e + 3.0 * p * p * x.qd[j] + 3.0 * p * x.qdd[j]))
+                *uj = (-(p.powi(3) * e + 3.0 * p * p * x.qd[j] + 3.0 * p * x.qdd[j]))
                     .clamp(-50.0, 50.0);
             }
             let seg =
@@ -79,7 +78,6 @@ impl Optimizer for TestOptimizer {
             x = seg.samples[1];
             jerks.push(u);
         }
-        let _ = h;
         let seg =
             Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(|e| format!("{e:?}"))?;
         self.plan = seg;
