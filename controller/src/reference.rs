@@ -3,9 +3,14 @@
 //!
 //! A new segment is checked when it is offered — intrinsic validity (`Segment::validate`), order
 //! and lateness (`check_timing`), and agreement with the active reference at its `t0`
-//! (`check_splice`) — and then held as *pending* (a newer offer replaces it). It becomes active
-//! in the first cycle with `t ≥ t0`. With no segment the reference is a hold: the pose where
-//! commanding began, or the last segment's final pose (a segment evaluates to its last sample at
+//! (`check_splice`) — and then held as *pending*; it becomes active in the first cycle with
+//! `t ≥ t0`. Up to two segments can wait. A new segment is spliced onto whichever segment will be
+//! active at its `t0`: if it starts no later than the first pending one, onto the active segment
+//! (it then replaces both pending ones); otherwise onto the first pending one (it then becomes,
+//! or replaces, the second). A segment starting after the second pending one is refused with
+//! [`REJECT_QUEUE_FULL`]. So a planner that publishes plan n+1 before plan n has started still
+//! gets a continuous chain. With no segment the reference is a hold: the pose where commanding
+//! began, or the last segment's final pose (a segment evaluates to its last sample at
 //! rest after its end). Rejections are counted with the last reason code, never applied.
 
 use crate::time::RobotTime;
@@ -15,12 +20,22 @@ use lbrgrasp_shared::traj::{Reference, Segment, SegmentLimits, SpliceTolerance};
 /// Rejection code when the controller does not accept segments: not in COMMANDING_ACTIVE, in a
 /// fault hold, or stopping (not a `SegmentError`).
 pub const REJECT_NOT_ACCEPTING: u16 = 100;
+/// Rejection code for a segment starting after the second pending segment.
+pub const REJECT_QUEUE_FULL: u16 = 99;
 
-/// The manager. Holds two segments (≈ 14 KB); never allocates.
+/// Where an accepted segment goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Place {
+    Pending,
+    Next,
+}
+
+/// The manager. Holds three segments (≈ 22 KB); never allocates.
 #[derive(Clone, Debug)]
 pub struct ReferenceManager {
     active: Segment,
     pending: Option<Segment>,
+    next: Option<Segment>,
     last_id: u64,
     rejections: u64,
     last_rejection: u16,
@@ -34,6 +49,7 @@ impl ReferenceManager {
         Self {
             active: Segment::hold(0, 0, [0.0; 7]),
             pending: None,
+            next: None,
             last_id: 0,
             rejections: 0,
             last_rejection: 0,
@@ -47,6 +63,7 @@ impl ReferenceManager {
     pub fn hold_at(&mut self, now: RobotTime, q: &Joints) {
         self.active = Segment::hold(0, now.as_nanos(), *q);
         self.pending = None;
+        self.next = None;
     }
 
     /// Offers a segment at time `now`; `accepting = false` rejects it with
@@ -59,9 +76,15 @@ impl ReferenceManager {
             Err(REJECT_NOT_ACCEPTING)
         };
         match r {
-            Ok(()) => {
+            Ok(place) => {
                 self.last_id = seg.id;
-                self.pending = Some(*seg);
+                match place {
+                    Place::Pending => {
+                        self.pending = Some(*seg);
+                        self.next = None;
+                    }
+                    Place::Next => self.next = Some(*seg),
+                }
                 Ok(())
             }
             Err(code) => {
@@ -72,21 +95,31 @@ impl ReferenceManager {
         }
     }
 
-    fn check(&self, seg: &Segment, now: RobotTime) -> Result<(), u16> {
+    fn check(&self, seg: &Segment, now: RobotTime) -> Result<Place, u16> {
         seg.validate(&self.limits).map_err(|e| e.code())?;
         seg.check_timing(self.last_id, now.as_nanos())
             .map_err(|e| e.code())?;
-        let at = self.active.eval(seg.t0_ns);
-        seg.check_splice(&at, &self.splice).map_err(|e| e.code())
+        // The segment that will be active at `seg.t0`, and where the new one goes.
+        let (base, place) = match (&self.pending, &self.next) {
+            (Some(p), _) if seg.t0_ns <= p.t0_ns => (&self.active, Place::Pending),
+            (Some(p), None) => (p, Place::Next),
+            (Some(p), Some(n)) if seg.t0_ns <= n.t0_ns => (p, Place::Next),
+            (Some(_), Some(_)) => return Err(REJECT_QUEUE_FULL),
+            (None, _) => (&self.active, Place::Pending),
+        };
+        let at = base.eval(seg.t0_ns);
+        seg.check_splice(&at, &self.splice).map_err(|e| e.code())?;
+        Ok(place)
     }
 
     /// Swaps the pending segment in if `now ≥ t0`, then evaluates the reference at `now`.
     pub fn reference(&mut self, now: RobotTime) -> Reference {
-        if let Some(p) = self.pending.as_ref() {
-            if now.as_nanos() >= p.t0_ns {
-                self.active = *p;
-                self.pending = None;
+        while let Some(p) = self.pending.as_ref() {
+            if now.as_nanos() < p.t0_ns {
+                break;
             }
+            self.active = *p;
+            self.pending = self.next.take();
         }
         self.active.eval(now.as_nanos())
     }

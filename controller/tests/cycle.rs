@@ -148,3 +148,64 @@ fn tracks_a_segment_and_swaps_at_t0() {
     assert_eq!(ctrl.reference().qd, [0.0; 7]);
     assert_eq!(ctrl.state().supervisor_flags & flags::FAULTED, 0);
 }
+
+#[test]
+fn chained_pending_segments_splice_onto_each_other() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    cycle(&mut robot, &mut ctrl, None);
+    let h = 100_000_000;
+    let t0 = ctrl.now().as_nanos() + 30 * PERIOD_NS;
+    let a = rest_to_rest(1, t0, Q0, 30.0, h);
+    // Plan 2 starts at plan 1's second sample (the paper's hand-over), published before plan 1
+    // has started.
+    let b = lbrgrasp_shared::traj::Segment::integrate(
+        2,
+        t0 + h,
+        h,
+        &a.samples[1],
+        &[
+            a.samples[1].jerk,
+            a.samples[2].jerk,
+            a.samples[3].jerk,
+            a.samples[4].jerk,
+            a.samples[5].jerk,
+        ],
+    )
+    .unwrap();
+    cycle(&mut robot, &mut ctrl, Some(&a));
+    cycle(&mut robot, &mut ctrl, Some(&b));
+    assert_eq!(
+        ctrl.state().rejections,
+        0,
+        "code {}",
+        ctrl.state().last_rejection
+    );
+    assert_eq!(ctrl.state().pending_segment_id, 1);
+    // A third one beyond the second pending segment is refused (code 99), the chain untouched.
+    let c = rest_to_rest(3, t0 + 5 * h, a.samples[5].q, 30.0, h);
+    cycle(&mut robot, &mut ctrl, Some(&c));
+    assert_eq!(ctrl.state().last_rejection, 99);
+    let mut seen = Vec::new();
+    for _ in 0..700 {
+        cycle(&mut robot, &mut ctrl, None);
+        let id = ctrl.state().active_segment_id;
+        assert_ne!(id, 3);
+        if seen.last() != Some(&id) {
+            seen.push(id);
+        }
+        // The chain is the same motion as plan 1 alone.
+        let r = a.eval(ctrl.now().as_nanos());
+        let d = ctrl
+            .reference()
+            .q
+            .iter()
+            .zip(r.q)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(d < 1e-9, "chained reference differs by {d} rad");
+    }
+    assert_eq!(seen, [0, 1, 2]);
+    assert_eq!(ctrl.fault(), None);
+}
