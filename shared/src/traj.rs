@@ -439,12 +439,8 @@ impl Segment {
         if !(2..=SEGMENT_CAPACITY).contains(&n) {
             return Err(SegmentError::BadCount);
         }
-        if self.h_ns == 0
-            || self
-                .t0_ns
-                .checked_add(self.h_ns.saturating_mul(n as u64))
-                .is_none()
-        {
+        let span = self.h_ns.checked_mul(n as u64 - 1);
+        if self.h_ns == 0 || span.and_then(|d| self.t0_ns.checked_add(d)).is_none() {
             return Err(SegmentError::BadStep);
         }
         let used = self.used();
