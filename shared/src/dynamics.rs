@@ -9,8 +9,9 @@
 //!   as a base acceleration (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, §5.3, in the
 //!   3+3 vector form of Siciliano §7.5 / Craig §6.5). [`gravity`] is RNEA with `q̇ = q̈ = 0`
 //!   specialised: only rotations of `g` and one backward pass.
-//! - [`mass_matrix`]: composite-rigid-body algorithm (Featherstone §6.2), composite inertias as
-//!   (mass, first moment, rotational inertia about the link origin) instead of 6×6 matrices.
+//! - [`mass_matrix`]: composite-rigid-body algorithm (Featherstone §6.2) in base coordinates,
+//!   composite inertias as (mass, first moment, rotational inertia about the base origin)
+//!   instead of 6×6 matrices.
 //! - [`coriolis_matrix`]: the Christoffel-consistent factorisation of Echeandia & Wensing,
 //!   "Numerical methods to compute the Coriolis matrix and Christoffel symbols for rigid-body
 //!   systems", J. Comput. Nonlinear Dynam. 16(9), 2021: `C = Σ_k J_kᵀ (I_k J̇_k + B_k J_k)` with
@@ -33,7 +34,7 @@ use nalgebra::{Isometry3, Matrix3, Quaternion, SMatrix, Translation3, UnitQuater
 
 use crate::model::{Joint, JointMatrix, JointVector, Link, Model, DOF};
 
-/// `(sin x, cos x)`; the std version is faster than the portable libm one.
+/// `(sin x, cos x)`: the platform's libm with `std`, the portable `libm` crate without.
 #[inline(always)]
 fn sin_cos(x: f64) -> (f64, f64) {
     #[cfg(feature = "std")]
