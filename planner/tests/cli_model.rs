@@ -107,6 +107,16 @@ fn every_query_has_its_json_shape() {
 }
 
 #[test]
+fn help_is_not_an_error() {
+    let out = run(&["--help"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8(out.stdout).unwrap().contains("model"));
+    let out = run(&["model", "--help"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8(out.stdout).unwrap().contains("--urdf"));
+}
+
+#[test]
 fn human_output_by_default() {
     let out = run(&["model", "fk", "--q", Q_A]);
     assert!(out.status.success());
