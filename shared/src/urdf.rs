@@ -279,10 +279,17 @@ fn inertial(link: &urdf_rs::Link, required: bool) -> Result<Option<Link>, UrdfEr
     let inertia = Matrix3::new(
         t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
     );
-    let eig = inertia.symmetric_eigen().eigenvalues;
-    if eig.iter().any(|e| *e <= 0.0) {
-        return Err(UrdfError::InertiaNotPositiveDefinite(name.clone()));
-    }
+    // Cholesky decides definiteness without iterating; the eigen-solver is capped so absurd
+    // magnitudes (overflow to inf inside it) end in an error instead of a hang.
+    let eig = match (
+        inertia.cholesky(),
+        inertia.try_symmetric_eigen(f64::EPSILON, 1000),
+    ) {
+        (Some(_), Some(e)) if e.eigenvalues.iter().all(|v| v.is_finite() && *v > 0.0) => {
+            e.eigenvalues
+        }
+        _ => return Err(UrdfError::InertiaNotPositiveDefinite(name.clone())),
+    };
     // Principal moments: each at most the sum of the other two (relative slack for rounding
     // of published tables).
     let (a, b, c) = (eig.x, eig.y, eig.z);

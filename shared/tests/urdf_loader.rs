@@ -290,6 +290,8 @@ fn error_inertia_not_positive_definite() {
     for t in [
         r#"<inertia ixx="-0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>"#,
         r#"<inertia ixx="0.01" ixy="0.01" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>"#,
+        // Finite but overflowing inside any eigen-solver: an error, not a hang.
+        r#"<inertia ixx="1e300" ixy="1e300" ixz="-1e300" iyy="1e300" iyz="1e300" izz="1e300"/>"#,
     ] {
         let s = bad_link(5, &format!("<mass value=\"1\"/>{t}"));
         assert!(
