@@ -31,8 +31,16 @@
 //! - `send_period_ms` / `receive_multiplier` of 0 mean "absent on the wire" (the SDK reads absent
 //!   as 0, and 0 is outside the valid 1..=100 range), so they round-trip as plain `u32`s.
 //!
-//! Cost (fat LTO, 2-core dev VM, `cargo bench -p lbrgrasp-shared --bench fri`): see the report in
-//! `shared/benches/fri.rs`; decode + encode of the full 7-joint monitoring message is ≈ 1 µs.
+//! Cost (criterion medians, fat LTO, 2-core dev VM under load from parallel builds;
+//! `cargo bench -p lbrgrasp-shared --bench fri`):
+//!
+//! | operation | median |
+//! |---|---|
+//! | encode full monitoring (468 B) | 0.17 µs |
+//! | decode full monitoring | 0.61 µs |
+//! | decode + encode full monitoring | 1.17 µs (2.7 frame: 1.43 µs) |
+//! | encode position+torque command (144 B) | 0.06 µs |
+//! | decode position+torque command | 0.19 µs |
 
 mod pb;
 
