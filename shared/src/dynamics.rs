@@ -24,8 +24,8 @@
 //! rad/s, q̈ in rad/s², τ in N·m, positions in m, M in kg·m² (rows of revolute joints).
 //! Cost per call on the 2-core development VM (release, best of 400 × 2000 calls on an idle
 //! moment; `benches/dynamics.rs` gives criterion medians, which rise 2–3× while other builds
-//! share the cores): RNEA ≈ 0.31 µs, CRBA ≈ 0.34 µs, gravity ≈ 0.20 µs, Coriolis vector
-//! ≈ 0.31 µs, Coriolis matrix ≈ 1.3 µs, forward dynamics ≈ 0.69 µs, FK ≈ 0.18 µs, Jacobian
+//! share the cores): RNEA ≈ 0.28 µs, CRBA ≈ 0.34 µs, gravity ≈ 0.17 µs, Coriolis vector
+//! ≈ 0.28 µs, Coriolis matrix ≈ 1.3 µs, forward dynamics ≈ 0.65 µs, FK ≈ 0.18 µs, Jacobian
 //! ≈ 0.25 µs. About a third of RNEA and half of gravity is the seven `sin_cos` calls; a
 //! branch-free polynomial `sin_cos` and elementary-rotation special cases were tried and measured
 //! slower than these dense fixed-size products.
@@ -175,12 +175,14 @@ fn backward(m: &Model, xf: &[Local; DOF], w: &[Wrench; DOF]) -> JointVector {
     let mut tau = JointVector::zeros();
     // The wrench transmitted by the child joint, already in this link's frame.
     let mut from_child = ZERO_WRENCH;
+    // Zip of reversed iterators rather than a reversed zip: the latter goes through
+    // `Zip::next_back`, which the compiler did not inline (measured).
     for (((t, j), x), wi) in tau
         .iter_mut()
-        .zip(m.joints.iter())
-        .zip(xf.iter())
-        .zip(w.iter())
         .rev()
+        .zip(m.joints.iter().rev())
+        .zip(xf.iter().rev())
+        .zip(w.iter().rev())
     {
         let f = wi.f + from_child.f;
         let n = wi.n + from_child.n;
@@ -239,12 +241,12 @@ fn link_wrench(l: &Link, omega: &Vector3<f64>, alpha: &Vector3<f64>, acc: &Vecto
     Wrench { f, n }
 }
 
-/// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` in N·m (RNEA). Never allocates; ≈ 0.3 µs.
+/// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` in N·m (RNEA). Never allocates; ≈ 0.28 µs.
 pub fn rnea(m: &Model, q: &JointVector, qd: &JointVector, qdd: &JointVector) -> JointVector {
     rnea_with(m, &locals(m, q), qd, Some(qdd), &m.gravity)
 }
 
-/// Gravity torques `g(q)` in N·m. Never allocates; ≈ 0.2 µs.
+/// Gravity torques `g(q)` in N·m. Never allocates; ≈ 0.17 µs.
 pub fn gravity(m: &Model, q: &JointVector) -> JointVector {
     let xf = locals(m, q);
     let mut w = [ZERO_WRENCH; DOF];
@@ -460,7 +462,10 @@ pub fn coriolis_matrix(m: &Model, q: &JointVector, qd: &JointVector) -> JointMat
     for (jj, (sj, sdj)) in s.iter().zip(sd.iter()).enumerate() {
         // acc = Σ_{k ≥ row} (I_k ṡ_j + B_k s_j), accumulated from the tip.
         let mut acc = Spatial::ZERO;
-        for (k, ((bk, vk), sk)) in body.iter().zip(vel.iter()).zip(s.iter()).enumerate().rev() {
+        for (k, ((bk, vk), sk)) in (0..DOF)
+            .rev()
+            .zip(body.iter().rev().zip(vel.iter().rev()).zip(s.iter().rev()))
+        {
             if k < jj {
                 break;
             }
