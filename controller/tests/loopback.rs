@@ -186,7 +186,30 @@ fn controller_binary_against_mock_robot() {
     );
     assert_eq!(end.supervisor_flags, 0, "no supervisor flag");
 
-    // 4. SIGTERM: damped stop, clean exit, latency histogram printed.
+    // 4. Datagrams from anyone but the robot are dropped and counted.
+    let intruder = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for _ in 0..5 {
+        intruder
+            .send_to(&[0x0a, 0x00], ("127.0.0.1", port))
+            .unwrap();
+    }
+
+    // 5. A second segment, and SIGTERM in the middle of it: damped stop to rest, clean exit,
+    // latency histogram printed.
+    let x1 = Sample {
+        q: end.q_d,
+        ..Sample::default()
+    };
+    let t1 = end.t_ns + 150_000_000;
+    let seg2 = Segment::integrate(2, t1, 100_000_000, &x1, &jerks).unwrap();
+    seg_pub.send_copy(SegmentMsg { segment: seg2 }).unwrap();
+    let mid = collect(&state_sub, Duration::from_millis(400));
+    let moving = mid
+        .iter()
+        .rev()
+        .take(5)
+        .any(|s| s.active_segment_id == 2 && s.qd.iter().any(|v| v.abs() > 0.05));
+    assert!(moving, "moving along segment 2 when the stop is requested");
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(child.0.id() as i32, libc::SIGTERM) };
     let t = Instant::now();
@@ -220,5 +243,16 @@ fn controller_binary_against_mock_robot() {
         .and_then(|v| v.trim_end_matches("us").parse().ok())
         .expect("p99");
     assert!(p99 < 100, "recv→send p99 {p99} µs");
-    assert!(err.contains("segments_in=1"), "bridge received the segment");
+    assert!(
+        err.contains("segments_in=2"),
+        "bridge received both segments"
+    );
+    assert!(
+        err.contains("foreign_dropped=5"),
+        "foreign datagrams dropped and counted"
+    );
+    assert!(err.contains("stopped_at_rest=true"));
+    let after = robot.state();
+    let v = after.qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    println!("robot speed after the stop: {v:.2e} rad/s");
 }
