@@ -321,6 +321,8 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     segment_id: u64,
     /// Capture time of the latest accepted pose, and of the one behind the current goal.
     last_pose_capture: u64,
+    /// An accepted pose arrived since the last tick.
+    fresh_pose: bool,
     goal_capture: u64,
     segment_capture: u64,
     counters: Counters,
@@ -385,6 +387,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             solve_failures: 0,
             segment_id: 0,
             last_pose_capture: 0,
+            fresh_pose: false,
             goal_capture: 0,
             segment_capture: 0,
             counters: Counters::default(),
@@ -548,7 +551,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             .update(MonoNs(pose.capture_ns), &Vector3::from(pose.position), &q)
         {
             Ok(UpdateOutcome::Rejected { .. }) => self.counters.poses_rejected += 1,
-            Ok(_) => self.last_pose_capture = pose.capture_ns,
+            Ok(_) => {
+                self.last_pose_capture = pose.capture_ns;
+                self.fresh_pose = true;
+            }
             Err(_) => self.counters.invalid_input += 1,
         }
     }
@@ -713,7 +719,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 seg.t0_ns = t0.0;
                 self.next_id += 1;
                 self.segment_id = seg.id;
-                self.segment_capture = self.goal_capture;
+                // The pose behind this segment's goal, if one is waiting to be served.
+                self.segment_capture = std::mem::take(&mut self.goal_capture);
                 self.last_solve_s = s.solve_time_s;
                 self.horizon = (
                     u32::try_from(s.n).unwrap_or(u32::MAX),
@@ -838,16 +845,23 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         let input = TaskInput {
             now,
             object: est.as_ref(),
+            fresh: self.fresh_pose,
             q: self.opt.next_q(),
             at_goal: self.at_goal(),
         };
         let step = self.task.step(&mut self.kin, &input);
+        self.fresh_pose = false;
         if let Some(a) = step.gripper {
             self.gripper_seq += 1;
             out.gripper = Some(gripper_msg(self.gripper_seq, a));
         }
         if step.goal_changed {
-            self.goal_capture = self.last_pose_capture;
+            // Attributed to a pose only if that pose arrived since the last tick; a re-target
+            // from the prediction alone (the object keeps moving between frames) has none.
+            // The oldest such pose not yet served is kept, so a wait is never hidden.
+            if self.fresh_pose && self.goal_capture == 0 {
+                self.goal_capture = self.last_pose_capture;
+            }
         }
         if step.state_changed {
             out.status.push(self.status(now, 0, FailureCode::None, ""));

@@ -225,6 +225,9 @@ pub struct TaskInput<'a> {
     pub now: MonoNs,
     /// Filtered object pose predicted to `now`; `None` while the object is not tracked.
     pub object: Option<&'a PoseEstimate>,
+    /// A new measurement entered `object` since the last step. Re-targeting is decided only
+    /// then: between frames the estimate is a prediction and carries no new information.
+    pub fresh: bool,
     /// Joint position in rad the next plan starts from (IK seed).
     pub q: JointVector,
     /// The robot is at rest at the current goal (judged by the daemon from controller state).
@@ -500,7 +503,7 @@ impl Task {
             TaskState::Approach => match input.object {
                 Some(obj) => {
                     let reacquired = self.lost_since.take().is_some();
-                    if reacquired || self.moved(obj) {
+                    if reacquired || (input.fresh && self.moved(obj)) {
                         self.retarget(kin, obj, &input.q, &mut out, now);
                     } else if input.at_goal {
                         out.gripper = Some(GripperAction::Close {

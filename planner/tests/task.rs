@@ -72,6 +72,7 @@ fn input(now: MonoNs, o: Option<&PoseEstimate>, at_goal: bool) -> TaskInput<'_> 
     TaskInput {
         now,
         object: o,
+        fresh: true,
         q: home(),
         at_goal,
     }
@@ -368,4 +369,24 @@ fn top_down_pose_points_down_at_yaw() {
         UnitQuaternion::from_euler_angles(PI, 0.0, -2.0),
     );
     assert!((tcp_yaw(&q) + 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn retarget_only_on_a_fresh_measurement() {
+    let (mut t, mut k) = started();
+    t.step(&mut k, &input(ms(10), Some(&obj(0.5, 0.1, 0.3)), false));
+    let v = t.goal().unwrap().version;
+    // The prediction drifted 3 cm but no new frame arrived: the goal stays.
+    let drifted = obj(0.53, 0.1, 0.3);
+    let stale = TaskInput {
+        fresh: false,
+        ..input(ms(20), Some(&drifted), false)
+    };
+    assert!(!t.step(&mut k, &stale).goal_changed);
+    assert_eq!(t.goal().unwrap().version, v);
+    // The next frame confirms it: re-target.
+    assert!(
+        t.step(&mut k, &input(ms(30), Some(&drifted), false))
+            .goal_changed
+    );
 }
