@@ -59,7 +59,6 @@ pub struct Controller {
     refs: ReferenceManager,
     client: FriClient,
     q: Joints,
-    have_q: bool,
     last_t: Option<RobotTime>,
     stopping: bool,
     decode_errors: u64,
@@ -81,7 +80,6 @@ impl Controller {
             refs: ReferenceManager::new(cfg.segment_limits, cfg.splice),
             client: FriClient::default(),
             q: [0.0; 7],
-            have_q: false,
             last_t: None,
             stopping: false,
             decode_errors: 0,
@@ -134,7 +132,6 @@ impl Controller {
         let qd = match measured {
             Some(q) => {
                 self.q = q;
-                self.have_q = true;
                 self.velocity.update(now, &q)
             }
             None => self.velocity.get(),
@@ -183,12 +180,12 @@ impl Controller {
                 self.trip_and_hold(Fault::StaleInput, now);
             }
             let mut r = self.refs.reference(now);
-            let tracking = self.supervisor.fault().is_none() && !self.stopping;
-            if self
-                .supervisor
-                .check_state(&self.q, &qd, &r.q, tracking)
-                .is_some()
-            {
+            let healthy = self.supervisor.fault().is_none();
+            let tracking = healthy && !self.stopping;
+            let found = self.supervisor.check_state(&self.q, &qd, &r.q, tracking);
+            // Re-anchor the hold only when the fault is new; a persisting violation must not
+            // drag the hold pose along with the arm.
+            if found.is_some() && healthy {
                 self.refs.hold_at(now, &self.q);
                 r = self.refs.reference(now);
             }
