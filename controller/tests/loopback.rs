@@ -4,7 +4,7 @@
 //! and the binary's recv → send latency histogram (printed at SIGTERM) has p99 < 100 µs under
 //! `--rt try`. One scenario per test process step, in order, because they share the binary run.
 use iceoryx2::prelude::*;
-use lbrgrasp_hil::robot::{MockFriConfig, MockRobot};
+use lbrgrasp_hil::robot::{MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::fri::SessionState;
 use lbrgrasp_shared::msg::{
     ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
@@ -67,18 +67,19 @@ fn collect(
     v
 }
 
-#[test]
-fn controller_binary_against_mock_robot() {
+/// Starts the mock robot (auto overlay after 300 ms, `mode`) and the controller binary for it.
+fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
     let port = free_udp_port();
     let mut cfg = MockFriConfig {
         client: format!("127.0.0.1:{port}"),
         ..MockFriConfig::default()
     };
     cfg.session.auto_overlay_after_ms = Some(300);
+    cfg.session.mode = mode;
     let robot = MockRobot::spawn(cfg).unwrap();
     let prefix = format!("test-ctl-{}-{port}", std::process::id());
     let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/controller.toml");
-    let mut child = Ctl(Command::new(env!("CARGO_BIN_EXE_lbr-controller"))
+    let child = Ctl(Command::new(env!("CARGO_BIN_EXE_lbr-controller"))
         .args([
             "--robot",
             &robot.local_addr().to_string(),
@@ -96,6 +97,12 @@ fn controller_binary_against_mock_robot() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap());
+    (robot, child, port, prefix)
+}
+
+#[test]
+fn controller_binary_against_mock_robot() {
+    let (robot, mut child, port, prefix) = start(Mode::Torque);
 
     // 1. The session reaches COMMANDING_ACTIVE.
     let (s, ok) = robot.wait_for(Duration::from_secs(10), |s| {
@@ -258,4 +265,63 @@ fn controller_binary_against_mock_robot() {
     let after = robot.state();
     let v = after.qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     println!("robot speed after the stop: {v:.2e} rad/s");
+}
+
+/// POSITION client command mode: the controller sends the interpolated `q_d` (no torque) and the
+/// mock's position controller follows it; the command stream passes the mock's validation
+/// (position steps within the velocity limits) for a whole segment.
+#[test]
+fn position_mode_sends_the_reference() {
+    let (robot, _child, _port, prefix) = start(Mode::Position);
+    let (s, ok) = robot.wait_for(Duration::from_secs(10), |s| {
+        s.session == SessionState::CommandingActive
+    });
+    assert!(
+        ok,
+        "never reached COMMANDING_ACTIVE: {:?} {:?}",
+        s.session, s.last_abort
+    );
+    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
+    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
+    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+    let last = *collect(&state_sub, Duration::from_millis(200))
+        .last()
+        .unwrap();
+    let jerks: Vec<[f64; 7]> = [0.0, 1.0, -1.0, -1.0, 1.0, 0.0]
+        .iter()
+        .map(|p| core::array::from_fn(|j| p * 30.0 * (1.0 - 0.1 * j as f64)))
+        .collect();
+    let x0 = Sample {
+        q: last.q_d,
+        ..Sample::default()
+    };
+    let seg = Segment::integrate(1, last.t_ns + 150_000_000, 100_000_000, &x0, &jerks).unwrap();
+    seg_pub.send_copy(SegmentMsg { segment: seg }).unwrap();
+    let run = collect(&state_sub, Duration::from_millis(1200));
+    let cmd = robot.state().last_command.expect("a command");
+    assert_eq!(cmd.joint_torque, None, "no torque in POSITION mode");
+    let during: Vec<_> = run
+        .iter()
+        .filter(|s| s.t_ns >= seg.t0_ns && s.t_ns <= seg.end_ns())
+        .collect();
+    assert!(during.len() > 50);
+    let mut sq = 0.0;
+    for s in &during {
+        assert_eq!(s.tau, [0.0; 7]);
+        let r = seg.eval(s.t_ns);
+        for j in 0..7 {
+            assert_eq!(s.q_d[j], r.q[j], "q_d is the segment's reference");
+            sq += (s.q[j] - r.q[j]).powi(2);
+        }
+    }
+    let rms = (sq / (7 * during.len()) as f64).sqrt();
+    println!("position mode: RMS |q − q_d| = {rms:.2e} rad (the mock's position controller)");
+    assert_eq!(
+        robot.state().session,
+        SessionState::CommandingActive,
+        "no abort"
+    );
+    assert_eq!(run.last().unwrap().supervisor_flags, 0);
 }
