@@ -6,7 +6,7 @@
 //! sets the hold reference to `ipoData.jointPosition` (updated every WAIT cycle, so ACTIVE starts
 //! exactly where the robot's interpolator is); in COMMANDING_ACTIVE the reference comes from the
 //! active segment (or that hold); leaving COMMANDING_ACTIVE latches
-//! [`Fault::SessionLeft`](crate::supervisor::Fault::SessionLeft). In TORQUE mode the command
+//! [`Fault::SessionLeft`]. In TORQUE mode the command
 //! carries `q_d` as joint position and the computed torque; with the recommended zero joint
 //! impedance stiffness the position only feeds the robot's own monitoring.
 //!

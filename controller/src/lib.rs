@@ -1,7 +1,7 @@
 //! lbrgrasp-controller core: FRI client state machine, control law, supervisor (no_std, no alloc).
 //!
 //! One [`cycle::Controller`] owns everything the RT thread needs: robot clock ([`time`]), velocity
-//! estimate ([`velocity`]), reference manager ([`reference`], segments from `shared::traj`),
+//! estimate ([`velocity`]), reference manager ([`mod@reference`], segments from `shared::traj`),
 //! computed-torque law ([`law`]), safety supervisor ([`supervisor`]) and the FRI client rules
 //! ([`client`]). Its `on_datagram` is the whole cycle: decode → state machine → interpolate →
 //! computed torque → supervisor → encode. It never allocates, never blocks and never panics
