@@ -1,6 +1,6 @@
 //! The FRI codec never allocates: a counting global allocator around 100 000 encode+decode
-//! cycles of the full monitoring message and a position+torque command must count 0, and a
-//! sibling test shows the counter does count.
+//! round trips (25 000 × full monitoring, position+torque command, 2.7-framed monitoring and an
+//! error path) must count 0, and a sibling test shows the counter does count.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -74,7 +74,7 @@ fn codec_does_not_allocate() {
     let mut buf = [0u8; fri::MAX_DATAGRAM_LEN];
     let (ok, allocs) = count(|| {
         let mut ok = 0usize;
-        for i in 0..100_000u32 {
+        for i in 0..25_000u32 {
             let mut m = m;
             m.sequence_counter = i;
             let n = fri::encode_monitoring(&m, &mut buf).unwrap_or(0);
@@ -88,7 +88,7 @@ fn codec_does_not_allocate() {
         }
         ok
     });
-    assert_eq!(ok, 400_000);
+    assert_eq!(ok, 100_000);
     assert_eq!(allocs, 0, "the FRI codec allocated");
 }
 

@@ -36,6 +36,9 @@ pub struct Args {
     /// Use the FRI 2.7 frame.
     #[arg(long)]
     pub frame27: bool,
+    /// Run the send loop SCHED_FIFO at this priority (1..=98); warns and carries on if refused.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
     /// hil.toml to read (its `[mock_fri]` table).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -78,6 +81,9 @@ fn load(args: &Args) -> Result<HilConfig, String> {
     }
     if args.frame27 {
         m.frame27 = true;
+    }
+    if let Some(p) = args.rt_priority {
+        m.session.rt_priority = Some(p);
     }
     m.validate()?;
     Ok(cfg)
@@ -126,8 +132,19 @@ pub fn run(args: Args) -> ExitCode {
         }
     );
     let mut last = None;
+    let mut rt_reported = cfg.mock_fri.session.rt_priority.is_none();
     while !robot.is_finished() && !interrupted.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
+        if !rt_reported {
+            match robot.rt_status() {
+                Some(Ok(())) => eprintln!("mock-fri: send loop runs SCHED_FIFO"),
+                Some(Err(e)) => {
+                    eprintln!("mock-fri: warning: SCHED_FIFO refused ({e}); normal scheduling")
+                }
+                None => {}
+            }
+            rt_reported = robot.rt_status().is_some();
+        }
         let s = robot.state();
         let now = (s.session, s.quality.quality, s.safety);
         if last != Some(now) {

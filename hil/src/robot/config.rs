@@ -44,6 +44,9 @@ pub struct SessionConfig {
     /// Allowed step of the commanded position per receive period, as a multiple of what the
     /// velocity limits allow (1.0 = exactly v_max · receive period; > 1 tolerates rounding).
     pub position_step_margin: f64,
+    /// Run the robot's send loop SCHED_FIFO at this priority (1..=98); `None` (key absent) =
+    /// normal scheduling. If the OS refuses, the robot warns and runs normally.
+    pub rt_priority: Option<i32>,
 }
 
 impl Default for SessionConfig {
@@ -58,6 +61,7 @@ impl Default for SessionConfig {
             mirror_tolerance_rad: 1e-3,
             abort_on_invalid_command: true,
             position_step_margin: 1.2,
+            rt_priority: None,
         }
     }
 }

@@ -56,6 +56,8 @@ struct Shared {
     faults: Mutex<FaultCounters>,
     /// Run time limit, if any.
     duration: Option<Duration>,
+    /// Outcome of the SCHED_FIFO request (None if not requested).
+    rt: Mutex<Option<Result<(), String>>>,
     finished: AtomicBool,
 }
 
@@ -107,6 +109,7 @@ impl MockRobot {
             faults: Mutex::new(FaultCounters::default()),
             duration,
             finished: AtomicBool::new(false),
+            rt: Mutex::new(None),
         });
         let faults = FaultInjector::new(cfg.faults);
         let sh = Arc::clone(&shared);
@@ -211,6 +214,12 @@ impl MockRobotHandle {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+    }
+
+    /// Outcome of the SCHED_FIFO request of `session.rt_priority` (None: not requested or the
+    /// thread has not started yet).
+    pub fn rt_status(&self) -> Option<Result<(), String>> {
+        lock(&self.shared.rt).clone()
     }
 
     /// Whether the robot thread has ended (duration reached or stopped).
@@ -374,6 +383,10 @@ fn run(
     shared: &Arc<Shared>,
 ) {
     let period = core.period();
+    // Only this thread (the send loop) becomes real-time; the receiver thread only time-stamps.
+    if let Some(p) = core.config().session.rt_priority {
+        *lock(&shared.rt) = Some(timing::set_fifo(p));
+    }
     let (tx, rx) = std::sync::mpsc::channel();
     let receiver_thread = match socket.try_clone() {
         Ok(s) => {

@@ -5,6 +5,8 @@
 //! deadline is `start + k · period`, never "now + period"). `std::time::Instant` is
 //! CLOCK_MONOTONIC on Linux, so both clocks agree.
 
+#![deny(clippy::undocumented_unsafe_blocks)]
+
 use std::time::{Duration, Instant};
 
 /// How long before the deadline the sleep ends and the spin begins.
@@ -64,6 +66,31 @@ fn abs_sleep(until: Instant, now: Instant) {
 #[cfg(not(target_os = "linux"))]
 fn abs_sleep(until: Instant, now: Instant) {
     std::thread::sleep(until.saturating_duration_since(now));
+}
+
+/// Make the calling thread SCHED_FIFO at `priority` (1..=98). Needs CAP_SYS_NICE or an
+/// RLIMIT_RTPRIO allowance; the error says why it was refused.
+#[cfg(target_os = "linux")]
+pub fn set_fifo(priority: i32) -> Result<(), String> {
+    if !(1..=98).contains(&priority) {
+        return Err(format!("priority {priority} not in 1..=98"));
+    }
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: pthread_self() is the calling thread; `param` is a valid sched_param.
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc).to_string())
+    }
+}
+
+/// Real-time scheduling is only implemented for Linux.
+#[cfg(not(target_os = "linux"))]
+pub fn set_fifo(_priority: i32) -> Result<(), String> {
+    Err("SCHED_FIFO is only supported on Linux".into())
 }
 
 /// Upper edges of the jitter histogram buckets, in µs (late = actual send − deadline).
