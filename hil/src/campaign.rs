@@ -51,6 +51,8 @@ pub struct CampaignSpec {
     pub timeout_s: f64,
     /// Campaign folder; trial `i` writes `<dir>/<i>-<object>-<motion>/`.
     pub dir: PathBuf,
+    /// SCHED_FIFO priority of the mock robot thread (`None` = normal priority).
+    pub robot_priority: Option<i32>,
 }
 
 /// A campaign's per-trial results and its summary.
@@ -111,6 +113,7 @@ pub fn run_campaign(
             seed: spec.seed.wrapping_add(i as u64),
             timeout_s: spec.timeout_s,
             out_dir: spec.dir.join(&name),
+            robot_priority: spec.robot_priority,
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",

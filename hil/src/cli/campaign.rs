@@ -31,6 +31,9 @@ pub struct Args {
     /// Longest time in s of one trial.
     #[arg(long, default_value_t = 90.0)]
     pub timeout_s: f64,
+    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
+    #[arg(long, default_value_t = 70)]
+    pub robot_priority: i32,
     /// Folder of lbr-controller and lbr-planner (default: next to this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -61,6 +64,7 @@ pub fn run(a: Args) -> ExitCode {
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
+        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
     };
     let stop = stop_flag();
     let started = std::time::Instant::now();

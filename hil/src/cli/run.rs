@@ -32,6 +32,10 @@ pub struct Args {
     /// Longest trial time in s from the command to Done.
     #[arg(long, default_value_t = 90.0)]
     pub timeout_s: f64,
+    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority); below the
+    /// controller's default 80 so the controller preempts the robot, not the other way round.
+    #[arg(long, default_value_t = 70)]
+    pub robot_priority: i32,
     /// Folder of lbr-controller and lbr-planner (default: next to this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -104,6 +108,7 @@ pub fn run(a: Args) -> ExitCode {
         seed: a.seed,
         timeout_s: a.timeout_s,
         out_dir: out,
+        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");

@@ -58,8 +58,6 @@ const LATENCY_PERIOD_S: f64 = 0.1;
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
 /// SIGTERM → SIGKILL grace of the children (the controller brings the arm to rest first).
 const CHILD_GRACE: Duration = Duration::from_secs(5);
-/// A planner target that moves by more than this (m) during the approach counts as a replan.
-const REPLAN_TARGET_STEP_M: f64 = 1e-3;
 
 /// Where the rig finds the binaries and configuration files.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -151,6 +149,8 @@ pub struct TrialSpec {
     pub timeout_s: f64,
     /// Report folder.
     pub out_dir: PathBuf,
+    /// SCHED_FIFO priority of the mock robot thread (`None` = normal priority).
+    pub robot_priority: Option<i32>,
 }
 
 /// Figures of one trial beyond the [`RunRecord`].
@@ -232,6 +232,9 @@ struct RunConfigs {
     planner_toml: PathBuf,
     /// TCP in the flange frame (the planner's `[tcp]`).
     flange_t_tcp: Isometry3<f64>,
+    /// The planner's re-target distance in m (`task.retarget_position_m`): a target step at
+    /// least this large during the approach is one closed-loop replan.
+    retarget_m: f64,
 }
 
 /// Writes the run's `controller.toml` and `planner.toml` into `dir`.
@@ -272,6 +275,11 @@ fn write_run_configs(
         toml::Value::Array(vec![cx.into(), cy.into(), z.into()]),
     );
     place.insert("yaw".into(), 0.0.into());
+    // The grasp height above the object origin comes from the object's model (FoundationPose
+    // needs the CAD model anyway; its grasp annotation travels with it). The planner has no
+    // per-object horizontal grasp offset, so that part of the grasp frame stays unknown to it.
+    let grasp_z = object.spec().grasp.offset_m[2];
+    sub_table(&mut plan, "task")?.insert("grasp_height_m".into(), grasp_z.into());
     let tcp = plan.get("tcp").and_then(toml::Value::as_table);
     let pos = floats(tcp.and_then(|t| t.get("position"))).unwrap_or(vec![0.0, 0.0, 0.15]);
     let yaw = tcp
@@ -280,6 +288,11 @@ fn write_run_configs(
         .unwrap_or(0.0);
     let [px, py, pz] = <[f64; 3]>::try_from(pos.as_slice())
         .map_err(|_| "planner.toml: tcp.position needs 3 numbers")?;
+    let retarget_m = plan
+        .get("task")
+        .and_then(|t| t.get("retarget_position_m"))
+        .and_then(toml::Value::as_float)
+        .unwrap_or(0.01);
     let planner_toml = dir.join("planner.toml");
     report::write_atomic(&planner_toml, plan.to_string().as_bytes()).map_err(|e| e.to_string())?;
     Ok(RunConfigs {
@@ -289,6 +302,7 @@ fn write_run_configs(
             Translation3::new(px, py, pz),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
         ),
+        retarget_m,
     })
 }
 
@@ -321,7 +335,10 @@ struct Trial {
     record: RunRecord,
     scene_clock: Option<SceneClock>,
     last_state: Option<u32>,
+    /// Approach target at the last counted replan.
     last_target: Option<[f64; 3]>,
+    /// Target step in m that counts as a replan.
+    retarget_m: f64,
     last_segment: u64,
     q_d: Option<[f64; 7]>,
     controller_cycle_max_ns: u64,
@@ -409,6 +426,7 @@ pub fn run_trial(
         scene_clock: None,
         last_state: None,
         last_target: None,
+        retarget_m: cfgs.retarget_m,
         last_segment: 0,
         q_d: None,
         controller_cycle_max_ns: 0,
@@ -429,7 +447,12 @@ pub fn run_trial(
         ),
     );
 
-    let mut robot = MockRobot::spawn(robot_cfg.mock_fri).map_err(|e| e.to_string())?;
+    let mut robot = spawn_robot_rt(
+        robot_cfg.mock_fri,
+        spec.robot_priority,
+        &mut trial,
+        progress,
+    )?;
     let mut bus = RigBus::open(&prefix)?;
     let robot_addr = robot.local_addr();
     let mut controller = ChildProc::spawn(
@@ -468,6 +491,13 @@ pub fn run_trial(
 
     let model = Model::iiwa14();
     let mut vision = None;
+    // The world loop shares the robot's state and recorder mutexes with the FIFO robot thread;
+    // at normal priority it could be preempted while holding one and stall the robot for tens
+    // of ms (priority inversion). So it runs FIFO too, just below the robot; the children are
+    // already started (they would inherit it) and the vision thread is spawned at normal
+    // priority.
+    let world_priority = spec.robot_priority.map(|p| (p - 10).max(1));
+    let world_fifo = world_priority.is_some_and(|p| set_thread_fifo(Some(p)));
     let end = match startup(&robot, &mut bus, &mut [&mut controller, &mut planner], stop) {
         Err(why) => End::Failed(why),
         Ok(()) => {
@@ -478,12 +508,19 @@ pub fn run_trial(
             );
             let clock = SceneClock::start_now();
             trial.scene_clock = Some(clock);
-            match spawn_ipc(
+            if world_fifo {
+                set_thread_fifo(None);
+            }
+            let spawned = spawn_ipc(
                 &prefix,
                 VisionSim::new(scene_cfg.vision, spec.seed),
                 Arc::clone(&scene),
                 clock,
-            ) {
+            );
+            if world_fifo {
+                set_thread_fifo(world_priority);
+            }
+            match spawned {
                 Err(e) => End::Failed(e.to_string()),
                 Ok(v) => {
                     vision = Some(v);
@@ -507,6 +544,22 @@ pub fn run_trial(
         }
     };
 
+    if world_fifo {
+        set_thread_fifo(None);
+    }
+    // Judge the robot before the rig ends the session itself, then end the overlay the way a
+    // robot application does (the arm holds under the robot's own position control), so that
+    // stopping the controller is not counted as a session loss.
+    let judged = robot.state();
+    if judged.session == SessionState::CommandingActive {
+        robot.stop_overlay();
+        let _ = robot.wait_for(Duration::from_millis(500), |s| {
+            !matches!(
+                s.session,
+                SessionState::CommandingActive | SessionState::CommandingWait
+            )
+        });
+    }
     // Stop in dependency order: the planner (no new segments), the controller (damped stop
     // while the robot still answers), the camera, then the robot.
     let vision_stats = vision
@@ -531,7 +584,7 @@ pub fn run_trial(
     robot.stop();
 
     let safety_stop = final_state.counters.safety_stops > 0;
-    let session_losses = final_state.counters.commanding_aborts;
+    let session_losses = judged.counters.commanding_aborts;
     let outcome = &mut trial.record.outcome;
     outcome.failure = match end {
         End::Failed(why) => Some(why),
@@ -544,7 +597,7 @@ pub fn run_trial(
                 final_state.last_abort
             ))
         } else if session_losses > 0 {
-            Some(format!("FRI session lost ({:?})", final_state.last_abort))
+            Some(format!("FRI session lost ({:?})", judged.last_abort))
         } else if !outcome.grasped {
             Some(
                 trial
@@ -587,6 +640,53 @@ pub fn run_trial(
         controller_rejections: trial.controller_rejections,
         wall_s: wall.elapsed().as_secs_f64(),
     })
+}
+
+/// Puts the calling thread under SCHED_FIFO at `priority`, or back to SCHED_OTHER for `None`;
+/// `false` if not permitted.
+fn set_thread_fifo(priority: Option<i32>) -> bool {
+    let (policy, prio) = match priority {
+        Some(p) => (libc::SCHED_FIFO, p),
+        None => (libc::SCHED_OTHER, 0),
+    };
+    let param = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: pthread_self() is always a valid handle of the calling thread and `param` lives
+    // for the duration of the call; the call only changes scheduling.
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) == 0 }
+}
+
+/// Starts the mock robot with its thread under SCHED_FIFO at `priority` (the Sunrise side of
+/// FRI is a hard-real-time controller too; a normal-priority robot thread on a loaded 2-core
+/// host stalls for tens of ms and ends commanding on quality, which would be the rig's fault,
+/// not the controller's). Threads inherit the policy of the thread that creates them, so the
+/// calling thread is FIFO only around the spawn. Without permission the robot runs at normal
+/// priority and the run says so.
+fn spawn_robot_rt(
+    cfg: crate::robot::MockFriConfig,
+    priority: Option<i32>,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> Result<MockRobotHandle, String> {
+    let Some(prio) = priority else {
+        return MockRobot::spawn(cfg).map_err(|e| e.to_string());
+    };
+    let raised = set_thread_fifo(Some(prio));
+    let robot = MockRobot::spawn(cfg).map_err(|e| e.to_string());
+    if raised {
+        set_thread_fifo(None);
+    }
+    trial.event(
+        progress,
+        "rig",
+        if raised {
+            format!("mock robot thread SCHED_FIFO {prio}")
+        } else {
+            "mock robot thread at normal priority (SCHED_FIFO not permitted)".into()
+        },
+    );
+    robot
 }
 
 fn child_failure(children: &mut [&mut ChildProc]) -> Option<String> {
@@ -905,13 +1005,18 @@ fn on_status(
     }
     let approach = st.state == TaskStateCode::Approach as u32;
     if approach && st.target_position.iter().any(|v| *v != 0.0) {
-        if let Some(prev) = trial.last_target {
-            let step = Vector3::from(st.target_position) - Vector3::from(prev);
-            if step.norm() > REPLAN_TARGET_STEP_M {
-                trial.record.outcome.replans += 1;
+        match trial.last_target {
+            None => trial.last_target = Some(st.target_position),
+            Some(prev) => {
+                let step = Vector3::from(st.target_position) - Vector3::from(prev);
+                // Counted against the last counted target, as the planner's own re-target
+                // test does, so slow drift adds up and noise below the threshold does not.
+                if step.norm() >= trial.retarget_m * 0.999 {
+                    trial.record.outcome.replans += 1;
+                    trial.last_target = Some(st.target_position);
+                }
             }
         }
-        trial.last_target = Some(st.target_position);
     }
     if trial.last_state != Some(st.state) {
         trial.last_state = Some(st.state);
@@ -937,5 +1042,120 @@ fn on_status(
         Ok(TaskStateCode::Done) => Some(End::Done),
         Ok(TaskStateCode::Failed) => Some(End::Failed(format!("planner failed: {message}"))),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_dir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("lbrhil-rig-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("temp dir");
+        d
+    }
+
+    #[test]
+    fn prefixes_are_valid_service_names_and_unique_per_run() {
+        let p = ipc_prefix("orange drill/linear s1 ÄÖ");
+        assert!(p.len() <= 64);
+        assert!(p
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)));
+        assert!(p.contains(&std::process::id().to_string()));
+        assert_ne!(ipc_prefix("a"), ipc_prefix("b"));
+        let long = ipc_prefix(&"x".repeat(200));
+        assert!(long.len() <= 64 && !long.ends_with('-'));
+    }
+
+    #[test]
+    fn run_configs_carry_prefix_place_grasp_height_and_tcp() {
+        let cfg = temp_dir("cfg");
+        let out = temp_dir("out");
+        std::fs::write(
+            cfg.join("planner.toml"),
+            "prefix = \"lbrgrasp\"\ndefault_place = \"box\"\n[task]\nretarget_position_m = 0.02\n\
+             [tcp]\nposition = [0.0, 0.01, 0.2]\nyaw = 0.5\n\
+             [places.box]\nposition = [0.3, -0.4, 0.1]\nyaw = 0.0\n",
+        )
+        .expect("write");
+        std::fs::write(cfg.join("controller.toml"), "[gains]\nzeta = 1.0\n").expect("write");
+        let paths = RigPaths {
+            bin_dir: cfg.clone(),
+            config_dir: cfg.clone(),
+        };
+        let scene = SceneFileConfig::from_toml_str(include_str!("../../../config/scene.toml"))
+            .expect("shipped scene config");
+        let r = write_run_configs(&paths, &out, "lbrhil-1-x", &scene, ObjectKind::OrangeDrill)
+            .expect("configs");
+        let plan = read_table(&r.planner_toml).expect("planner.toml");
+        assert_eq!(plan["prefix"].as_str(), Some("lbrhil-1-x"));
+        let place = floats(Some(&plan["places"]["box"]["position"])).expect("place");
+        let [cx, cy, cz] = scene.scene.place.center_m;
+        assert_eq!(place[0], cx);
+        assert_eq!(place[1], cy);
+        assert!(place[2] > cz);
+        assert_eq!(
+            plan["task"]["grasp_height_m"].as_float(),
+            Some(ObjectKind::OrangeDrill.spec().grasp.offset_m[2])
+        );
+        // Keys the rig does not own are kept.
+        assert_eq!(plan["task"]["retarget_position_m"].as_float(), Some(0.02));
+        assert_eq!(r.retarget_m, 0.02);
+        let t = r.flange_t_tcp;
+        assert!((t.translation.vector - Vector3::new(0.0, 0.01, 0.2)).norm() < 1e-12);
+        assert!((t.rotation.angle() - 0.5).abs() < 1e-12);
+        let ctrl = read_table(&r.controller_toml).expect("controller.toml");
+        assert_eq!(ctrl["ipc"]["prefix"].as_str(), Some("lbrhil-1-x"));
+        assert_eq!(ctrl["gains"]["zeta"].as_float(), Some(1.0));
+        // A planner config without a default place is refused with a message.
+        std::fs::write(cfg.join("planner.toml"), "prefix = \"x\"\n").expect("write");
+        let e = write_run_configs(&paths, &out, "p", &scene, ObjectKind::Plier)
+            .err()
+            .expect("refused");
+        assert!(e.contains("default_place"), "{e}");
+    }
+
+    #[test]
+    fn missing_binaries_are_named_with_the_build_command() {
+        let d = temp_dir("bin");
+        let paths = RigPaths {
+            bin_dir: d.clone(),
+            config_dir: d,
+        };
+        let e = paths.binary("lbr-controller").err().expect("missing");
+        assert!(
+            e.contains("lbr-controller") && e.contains("-p lbrgrasp-controller"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn child_is_terminated_then_reaped() {
+        let d = temp_dir("child");
+        let mut c = ChildProc::spawn(
+            "sleeper",
+            Path::new("/bin/sh"),
+            &["-c".into(), "echo hello >&2; exec sleep 30".into()],
+            &d,
+            Duration::from_secs(2),
+        )
+        .expect("spawn");
+        std::thread::sleep(Duration::from_millis(200));
+        assert_eq!(c.exited(), None);
+        assert_eq!(c.stop(), Some(StopOutcome::Terminated(None)));
+        assert!(c.stderr_tail(1).contains("hello"));
+        // One that ignores SIGTERM is killed after the grace period.
+        let mut stubborn = ChildProc::spawn(
+            "stubborn",
+            Path::new("/bin/sh"),
+            &["-c".into(), "trap '' TERM; sleep 30".into()],
+            &d,
+            Duration::from_millis(300),
+        )
+        .expect("spawn");
+        std::thread::sleep(Duration::from_millis(200));
+        assert_eq!(stubborn.stop(), Some(StopOutcome::Killed));
     }
 }
