@@ -2,7 +2,7 @@
 //!
 //! To add a subcommand: create `cli/<name>.rs` with `pub struct Args` (clap `Args`) and
 //! `pub fn run(args: Args) -> ExitCode`, add `pub mod <name>;` and a variant to [`Command`], and
-//! one arm to [`run`].
+//! one arm to [`run()`].
 
 use std::process::ExitCode;
 
