@@ -850,7 +850,6 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             at_goal: self.at_goal(),
         };
         let step = self.task.step(&mut self.kin, &input);
-        self.fresh_pose = false;
         if let Some(a) = step.gripper {
             self.gripper_seq += 1;
             out.gripper = Some(gripper_msg(self.gripper_seq, a));
@@ -863,6 +862,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 self.goal_capture = self.last_pose_capture;
             }
         }
+        self.fresh_pose = false;
         if step.state_changed {
             out.status.push(self.status(now, 0, FailureCode::None, ""));
         }

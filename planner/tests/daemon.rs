@@ -394,6 +394,8 @@ fn real_mpc_chain_is_continuous_and_retargets_within_one_period() {
     // 3 mm against 0.08 m/s × 33 ms = 2.7 mm per frame: a re-target every one or two poses.
     let cfg = config(p.as_str(), 0.003);
     let mut params = Params::iiwa14();
+    // One solver thread: the daemon, the stub and the vision node share the 2 cores.
+    params.threads = 1;
     if cfg!(debug_assertions) {
         // Unoptimised Clarabel needs more than the 50 ms release budget per solve.
         params.solver.time_limit_s = 1.0;
@@ -410,15 +412,21 @@ fn real_mpc_chain_is_continuous_and_retargets_within_one_period() {
         percentile(&mut lat, 0.99),
         percentile(&mut lat, 1.0),
     );
-    let solve: Vec<f64> = r.statuses.iter().map(|s| s.last_solve_s * 1e3).collect();
+    let mut solve: Vec<f64> = r
+        .statuses
+        .iter()
+        .filter(|s| s.trigger_capture_ns != 0)
+        .map(|s| s.last_solve_s * 1e3)
+        .collect();
+    let solve_p50 = percentile(&mut solve, 0.5);
+    let solve_max = percentile(&mut solve, 1.0);
     println!(
         "real MPC: {} segments, all splices continuous; re-target {:.1} ms after the move; \
          pose→segment latency p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms (n = {}); \
-         last solve {:.2} ms",
+         MPC solve of those segments p50 {solve_p50:.2} ms max {solve_max:.2} ms",
         r.segments.len(),
         d * 1e3,
         lat.len(),
-        solve.last().copied().unwrap_or(0.0)
     );
     assert!(d <= 0.1, "re-target took {d} s");
     assert!(p99 <= latency_bound_ms(), "p99 {p99} ms");
