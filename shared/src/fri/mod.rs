@@ -31,16 +31,17 @@
 //! - `send_period_ms` / `receive_multiplier` of 0 mean "absent on the wire" (the SDK reads absent
 //!   as 0, and 0 is outside the valid 1..=100 range), so they round-trip as plain `u32`s.
 //!
-//! Cost (criterion medians, fat LTO, 2-core dev VM under load from parallel builds;
-//! `cargo bench -p lbrgrasp-shared --bench fri`):
+//! Cost (criterion medians, fat LTO, 2-core dev VM; `cargo bench -p lbrgrasp-shared --bench fri`).
+//! "isolated" = the bench binary run under `chrt -f 10` so parallel builds of other users do
+//! not preempt it; "loaded" = normal scheduling while the machine ran builds (load ≈ 9–10):
 //!
-//! | operation | median |
-//! |---|---|
-//! | encode full monitoring (468 B) | 0.17 µs |
-//! | decode full monitoring | 0.61 µs |
-//! | decode + encode full monitoring | 1.17 µs (2.7 frame: 1.43 µs) |
-//! | encode position+torque command (144 B) | 0.06 µs |
-//! | decode position+torque command | 0.19 µs |
+//! | operation | isolated | loaded |
+//! |---|---|---|
+//! | encode full monitoring (468 B) | 0.14 µs | 0.17–0.49 µs |
+//! | decode full monitoring | 0.53 µs | 0.61–1.78 µs |
+//! | decode + encode full monitoring | 0.66 µs (2.7 frame: 0.86 µs) | 1.17–2.14 µs |
+//! | encode position+torque command (144 B) | 0.03 µs | 0.06–0.09 µs |
+//! | decode position+torque command | 0.13 µs | 0.19–0.41 µs |
 
 mod pb;
 
