@@ -905,6 +905,24 @@ mod tests {
     }
 
     #[test]
+    fn urdf_model_matches_the_built_in_one() {
+        let mut cfg = MockFriConfig::default();
+        cfg.dynamics.urdf =
+            Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf").into());
+        let c = core(cfg);
+        let q = JointVector::from_column_slice(&[0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2]);
+        let g_urdf = lbrgrasp_shared::dynamics::gravity(c.true_model(), &q);
+        let g_builtin = lbrgrasp_shared::dynamics::gravity(&Model::iiwa14(), &q);
+        assert!(
+            (g_urdf - g_builtin).norm() < 1e-6,
+            "{g_urdf} vs {g_builtin}"
+        );
+        let mut bad = MockFriConfig::default();
+        bad.dynamics.urdf = Some("/nonexistent.urdf".into());
+        assert!(RobotCore::new(bad, 0).is_err());
+    }
+
+    #[test]
     fn timestamp_follows_sim_clock() {
         let mut c = core(MockFriConfig::default());
         let t0 = Instant::now();
