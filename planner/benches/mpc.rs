@@ -46,7 +46,8 @@ fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64) {
     for _ in 0..n {
         p.set_state(s);
         let t0 = Instant::now();
-        black_box(p.step().expect("step"));
+        // A solve can hit the time cap on a loaded machine; it is counted in the figures.
+        let _ = black_box(p.step());
         t.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     t.sort_by(f64::total_cmp);
@@ -93,7 +94,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(name, |b| {
             b.iter(|| {
                 p.set_state(&s);
-                black_box(p.step().expect("step"))
+                let _ = black_box(p.step());
             })
         });
     }

@@ -83,7 +83,7 @@ pub fn run(args: &Args) -> CliResult {
             .q
             .iter()
             .zip(goal.iter())
-            .all(|(a, b)| (a - b).abs() <= params.epsilon + 1e-9);
+            .all(|(a, b)| (a - b).abs() <= params.epsilon + 1e-6);
         Preview {
             reached: in_box && r.goal_box,
             duration_s: seg.end_ns() as f64 / 1e9,

@@ -47,6 +47,10 @@ use problem::{
 };
 use std::time::Instant;
 
+/// Slack in rad on the goal box when deciding that the motion is complete: the box holds to the
+/// solver's tolerance, and the re-integration moves the end by solver-residual size (~1e-8).
+const AT_GOAL_SLACK: f64 = 1e-6;
+
 /// The table plane as an obstacle: the TCP point must stay at least `z_min` above the base plane.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Table {
@@ -871,7 +875,7 @@ impl Planner {
                 .q
                 .iter()
                 .zip(hz.goal.iter())
-                .all(|(q, g)| (q - g).abs() <= p.epsilon + 1e-9)
+                .all(|(q, g)| (q - g).abs() <= p.epsilon + AT_GOAL_SLACK)
             && x0.qd.iter().chain(x0.qdd.iter()).all(|v| v.abs() < 1e-6);
         Ok(StepReport {
             outcome,

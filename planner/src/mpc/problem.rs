@@ -7,7 +7,7 @@
 //! - zero cone: initial condition `x_0, u_0`; FOH dynamics `x_{k+1} = Φ x_k + Γ1 u_k + Γ2 u_{k+1}`;
 //!   terminal equilibrium `q̇_{N−1} = q̈_{N−1} = u_{N−1} = 0`;
 //! - non-negative cone: boxes on `q_k` (joint limits, tightened to the tolerance box `Q_w`/`Q_g`
-//!   at the waypoint/goal index), `q̇_k`, `q̈_k`; table rows `g_kᵀ q_k + ς_k ≥ z_min − z̄_k + g_kᵀ q̄_k`
+//!   at the waypoint/goal index), `q̇_k`, `q̈_k`, and on `q̇`, `q̈` at every interval midpoint; table rows `g_kᵀ q_k + ς_k ≥ z_min − z̄_k + g_kᵀ q̄_k`
 //!   and `ς_k ≥ 0`;
 //! - one SOC(3) per sample `k ≥ 1`: `(s_k, q_k − q*_k, γ) ∈ K_soc`, i.e. `s_k ≥ sqrt((q_k − q*_k)² + γ²)`,
 //!   so `w_k (s_k − γ)` is exactly the paper's smooth-L1 `l(x_k)` (the constant `−γ` is dropped).
@@ -165,6 +165,27 @@ pub(crate) fn assemble(
         // Terminal equilibrium x_{N−1} = Φ x_{N−1}, u_{N−1} = 0.
         for f in 1..4 {
             zero.row(&[(x(n - 1, f), 1.0)], 0.0);
+        }
+        // Velocity and acceleration at each interval's midpoint (FOH: q̇(h/2) = q̇_k + q̈_k h/2 +
+        // 5h²/48 u_k + h²/48 u_{k+1}, q̈(h/2) = q̈_k + 3h/8 u_k + h/8 u_{k+1}): aggressive jerks
+        // otherwise overshoot the bounds between samples, where the controller also checks.
+        for k in 0..n - 1 {
+            let vm = [
+                (x(k, 1), 1.0),
+                (x(k, 2), 0.5 * h),
+                (x(k, 3), 5.0 * h2 / 48.0),
+                (x(k + 1, 3), h2 / 48.0),
+            ];
+            let am = [
+                (x(k, 2), 1.0),
+                (x(k, 3), 0.375 * h),
+                (x(k + 1, 3), 0.125 * h),
+            ];
+            let neg = |r: &[(usize, f64)]| r.iter().map(|&(c, v)| (c, -v)).collect::<Vec<_>>();
+            nonneg.row(&vm, d.v_max);
+            nonneg.row(&neg(&vm), d.v_max);
+            nonneg.row(&am, d.a_max);
+            nonneg.row(&neg(&am), d.a_max);
         }
         for k in 1..n {
             let lo = d.q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY);

@@ -1,4 +1,5 @@
 use super::*;
+use clarabel::solver::IPSolver;
 
 #[test]
 fn terminal_correction_restores_rest() {
@@ -38,4 +39,132 @@ fn params_are_validated() {
     let mut p = Params::iiwa14();
     p.n_max = 40;
     assert!(matches!(Planner::new(p), Err(MpcError::Params(_))));
+}
+
+fn some_joint(n: usize, j: usize) -> JointData {
+    let jf = j as f64;
+    let mut q_lo = vec![-2.0; n];
+    let mut q_hi = vec![2.0; n];
+    q_lo[n - 1] = 0.6 - 5e-4;
+    q_hi[n - 1] = 0.6 + 5e-4;
+    JointData {
+        x0: [0.1 * jf, 0.05, -0.1],
+        u0: 0.2,
+        q_lo,
+        q_hi,
+        v_max: 1.4,
+        a_max: 4.9,
+        target: vec![0.6; n],
+        weight: (0..n).map(|k| 10.0 + k as f64).collect(),
+    }
+}
+
+/// Clarabel updated in place must give what a freshly built solver gives (Clarabel's own
+/// `tests/data_updating.rs` habit), for the per-joint and the coupled structure.
+#[test]
+fn warm_updated_solver_matches_a_fresh_one() {
+    let settings = SolverSettings::default();
+    let n = 12;
+    let h = 0.1;
+    // Per joint.
+    let s = Structure {
+        n,
+        joints: 1,
+        table: false,
+    };
+    let mut warm =
+        StructuredSolver::new(s, &assemble(s, &[dummy_joint(n)], None, h, 0.1), &settings).unwrap();
+    warm.solver.solve();
+    let data = assemble(s, &[some_joint(n, 3)], None, h, 0.1);
+    let st = warm.update_and_solve(&data, false).unwrap();
+    let mut fresh = StructuredSolver::new(s, &data, &settings).unwrap();
+    fresh.solver.solve();
+    assert_eq!(st, SolverStatus::Solved);
+    assert_eq!(fresh.solver.solution.status, SolverStatus::Solved);
+    let dx = warm
+        .solver
+        .solution
+        .x
+        .iter()
+        .zip(&fresh.solver.solution.x)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    // Clarabel's cost scaling comes from the data at build time, so the iterates differ slightly:
+    // both are optimal to the solver tolerance (1e-7 gap), not bit-identical.
+    assert!(dx < 1e-5, "per-joint warm vs fresh {dx}");
+    let (ow, of) = (warm.solver.solution.obj_val, fresh.solver.solution.obj_val);
+    assert!(
+        (ow - of).abs() <= 1e-6 * of.abs().max(1.0),
+        "objective {ow} vs {of}"
+    );
+    // Coupled, with table rows whose A values change.
+    let s = Structure {
+        n,
+        joints: DOF,
+        table: true,
+    };
+    let dummies: Vec<_> = (0..DOF).map(|_| dummy_joint(n)).collect();
+    let mut warm = StructuredSolver::new(
+        s,
+        &assemble(s, &dummies, Some(&dummy_table(n)), h, 0.1),
+        &settings,
+    )
+    .unwrap();
+    warm.solver.solve();
+    let joints: Vec<_> = (0..DOF).map(|j| some_joint(n, j)).collect();
+    let table = TableData {
+        grad: (0..n - 1)
+            .map(|k| [0.1, -0.2, 0.05 * k as f64, 0.3, 0.0, -0.1, 0.02])
+            .collect(),
+        rhs: vec![0.2; n - 1],
+        slack_weight: 100.0,
+    };
+    let data = assemble(s, &joints, Some(&table), h, 0.1);
+    let st = warm.update_and_solve(&data, true).unwrap();
+    let mut fresh = StructuredSolver::new(s, &data, &settings).unwrap();
+    fresh.solver.solve();
+    assert_eq!(st, fresh.solver.solution.status);
+    assert!(st == SolverStatus::Solved, "{st:?}");
+    let dx = warm
+        .solver
+        .solution
+        .x
+        .iter()
+        .zip(&fresh.solver.solution.x)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(dx < 1e-5, "coupled warm vs fresh {dx}");
+    // And the per-joint form equals the coupled one when the table rows are slack.
+    let loose = TableData {
+        rhs: vec![-100.0; n - 1],
+        ..table
+    };
+    let coupled = {
+        let d = assemble(s, &joints, Some(&loose), h, 0.1);
+        warm.update_and_solve(&d, true).unwrap();
+        joint_values(s, &warm.solver.solution.x, 3)
+    };
+    let s1 = Structure {
+        n,
+        joints: 1,
+        table: false,
+    };
+    let single = joint_values(
+        s1,
+        &fresh_solution(s1, &assemble(s1, &[some_joint(n, 3)], None, h, 0.1)),
+        0,
+    );
+    let d = coupled
+        .iter()
+        .flatten()
+        .zip(single.iter().flatten())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-5, "separation: coupled vs per-joint {d}");
+}
+
+fn fresh_solution(s: Structure, data: &Assembled) -> Vec<f64> {
+    let mut f = StructuredSolver::new(s, data, &SolverSettings::default()).unwrap();
+    f.solver.solve();
+    f.solver.solution.x.clone()
 }
