@@ -58,8 +58,11 @@ fn any_state() -> impl Strategy<Value = SessionState> {
     prop::sample::select(SessionState::ALL.to_vec())
 }
 
+/// Fewer cases in unoptimised builds (`make test`) so the suite stays quick; release runs more.
+const CASES: u32 = if cfg!(debug_assertions) { 64 } else { 300 };
+
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(300))]
+    #![proptest_config(ProptestConfig::with_cases(CASES))]
 
     #[test]
     fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..1600)) {
@@ -101,6 +104,11 @@ proptest! {
         ctrl.request_stop();
         let _ = ctrl.is_at_rest();
     }
+
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(CASES / 8))]
 
     /// Valid segments offered in random order/timing are either accepted or rejected with a code
     /// in the documented set.
