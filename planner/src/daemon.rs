@@ -323,6 +323,8 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     last_pose_capture: u64,
     /// An accepted pose arrived since the last tick.
     fresh_pose: bool,
+    /// When the current tick started (wall clock, for the lateness check).
+    tick_started: std::time::Instant,
     goal_capture: u64,
     segment_capture: u64,
     counters: Counters,
@@ -388,6 +390,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             segment_id: 0,
             last_pose_capture: 0,
             fresh_pose: false,
+            tick_started: std::time::Instant::now(),
             goal_capture: 0,
             segment_capture: 0,
             counters: Counters::default(),
@@ -631,7 +634,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         now: MonoNs,
         out: &mut Outbox,
     ) {
-        let started_at = std::time::Instant::now();
+        let started_at = self.tick_started;
         let previous = self.pending.take();
         let resolving = previous.is_some();
         let mut prev_state = None;
@@ -782,6 +785,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
 
     /// One loop iteration at host time `now`: task, planning, periodic status.
     pub fn tick(&mut self, now: MonoNs, out: &mut Outbox) {
+        // Wall time spent in this tick counts against the deadline (IK, solves).
+        self.tick_started = std::time::Instant::now();
         let Some(t_ctrl) = self.robot_now(now) else {
             return;
         };
