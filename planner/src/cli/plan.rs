@@ -35,6 +35,9 @@ pub struct Args {
     /// Step limit of `--until-goal`.
     #[arg(long, default_value_t = 300)]
     max_steps: usize,
+    /// Aggressiveness σ of the cost weights (paper: 20 on the lab robot, 2000 near time-optimal).
+    #[arg(long, default_value_t = 20.0)]
+    sigma: f64,
     /// Output sampling period in s (0 < dt ≤ 0.01).
     #[arg(long, default_value_t = 0.01)]
     dt: f64,
@@ -59,7 +62,8 @@ pub fn run(args: &Args) -> CliResult {
     if !(args.dt > 0.0 && args.dt <= 0.01) {
         return Err(CliError("--dt: must be in (0, 0.01] s".into()));
     }
-    let params = Params::iiwa14();
+    let mut params = Params::iiwa14();
+    params.sigma = args.sigma;
     let mut planner = Planner::new(params)?;
     planner
         .reset(&from, 0)
