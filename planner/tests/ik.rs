@@ -1,4 +1,6 @@
 //! Property tests of the analytic IK (issue 5, "Must show" IK items).
+// The figures 3.141/3.142 are interval ends copied from srs-ik-check.txt (3 decimals), not π.
+#![allow(clippy::approx_constant)]
 
 use lbrgrasp_planner::ik::{self, Gc, IkError, Limits, PsiInterval};
 use lbrgrasp_shared::model::JointVector;
@@ -13,7 +15,7 @@ fn pose_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
 fn q_strategy() -> impl Strategy<Value = JointVector> {
     let l = Limits::iiwa14();
     let ranges: Vec<_> = (0..7).map(|i| l.lower[i]..l.upper[i]).collect();
-    ranges.prop_map(|v| JointVector::from_iterator(v))
+    ranges.prop_map(JointVector::from_iterator)
 }
 
 fn tcp() -> Isometry3<f64> {
@@ -158,12 +160,15 @@ fn assert_matches_brute(pose: &Isometry3<f64>, step: f64) {
     }
 }
 
+/// A branch and its expected intervals (rad).
+type Case = ([i8; 3], &'static [(f64, f64)]);
+
 #[test]
 fn feasible_psi_matches_the_reference_figures() {
     // srs-ik-check.txt, pose of q_a, GC (−1, 1, 1) and (1, −1, 1); 3-decimal figures.
     let qa = JointVector::from([0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2]);
     let pose = ik::fk(&qa);
-    let cases: [([i8; 3], &[(f64, f64)]); 3] = [
+    let cases: [Case; 3] = [
         (
             [-1, 1, 1],
             &[(-3.142, -0.401), (-0.345, -0.217), (0.217, 3.141)],

@@ -55,7 +55,8 @@ type Breaks = heapless::Vec<f64, 8>;
 /// Roots ψ ∈ [−π, π) of `a sinψ + b cosψ + c = 0`, pushed onto `out`.
 fn push_roots(t: Trig, out: &mut Breaks) {
     let r = t.a.hypot(t.b);
-    if !(r > 1e-15) {
+    // Written so that a NaN amplitude also returns.
+    if r.is_nan() || r <= 1e-15 {
         return;
     }
     let x = -t.c / r;

@@ -143,7 +143,7 @@ impl Params {
         if !(self.n_goal_min >= 2 && self.n_goal_min <= self.n_max) {
             return Err(MpcError::Params("n_goal_min must be in 2..=n_max"));
         }
-        if !(self.limit_scale > 0.0 && self.limit_scale <= 1.0) || !(self.q_margin >= 0.0) {
+        if !((self.limit_scale > 0.0 && self.limit_scale <= 1.0) && self.q_margin >= 0.0) {
             return Err(MpcError::Params("limit_scale in (0, 1], q_margin ≥ 0"));
         }
         let ok = self
@@ -373,6 +373,11 @@ pub struct Planner {
     next_id: u64,
     horizon: Option<Horizon>,
 }
+
+/// Per-joint rows `(q, q̇, q̈, u)` of a solution, its worst outcome and its iterations.
+type Solved = (Vec<Vec<[f64; 4]>>, Outcome, u32);
+/// One joint's outcome, rows and iterations.
+type JointSolution = (Outcome, Vec<[f64; 4]>, u32);
 
 /// Placeholder data for building a structure (any consistent values; everything is updated).
 fn dummy_joint(n: usize) -> JointData {
@@ -612,7 +617,7 @@ impl Planner {
         if hz.waypoint.is_some() && hz.k_w.is_none() {
             if let Some(wp) = hz.waypoint {
                 if let Some(i) =
-                    first_reached(guess, &wp, p.epsilon, 0).filter(|i| *i + 2 <= p.n_max - 1)
+                    first_reached(guess, &wp, p.epsilon, 0).filter(|i| *i + 2 < p.n_max)
                 {
                     hz.k_w = Some(i);
                     fresh_w = true;
@@ -684,11 +689,7 @@ impl Planner {
     }
 
     /// Solves the seven one-joint problems of horizon `n`; returns per-joint (q, q̇, q̈, u) rows.
-    fn solve_decoupled(
-        &mut self,
-        n: usize,
-        data: &[JointData],
-    ) -> Result<(Vec<Vec<[f64; 4]>>, Outcome, u32), MpcError> {
+    fn solve_decoupled(&mut self, n: usize, data: &[JointData]) -> Result<Solved, MpcError> {
         let h = self.h_ns as f64 / 1e9;
         let gamma = self.params.gamma;
         let threads = self.params.threads;
@@ -702,7 +703,7 @@ impl Planner {
             .collect();
         let run = |solvers: &mut [StructuredSolver],
                    data: &[Assembled]|
-         -> Vec<Result<(Outcome, Vec<[f64; 4]>, u32), String>> {
+         -> Vec<Result<JointSolution, String>> {
             solvers
                 .iter_mut()
                 .zip(data)
@@ -762,7 +763,7 @@ impl Planner {
         data: &[JointData],
         lin: &[JointVector],
         table: &Table,
-    ) -> Result<(Vec<Vec<[f64; 4]>>, Outcome, u32), MpcError> {
+    ) -> Result<Solved, MpcError> {
         let h = self.h_ns as f64 / 1e9;
         let mut grad = Vec::with_capacity(n - 1);
         let mut rhs = Vec::with_capacity(n - 1);
@@ -861,7 +862,7 @@ impl Planner {
                 return Err(e);
             }
         };
-        let segment = self.to_segment(t0, &x0, &rows)?;
+        let segment = self.integrate_plan(t0, &x0, &rows)?;
         self.plan = Plan {
             segment,
             waypoint_index: used_split.k_w,
@@ -935,7 +936,7 @@ impl Planner {
 
     /// Re-integrates the solver's jerks with the exact FOH model after restoring the terminal
     /// rest by a minimum-norm correction of the free jerks u_1..u_{N−2} (solver-residual size).
-    fn to_segment(
+    fn integrate_plan(
         &mut self,
         t0: u64,
         x0: &Sample,

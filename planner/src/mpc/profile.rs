@@ -40,7 +40,8 @@ pub fn min_time_rest_to_rest(distance: f64, v_max: f64, a_max: f64, j_max: f64) 
     if d == 0.0 {
         return 0.0;
     }
-    if !(v_max > 0.0 && a_max > 0.0 && j_max > 0.0) || !d.is_finite() {
+    let positive = |x: f64| x > 0.0; // false for NaN
+    if !(positive(v_max) && positive(a_max) && positive(j_max) && d.is_finite()) {
         return f64::INFINITY;
     }
     let (_, ta, tv) = phases(d, v_max, a_max, j_max);

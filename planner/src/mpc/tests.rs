@@ -13,10 +13,9 @@ fn terminal_correction_restores_rest() {
 
 #[test]
 fn reachability_marks_crossings() {
-    let mk = |x: f64| {
-        let mut s = Sample::default();
-        s.q = [x; DOF];
-        s
+    let mk = |x: f64| Sample {
+        q: [x; DOF],
+        ..Sample::default()
     };
     let guess: Vec<Sample> = [0.0, 0.4, 0.8, 1.2, 1.2].into_iter().map(mk).collect();
     let t = JointVector::repeat(1.0);
