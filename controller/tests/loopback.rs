@@ -68,6 +68,9 @@ fn collect(
 }
 
 /// Starts the mock robot (auto overlay after 300 ms, `mode`) and the controller binary for it.
+/// The two scenarios run one after the other (each starts a binary and a mock robot).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
     let port = free_udp_port();
     let mut cfg = MockFriConfig {
@@ -76,6 +79,12 @@ fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
     };
     cfg.session.auto_overlay_after_ms = Some(300);
     cfg.session.mode = mode;
+    if cfg!(debug_assertions) {
+        // Unoptimised builds on a loaded 2-core machine answer in 0.1–1 ms; judge replies as
+        // timely within 10 periods so the mock does not end the session for that. The release
+        // run keeps the strict default (1 period) and the 100 µs latency bound.
+        cfg.quality.timely_periods = 10.0;
+    }
     let robot = MockRobot::spawn(cfg).unwrap();
     let prefix = format!("test-ctl-{}-{port}", std::process::id());
     let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/controller.toml");
@@ -102,6 +111,7 @@ fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
 
 #[test]
 fn controller_binary_against_mock_robot() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let (robot, mut child, port, prefix) = start(Mode::Torque);
 
     // 1. The session reaches COMMANDING_ACTIVE.
@@ -272,6 +282,7 @@ fn controller_binary_against_mock_robot() {
 /// (position steps within the velocity limits) for a whole segment.
 #[test]
 fn position_mode_sends_the_reference() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let (robot, _child, _port, prefix) = start(Mode::Position);
     let (s, ok) = robot.wait_for(Duration::from_secs(10), |s| {
         s.session == SessionState::CommandingActive
