@@ -53,6 +53,8 @@ pub struct CampaignSpec {
     pub dir: PathBuf,
     /// SCHED_FIFO priority of the mock robot thread (`None` = normal priority).
     pub robot_priority: Option<i32>,
+    /// Override of the mock robot's quality window in ms.
+    pub quality_window_ms: Option<u32>,
 }
 
 /// A campaign's per-trial results and its summary.
@@ -114,6 +116,7 @@ pub fn run_campaign(
             timeout_s: spec.timeout_s,
             out_dir: spec.dir.join(&name),
             robot_priority: spec.robot_priority,
+            quality_window_ms: spec.quality_window_ms,
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",

@@ -34,6 +34,10 @@ pub struct Args {
     /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
     #[arg(long, default_value_t = 70)]
     pub robot_priority: i32,
+    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
+    /// longer tolerates longer host stalls before the robot ends commanding.
+    #[arg(long)]
+    pub quality_window_ms: Option<u32>,
     /// Folder of lbr-controller and lbr-planner (default: next to this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -65,6 +69,7 @@ pub fn run(a: Args) -> ExitCode {
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
         robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        quality_window_ms: a.quality_window_ms,
     };
     let stop = stop_flag();
     let started = std::time::Instant::now();

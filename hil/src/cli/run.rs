@@ -36,6 +36,10 @@ pub struct Args {
     /// controller's default 80 so the controller preempts the robot, not the other way round.
     #[arg(long, default_value_t = 70)]
     pub robot_priority: i32,
+    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
+    /// longer tolerates longer host stalls before the robot ends commanding.
+    #[arg(long)]
+    pub quality_window_ms: Option<u32>,
     /// Folder of lbr-controller and lbr-planner (default: next to this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -109,6 +113,7 @@ pub fn run(a: Args) -> ExitCode {
         timeout_s: a.timeout_s,
         out_dir: out,
         robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        quality_window_ms: a.quality_window_ms,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");

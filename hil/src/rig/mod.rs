@@ -151,6 +151,9 @@ pub struct TrialSpec {
     pub out_dir: PathBuf,
     /// SCHED_FIFO priority of the mock robot thread (`None` = normal priority).
     pub robot_priority: Option<i32>,
+    /// Override of the mock robot's quality window in ms (`None` = `config/hil.toml`). A longer
+    /// window tolerates longer host stalls before the robot ends commanding on quality.
+    pub quality_window_ms: Option<u32>,
 }
 
 /// Figures of one trial beyond the [`RunRecord`].
@@ -308,7 +311,11 @@ fn write_run_configs(
 
 /// Mock robot settings of a run: the shipped `[mock_fri]` on free loopback ports, overlay
 /// started by the rig, recorder without bytes (latencies only).
-fn robot_config(paths: &RigPaths, controller_port: u16) -> Result<HilConfig, String> {
+fn robot_config(
+    paths: &RigPaths,
+    controller_port: u16,
+    quality_window_ms: Option<u32>,
+) -> Result<HilConfig, String> {
     let p = paths.config_dir.join("hil.toml");
     let mut cfg = if p.is_file() {
         let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
@@ -322,6 +329,9 @@ fn robot_config(paths: &RigPaths, controller_port: u16) -> Result<HilConfig, Str
     m.session.auto_overlay_after_ms = None;
     m.recorder.keep_bytes = false;
     m.recorder.capacity = 200_000;
+    if let Some(w) = quality_window_ms {
+        m.quality.window_ms = w;
+    }
     m.validate()?;
     Ok(cfg)
 }
@@ -390,7 +400,7 @@ pub fn run_trial(
     let prefix = ipc_prefix(&spec.name);
     let cfgs = write_run_configs(paths, &spec.out_dir, &prefix, &scene_cfg, spec.object)?;
     let controller_port = free_udp_port()?;
-    let robot_cfg = robot_config(paths, controller_port)?;
+    let robot_cfg = robot_config(paths, controller_port, spec.quality_window_ms)?;
 
     // The scene: the drawn speed times the scale (an explicit speed replaces the drawn one).
     let drawn = ObjectMotion::new(
