@@ -12,6 +12,7 @@ setup:
 	@rustup target list --installed 2>/dev/null | grep -qx $(NOSTD_TARGET) || rustup target add $(NOSTD_TARGET)
 	@rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 	@rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup component add rustfmt
+	@$(MAKE) --no-print-directory python-setup
 
 # Official iceoryx2 Python bindings, same release as the Rust crate (examples/vision_node.py and
 # the planner's end-to-end test with it).
@@ -24,10 +25,13 @@ RIG_BINS := -p lbrgrasp-controller -p lbrgrasp-planner -p lbrgrasp-hil
 
 # One grasp-and-place trial on the full rig (real controller + planner processes) with an object
 # on a linear conveyor; ends with a RESULT line and leaves target/hil/<run>/report.md with plots.
+# The 500 ms quality window keeps a shared 2-core VM's occasional 20-30 ms stalls from ending the
+# FRI session (the mock robot's default is 100 ms; KUKA's own thresholds are not public).
+HIL_QUALITY_WINDOW_MS ?= 500
 demo: setup
 	$(CARGO) build --release $(RIG_BINS)
 	$(TARGET_DIR)/release/lbr-hil run --object "orange drill" --motion linear --seed 1 \
-		--bin-dir $(TARGET_DIR)/release --config-dir config
+		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release --config-dir config
 
 # The seed's 10 objects x 5 motions on the rig; issue 7's JSON in target/hil/campaign.json and,
 # with the per-trial reports, in target/hil/campaign-50/.
@@ -35,7 +39,8 @@ campaign: setup
 	$(CARGO) build --release $(RIG_BINS)
 	@mkdir -p target/hil
 	$(TARGET_DIR)/release/lbr-hil campaign --trials 50 --seed 1 --json --out target/hil/campaign-50 \
-		--bin-dir $(TARGET_DIR)/release --config-dir config > target/hil/campaign.json
+		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release \
+		--config-dir config > target/hil/campaign.json
 	@cat target/hil/campaign-50/campaign.md
 
 fmt-check: setup
@@ -46,6 +51,7 @@ clippy: setup
 
 nostd: setup
 	$(CARGO) build -p lbrgrasp-shared --no-default-features --target $(NOSTD_TARGET)
+	$(CARGO) build -p lbrgrasp-controller --lib --no-default-features --target $(NOSTD_TARGET)
 
 unit: setup
 	$(CARGO) test --workspace
