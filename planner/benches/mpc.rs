@@ -41,17 +41,37 @@ fn setup(params: Params, mid: bool) -> (Planner, PlannerState) {
     (p, s)
 }
 
-fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64) {
-    let mut t = Vec::with_capacity(n);
+/// CPU time of the whole process (all threads) in ms: independent of how busy the machine is.
+fn process_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant Linux supports.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
+/// (wall p50, wall p99, CPU p50, failed steps) over `n` replays of the same step, in ms.
+fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, usize) {
+    let mut wall = Vec::with_capacity(n);
+    let mut cpu = Vec::with_capacity(n);
+    let mut failed = 0;
     for _ in 0..n {
         p.set_state(s);
+        let c0 = process_cpu_ms();
         let t0 = Instant::now();
-        // A solve can hit the time cap on a loaded machine; it is counted in the figures.
-        let _ = black_box(p.step());
-        t.push(t0.elapsed().as_secs_f64() * 1e3);
+        // A solve can hit the time cap on a loaded machine; it is counted, not fatal.
+        failed += usize::from(black_box(p.step()).is_err());
+        wall.push(t0.elapsed().as_secs_f64() * 1e3);
+        cpu.push(process_cpu_ms() - c0);
     }
-    t.sort_by(f64::total_cmp);
-    (t[n / 2], t[(n * 99) / 100])
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[n / 2], wall[(n * 99) / 100], cpu[n / 2], failed)
 }
 
 fn variants() -> Vec<(&'static str, Params, bool)> {
@@ -85,12 +105,12 @@ fn bench(c: &mut Criterion) {
     g.sample_size(50);
     for (name, params, mid) in variants() {
         let (mut p, s) = setup(params, mid);
-        let (p50, p99) = percentiles(&mut p, &s, 300);
+        let (p50, p99, cpu50, failed) = percentiles(&mut p, &s, 300);
         let r = {
             p.set_state(&s);
             p.step().expect("step")
         };
-        println!("mpc step {name}: loop p50 {p50:.3} ms, p99 {p99:.3} ms (300 runs), N = {}, iterations {}, coupled {}", r.n, r.iterations, r.coupled);
+        println!("mpc step {name}: wall p50 {p50:.3} ms, p99 {p99:.3} ms, process CPU p50 {cpu50:.3} ms, {failed} failed (300 runs); N = {}, iterations {}, coupled {}", r.n, r.iterations, r.coupled);
         g.bench_function(name, |b| {
             b.iter(|| {
                 p.set_state(&s);
