@@ -48,7 +48,9 @@ pub struct Args {
 
 /// Runs `lbr-hil campaign`.
 pub fn run(a: Args) -> ExitCode {
-    if a.trials == 0 || !(a.speed_scale.is_finite() && a.speed_scale >= 0.0) || !(a.timeout_s > 0.0)
+    if a.trials == 0
+        || !(a.speed_scale.is_finite() && a.speed_scale >= 0.0)
+        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
     {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);

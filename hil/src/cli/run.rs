@@ -88,7 +88,9 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !(a.timeout_s > 0.0) {
+    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0))
+        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
+    {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }

@@ -1134,7 +1134,7 @@ mod tests {
             bin_dir: d.clone(),
             config_dir: d,
         };
-        let e = paths.binary("lbr-controller").err().expect("missing");
+        let e = paths.binary("lbr-controller").expect_err("missing");
         assert!(
             e.contains("lbr-controller") && e.contains("-p lbrgrasp-controller"),
             "{e}"
