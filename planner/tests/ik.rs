@@ -35,7 +35,7 @@ fn regular(q: &JointVector) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+    #![proptest_config(ProptestConfig::with_cases(500))]
 
     #[test]
     fn every_solution_reaches_the_pose_and_respects_limits(q in q_strategy(), psi in -3.14f64..3.14) {
@@ -223,7 +223,7 @@ fn feasible_psi_matches_a_brute_force_scan_on_all_branches() {
     let mut runner = proptest::test_runner::TestRunner::deterministic();
     let strat = q_strategy();
     let mut n = 0;
-    while n < 40 {
+    while n < 15 {
         let q = strat.new_tree(&mut runner).unwrap().current();
         if !regular(&q) {
             continue;

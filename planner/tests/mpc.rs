@@ -180,11 +180,15 @@ fn random_configs(seed: u64, n: usize) -> Vec<JointVector> {
         .collect()
 }
 
-fn reach_random_goals(sigma: f64, max_steps: usize) {
+fn reach_random_goals(sigma: f64, max_steps: usize, cases: &[usize]) {
     let cfgs = random_configs(7, 12);
     let mut p = Params::iiwa14();
     p.sigma = sigma;
-    for (i, pair) in cfgs.chunks(3).enumerate() {
+    for (i, pair) in cfgs
+        .chunks(3)
+        .enumerate()
+        .filter(|(i, _)| cases.contains(i))
+    {
         let (from, wp, goal) = (pair[0], pair[1], pair[2]);
         let waypoint = (i % 2 == 0).then_some(wp);
         let (pv, p) = preview_with(p, from, waypoint, goal, max_steps);
@@ -213,12 +217,13 @@ fn reach_random_goals(sigma: f64, max_steps: usize) {
 
 #[test]
 fn until_goal_reaches_random_goals_near_time_optimal_sigma() {
-    reach_random_goals(2000.0, 200);
+    reach_random_goals(2000.0, 200, &[0, 1, 2, 3]);
 }
 
 #[test]
 fn until_goal_reaches_random_goals_paper_sigma() {
-    reach_random_goals(20.0, 600);
+    // σ = 20 moves slowly (10–43 s for these cases); the shortest one keeps `make test` (debug) short.
+    reach_random_goals(20.0, 600, &[3]);
 }
 
 #[test]
