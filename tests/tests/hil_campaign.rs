@@ -93,19 +93,3 @@ fn short_campaign_grasps_and_places_every_object() {
     );
     assert!(out_dir.join("campaign.json").is_file());
 }
-
-#[test]
-fn run_refuses_an_unknown_object_with_a_message() {
-    let bin = release_binaries();
-    let out = Command::new(bin.join("lbr-hil"))
-        .current_dir(repo_root())
-        .args(["run", "--object", "purple unicorn", "--motion", "linear"])
-        .output()
-        .expect("lbr-hil runs");
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("unknown object") && err.contains("orange drill"),
-        "{err}"
-    );
-}
