@@ -853,6 +853,14 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             fresh: self.fresh_pose,
             q: self.opt.next_q(),
             at_goal: self.at_goal(),
+            q_ref: self
+                .ctrl
+                .map(|c| JointVector::from(c.q_d))
+                .unwrap_or_else(|| self.opt.next_q()),
+            qd_ref: self
+                .ctrl
+                .map(|c| JointVector::from(c.qd_d))
+                .unwrap_or_else(JointVector::zeros),
         };
         let step = self.task.step(&mut self.kin, &input);
         if let Some(a) = step.gripper {
@@ -1012,8 +1020,8 @@ impl Kinematics for AnalyticIk {
 /// MP-TrajOpt (`crate::mpc::Planner`) as the daemon's [`Optimizer`]; snapshots are
 /// `mpc::PlannerState` (plan, clock, horizon bookkeeping), so same-t0 re-solves replay exactly.
 ///
-/// The planner cannot move its next start time while a plan is running, so a daemon late by
-/// more than the lead mid-motion fails the task (holding) instead of re-basing; a late start
+/// A daemon late by more than the lead re-bases: the next plan starts at a later t0 on the
+/// running plan's grid, from that plan's state there (`mpc::Planner::rebase`); a late start
 /// after the plan has ended at rest is re-based by a reset.
 pub struct MpcOptimizer {
     planner: crate::mpc::Planner,
@@ -1049,8 +1057,8 @@ impl Optimizer for MpcOptimizer {
     fn next_t0(&self) -> RobotNs {
         RobotNs(self.planner.next_t0_ns())
     }
-    fn rebase(&mut self, _t0: RobotNs) -> Result<(), String> {
-        Err("mpc::Planner cannot move its next start time".into())
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), String> {
+        self.planner.rebase(t0.0).map_err(|e| e.to_string())
     }
     fn snapshot(&self) -> Option<crate::mpc::PlannerState> {
         Some(self.planner.state())

@@ -80,6 +80,28 @@ pub struct TaskConfig {
     pub gripper_open_width_m: f64,
     /// Gripper force in N when closing.
     pub gripper_force_n: f64,
+    /// Largest distance in m of the TCP from the grasp pose, both predicted
+    /// `grasp_close_lead_s` ahead, at which the gripper closes on a moving object.
+    #[serde(default = "default_close_tol_m")]
+    pub grasp_close_tol_m: f64,
+    /// Largest TCP speed in m/s relative to the object at which the gripper closes on a moving
+    /// object (below the gripper's limit, which applies at contact).
+    #[serde(default = "default_close_speed_mps")]
+    pub grasp_close_speed_mps: f64,
+    /// Time in s from the close command to jaw contact: the closing decision is taken on the
+    /// TCP and the object predicted this far ahead.
+    #[serde(default = "default_close_lead_s")]
+    pub grasp_close_lead_s: f64,
+}
+
+fn default_close_tol_m() -> f64 {
+    0.008
+}
+fn default_close_speed_mps() -> f64 {
+    0.08
+}
+fn default_close_lead_s() -> f64 {
+    0.2
 }
 
 impl Default for TaskConfig {
@@ -99,6 +121,9 @@ impl Default for TaskConfig {
             release_wait_s: 0.6,
             gripper_open_width_m: 0.08,
             gripper_force_n: 40.0,
+            grasp_close_tol_m: default_close_tol_m(),
+            grasp_close_speed_mps: default_close_speed_mps(),
+            grasp_close_lead_s: default_close_lead_s(),
         }
     }
 }
@@ -232,6 +257,10 @@ pub struct TaskInput<'a> {
     pub q: JointVector,
     /// The robot is at rest at the current goal (judged by the daemon from controller state).
     pub at_goal: bool,
+    /// The controller's current reference joint position in rad (TCP now).
+    pub q_ref: JointVector,
+    /// The controller's current reference joint velocity in rad/s (TCP velocity now).
+    pub qd_ref: JointVector,
 }
 
 /// What one step changed.
@@ -438,6 +467,50 @@ impl Task {
         }
     }
 
+    /// While closing: follows the object with the grasp pose alone (no pre-grasp waypoint, the
+    /// TCP is already down). An IK failure keeps the current goal: the jaws are closing anyway
+    /// and the gripper's own check decides the grasp.
+    fn track(&mut self, kin: &mut dyn Kinematics, obj: &PoseEstimate, q: &JointVector) -> bool {
+        match self.approach_goal(kin, obj, q) {
+            Ok((_, q_g, yaw)) => {
+                self.grasp_yaw = Some(yaw);
+                self.target = Some((obj.position, obj.euler.x));
+                self.set_goal(None, q_g);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    /// Whether to close now: the TCP of the controller reference and the grasp point, both
+    /// predicted `grasp_close_lead_s` ahead (constant velocity), are within `grasp_close_tol_m`,
+    /// their relative speed is below `grasp_close_speed_mps` and the yaw is within
+    /// `retarget_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
+    /// the arm moves with it, where `at_goal` (at rest at a goal) never holds.
+    fn ready_to_close(
+        &self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        input: &TaskInput<'_>,
+    ) -> bool {
+        let Some(yaw) = self.grasp_yaw else {
+            return false;
+        };
+        // TCP velocity by a forward difference of the reference over 10 ms (m/s).
+        const DT_S: f64 = 0.01;
+        let tcp = kin.fk(&input.q_ref);
+        let tcp_ahead = kin.fk(&(input.q_ref + input.qd_ref * DT_S));
+        let v_tcp = (tcp_ahead.translation.vector - tcp.translation.vector) / DT_S;
+        let lead = self.cfg.grasp_close_lead_s;
+        let grasp = obj.position + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let err = (tcp.translation.vector + v_tcp * lead) - (grasp + obj.velocity * lead);
+        let rel = v_tcp - obj.velocity;
+        let yaw_err = fold_yaw(tcp_yaw(&tcp), yaw, self.cfg.symmetric_gripper) - yaw;
+        err.norm() <= self.cfg.grasp_close_tol_m
+            && rel.norm() <= self.cfg.grasp_close_speed_mps
+            && yaw_err.abs() <= self.cfg.retarget_yaw_rad
+    }
+
     fn moved(&self, obj: &PoseEstimate) -> bool {
         match self.target {
             None => true,
@@ -503,7 +576,17 @@ impl Task {
             TaskState::Approach => match input.object {
                 Some(obj) => {
                     let reacquired = self.lost_since.take().is_some();
-                    if reacquired || (input.fresh && self.moved(obj)) {
+                    if self.ready_to_close(kin, obj, input) {
+                        // Close before any re-target: the grasp goal follows in Grasp.
+                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q) {
+                            out.goal_changed = true;
+                        }
+                        out.gripper = Some(GripperAction::Close {
+                            force_n: self.cfg.gripper_force_n,
+                        });
+                        self.enter(TaskState::Grasp, now);
+                        out.state_changed = true;
+                    } else if reacquired || (input.fresh && self.moved(obj)) {
                         self.retarget(kin, obj, &input.q, &mut out, now);
                     } else if input.at_goal {
                         out.gripper = Some(GripperAction::Close {
@@ -529,7 +612,14 @@ impl Task {
                 },
             },
             TaskState::Grasp => {
-                if in_state_s >= self.cfg.grasp_wait_s {
+                if in_state_s < self.cfg.grasp_wait_s {
+                    // Keep tracking a moving object while the jaws close.
+                    if let Some(obj) = input.object {
+                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q) {
+                            out.goal_changed = true;
+                        }
+                    }
+                } else {
                     let pre = self.cfg.pre_place_height_m;
                     match self.place_goal(kin, &input.q, Some(pre), 0.0) {
                         Ok((q_w, q_g)) => {

@@ -75,6 +75,8 @@ fn input(now: MonoNs, o: Option<&PoseEstimate>, at_goal: bool) -> TaskInput<'_> 
         fresh: true,
         q: home(),
         at_goal,
+        q_ref: home(),
+        qd_ref: JointVector::zeros(),
     }
 }
 

@@ -553,6 +553,22 @@ impl Planner {
             .min(seg.used().len().saturating_sub(1))
     }
 
+    /// Moves the next plan's start to the later controller time `t0_ns` (ns) on the current
+    /// plan's sample grid: the next plan then starts from the current plan's state at `t0_ns`
+    /// (what the controller runs then, at rest after the plan's end), so a late planner skips
+    /// steps instead of losing the chain. The reachability indices are in the current plan's
+    /// coordinates and stay valid; `step` shifts them by the new start index.
+    pub fn rebase(&mut self, t0_ns: u64) -> Result<(), MpcError> {
+        if t0_ns < self.next_t0_ns {
+            return Err(MpcError::Params("re-base start before the next start"));
+        }
+        if !(t0_ns - self.next_t0_ns).is_multiple_of(self.h_ns.max(1)) {
+            return Err(MpcError::Params("re-base start off the plan's sample grid"));
+        }
+        self.next_t0_ns = t0_ns;
+        Ok(())
+    }
+
     /// The state the next plan starts from (the current plan at the next t0).
     pub fn next_initial_state(&self) -> Sample {
         self.plan
