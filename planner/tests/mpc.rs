@@ -66,7 +66,7 @@ fn preview(
     waypoint: Option<JointVector>,
     goal: JointVector,
 ) -> (Preview, Params) {
-    preview_with(Params::iiwa14(), from, waypoint, goal, 200)
+    preview_with(test_params(), from, waypoint, goal, 200)
 }
 
 fn preview_with(
@@ -84,7 +84,7 @@ fn preview_with(
 
 #[test]
 fn one_step_satisfies_dynamics_limits_initial_and_terminal_conditions() {
-    let p = Params::iiwa14();
+    let p = test_params();
     let mut planner = Planner::new(p).unwrap();
     let from = q([0.0, 0.3, 0.0, -1.2, 0.0, 0.8, 0.0]);
     planner.reset(&from, 1_000_000_000).unwrap();
@@ -162,7 +162,7 @@ fn passes_the_waypoint_inside_its_tolerance_without_stopping_and_reaches_the_goa
 
 /// Deterministic pseudo-random configurations well inside the limits.
 fn random_configs(seed: u64, n: usize) -> Vec<JointVector> {
-    let p = Params::iiwa14();
+    let p = test_params();
     let mut s = seed;
     let mut next = || {
         s = s
@@ -182,7 +182,7 @@ fn random_configs(seed: u64, n: usize) -> Vec<JointVector> {
 
 fn reach_random_goals(sigma: f64, max_steps: usize, cases: &[usize]) {
     let cfgs = random_configs(7, 12);
-    let mut p = Params::iiwa14();
+    let mut p = test_params();
     p.sigma = sigma;
     for (i, pair) in cfgs
         .chunks(3)
@@ -231,7 +231,7 @@ fn table_plane_is_respected_through_the_coupled_problem() {
     let z = |q: &JointVector| {
         lbrgrasp_planner::ik::point_height_and_gradient(q, &nalgebra::Vector3::zeros()).0
     };
-    let mut fast = Params::iiwa14();
+    let mut fast = test_params();
     fast.sigma = 2000.0;
     // Planar candidates (A2, A4, A6); pre-select by the dip of the straight joint-space path,
     // then take the one whose unconstrained MPC motion dips deepest below both ends.
@@ -311,7 +311,7 @@ fn table_plane_is_respected_through_the_coupled_problem() {
 #[test]
 fn bad_inputs_are_typed_errors_and_failures_keep_the_plan() {
     use lbrgrasp_planner::mpc::MpcError;
-    let mut planner = Planner::new(Params::iiwa14()).unwrap();
+    let mut planner = Planner::new(test_params()).unwrap();
     assert_eq!(planner.step(), Err(MpcError::NoTargets));
     assert_eq!(
         planner.reset(&JointVector::repeat(f64::NAN), 0),
@@ -322,7 +322,7 @@ fn bad_inputs_are_typed_errors_and_failures_keep_the_plan() {
         Err(MpcError::OutsideLimits(6))
     );
     // A solver that may not iterate cannot solve: the error is reported and the plan kept.
-    let mut p = Params::iiwa14();
+    let mut p = test_params();
     p.solver.max_iter = 1;
     let mut planner = Planner::new(p).unwrap();
     planner
@@ -337,4 +337,13 @@ fn bad_inputs_are_typed_errors_and_failures_keep_the_plan() {
         other => panic!("expected a solve failure, got {other:?}"),
     }
     assert_eq!(planner.plan(), &before);
+}
+
+/// The deployed parameters with no practical wall-clock limit per solve: a debug build on a loaded
+/// 2-core host can exceed the deployed 50 ms, and these tests are about the plans, not speed (the
+/// benches measure speed).
+fn test_params() -> Params {
+    let mut p = Params::iiwa14();
+    p.solver.time_limit_s = 10.0;
+    p
 }

@@ -32,10 +32,10 @@ fn reachability_marks_crossings() {
 
 #[test]
 fn params_are_validated() {
-    let mut p = Params::iiwa14();
+    let mut p = test_params();
     p.h_s = f64::NAN;
     assert!(matches!(Planner::new(p), Err(MpcError::Params(_))));
-    let mut p = Params::iiwa14();
+    let mut p = test_params();
     p.n_max = 40;
     assert!(matches!(Planner::new(p), Err(MpcError::Params(_))));
 }
@@ -62,7 +62,12 @@ fn some_joint(n: usize, j: usize) -> JointData {
 /// `tests/data_updating.rs` habit), for the per-joint and the coupled structure.
 #[test]
 fn warm_updated_solver_matches_a_fresh_one() {
-    let settings = SolverSettings::default();
+    // No wall-clock limit here: a debug build on a loaded 2-core host can exceed the deployed 50 ms
+    // and this test is about equality of the solutions, not speed (the benches measure speed).
+    let settings = SolverSettings {
+        time_limit_s: 10.0,
+        ..SolverSettings::default()
+    };
     let n = 12;
     let h = 0.1;
     // Per joint.
@@ -163,7 +168,14 @@ fn warm_updated_solver_matches_a_fresh_one() {
 }
 
 fn fresh_solution(s: Structure, data: &Assembled) -> Vec<f64> {
-    let mut f = StructuredSolver::new(s, data, &SolverSettings::default()).unwrap();
+    let mut f = StructuredSolver::new(s, data, &test_params().solver).unwrap();
     f.solver.solve();
     f.solver.solution.x.clone()
+}
+
+/// The deployed parameters with no practical wall-clock limit per solve (see `tests/mpc.rs`).
+fn test_params() -> Params {
+    let mut p = Params::iiwa14();
+    p.solver.time_limit_s = 10.0;
+    p
 }
