@@ -84,6 +84,9 @@ fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
         // timely within 10 periods so the mock does not end the session for that. The release
         // run keeps the strict default (1 period) and the 100 µs latency bound.
         cfg.quality.timely_periods = 10.0;
+        // and judge over 500 ms, as the rig does on shared hosts: a single host stall of a loaded
+        // 2-core CI machine must not end the session mid-test.
+        cfg.quality.window_ms = 500;
     }
     let robot = MockRobot::spawn(cfg).unwrap();
     let prefix = format!("test-ctl-{}-{port}", std::process::id());
