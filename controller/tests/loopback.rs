@@ -135,7 +135,14 @@ fn controller_binary_against_mock_robot() {
     let seg_pub = seg_svc.publisher_builder().create().unwrap();
 
     // 2. Hold with no segment: 1.5 s.
-    let hold = collect(&state_sub, Duration::from_millis(1500));
+    let mut hold = collect(&state_sub, Duration::from_millis(1500));
+    // The service keeps a history: a new subscriber first receives samples published before
+    // the session reached COMMANDING_ACTIVE. Judge the hold from the first active sample on.
+    let first_active = hold
+        .iter()
+        .position(|s| s.session_state == 4)
+        .unwrap_or(hold.len());
+    hold.drain(..first_active);
     assert!(
         hold.len() > 100,
         "controller/state at ≥ 100 Hz: {} samples in 1.5 s",
