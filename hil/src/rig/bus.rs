@@ -121,60 +121,40 @@ impl RigBus {
 
     /// Next valid planner status, if any.
     pub fn next_status(&mut self) -> Option<PlannerStatus> {
-        loop {
-            match self.status.receive() {
-                Ok(Some(s)) => {
-                    let v: PlannerStatus = *s.payload();
-                    if v.validate().is_ok() {
-                        return Some(v);
-                    }
-                    self.counters.invalid += 1;
-                }
-                Ok(None) => return None,
-                Err(_) => {
-                    self.counters.transfer_errors += 1;
-                    return None;
-                }
-            }
-        }
+        next_valid(&self.status, &mut self.counters, |v| v.validate().is_ok())
     }
 
     /// Next valid controller state, if any.
     pub fn next_state(&mut self) -> Option<ControllerState> {
-        loop {
-            match self.state.receive() {
-                Ok(Some(s)) => {
-                    let v: ControllerState = *s.payload();
-                    if v.validate().is_ok() {
-                        return Some(v);
-                    }
-                    self.counters.invalid += 1;
-                }
-                Ok(None) => return None,
-                Err(_) => {
-                    self.counters.transfer_errors += 1;
-                    return None;
-                }
-            }
-        }
+        next_valid(&self.state, &mut self.counters, |v| v.validate().is_ok())
     }
 
     /// Next valid gripper command, if any.
     pub fn next_gripper(&mut self) -> Option<GripperCommand> {
-        loop {
-            match self.gripper.receive() {
-                Ok(Some(s)) => {
-                    let v: GripperCommand = *s.payload();
-                    if v.validate().is_ok() {
-                        return Some(v);
-                    }
-                    self.counters.invalid += 1;
+        next_valid(&self.gripper, &mut self.counters, |v| v.validate().is_ok())
+    }
+}
+
+/// Drains `sub` up to the next payload that `valid` accepts; payloads it refuses and transfer
+/// errors are counted in `counters`.
+fn next_valid<T: core::fmt::Debug + Copy + ZeroCopySend>(
+    sub: &Subscriber<Svc, T, ()>,
+    counters: &mut BusCounters,
+    valid: impl Fn(&T) -> bool,
+) -> Option<T> {
+    loop {
+        match sub.receive() {
+            Ok(Some(s)) => {
+                let v: T = *s.payload();
+                if valid(&v) {
+                    return Some(v);
                 }
-                Ok(None) => return None,
-                Err(_) => {
-                    self.counters.transfer_errors += 1;
-                    return None;
-                }
+                counters.invalid += 1;
+            }
+            Ok(None) => return None,
+            Err(_) => {
+                counters.transfer_errors += 1;
+                return None;
             }
         }
     }
