@@ -437,6 +437,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             match state {
                 crate::task::TaskState::Failed(r) => r.to_string(),
                 s if self.task.hovering() => format!("{:?}: object lost, hovering", s.code()),
+                s if !self.task.note().is_empty() => {
+                    format!("{:?}: {}", s.code(), self.task.note())
+                }
                 s => format!("{:?}", s.code()),
             }
         } else {
@@ -760,7 +763,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
             Err(e) => {
                 self.counters.solve_failures += 1;
-                self.solve_failures += 1;
+                // At rest at the goal the kept plan already holds there: a failed step there
+                // changes nothing (it is counted, not fatal).
+                if !self.at_goal() {
+                    self.solve_failures += 1;
+                }
                 if let Some((t0_prev, after, planned)) = prev_state {
                     // The published pending plan stays valid: go back to the state after it,
                     // so the chain continues from what the controller will run.
@@ -984,7 +991,11 @@ pub fn run<O: Optimizer, K: Kinematics>(
     Ok(())
 }
 
-/// The analytic IK of `crate::ik` as the task's [`Kinematics`], with the configured TCP.
+/// Smallest distance in rad of an IK solution from a joint limit (see [`AnalyticIk`]).
+pub const IK_LIMIT_MARGIN_RAD: f64 = 0.02;
+
+/// The analytic IK of `crate::ik` as the task's [`Kinematics`], with the configured TCP;
+/// solutions within [`IK_LIMIT_MARGIN_RAD`] of a joint limit are refused.
 pub struct AnalyticIk {
     tcp: nalgebra::Isometry3<f64>,
 }
@@ -1007,9 +1018,25 @@ impl Kinematics for AnalyticIk {
         tcp_pose: &nalgebra::Isometry3<f64>,
         q_near: &JointVector,
     ) -> Result<JointVector, String> {
-        crate::ik::nearest(tcp_pose, &self.tcp, q_near)
+        let q = crate::ik::nearest(tcp_pose, &self.tcp, q_near)
             .map(|s| s.q)
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+        // The optimiser keeps `q_margin` (1e-3 rad) off the limits and needs room to move
+        // there: a solution closer than this to a limit counts as out of reach.
+        let m = lbrgrasp_shared::model::Model::iiwa14();
+        let (lo, hi) = (m.position_lower(), m.position_upper());
+        let near_limit = q
+            .iter()
+            .zip(lo.iter().zip(hi.iter()))
+            .position(|(v, (l, h))| *v < l + IK_LIMIT_MARGIN_RAD || *v > h - IK_LIMIT_MARGIN_RAD);
+        match near_limit {
+            Some(j) => Err(format!(
+                "joint A{} at {:.3} rad is within {IK_LIMIT_MARGIN_RAD} rad of its limit",
+                j + 1,
+                q.get(j).copied().unwrap_or(f64::NAN)
+            )),
+            None => Ok(q),
+        }
     }
 
     fn fk(&mut self, q: &JointVector) -> nalgebra::Isometry3<f64> {

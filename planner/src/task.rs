@@ -81,7 +81,8 @@ pub struct TaskConfig {
     /// Gripper force in N when closing.
     pub gripper_force_n: f64,
     /// Largest distance in m of the TCP from the grasp pose, both predicted
-    /// `grasp_close_lead_s` ahead, at which the gripper closes on a moving object.
+    /// `grasp_close_lead_s` ahead, at which the gripper closes on a moving object (and 1.5
+    /// times this now).
     #[serde(default = "default_close_tol_m")]
     pub grasp_close_tol_m: f64,
     /// Largest TCP speed in m/s relative to the object at which the gripper closes on a moving
@@ -92,17 +93,59 @@ pub struct TaskConfig {
     /// TCP and the object predicted this far ahead.
     #[serde(default = "default_close_lead_s")]
     pub grasp_close_lead_s: f64,
+    /// Time in s ahead of the estimate at which a moving object is aimed at: grasp and
+    /// pre-grasp are placed at `p + v·approach_lead_s`, which cancels the lag of a goal that
+    /// each plan reaches at rest (0 = aim at the estimate itself).
+    #[serde(default = "default_approach_lead_s")]
+    pub approach_lead_s: f64,
+    /// Once the TCP (controller reference) is within this distance in m horizontally of the
+    /// pre-grasp point and no higher than this above it, the pre-grasp has been reached:
+    /// re-targets from then on go straight to the grasp, without the waypoint (which would
+    /// send the TCP back up on every re-target of a moving object).
+    #[serde(default = "default_descend_tol_m")]
+    pub descend_tol_m: f64,
+    /// Integral time in s of the lead adaptation: while the TCP follows a moving object down
+    /// at the grasp, the along-track distance by which it trails the object, divided by the
+    /// object's speed, is integrated into an extra lead with this time constant (removes the
+    /// remaining lag whatever its source: vision, replanning period, solve time). 0 = off.
+    #[serde(default = "default_lead_adapt_time_s")]
+    pub lead_adapt_time_s: f64,
+    /// Largest extra lead in s (either sign) of the adaptation.
+    #[serde(default = "default_lead_adapt_max_s")]
+    pub lead_adapt_max_s: f64,
 }
 
 fn default_close_tol_m() -> f64 {
     0.008
 }
 fn default_close_speed_mps() -> f64 {
-    0.08
+    0.04
 }
 fn default_close_lead_s() -> f64 {
     0.2
 }
+fn default_approach_lead_s() -> f64 {
+    // The steady lag of MP-TrajOpt behind a goal moving at 0.08–0.3 rad/s, re-targeted every
+    // step under ideal tracking: 0.68–0.91 s (measured with the default parameters).
+    0.78
+}
+fn default_lead_adapt_time_s() -> f64 {
+    1.5
+}
+fn default_lead_adapt_max_s() -> f64 {
+    0.6
+}
+fn default_descend_tol_m() -> f64 {
+    0.03
+}
+
+/// Largest aim-ahead displacement in m (a bad velocity estimate never throws the goal far).
+const MAX_LEAD_DISPLACEMENT_M: f64 = 0.15;
+/// Object speed in m/s below which the lead is not adapted (no direction to trail along).
+const LEAD_ADAPT_MIN_SPEED_MPS: f64 = 0.02;
+/// Along-track error in m beyond which the lead is not adapted: a transient (the object
+/// reversed, or the TCP is still catching up), not a steady lag.
+const LEAD_ADAPT_MAX_ERROR_M: f64 = 0.03;
 
 impl Default for TaskConfig {
     fn default() -> Self {
@@ -113,7 +156,7 @@ impl Default for TaskConfig {
             retreat_height_m: 0.10,
             grasp_yaw_offset_rad: 0.0,
             symmetric_gripper: true,
-            retarget_position_m: 0.01,
+            retarget_position_m: 0.005,
             retarget_yaw_rad: 0.1,
             search_timeout_s: 10.0,
             lost_timeout_s: 3.0,
@@ -124,6 +167,10 @@ impl Default for TaskConfig {
             grasp_close_tol_m: default_close_tol_m(),
             grasp_close_speed_mps: default_close_speed_mps(),
             grasp_close_lead_s: default_close_lead_s(),
+            approach_lead_s: default_approach_lead_s(),
+            descend_tol_m: default_descend_tol_m(),
+            lead_adapt_time_s: default_lead_adapt_time_s(),
+            lead_adapt_max_s: default_lead_adapt_max_s(),
         }
     }
 }
@@ -289,9 +336,18 @@ pub struct Task {
     grasp_yaw: Option<f64>,
     /// Last pre-grasp solution in rad (hover target).
     q_pre: Option<JointVector>,
+    /// The pre-grasp was reached: the Approach goes straight to the grasp from now on.
+    descending: bool,
+    /// Figures behind the last closing decision (status text).
+    note: String,
+    /// Extra lead in s from the adaptation, and when it was last updated.
+    extra_lead_s: f64,
+    lead_updated: Option<MonoNs>,
     /// Since when in the current state / since when unseen.
     since: MonoNs,
     lost_since: Option<MonoNs>,
+    /// Since when every re-target of a moving object has been out of reach (the goal stays).
+    unreachable_since: Option<MonoNs>,
 }
 
 /// Yaw in rad of a top-down TCP (angle of its x axis in the base xy plane).
@@ -328,8 +384,13 @@ impl Task {
             target: None,
             grasp_yaw: None,
             q_pre: None,
+            descending: false,
+            note: String::new(),
+            extra_lead_s: 0.0,
+            lead_updated: None,
             since: MonoNs(0),
             lost_since: None,
+            unreachable_since: None,
         }
     }
 
@@ -375,7 +436,11 @@ impl Task {
         self.target = None;
         self.grasp_yaw = None;
         self.q_pre = None;
+        self.descending = false;
+        self.extra_lead_s = 0.0;
+        self.lead_updated = None;
         self.lost_since = None;
+        self.unreachable_since = None;
         self.enter(TaskState::Searching, now);
         Ok(())
     }
@@ -395,6 +460,9 @@ impl Task {
     }
 
     fn enter(&mut self, s: TaskState, now: MonoNs) {
+        if s != TaskState::Grasp {
+            self.note.clear();
+        }
         self.state = s;
         self.since = now;
     }
@@ -421,7 +489,8 @@ impl Task {
         kin: &mut dyn Kinematics,
         obj: &PoseEstimate,
         q_near: &JointVector,
-    ) -> Result<(JointVector, JointVector, f64), String> {
+        lead_s: f64,
+    ) -> Result<(JointVector, JointVector, f64, Vector3<f64>), String> {
         let reference = match self.grasp_yaw {
             Some(y) => y,
             None => tcp_yaw(&kin.fk(q_near)),
@@ -431,7 +500,15 @@ impl Task {
             reference,
             self.cfg.symmetric_gripper,
         );
-        let grasp_p = obj.position + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        // Aim ahead horizontally only: the object rides on the table.
+        let mut lead = obj.velocity * lead_s;
+        lead.z = 0.0;
+        let lead = if lead.norm() > MAX_LEAD_DISPLACEMENT_M {
+            lead * (MAX_LEAD_DISPLACEMENT_M / lead.norm())
+        } else {
+            lead
+        };
+        let grasp_p = obj.position + lead + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
         let seed_pre = self.q_pre.unwrap_or(*q_near);
         let q_w = kin
@@ -440,28 +517,61 @@ impl Task {
         let q_g = kin
             .ik(&top_down(&grasp_p, yaw), &q_w)
             .map_err(|e| format!("grasp {:.3?}: {e}", grasp_p.as_slice()))?;
-        Ok((q_w, q_g, yaw))
+        Ok((q_w, q_g, yaw, pre_p))
     }
 
+    /// Whether the TCP of the reference `q_ref` (rad) has reached the pre-grasp point `pre_p`
+    /// (m): within `descend_tol_m` horizontally and no higher than that above it.
+    fn at_pre_grasp(
+        &self,
+        kin: &mut dyn Kinematics,
+        q_ref: &JointVector,
+        pre_p: &Vector3<f64>,
+    ) -> bool {
+        let tcp = kin.fk(q_ref).translation.vector;
+        let d = tcp - pre_p;
+        d.xy().norm() <= self.cfg.descend_tol_m && d.z <= self.cfg.descend_tol_m
+    }
+
+    /// New Approach goal for `obj`: through the pre-grasp waypoint until the TCP of `q_ref`
+    /// has reached it, straight to the grasp after that. Aimed `approach_lead_s` ahead; if that
+    /// point is out of reach, at the estimate itself. The first target out of reach fails the
+    /// task; later, while a goal is set, a moving object may pass out of reach for a while: the
+    /// current goal stays (every plan ends at rest) and the task fails only when it stays out
+    /// of reach for `lost_timeout_s`.
     fn retarget(
         &mut self,
         kin: &mut dyn Kinematics,
         obj: &PoseEstimate,
         q: &JointVector,
+        q_ref: &JointVector,
         out: &mut TaskOutput,
         now: MonoNs,
     ) -> bool {
-        match self.approach_goal(kin, obj, q) {
-            Ok((q_w, q_g, yaw)) => {
+        let aimed = self
+            .approach_goal(kin, obj, q, self.lead_s())
+            .or_else(|_| self.approach_goal(kin, obj, q, 0.0));
+        match aimed {
+            Ok((q_w, q_g, yaw, pre_p)) => {
+                self.unreachable_since = None;
                 self.q_pre = Some(q_w);
                 self.grasp_yaw = Some(yaw);
                 self.target = Some((obj.position, obj.euler.x));
-                self.set_goal(Some(q_w), q_g);
+                if !self.descending {
+                    self.descending = self.at_pre_grasp(kin, q_ref, &pre_p);
+                }
+                let waypoint = if self.descending { None } else { Some(q_w) };
+                self.set_goal(waypoint, q_g);
                 out.goal_changed = true;
                 true
             }
             Err(e) => {
-                self.fail_now(FailReason::Unreachable(e), out, now);
+                let since = *self.unreachable_since.get_or_insert(now);
+                if self.state == TaskState::Searching
+                    || now.secs_since(since) > self.cfg.lost_timeout_s
+                {
+                    self.fail_now(FailReason::Unreachable(e), out, now);
+                }
                 false
             }
         }
@@ -471,8 +581,8 @@ impl Task {
     /// TCP is already down). An IK failure keeps the current goal: the jaws are closing anyway
     /// and the gripper's own check decides the grasp.
     fn track(&mut self, kin: &mut dyn Kinematics, obj: &PoseEstimate, q: &JointVector) -> bool {
-        match self.approach_goal(kin, obj, q) {
-            Ok((_, q_g, yaw)) => {
+        match self.approach_goal(kin, obj, q, self.lead_s()) {
+            Ok((_, q_g, yaw, _)) => {
                 self.grasp_yaw = Some(yaw);
                 self.target = Some((obj.position, obj.euler.x));
                 self.set_goal(None, q_g);
@@ -488,7 +598,7 @@ impl Task {
     /// `retarget_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
     /// the arm moves with it, where `at_goal` (at rest at a goal) never holds.
     fn ready_to_close(
-        &self,
+        &mut self,
         kin: &mut dyn Kinematics,
         obj: &PoseEstimate,
         input: &TaskInput<'_>,
@@ -506,9 +616,71 @@ impl Task {
         let err = (tcp.translation.vector + v_tcp * lead) - (grasp + obj.velocity * lead);
         let rel = v_tcp - obj.velocity;
         let yaw_err = fold_yaw(tcp_yaw(&tcp), yaw, self.cfg.symmetric_gripper) - yaw;
-        err.norm() <= self.cfg.grasp_close_tol_m
+        // Now and predicted: a TCP still catching up would satisfy the prediction alone (it
+        // decelerates before it gets there).
+        let err_now = tcp.translation.vector - grasp;
+        let ok = err.norm() <= self.cfg.grasp_close_tol_m
+            && err_now.norm() <= 1.5 * self.cfg.grasp_close_tol_m
             && rel.norm() <= self.cfg.grasp_close_speed_mps
-            && yaw_err.abs() <= self.cfg.retarget_yaw_rad
+            && yaw_err.abs() <= self.cfg.retarget_yaw_rad;
+        if ok {
+            let (t, o) = (tcp.translation.vector, obj.position);
+            self.note = format!(
+                "closing: TCP [{:.3}, {:.3}, {:.3}] object [{:.3}, {:.3}, {:.3}] m, predicted \
+                 error {:.1} mm, relative speed {:.3} m/s, yaw error {:.3} rad, lead {:.2} s",
+                t.x,
+                t.y,
+                t.z,
+                o.x,
+                o.y,
+                o.z,
+                err.norm() * 1e3,
+                rel.norm(),
+                yaw_err,
+                self.lead_s()
+            );
+        }
+        ok
+    }
+
+    /// Why the last transition happened, for `planner/status` ("" when nothing to add).
+    pub fn note(&self) -> &str {
+        &self.note
+    }
+
+    /// Aim-ahead time in s: the configured lead plus the adapted extra lead.
+    fn lead_s(&self) -> f64 {
+        self.cfg.approach_lead_s + self.extra_lead_s
+    }
+
+    /// Lead adaptation (see [`TaskConfig::lead_adapt_time_s`]): integrates the time by which
+    /// the TCP of the controller reference trails the object along its direction of motion.
+    /// Only while descending (the TCP follows the object at the grasp) and in the steady regime.
+    fn adapt_lead(&mut self, kin: &mut dyn Kinematics, obj: &PoseEstimate, input: &TaskInput<'_>) {
+        let last = self.lead_updated.replace(input.now);
+        let ti = self.cfg.lead_adapt_time_s;
+        if !self.descending || ti <= 0.0 {
+            return;
+        }
+        let Some(last) = last else { return };
+        let dt = input.now.secs_since(last).min(0.2);
+        let v = obj.velocity.xy();
+        let speed = v.norm();
+        if speed < LEAD_ADAPT_MIN_SPEED_MPS {
+            return;
+        }
+        let tcp = kin.fk(&input.q_ref).translation.vector;
+        let along = (obj.position - tcp).xy().dot(&(v / speed));
+        if along.abs() > LEAD_ADAPT_MAX_ERROR_M {
+            return;
+        }
+        let max = self.cfg.lead_adapt_max_s;
+        self.extra_lead_s = (self.extra_lead_s + along / speed * dt / ti).clamp(-max, max);
+    }
+
+    /// Extra lead in s the adaptation has reached (diagnostics).
+    pub fn extra_lead_s(&self) -> f64 {
+        self.extra_lead_s
     }
 
     fn moved(&self, obj: &PoseEstimate) -> bool {
@@ -565,7 +737,7 @@ impl Task {
             TaskState::Idle | TaskState::Done | TaskState::Failed(_) => {}
             TaskState::Searching => {
                 if let Some(obj) = input.object {
-                    if self.retarget(kin, obj, &input.q, &mut out, now) {
+                    if self.retarget(kin, obj, &input.q, &input.q_ref, &mut out, now) {
                         self.enter(TaskState::Approach, now);
                         out.state_changed = true;
                     }
@@ -576,6 +748,9 @@ impl Task {
             TaskState::Approach => match input.object {
                 Some(obj) => {
                     let reacquired = self.lost_since.take().is_some();
+                    if input.fresh {
+                        self.adapt_lead(kin, obj, input);
+                    }
                     if self.ready_to_close(kin, obj, input) {
                         // Close before any re-target: the grasp goal follows in Grasp.
                         if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q) {
@@ -587,8 +762,9 @@ impl Task {
                         self.enter(TaskState::Grasp, now);
                         out.state_changed = true;
                     } else if reacquired || (input.fresh && self.moved(obj)) {
-                        self.retarget(kin, obj, &input.q, &mut out, now);
+                        self.retarget(kin, obj, &input.q, &input.q_ref, &mut out, now);
                     } else if input.at_goal {
+                        self.note = "closing at rest at the grasp".into();
                         out.gripper = Some(GripperAction::Close {
                             force_n: self.cfg.gripper_force_n,
                         });
@@ -599,6 +775,8 @@ impl Task {
                 None => match self.lost_since {
                     None => {
                         self.lost_since = Some(now);
+                        // Back up to the pre-grasp: the descent starts again on re-acquire.
+                        self.descending = false;
                         if let Some(q_pre) = self.q_pre {
                             // Hover at the last pre-grasp until the object is seen again.
                             self.set_goal(None, q_pre);

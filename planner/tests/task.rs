@@ -174,8 +174,8 @@ fn retargets_only_beyond_tolerance_with_ik_near_previous() {
     t.step(&mut k, &input(ms(10), Some(&o), false));
     let v1 = t.goal().unwrap().version;
     let qw1 = t.goal().unwrap().waypoint.unwrap();
-    // 5 mm and 0.05 rad: inside the tolerances (10 mm, 0.1 rad) → no new goal.
-    let small = obj(0.505, 0.1, 0.35);
+    // 3 mm and 0.05 rad: inside the tolerances (5 mm, 0.1 rad) → no new goal.
+    let small = obj(0.503, 0.1, 0.35);
     let out = t.step(&mut k, &input(ms(20), Some(&small), false));
     assert!(!out.goal_changed);
     assert_eq!(t.goal().unwrap().version, v1);
@@ -265,14 +265,127 @@ fn unreachable_object_fails_with_reason() {
         }
         s => panic!("{s:?}"),
     }
-    // Moving out of reach during Approach fails too.
+    // Moving out of reach during Approach: the goal stays while it may come back, and the
+    // task fails once it has stayed out of reach for lost_timeout_s.
     let (mut t, mut k) = started();
     t.step(&mut k, &input(ms(10), Some(&obj(0.5, 0.0, 0.0)), false));
-    t.step(&mut k, &input(ms(20), Some(&far), false));
-    assert!(matches!(
-        t.state(),
-        TaskState::Failed(FailReason::Unreachable(_))
-    ));
+    let g = *t.goal().unwrap();
+    let out = t.step(&mut k, &input(ms(20), Some(&far), false));
+    assert!(!out.goal_changed && !out.state_changed);
+    assert_eq!(*t.state(), TaskState::Approach);
+    assert_eq!(*t.goal().unwrap(), g);
+    t.step(&mut k, &input(ms(2000), Some(&far), false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    // Back in reach in time: re-targeted, the out-of-reach clock restarts.
+    let out = t.step(&mut k, &input(ms(2500), Some(&obj(0.51, 0.0, 0.0)), false));
+    assert!(out.goal_changed);
+    t.step(&mut k, &input(ms(3000), Some(&far), false));
+    t.step(&mut k, &input(ms(5500), Some(&far), false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    t.step(&mut k, &input(ms(6100), Some(&far), false));
+    match t.state() {
+        TaskState::Failed(FailReason::Unreachable(why)) => assert!(why.contains("beyond reach")),
+        s => panic!("{s:?}"),
+    }
+}
+
+/// A moving object is aimed at `p + v·approach_lead_s` (horizontally), the lead is capped at
+/// 0.15 m, and an aimed point out of reach falls back to the estimate itself.
+#[test]
+fn moving_object_is_aimed_ahead() {
+    let (mut t, mut k) = started();
+    let mut o = obj(0.5, 0.1, 0.0);
+    o.velocity = Vector3::new(0.0, 0.08, 0.01);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let lead = TaskConfig::default().approach_lead_s;
+    let g = t.goal().unwrap().goal;
+    assert!((g[1] - (0.1 + 0.08 * lead)).abs() < 1e-12, "y {}", g[1]);
+    assert!((g[0] - 0.5).abs() < 1e-12 && (g[2] - 0.02).abs() < 1e-12);
+    // A wild velocity estimate moves the aim by at most 0.15 m.
+    o.velocity = Vector3::new(2.0, 0.0, 0.0);
+    o.position.x = 0.52;
+    t.step(&mut k, &input(ms(20), Some(&o), false));
+    assert!((t.goal().unwrap().goal[0] - 0.67).abs() < 1e-12);
+    // Aimed beyond reach (0.9 m in the fake): aimed at the estimate instead.
+    let mut edge = obj(0.0, 0.88, 0.0);
+    edge.velocity = Vector3::new(0.0, 0.1, 0.0);
+    t.step(&mut k, &input(ms(30), Some(&edge), false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    assert!((t.goal().unwrap().goal[1] - 0.88).abs() < 1e-12);
+}
+
+/// Once the TCP has reached the pre-grasp, re-targets go straight to the grasp (no waypoint,
+/// which would send it back up); losing the object brings the waypoint back.
+#[test]
+fn descent_drops_the_waypoint_until_the_object_is_lost() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.0);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    assert!(t.goal().unwrap().waypoint.is_some());
+    // TCP far above: a re-target keeps the waypoint.
+    let o2 = obj(0.51, 0.1, 0.0);
+    t.step(&mut k, &input(ms(20), Some(&o2), false));
+    assert!(t.goal().unwrap().waypoint.is_some());
+    // TCP at the pre-grasp of the new target (2 cm off horizontally, 1 cm above): descending.
+    let at_pre =
+        JointVector::from_column_slice(&[0.53, 0.11, 0.02 + 0.05 + 0.01, 0.0, 0.0, 0.0, 0.0]);
+    let o3 = obj(0.52, 0.1, 0.0);
+    let mut inp = input(ms(30), Some(&o3), false);
+    inp.q_ref = at_pre;
+    t.step(&mut k, &inp);
+    let g = *t.goal().unwrap();
+    assert!(g.waypoint.is_none(), "{g:?}");
+    // Further re-targets stay without waypoint even with the TCP elsewhere.
+    let out = t.step(&mut k, &input(ms(40), Some(&obj(0.53, 0.1, 0.0)), false));
+    assert!(out.goal_changed && t.goal().unwrap().waypoint.is_none());
+    // Lost: hover at the pre-grasp; re-acquired with the TCP up there: waypoint again.
+    t.step(&mut k, &input(ms(50), None, false));
+    assert!(t.hovering());
+    let out = t.step(&mut k, &input(ms(60), Some(&obj(0.53, 0.1, 0.0)), false));
+    assert!(out.goal_changed && t.goal().unwrap().waypoint.is_some());
+}
+
+/// Closing on a moving object: the TCP moving with the object at the grasp point closes;
+/// too far, too fast relative to it, or turned beyond the yaw tolerance does not.
+#[test]
+fn closes_on_a_moving_object_only_when_matched() {
+    let v = Vector3::new(0.0, 0.07, 0.0);
+    let mut o = obj(0.5, 0.1, 0.0);
+    o.velocity = v;
+    let qd_with = |vy: f64| JointVector::from_column_slice(&[0.0, vy, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let tcp_at = |x: f64, y: f64, yaw: f64| {
+        JointVector::from_column_slice(&[x, y, 0.02, yaw, 0.0, 0.0, 0.0])
+    };
+    let run = |q_ref: JointVector, qd_ref: JointVector| {
+        let (mut t, mut k) = started();
+        t.step(&mut k, &input(ms(10), Some(&o), false));
+        let mut inp = input(ms(20), Some(&o), false);
+        inp.fresh = false;
+        inp.q_ref = q_ref;
+        inp.qd_ref = qd_ref;
+        let out = t.step(&mut k, &inp);
+        (out, t.state().clone())
+    };
+    // Matched: 3 mm behind, same speed → close (not at rest, not at the goal).
+    let (out, s) = run(tcp_at(0.5, 0.097, 0.0), qd_with(0.07));
+    assert_eq!(s, TaskState::Grasp);
+    assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
+    // 2 cm behind at the same speed: no.
+    assert_eq!(
+        run(tcp_at(0.5, 0.08, 0.0), qd_with(0.07)).1,
+        TaskState::Approach
+    );
+    // At the point but at rest while the object moves at 0.07 m/s: the predicted points
+    // 0.2 s ahead are 14 mm apart → no.
+    assert_eq!(
+        run(tcp_at(0.5, 0.1, 0.0), qd_with(0.0)).1,
+        TaskState::Approach
+    );
+    // Matched position and speed but the yaw 0.3 rad off: no.
+    assert_eq!(
+        run(tcp_at(0.5, 0.097, 0.3), qd_with(0.07)).1,
+        TaskState::Approach
+    );
 }
 
 #[test]
