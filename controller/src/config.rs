@@ -13,6 +13,9 @@ pub struct ControllerConfig {
     pub omega: Joints,
     /// Damping ratio ζ (1 = critically damped).
     pub zeta: f64,
+    /// Feedback inertia per joint in kg·m²: a stiffness/damping floor for unmodelled loads on
+    /// the light wrist joints (`law` module doc).
+    pub feedback_inertia: Joints,
     /// True when the robot compensates gravity itself (iiwa FRI torque mode, the mock): `g(q)`
     /// is then not added.
     pub gravity_compensated_by_robot: bool,
@@ -69,6 +72,7 @@ impl ControllerConfig {
         Self {
             omega: [25.0; 7],
             zeta: 1.0,
+            feedback_inertia: [0.0, 0.0, 0.0, 0.0, 0.0, 0.005, 0.005],
             gravity_compensated_by_robot: true,
             velocity_cutoff_hz: 100.0,
             max_clock_step_ns: 20_000_000,
@@ -92,6 +96,16 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("gains.omega", &self.omega)?;
         positive("gains.zeta", &[self.zeta])?;
+        if !self
+            .feedback_inertia
+            .iter()
+            .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
+        {
+            return Err(ConfigError {
+                field: "gains.feedback_inertia",
+                reason: "must be in [0, 1] kg·m²",
+            });
+        }
         positive("velocity.cutoff_hz", &[self.velocity_cutoff_hz])?;
         if self.max_clock_step_ns == 0 {
             return Err(ConfigError {

@@ -8,6 +8,14 @@
 //! forming `M` and `C` and identical up to rounding (`tests` below compare both).
 //! With `K_d = ω²`, `K_v = 2ζω` each joint's error obeys `ë + K_v ė + K_d e = 0`
 //! (critically damped for ζ = 1).
+//!
+//! Feedback inertia: the feedback part of `u` (`u − q̈_d`) is additionally applied through a
+//! diagonal inertia `I_fb` (kg·m², per joint): `τ += I_fb (u − q̈_d)`. The model's wrist is
+//! light (A7 alone has 3·10⁻⁴ kg·m², so its stiffness at ω = 25 rad/s is 0.19 N·m/rad), and a
+//! grasped tool the model does not know (a 1.3 kg drill 2 cm off the A7 axis: 5·10⁻⁴ kg·m² and
+//! newtons of inertial force on that lever) would make that joint track by centimetres. `I_fb`
+//! is a floor of stiffness and damping for such unmodelled loads; 0 gives the pure law. Keep
+//! `K_v I_fb / I_link · dt` well below 2 (discrete stability of the damping at 1 kHz).
 
 use crate::Joints;
 use lbrgrasp_shared::dynamics::rnea;
@@ -45,6 +53,8 @@ impl Gains {
 pub struct ComputedTorque {
     model: Model,
     gains: Gains,
+    /// Feedback inertia `I_fb` in kg·m² per joint (see the module doc).
+    feedback_inertia: Joints,
 }
 
 impl ComputedTorque {
@@ -54,7 +64,17 @@ impl ComputedTorque {
         if !add_gravity {
             model.gravity = Vector3::zeros();
         }
-        Self { model, gains }
+        Self {
+            model,
+            gains,
+            feedback_inertia: [0.0; 7],
+        }
+    }
+
+    /// The same law with the feedback inertia `I_fb` (kg·m² per joint, see the module doc).
+    pub fn with_feedback_inertia(mut self, inertia: Joints) -> Self {
+        self.feedback_inertia = inertia;
+        self
     }
 
     /// The commanded acceleration `u` in rad/s² for measured `q` (rad), estimated `qd` (rad/s)
@@ -80,7 +100,12 @@ impl ComputedTorque {
             &JointVector::from(*qd),
             &JointVector::from(u),
         );
-        t.into()
+        let mut tau: Joints = t.into();
+        let extra = self.feedback_inertia.iter().zip(u.iter().zip(r.qdd.iter()));
+        for (ti, (i_fb, (ui, adi))) in tau.iter_mut().zip(extra) {
+            *ti += i_fb * (ui - adi);
+        }
+        tau
     }
 
     /// The gains in use.
@@ -118,6 +143,36 @@ mod tests {
             let got = JointVector::from(law.torque(&q, &qd, &r));
             assert!((got - want).norm() < 1e-9, "{got} vs {want}");
         }
+    }
+
+    #[test]
+    fn feedback_inertia_adds_only_feedback_torque() {
+        let m = Model::iiwa14();
+        let gains = Gains::from_omega(&[20.0; 7], 1.0);
+        let base = ComputedTorque::new(&m, gains, false);
+        let i_fb = [0.0, 0.0, 0.0, 0.0, 0.001, 0.002, 0.003];
+        let law = base.with_feedback_inertia(i_fb);
+        let q = [0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2];
+        let qd = [0.1, -0.2, 0.3, -0.1, 0.2, 0.05, -0.3];
+        let r = Reference {
+            q: [0.31, -0.49, 0.69, 1.01, -0.41, 0.79, -0.19],
+            qd: [0.0, 0.1, 0.0, 0.2, 0.0, 0.0, 0.1],
+            qdd: [1.0, -1.0, 0.5, 0.0, 0.2, 0.1, -0.3],
+            jerk: [0.0; 7],
+        };
+        let u = base.acceleration(&q, &qd, &r);
+        let (t0, t1) = (base.torque(&q, &qd, &r), law.torque(&q, &qd, &r));
+        for j in 0..7 {
+            let want = t0[j] + i_fb[j] * (u[j] - r.qdd[j]);
+            assert!(
+                (t1[j] - want).abs() < 1e-12,
+                "joint {j}: {} vs {want}",
+                t1[j]
+            );
+        }
+        // On the reference, nothing is added: the feed-forward stays the model's.
+        let on = Reference { q, qd, ..r };
+        assert_eq!(law.torque(&q, &qd, &on), base.torque(&q, &qd, &on));
     }
 
     #[test]

@@ -45,6 +45,8 @@ pub struct Gains {
     pub omega: Option<Joints>,
     /// Damping ratio.
     pub zeta: Option<f64>,
+    /// Feedback inertia per joint in kg·m².
+    pub feedback_inertia: Option<Joints>,
 }
 
 /// `[dynamics]`.
@@ -162,6 +164,9 @@ impl File {
         }
         if let Some(v) = self.gains.zeta {
             c.zeta = v;
+        }
+        if let Some(v) = self.gains.feedback_inertia {
+            c.feedback_inertia = v;
         }
         if let Some(v) = self.dynamics.gravity_compensated_by_robot {
             c.gravity_compensated_by_robot = v;
