@@ -5,7 +5,7 @@
 //! middle of a waypoint motion (N = 20, waypoint box imposed); `mid_coupled` = the same step
 //! forced through the coupled 7-joint SOCP (table constraint active).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use lbrgrasp_planner::mpc::{Params, Planner, PlannerState, Table};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::Vector3;
@@ -81,6 +81,8 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
     let mut loose = base;
     loose.solver.tol_gap = 1e-5;
     loose.solver.tol_feas = 1e-6;
+    let mut refine = base;
+    refine.solver.refine_max_iter = 10;
     let mut no_equil = base;
     no_equil.solver.equilibrate = false;
     let mut coupled = base;
@@ -95,6 +97,7 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
         ("mid", base, true),
         ("mid_1thread", one_thread, true),
         ("mid_loose_tol", loose, true),
+        ("mid_refinement", refine, true),
         ("mid_no_equilibration", no_equil, true),
         ("mid_coupled", coupled, true),
     ]
@@ -121,5 +124,182 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+/// Every state of a whole motion (from, waypoint, goal of [`targets`]) under `params`, and the plan
+/// each step made from it.
+type Replay = (
+    PlannerState,
+    Vec<lbrgrasp_shared::traj::Sample>,
+    Result<lbrgrasp_planner::mpc::StepReport, lbrgrasp_planner::mpc::MpcError>,
+);
+
+fn motion(
+    params: Params,
+    (from, wp, goal): (JointVector, Option<JointVector>, JointVector),
+) -> Vec<Replay> {
+    let mut p = Planner::new(params).expect("planner");
+    p.reset(&from, 0).expect("reset");
+    p.set_targets(wp.as_ref(), &goal).expect("targets");
+    let mut out = Vec::new();
+    for _ in 0..400 {
+        let s = p.state();
+        let r = p.step();
+        out.push((s, p.plan().samples().to_vec(), r.clone()));
+        if matches!(r, Ok(rep) if rep.at_goal) {
+            break;
+        }
+    }
+    out
+}
+
+/// Lever table (run with `MPC_LEVERS=1`): per variant, CPU per step (one thread), iterations and
+/// the largest deviation of its plans from the reference plans over a whole motion.
+fn levers() {
+    let mut reference = Params::iiwa14();
+    reference.threads = 1;
+    reference.solver.time_limit_s = 10.0;
+    let mut tight = reference;
+    tight.solver.tol_gap = 1e-10;
+    tight.solver.tol_feas = 1e-10;
+    tight.solver.refine_max_iter = 10;
+    let (from, wp, goal) = targets();
+    let mut cases = vec![(from, Some(wp), goal)];
+    let extra: usize = std::env::var("MPC_MOTIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let mut seed = 7u64;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for i in 0..extra {
+        let mut cfg = || {
+            JointVector::from_iterator((0..7).map(|j| {
+                let (lo, hi) = (reference.q_lower[j] + 0.3, reference.q_upper[j] - 0.3);
+                lo + (hi - lo) * next()
+            }))
+        };
+        let (a, b, c) = (cfg(), cfg(), cfg());
+        cases.push((a, (i % 2 == 0).then_some(b), c));
+    }
+    let sigma: f64 = std::env::var("MPC_SIGMA")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20.0);
+    tight.sigma = sigma;
+    reference.sigma = sigma;
+    let states: Vec<Replay> = cases.into_iter().flat_map(|c| motion(tight, c)).collect();
+    println!("motions: {} steps", states.len());
+    let mut variants: Vec<(String, Params)> = vec![("default".into(), reference)];
+    for spec in std::env::var("MPC_LEVERS").unwrap_or_default().split(';') {
+        let mut v = reference;
+        let mut name = String::new();
+        for kv in spec.split(',').filter(|s| !s.is_empty()) {
+            let (k, val) = kv.split_once('=').expect("key=value");
+            let x: f64 = val.parse().expect("number");
+            match k {
+                "gap" => v.solver.tol_gap = x,
+                "feas" => v.solver.tol_feas = x,
+                "rabs" => v.solver.refine_abstol = x,
+                "rrel" => v.solver.refine_reltol = x,
+                "rit" => v.solver.refine_max_iter = x as u32,
+                "reg" => v.solver.static_reg = x,
+                "eq" => v.solver.equilibrate = x != 0.0,
+                "thr" => v.threads = x as usize,
+                _ => panic!("unknown lever {k}"),
+            }
+            name.push_str(kv);
+            name.push(' ');
+        }
+        if !name.is_empty() {
+            variants.push((name, v));
+        }
+    }
+    for (name, params) in variants {
+        let mut p = Planner::new(params).expect("planner");
+        let mut cpu = Vec::new();
+        let mut wall = Vec::new();
+        let (mut dev, mut it_sum, mut it_max, mut failed) = (0.0f64, 0u64, 0u32, 0usize);
+        let reps: usize = std::env::var("MPC_REPS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1);
+        let mut devs = Vec::new();
+        let mut cost_dev = 0.0f64;
+        let mut box_excess = f64::NEG_INFINITY;
+        for (s, plan, ref_rep) in states.iter().cycle().take(reps * states.len()) {
+            let ref_cost = ref_rep.as_ref().map_or(f64::NAN, |r| r.cost);
+            let dev_before = dev;
+            dev = 0.0;
+            p.set_state(s);
+            let wp = p.targets().and_then(|t| t.0);
+            let c0 = process_cpu_ms();
+            let t0 = Instant::now();
+            let r = p.step();
+            wall.push(t0.elapsed().as_secs_f64() * 1e3);
+            cpu.push(process_cpu_ms() - c0);
+            match r {
+                Ok(rep) => {
+                    let excess = (rep.cost - ref_cost) / ref_cost.abs().max(1e-9);
+                    if excess > 2e-7 && std::env::var_os("MPC_DEVS").is_some() {
+                        println!("  excess {excess:.1e}: {rep:?}\n   vs ref {ref_rep:?}");
+                    }
+                    cost_dev = cost_dev.max(excess);
+                    if let (Some(k), Some(w)) = (rep.waypoint_index, wp) {
+                        if let Some(smp) = p.plan().samples().get(k) {
+                            for (q, w) in smp.q.iter().zip(w.iter()) {
+                                box_excess = box_excess.max((q - w).abs() - params.epsilon);
+                            }
+                        }
+                    }
+                    it_sum += u64::from(rep.iterations);
+                    it_max = it_max.max(rep.iterations);
+                    for (a, b) in p.plan().samples().iter().zip(plan) {
+                        for j in 0..7 {
+                            dev = dev.max((a.q[j] - b.q[j]).abs());
+                        }
+                    }
+                    if p.plan().samples().len() != plan.len() {
+                        dev = f64::INFINITY;
+                    }
+                }
+                Err(_) => failed += 1,
+            }
+            devs.push(dev);
+            dev = dev.max(dev_before);
+        }
+        if std::env::var_os("MPC_DEVS").is_some() {
+            let top: Vec<String> = devs
+                .iter()
+                .take(states.len())
+                .enumerate()
+                .filter(|(_, d)| **d > 2e-5)
+                .map(|(i, d)| format!("{i}:{d:.1e}"))
+                .collect();
+            println!("  steps deviating > 2e-5 rad: {}", top.join(" "));
+        }
+        cpu.sort_by(f64::total_cmp);
+        wall.sort_by(f64::total_cmp);
+        let n = cpu.len();
+        println!(
+            "{name:40} cpu p50 {:.3} ms mean {:.3} ms, wall p50 {:.3}, iters mean {:.2} max {it_max}, max |dq| vs tight {dev:.2e} rad, cost excess {cost_dev:.1e}, waypoint box excess {box_excess:.1e} rad, {failed} failed",
+            cpu[n / 2],
+            cpu.iter().sum::<f64>() / n as f64,
+            wall[n / 2],
+            it_sum as f64 / n as f64
+        );
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    if std::env::var_os("MPC_LEVERS").is_some() {
+        levers();
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -32,6 +32,7 @@
 //! reported as [`MpcError::Solve`] with its [`Outcome`] and the previous plan (which ends at rest)
 //! is kept.
 
+mod pool;
 mod problem;
 pub mod profile;
 
@@ -42,9 +43,8 @@ use clarabel::solver::SolverStatus;
 use lbrgrasp_shared::model::{JointVector, Model, DOF};
 use lbrgrasp_shared::traj::{Sample, Segment, SegmentError, SEGMENT_CAPACITY};
 use nalgebra::Vector3;
-use problem::{
-    assemble, joint_values, Assembled, JointData, Structure, StructuredSolver, TableData,
-};
+use pool::JointPool;
+use problem::{assemble, joint_values, JointData, Structure, StructuredSolver, TableData};
 use std::time::Instant;
 
 /// Slack in rad on the goal box when deciding that the motion is complete: the box holds to the
@@ -335,6 +335,10 @@ pub struct StepReport {
     pub promoted: bool,
     /// Whether the new plan starts at rest inside the goal box (the motion is complete).
     pub at_goal: bool,
+    /// The paper's cost of the new (re-integrated) plan, `Σ_j Σ_{k≥1} w_k l(q_k) + Σ ‖u_k‖²`
+    /// with the smooth-L1 `l` (table slack not included); unit-free (weights in 1/rad, jerk cost
+    /// in rad²/s⁶).
+    pub cost: f64,
 }
 
 /// Reachability bookkeeping of the current targets (mp-trajopt.md §1.3).
@@ -364,8 +368,8 @@ struct Split {
 pub struct Planner {
     params: Params,
     h_ns: u64,
-    /// `joint_solvers[n − 2][j]`: the one-joint solver of horizon n for joint j.
-    joint_solvers: Vec<Vec<StructuredSolver>>,
+    /// The one-joint solvers of every horizon and the worker thread that shares their work.
+    joints: JointPool,
     /// `coupled[n − 2]`: the coupled (table) solver of horizon n.
     coupled: Vec<StructuredSolver>,
     plan: Plan,
@@ -376,8 +380,6 @@ pub struct Planner {
 
 /// Per-joint rows `(q, q̇, q̈, u)` of a solution, its worst outcome and its iterations.
 type Solved = (Vec<Vec<[f64; 4]>>, Outcome, u32);
-/// One joint's outcome, rows and iterations.
-type JointSolution = (Outcome, Vec<[f64; 4]>, u32);
 
 /// Placeholder data for building a structure (any consistent values; everything is updated).
 fn dummy_joint(n: usize) -> JointData {
@@ -407,6 +409,48 @@ fn rest_sample(q: &JointVector) -> Sample {
         *d = *v;
     }
     s
+}
+
+/// Joint `j`'s share of the paper's cost for the samples of `seg` (see [`StepReport::cost`]).
+fn plan_cost(d: &JointData, seg: &Segment, j: usize, gamma: f64) -> f64 {
+    let used = seg.used();
+    let track: f64 = used
+        .iter()
+        .zip(d.target.iter().zip(&d.weight))
+        .skip(1)
+        .map(|(s, (t, w))| {
+            let e = s.q.get(j).copied().unwrap_or(0.0) - t;
+            w * ((e * e + gamma * gamma).sqrt() - gamma)
+        })
+        .sum();
+    let jerk: f64 = used
+        .iter()
+        .map(|s| s.jerk.get(j).copied().unwrap_or(0.0).powi(2))
+        .sum();
+    track + jerk
+}
+
+/// Whether staying at rest at `q_0` is the exact optimum of this joint's problem: the joint starts
+/// at rest (`q̇_0 = q̈_0 = u_0 = 0`), every weighted cost target equals `q_0` and every position box
+/// contains `q_0`. Then the rest trajectory is feasible and attains the minimum of every cost term
+/// separately (`s_k = γ`, `u_k = 0`), so it is optimal, and it is the unique optimum because the
+/// cost is strictly convex in the jerks, which determine the trajectory. Exact comparisons on
+/// purpose: anything else moves the joint.
+fn rest_is_optimal(d: &JointData) -> bool {
+    let q0 = d.x0[0];
+    d.x0[1] == 0.0
+        && d.x0[2] == 0.0
+        && d.u0 == 0.0
+        && d.target
+            .iter()
+            .zip(&d.weight)
+            .skip(1)
+            .all(|(t, w)| *t == q0 || *w == 0.0)
+        && d.q_lo
+            .iter()
+            .zip(&d.q_hi)
+            .skip(1)
+            .all(|(lo, hi)| *lo <= q0 && q0 <= *hi)
 }
 
 /// First index `i ≥ start` of `guess` at which every joint has been within `eps` of `target` or
@@ -470,7 +514,7 @@ impl Planner {
         let mut planner = Planner {
             params,
             h_ns,
-            joint_solvers,
+            joints: JointPool::new(joint_solvers, params.threads).map_err(MpcError::Setup)?,
             coupled,
             plan: Plan {
                 segment: Segment::hold(1, 0, [0.0; DOF]),
@@ -536,6 +580,12 @@ impl Planner {
     /// The current plan (the last successful one, or the rest plan after `reset`).
     pub fn plan(&self) -> &Plan {
         &self.plan
+    }
+
+    /// The current targets `(waypoint, goal)` in rad (the waypoint is `None` once passed), or
+    /// `None` before `set_targets`.
+    pub fn targets(&self) -> Option<(Option<JointVector>, JointVector)> {
+        self.horizon.map(|h| (h.waypoint, h.goal))
     }
 
     /// Controller time (ns) at which the next plan will start.
@@ -705,69 +755,40 @@ impl Planner {
     }
 
     /// Solves the seven one-joint problems of horizon `n`; returns per-joint (q, q̇, q̈, u) rows.
+    /// A joint whose rest trajectory is provably the optimum ([`rest_is_optimal`]) is not sent to
+    /// the solver.
     fn solve_decoupled(&mut self, n: usize, data: &[JointData]) -> Result<Solved, MpcError> {
         let h = self.h_ns as f64 / 1e9;
         let gamma = self.params.gamma;
-        let threads = self.params.threads;
-        let row = self
-            .joint_solvers
-            .get_mut(n - 2)
-            .ok_or(MpcError::Params("horizon out of range"))?;
-        let assembled: Vec<Assembled> = data
-            .iter()
-            .map(|d| assemble(row[0].structure, std::slice::from_ref(d), None, h, gamma))
-            .collect();
-        let run = |solvers: &mut [StructuredSolver],
-                   data: &[Assembled]|
-         -> Vec<Result<JointSolution, String>> {
-            solvers
-                .iter_mut()
-                .zip(data)
-                .map(|(s, d)| {
-                    let st = s.update_and_solve(d, false)?;
-                    Ok((
-                        Outcome::of(st),
-                        joint_values(s.structure, &s.solver.solution.x, 0),
-                        s.solver.solution.iterations,
-                    ))
-                })
-                .collect()
-        };
-        let results = if threads > 1 {
-            let per = DOF.div_ceil(threads);
-            std::thread::scope(|scope| {
-                let handles: Vec<_> = row
-                    .chunks_mut(per)
-                    .zip(assembled.chunks(per))
-                    .map(|(s, d)| scope.spawn(move || run(s, d)))
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| {
-                        h.join()
-                            .unwrap_or_else(|_| vec![Err("solver thread panicked".into())])
-                    })
-                    .collect::<Vec<_>>()
-            })
-        } else {
-            run(row, &assembled)
-        };
+        let mut solve = [true; DOF];
+        for (s, d) in solve.iter_mut().zip(data) {
+            *s = !rest_is_optimal(d);
+        }
+        let results = self
+            .joints
+            .solve(n, data, &solve, h, gamma)
+            .map_err(MpcError::Setup)?;
         let mut out = Vec::with_capacity(DOF);
         let mut worst = Outcome::Solved;
         let mut iters = 0;
-        for (j, r) in results.into_iter().enumerate() {
-            let (o, vals, it) = r.map_err(MpcError::Setup)?;
-            if !o.is_usable() {
+        for (j, (r, d)) in results.into_iter().zip(data).enumerate() {
+            let Some(r) = r else {
+                // Exact optimum without a solve: at rest at q_0 for the whole horizon.
+                out.push(vec![[d.x0[0], 0.0, 0.0, 0.0]; n]);
+                continue;
+            };
+            let r = r.map_err(MpcError::Setup)?;
+            if !r.outcome.is_usable() {
                 return Err(MpcError::Solve {
-                    outcome: o,
+                    outcome: r.outcome,
                     joint: Some(j),
                 });
             }
-            if o.rank() > worst.rank() {
-                worst = o;
+            if r.outcome.rank() > worst.rank() {
+                worst = r.outcome;
             }
-            iters = iters.max(it);
-            out.push(vals);
+            iters = iters.max(r.iterations);
+            out.push(r.rows);
         }
         Ok((out, worst, iters))
     }
@@ -878,7 +899,15 @@ impl Planner {
                 return Err(e);
             }
         };
-        let segment = self.integrate_plan(t0, &x0, &rows)?;
+        let data: Vec<JointData> = (0..DOF)
+            .map(|j| self.joint_data(&hz, &used_split, &x0, j))
+            .collect();
+        let segment = self.integrate_plan(t0, &x0, &rows, &data)?;
+        let cost = data
+            .iter()
+            .enumerate()
+            .map(|(j, d)| plan_cost(d, &segment, j, self.params.gamma))
+            .sum();
         self.plan = Plan {
             segment,
             waypoint_index: used_split.k_w,
@@ -905,6 +934,7 @@ impl Planner {
             retried,
             promoted,
             at_goal,
+            cost,
         })
     }
 
@@ -951,12 +981,14 @@ impl Planner {
     }
 
     /// Re-integrates the solver's jerks with the exact FOH model after restoring the terminal
-    /// rest by a minimum-norm correction of the free jerks u_1..u_{N−2} (solver-residual size).
+    /// rest and the position boxes of `data` by a minimum-norm correction of the free jerks
+    /// u_1..u_{N−2} (solver-residual size, [`correct_plan`]).
     fn integrate_plan(
         &mut self,
         t0: u64,
         x0: &Sample,
         rows: &[Vec<[f64; 4]>],
+        data: &[JointData],
     ) -> Result<Segment, MpcError> {
         let h = self.h_ns as f64 / 1e9;
         let n = rows.first().map_or(0, Vec::len);
@@ -969,7 +1001,9 @@ impl Planner {
             if let Some(last) = u.last_mut() {
                 *last = 0.0;
             }
-            correct_terminal(&mut u, [x0.q[j], x0.qd[j], x0.qdd[j]], h);
+            if let Some(d) = data.get(j) {
+                correct_plan(&mut u, [x0.q[j], x0.qd[j], x0.qdd[j]], h, &d.q_lo, &d.q_hi);
+            }
             for (dst, v) in jerks.iter_mut().zip(u) {
                 dst[j] = v;
             }
@@ -1074,9 +1108,17 @@ impl Planner {
 }
 
 /// `(q, q̇, q̈)` after the FOH roll-out of jerks `u` from `x0`.
+#[cfg(test)]
 fn rollout_end(x0: [f64; 3], u: &[f64], h: f64) -> [f64; 3] {
+    let mut last = x0;
+    rollout(x0, u, h, |_, x| last = x);
+    last
+}
+
+/// FOH roll-out of jerks `u` from `x0`: calls `visit(k, (q_k, q̇_k, q̈_k))` for k = 1..len(u)−1.
+fn rollout(x0: [f64; 3], u: &[f64], h: f64, mut visit: impl FnMut(usize, [f64; 3])) {
     let [mut q, mut v, mut a] = x0;
-    for w in u.windows(2) {
+    for (k, w) in u.windows(2).enumerate() {
         let (u0, u1) = (
             w.first().copied().unwrap_or(0.0),
             w.last().copied().unwrap_or(0.0),
@@ -1084,49 +1126,157 @@ fn rollout_end(x0: [f64; 3], u: &[f64], h: f64) -> [f64; 3] {
         q += h * v + 0.5 * h * h * a + h * h * h / 8.0 * u0 + h * h * h / 24.0 * u1;
         v += h * a + h * h / 3.0 * u0 + h * h / 6.0 * u1;
         a += 0.5 * h * (u0 + u1);
+        visit(k + 1, [q, v, a]);
     }
-    [q, v, a]
 }
 
-/// Minimum-norm change of `u[1..n−1]` that makes the roll-out end with `q̇ = q̈ = 0`.
-fn correct_terminal(u: &mut [f64], x0: [f64; 3], h: f64) {
+/// Most position rows [`correct_plan`] restores besides the terminal rest (more violated boxes
+/// than this mean something other than solver residuals; then only the rest is restored).
+const MAX_BOX_ROWS: usize = 4;
+/// Largest box violation (rad) taken for a solver residual and restored.
+const MAX_BOX_FIX_RAD: f64 = 1e-4;
+
+/// Minimum-norm change of the free jerks `u[1..n−1]` (`u_0` is fixed by the previous plan,
+/// `u_{N−1} = 0`) after which the roll-out from `x0` ends with `q̇ = q̈ = 0` and every sample
+/// `q_k` (k ≥ 1) that leaves its box `[q_lo[k], q_hi[k]]` by solver-residual size sits on the
+/// violated bound. Everything is linear in the jerks, so this is one small least-norm solve
+/// `Δu = Gᵀ (G Gᵀ)⁻¹ r` per joint; if `G Gᵀ` is singular (too few free jerks) the rows are
+/// dropped from the last until it is not.
+///
+/// Why: the solver meets the tolerance boxes only to its feasibility tolerance in its own scaling,
+/// and the re-integrated samples inherit the dynamics residual; with iterative refinement off
+/// (see [`SolverSettings::refine_max_iter`]) that is up to ~1e-6 rad, so the box is restored
+/// here exactly instead.
+fn correct_plan(u: &mut [f64], x0: [f64; 3], h: f64, q_lo: &[f64], q_hi: &[f64]) {
     let n = u.len();
     if n < 3 {
         return;
     }
-    let [_, v, a] = rollout_end(x0, u, h);
-    if v == 0.0 && a == 0.0 {
+    // Rows: terminal q̈, terminal q̇, then violated position boxes (k, target change). Rows are
+    // dropped from the last when too few jerks are free (N = 3: q̈ only, the rest by the solver).
+    let mut end = [0.0; 3];
+    let mut boxes: [(usize, f64); MAX_BOX_ROWS] = [(0, 0.0); MAX_BOX_ROWS];
+    let mut nb = 0;
+    let mut too_many = false;
+    rollout(x0, u, h, |k, x| {
+        end = x;
+        let (lo, hi) = (
+            q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY),
+            q_hi.get(k).copied().unwrap_or(f64::INFINITY),
+        );
+        let fix = if x[0] > hi {
+            hi - x[0]
+        } else if x[0] < lo {
+            lo - x[0]
+        } else {
+            return;
+        };
+        if fix.abs() > MAX_BOX_FIX_RAD {
+            return;
+        }
+        match boxes.get_mut(nb) {
+            Some(slot) => {
+                *slot = (k, fix);
+                nb += 1;
+            }
+            None => too_many = true,
+        }
+    });
+    if too_many {
+        nb = 0;
+    }
+    let [_, v, a] = end;
+    if v == 0.0 && a == 0.0 && nb == 0 {
         return;
     }
-    // Columns of the (linear) map from each free jerk to the terminal (q̇, q̈).
-    let mut g = Vec::with_capacity(n - 2);
+    const M: usize = 2 + MAX_BOX_ROWS;
+    let m = 2 + nb;
+    let mut r = [0.0; M];
+    r[0] = -a;
+    r[1] = -v;
+    for (ri, (_, fix)) in r.iter_mut().skip(2).zip(&boxes[..nb]) {
+        *ri = *fix;
+    }
+    // G[row][i]: effect of a unit change of free jerk u_{i+1} on each row quantity.
+    let free = n - 2;
+    let mut g = vec![[0.0; M]; free];
     let mut unit = vec![0.0; n];
-    for k in 1..n - 1 {
+    for (i, col) in g.iter_mut().enumerate() {
         unit.iter_mut().for_each(|x| *x = 0.0);
-        if let Some(x) = unit.get_mut(k) {
+        if let Some(x) = unit.get_mut(i + 1) {
             *x = 1.0;
         }
-        let [_, gv, ga] = rollout_end([0.0; 3], &unit, h);
-        g.push((gv, ga));
+        rollout([0.0; 3], &unit, h, |k, x| {
+            if k == n - 1 {
+                col[0] = x[2];
+                col[1] = x[1];
+            }
+            for (c, (bk, _)) in col.iter_mut().skip(2).zip(&boxes[..nb]) {
+                if *bk == k {
+                    *c = x[0];
+                }
+            }
+        });
     }
-    let (mut s11, mut s12, mut s22) = (0.0, 0.0, 0.0);
-    for (gv, ga) in &g {
-        s11 += gv * gv;
-        s12 += gv * ga;
-        s22 += ga * ga;
+    let mut rows = m;
+    while rows > 0 {
+        if let Some(lambda) = solve_gram(&g, &r, rows) {
+            for (x, col) in u.iter_mut().skip(1).zip(&g) {
+                *x += col
+                    .iter()
+                    .zip(&lambda)
+                    .take(rows)
+                    .map(|(c, l)| c * l)
+                    .sum::<f64>();
+            }
+            return;
+        }
+        rows -= 1;
     }
-    let det = s11 * s22 - s12 * s12;
-    // Δu = −Gᵀ (G Gᵀ)⁻¹ r; with one free jerk (N = 3) G Gᵀ is singular: least squares on q̈ only.
-    let (l1, l2) = if det.abs() > 1e-12 * (s11 * s22).max(1e-300) {
-        ((s22 * v - s12 * a) / det, (s11 * a - s12 * v) / det)
-    } else if s22 > 0.0 {
-        (0.0, a / s22)
-    } else {
-        return;
-    };
-    for (x, (gv, ga)) in u.iter_mut().skip(1).zip(&g) {
-        *x -= gv * l1 + ga * l2;
+}
+
+/// `λ` with `(G Gᵀ) λ = r` on the first `m` rows of `G` (columns of `g` are the free jerks), by
+/// Gaussian elimination with partial pivoting; `None` if the Gram matrix is (numerically)
+/// singular.
+// Dense elimination on a matrix of at most M × M, every index below `m ≤ M`.
+#[allow(clippy::indexing_slicing)]
+fn solve_gram<const M: usize>(g: &[[f64; M]], r: &[f64; M], m: usize) -> Option<[f64; M]> {
+    let m = m.min(M);
+    let mut a = [[0.0; M]; M];
+    for col in g {
+        for (i, ai) in a.iter_mut().enumerate().take(m) {
+            for (j, aij) in ai.iter_mut().enumerate().take(m) {
+                *aij += col[i] * col[j];
+            }
+        }
     }
+    let scale = (0..m).map(|i| a[i][i]).fold(0.0, f64::max);
+    if scale.is_nan() || scale <= 0.0 {
+        return None;
+    }
+    let mut b = *r;
+    for c in 0..m {
+        let p = (c..m).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() <= 1e-12 * scale {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        let pivot = a[c];
+        for i in c + 1..m {
+            let f = a[i][c] / pivot[c];
+            for (aij, pj) in a[i].iter_mut().zip(&pivot).take(m).skip(c) {
+                *aij -= f * pj;
+            }
+            b[i] -= f * b[c];
+        }
+    }
+    let mut x = [0.0; M];
+    for c in (0..m).rev() {
+        let s: f64 = (c + 1..m).map(|j| a[c][j] * x[j]).sum();
+        x[c] = (b[c] - s) / a[c][c];
+    }
+    Some(x)
 }
 
 #[cfg(test)]

@@ -19,6 +19,7 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use lbrgrasp_shared::model::DOF;
 
 /// Fields per joint and sample: q, q̇, q̈, u, s.
 const F: usize = 5;
@@ -108,30 +109,85 @@ impl Section {
     }
 }
 
-/// Builds `P, q, A, b` and the cone list. Deterministic: the same structure always gives the same
-/// sparsity (explicit zeros are kept), so the vectors can be handed to `update_*`.
-pub(crate) fn assemble(
+/// The cone a row belongs to.
+#[derive(Clone, Copy)]
+enum Cone {
+    Zero,
+    Nonneg,
+    Soc,
+}
+
+/// Where the rows go: triplet sections (set-up), or only the right-hand side written in place into
+/// a `b` of the final length (per-step update, no allocation).
+// One short-lived value per assembly on the stack: boxing the large variant would only add an
+// allocation.
+#[allow(clippy::large_enum_variant)]
+enum Sink<'a> {
+    Build([Section; 3]),
+    Rhs {
+        b: &'a mut [f64],
+        /// Next row of each cone section in `b` (the sections are consecutive: zero, non-negative,
+        /// SOC).
+        cursor: [usize; 3],
+    },
+}
+
+impl Sink<'_> {
+    fn row(&mut self, cone: Cone, entries: &[(usize, f64)], rhs: f64) {
+        let c = cone as usize;
+        match self {
+            Sink::Build(sections) => {
+                if let Some(sec) = sections.get_mut(c) {
+                    sec.row(entries, rhs);
+                }
+            }
+            Sink::Rhs { b, cursor } => {
+                if let Some(r) = cursor.get_mut(c) {
+                    if let Some(slot) = b.get_mut(*r) {
+                        *slot = rhs;
+                    }
+                    *r += 1;
+                }
+            }
+        }
+    }
+}
+
+impl Structure {
+    /// Rows per cone section (zero, non-negative, SOC).
+    fn rows(&self) -> [usize; 3] {
+        let n = self.n;
+        let zero = self.joints * (4 + 3 * (n - 1) + 3);
+        let nonneg = self.joints * 10 * (n - 1) + if self.table { 2 * (n - 1) } else { 0 };
+        let soc = self.joints * 3 * (n - 1);
+        [zero, nonneg, soc]
+    }
+}
+
+/// Emits every row of the problem in cone order and writes the linear cost into `q` (length
+/// `n_vars`). The one place the row order is defined: [`assemble`] and [`fill_rhs`] both use it.
+fn emit(
     s: Structure,
     joints: &[JointData],
     table: Option<&TableData>,
     h: f64,
     gamma: f64,
-) -> Assembled {
+    sink: &mut Sink<'_>,
+    q: &mut [f64],
+) {
+    use Cone::{Nonneg, Soc, Zero};
     let n = s.n;
-    let nv = s.n_vars();
-    let (mut zero, mut nonneg, mut soc) =
-        (Section::default(), Section::default(), Section::default());
-    let mut q = vec![0.0; nv];
     let (h2, h3) = (h * h, h * h * h);
     for (j, d) in joints.iter().enumerate().take(s.joints) {
         let x = |k: usize, f: usize| s.var(j, k, f);
         // Initial condition x_{0|n} = x_{1|n−1}, u_{0|n} = u_{1|n−1}.
         for (f, val) in [d.x0[0], d.x0[1], d.x0[2], d.u0].into_iter().enumerate() {
-            zero.row(&[(x(0, f), 1.0)], val);
+            sink.row(Zero, &[(x(0, f), 1.0)], val);
         }
         // FOH dynamics, written as x_{k+1} − Φ x_k − Γ1 u_k − Γ2 u_{k+1} = 0.
         for k in 0..n - 1 {
-            zero.row(
+            sink.row(
+                Zero,
                 &[
                     (x(k + 1, 0), 1.0),
                     (x(k, 0), -1.0),
@@ -142,7 +198,8 @@ pub(crate) fn assemble(
                 ],
                 0.0,
             );
-            zero.row(
+            sink.row(
+                Zero,
                 &[
                     (x(k + 1, 1), 1.0),
                     (x(k, 1), -1.0),
@@ -152,7 +209,8 @@ pub(crate) fn assemble(
                 ],
                 0.0,
             );
-            zero.row(
+            sink.row(
+                Zero,
                 &[
                     (x(k + 1, 2), 1.0),
                     (x(k, 2), -1.0),
@@ -164,7 +222,7 @@ pub(crate) fn assemble(
         }
         // Terminal equilibrium x_{N−1} = Φ x_{N−1}, u_{N−1} = 0.
         for f in 1..4 {
-            zero.row(&[(x(n - 1, f), 1.0)], 0.0);
+            sink.row(Zero, &[(x(n - 1, f), 1.0)], 0.0);
         }
         // Velocity and acceleration at each interval's midpoint (FOH: q̇(h/2) = q̇_k + q̈_k h/2 +
         // 5h²/48 u_k + h²/48 u_{k+1}, q̈(h/2) = q̈_k + 3h/8 u_k + h/8 u_{k+1}): aggressive jerks
@@ -181,46 +239,72 @@ pub(crate) fn assemble(
                 (x(k, 3), 0.375 * h),
                 (x(k + 1, 3), 0.125 * h),
             ];
-            let neg = |r: &[(usize, f64)]| r.iter().map(|&(c, v)| (c, -v)).collect::<Vec<_>>();
-            nonneg.row(&vm, d.v_max);
-            nonneg.row(&neg(&vm), d.v_max);
-            nonneg.row(&am, d.a_max);
-            nonneg.row(&neg(&am), d.a_max);
+            sink.row(Nonneg, &vm, d.v_max);
+            sink.row(Nonneg, &vm.map(|(c, v)| (c, -v)), d.v_max);
+            sink.row(Nonneg, &am, d.a_max);
+            sink.row(Nonneg, &am.map(|(c, v)| (c, -v)), d.a_max);
         }
         for k in 1..n {
             let lo = d.q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY);
             let hi = d.q_hi.get(k).copied().unwrap_or(f64::INFINITY);
-            nonneg.row(&[(x(k, 0), 1.0)], hi);
-            nonneg.row(&[(x(k, 0), -1.0)], -lo);
-            nonneg.row(&[(x(k, 1), 1.0)], d.v_max);
-            nonneg.row(&[(x(k, 1), -1.0)], d.v_max);
-            nonneg.row(&[(x(k, 2), 1.0)], d.a_max);
-            nonneg.row(&[(x(k, 2), -1.0)], d.a_max);
+            sink.row(Nonneg, &[(x(k, 0), 1.0)], hi);
+            sink.row(Nonneg, &[(x(k, 0), -1.0)], -lo);
+            sink.row(Nonneg, &[(x(k, 1), 1.0)], d.v_max);
+            sink.row(Nonneg, &[(x(k, 1), -1.0)], d.v_max);
+            sink.row(Nonneg, &[(x(k, 2), 1.0)], d.a_max);
+            sink.row(Nonneg, &[(x(k, 2), -1.0)], d.a_max);
             let target = d.target.get(k).copied().unwrap_or(0.0);
-            soc.row(&[(x(k, 4), -1.0)], 0.0);
-            soc.row(&[(x(k, 0), -1.0)], -target);
-            soc.row(&[], gamma);
+            sink.row(Soc, &[(x(k, 4), -1.0)], 0.0);
+            sink.row(Soc, &[(x(k, 0), -1.0)], -target);
+            sink.row(Soc, &[], gamma);
             if let Some(slot) = q.get_mut(x(k, 4)) {
                 *slot = d.weight.get(k).copied().unwrap_or(0.0);
             }
         }
     }
     if let (true, Some(t)) = (s.table, table) {
+        let mut row = [(0, 0.0); DOF + 1];
         for k in 1..n {
-            let g = t.grad.get(k - 1).copied().unwrap_or([0.0; 7]);
+            let g = t.grad.get(k - 1).copied().unwrap_or([0.0; DOF]);
             // −gᵀq_k − ς_k ≤ −rhs  ⇔  gᵀ q_k + ς_k ≥ rhs.
-            let mut row: Vec<(usize, f64)> = (0..s.joints)
-                .map(|j| (s.var(j, k, 0), -g.get(j).copied().unwrap_or(0.0)))
-                .collect();
-            row.push((s.slack(k), -1.0));
-            nonneg.row(&row, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
-            nonneg.row(&[(s.slack(k), -1.0)], 0.0);
+            let mut len = 0;
+            for (j, (slot, gj)) in row.iter_mut().zip(g).take(s.joints).enumerate() {
+                *slot = (s.var(j, k, 0), -gj);
+                len = j + 1;
+            }
+            if let Some(slot) = row.get_mut(len) {
+                *slot = (s.slack(k), -1.0);
+            }
+            let used = row.get(..=len).unwrap_or(&[]);
+            sink.row(Nonneg, used, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
+            sink.row(Nonneg, &[(s.slack(k), -1.0)], 0.0);
             if let Some(slot) = q.get_mut(s.slack(k)) {
                 *slot = t.slack_weight;
             }
         }
     }
+}
+
+/// Builds `P, q, A, b` and the cone list. Deterministic: the same structure always gives the same
+/// sparsity (explicit zeros are kept), so the vectors can be handed to `update_*`.
+pub(crate) fn assemble(
+    s: Structure,
+    joints: &[JointData],
+    table: Option<&TableData>,
+    h: f64,
+    gamma: f64,
+) -> Assembled {
+    let n = s.n;
+    let nv = s.n_vars();
+    let mut q = vec![0.0; nv];
+    let mut sink = Sink::Build(Default::default());
+    emit(s, joints, table, h, gamma, &mut sink, &mut q);
+    let [zero, nonneg, soc] = match sink {
+        Sink::Build(sections) => sections,
+        Sink::Rhs { .. } => Default::default(),
+    };
     let (nz, nn, ns) = (zero.b.len(), nonneg.b.len(), soc.b.len());
+    debug_assert_eq!([nz, nn, ns], s.rows());
     let mut ii = zero.i;
     ii.extend(nonneg.i.iter().map(|r| r + nz));
     ii.extend(soc.i.iter().map(|r| r + nz + nn));
@@ -248,6 +332,28 @@ pub(crate) fn assemble(
     Assembled { p, q, a, b, cones }
 }
 
+/// The per-step data `q`, `b` of a structure without the table rows (whose `A` values change),
+/// written in place into buffers that keep their allocation: `q.len() = n_vars`, `b.len() = rows`.
+pub(crate) fn fill_rhs(
+    s: Structure,
+    joints: &[JointData],
+    h: f64,
+    gamma: f64,
+    q: &mut Vec<f64>,
+    b: &mut Vec<f64>,
+) {
+    let [nz, nn, ns] = s.rows();
+    q.clear();
+    q.resize(s.n_vars(), 0.0);
+    b.clear();
+    b.resize(nz + nn + ns, 0.0);
+    let mut sink = Sink::Rhs {
+        b: b.as_mut_slice(),
+        cursor: [0, nz, nz + nn],
+    };
+    emit(s, joints, None, h, gamma, &mut sink, q);
+}
+
 /// Values of a joint's variables from a solution vector.
 pub(crate) fn joint_values(s: Structure, x: &[f64], j: usize) -> Vec<[f64; 4]> {
     (0..s.n)
@@ -271,6 +377,20 @@ pub struct SolverSettings {
     pub tol_feas: f64,
     /// Clarabel `equilibrate_enable`.
     pub equilibrate: bool,
+    /// Clarabel `iterative_refinement_abstol` (KKT residual, ∞-norm).
+    pub refine_abstol: f64,
+    /// Clarabel `iterative_refinement_reltol` (KKT residual relative to the right-hand side).
+    pub refine_reltol: f64,
+    /// Clarabel `iterative_refinement_max_iter`; 0 switches iterative refinement off.
+    ///
+    /// Off by default (measured, `benches/mpc.rs` lever table): refinement of every KKT solve was
+    /// half the solve time of these small problems, while the iteration count and the optimum
+    /// (cost within the 1e-7 gap tolerance) stay the same without it — Clarabel's termination
+    /// test uses the true residuals, so a slightly inexact Newton direction cannot make a
+    /// `Solved` result less accurate, only (in principle) cost iterations.
+    pub refine_max_iter: u32,
+    /// Clarabel `static_regularization_constant`.
+    pub static_reg: f64,
 }
 
 impl Default for SolverSettings {
@@ -281,6 +401,10 @@ impl Default for SolverSettings {
             tol_gap: 1e-7,
             tol_feas: 1e-8,
             equilibrate: true,
+            refine_abstol: 1e-12,
+            refine_reltol: 1e-13,
+            refine_max_iter: 0,
+            static_reg: 1e-8,
         }
     }
 }
@@ -297,6 +421,11 @@ impl SolverSettings {
             tol_gap_rel: self.tol_gap,
             tol_feas: self.tol_feas,
             equilibrate_enable: self.equilibrate,
+            iterative_refinement_reltol: self.refine_reltol,
+            iterative_refinement_abstol: self.refine_abstol,
+            iterative_refinement_enable: self.refine_max_iter > 0,
+            iterative_refinement_max_iter: self.refine_max_iter,
+            static_regularization_constant: self.static_reg,
             max_threads: 1,
             ..DefaultSettings::default()
         }
@@ -328,6 +457,20 @@ impl StructuredSolver {
             return Err("clarabel refuses data updates (presolve active?)".into());
         }
         Ok(StructuredSolver { structure, solver })
+    }
+
+    /// Replaces `q` and `b` (same lengths as at set-up) and solves.
+    // Clarabel implements its update trait for `Vec`, not for an unsized slice argument.
+    #[allow(clippy::ptr_arg)]
+    pub fn update_rhs_and_solve(
+        &mut self,
+        q: &Vec<f64>,
+        b: &Vec<f64>,
+    ) -> Result<SolverStatus, String> {
+        self.solver.update_q(q).map_err(|e| e.to_string())?;
+        self.solver.update_b(b).map_err(|e| e.to_string())?;
+        self.solver.solve();
+        Ok(self.solver.solution.status)
     }
 
     /// Replaces `q`, `b` (and `A`'s values if `with_a`) and solves.

@@ -1,10 +1,11 @@
 use super::*;
 use clarabel::solver::IPSolver;
+use problem::Assembled;
 
 #[test]
 fn terminal_correction_restores_rest() {
     let mut u = vec![0.3, 1.0, -2.0, 0.5, 0.2, 0.0];
-    correct_terminal(&mut u, [0.0, 0.1, -0.2], 0.1);
+    correct_plan(&mut u, [0.0, 0.1, -0.2], 0.1, &[], &[]);
     let [_, v, a] = rollout_end([0.0, 0.1, -0.2], &u, 0.1);
     assert!(v.abs() < 1e-12 && a.abs() < 1e-12, "{v} {a}");
     assert_eq!(u[0], 0.3);
@@ -178,4 +179,87 @@ fn test_params() -> Params {
     let mut p = Params::iiwa14();
     p.solver.time_limit_s = 10.0;
     p
+}
+
+/// The per-step right-hand side written in place is exactly the assembled one (same row order).
+#[test]
+fn in_place_rhs_equals_the_assembled_rhs() {
+    for n in [2, 3, 12, 20] {
+        let s = Structure {
+            n,
+            joints: 1,
+            table: false,
+        };
+        let d = some_joint(n, 5);
+        let a = assemble(s, std::slice::from_ref(&d), None, 0.1, 0.1);
+        // Buffers of the wrong length and content are resized and overwritten.
+        let (mut q, mut b) = (vec![7.0; 3], vec![-1.0; 1000]);
+        problem::fill_rhs(s, std::slice::from_ref(&d), 0.1, 0.1, &mut q, &mut b);
+        assert_eq!(q, a.q, "n = {n}");
+        assert_eq!(b, a.b, "n = {n}");
+    }
+}
+
+/// A joint at rest on its target is skipped, and the skipped joint's plan equals what the solver
+/// gives for it (the rest trajectory), to solver tolerance.
+#[test]
+fn rest_joint_is_skipped_and_matches_the_solver() {
+    let n = 20;
+    let mut d = some_joint(n, 0);
+    d.x0 = [0.6, 0.0, 0.0];
+    d.u0 = 0.0;
+    assert!(rest_is_optimal(&d));
+    let s = Structure {
+        n,
+        joints: 1,
+        table: false,
+    };
+    let x = fresh_solution(s, &assemble(s, std::slice::from_ref(&d), None, 0.1, 0.1));
+    let rows = joint_values(s, &x, 0);
+    let worst = rows
+        .iter()
+        .map(|r| {
+            (r[0] - 0.6)
+                .abs()
+                .max(r[1].abs())
+                .max(r[2].abs())
+                .max(r[3].abs() * 1e-3)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-6,
+        "solver moves a joint at rest on its target: {worst}"
+    );
+    // Any deviation from the conditions means the joint must be solved.
+    let mut moving = d.clone();
+    moving.x0[1] = 1e-12;
+    assert!(!rest_is_optimal(&moving));
+    let mut off = d.clone();
+    off.target[7] = 0.6 + 1e-9;
+    assert!(!rest_is_optimal(&off));
+    let mut boxed = d.clone();
+    boxed.q_lo[n - 1] = 0.7;
+    boxed.q_hi[n - 1] = 0.8;
+    assert!(!rest_is_optimal(&boxed));
+    // Zero weight: the target does not matter.
+    let mut free = d;
+    free.target[7] = 5.0;
+    free.weight[7] = 0.0;
+    assert!(rest_is_optimal(&free));
+}
+
+/// A planner whose joints are all at rest on the goal plans the rest trajectory without a solve.
+#[test]
+fn hold_at_the_goal_needs_no_solve() {
+    let mut p = Planner::new(test_params()).unwrap();
+    let q = JointVector::from([0.1, 0.2, 0.3, -1.0, 0.5, 0.6, 0.7]);
+    p.reset(&q, 0).unwrap();
+    p.set_targets(None, &q).unwrap();
+    let r = p.step().unwrap();
+    assert_eq!(r.iterations, 0);
+    assert!(r.at_goal);
+    for s in p.plan().samples() {
+        assert_eq!(JointVector::from(s.q), q);
+        assert!(s.qd.iter().chain(&s.qdd).chain(&s.jerk).all(|v| *v == 0.0));
+    }
 }
