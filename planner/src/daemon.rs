@@ -103,6 +103,14 @@ pub struct DaemonConfig {
     pub max_solve_failures: u32,
     /// Idle sleep of the loop in s (poll interval of the subscribers).
     pub poll_s: f64,
+    /// Distance in rad that IK solutions and plans keep from every joint limit. Must exceed
+    /// the controller's `supervisor.position_margin_deg` (2° = 0.035 rad), where it faults.
+    #[serde(default = "default_joint_limit_margin_rad")]
+    pub joint_limit_margin_rad: f64,
+}
+
+fn default_joint_limit_margin_rad() -> f64 {
+    0.05
 }
 
 impl Default for DaemonConfig {
@@ -116,6 +124,7 @@ impl Default for DaemonConfig {
             at_rest_tol_rad_s: 0.01,
             max_solve_failures: 3,
             poll_s: 0.0005,
+            joint_limit_margin_rad: default_joint_limit_margin_rad(),
         }
     }
 }
@@ -221,6 +230,12 @@ impl PlannerConfig {
         pos("daemon.at_goal_tol_rad", d.at_goal_tol_rad)?;
         pos("daemon.at_rest_tol_rad_s", d.at_rest_tol_rad_s)?;
         pos("daemon.poll_s", d.poll_s)?;
+        pos("daemon.joint_limit_margin_rad", d.joint_limit_margin_rad)?;
+        if d.joint_limit_margin_rad > 0.5 {
+            return Err(ConfigError::Invalid(
+                "daemon.joint_limit_margin_rad must be at most 0.5 rad".into(),
+            ));
+        }
         if d.publish_lead_s >= d.replan_period_s {
             return Err(ConfigError::Invalid(
                 "daemon.publish_lead_s must be below replan_period_s".into(),
@@ -991,19 +1006,18 @@ pub fn run<O: Optimizer, K: Kinematics>(
     Ok(())
 }
 
-/// Smallest distance in rad of an IK solution from a joint limit (see [`AnalyticIk`]).
-pub const IK_LIMIT_MARGIN_RAD: f64 = 0.02;
-
 /// The analytic IK of `crate::ik` as the task's [`Kinematics`], with the configured TCP;
-/// solutions within [`IK_LIMIT_MARGIN_RAD`] of a joint limit are refused.
+/// solutions closer than the margin to a joint limit are refused (out of reach for the task).
 pub struct AnalyticIk {
     tcp: nalgebra::Isometry3<f64>,
+    margin_rad: f64,
 }
 
 impl AnalyticIk {
-    /// IK for a TCP in the flange frame.
-    pub fn new(tcp: &TcpConfig) -> Self {
+    /// IK for a TCP in the flange frame, keeping `margin_rad` (rad) from every joint limit.
+    pub fn new(tcp: &TcpConfig, margin_rad: f64) -> Self {
         Self {
+            margin_rad,
             tcp: nalgebra::Isometry3::from_parts(
                 nalgebra::Translation3::from(Vector3::from(tcp.position)),
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tcp.yaw),
@@ -1021,17 +1035,18 @@ impl Kinematics for AnalyticIk {
         let q = crate::ik::nearest(tcp_pose, &self.tcp, q_near)
             .map(|s| s.q)
             .map_err(|e| e.to_string())?;
-        // The optimiser keeps `q_margin` (1e-3 rad) off the limits and needs room to move
-        // there: a solution closer than this to a limit counts as out of reach.
+        // The optimiser keeps the same margin off the limits (and the controller faults
+        // inside its own, smaller one): a solution closer to a limit counts as out of reach.
         let m = lbrgrasp_shared::model::Model::iiwa14();
         let (lo, hi) = (m.position_lower(), m.position_upper());
+        let margin = self.margin_rad;
         let near_limit = q
             .iter()
             .zip(lo.iter().zip(hi.iter()))
-            .position(|(v, (l, h))| *v < l + IK_LIMIT_MARGIN_RAD || *v > h - IK_LIMIT_MARGIN_RAD);
+            .position(|(v, (l, h))| *v < l + margin || *v > h - margin);
         match near_limit {
             Some(j) => Err(format!(
-                "joint A{} at {:.3} rad is within {IK_LIMIT_MARGIN_RAD} rad of its limit",
+                "joint A{} at {:.3} rad is within {margin} rad of its limit",
                 j + 1,
                 q.get(j).copied().unwrap_or(f64::NAN)
             )),

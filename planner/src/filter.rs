@@ -141,6 +141,8 @@ pub struct PoseEstimate {
     pub position: Vector3<f64>,
     /// Velocity in m/s.
     pub velocity: Vector3<f64>,
+    /// Acceleration in m/s².
+    pub acceleration: Vector3<f64>,
     /// ZYX Euler angles `[ψ, φ, θ]` (yaw, pitch, roll) in rad, each wrapped to (−π, π].
     pub euler: Vector3<f64>,
     /// Orientation as unit quaternion.
@@ -414,6 +416,7 @@ impl PoseFilter {
         Some(PoseEstimate {
             position: Vector3::new(x[0], x[1], x[2]),
             velocity: Vector3::new(x[3], x[4], x[5]),
+            acceleration: Vector3::new(x[6], x[7], x[8]),
             euler,
             orientation: from_euler_zyx(&euler),
             age_s: age_s.max(0.0),

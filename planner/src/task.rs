@@ -94,7 +94,8 @@ pub struct TaskConfig {
     #[serde(default = "default_close_lead_s")]
     pub grasp_close_lead_s: f64,
     /// Time in s ahead of the estimate at which a moving object is aimed at: grasp and
-    /// pre-grasp are placed at `p + v·approach_lead_s`, which cancels the lag of a goal that
+    /// pre-grasp are placed at `p + v·L + a·L²/2` (L = this lead, the acceleration part capped
+    /// at 0.04 m), which cancels the lag of a goal that
     /// each plan reaches at rest (0 = aim at the estimate itself).
     #[serde(default = "default_approach_lead_s")]
     pub approach_lead_s: f64,
@@ -141,6 +142,8 @@ fn default_descend_tol_m() -> f64 {
 
 /// Largest aim-ahead displacement in m (a bad velocity estimate never throws the goal far).
 const MAX_LEAD_DISPLACEMENT_M: f64 = 0.15;
+/// Largest second-order (acceleration) part of the aim-ahead displacement in m.
+const MAX_CURVE_DISPLACEMENT_M: f64 = 0.04;
 /// Object speed in m/s below which the lead is not adapted (no direction to trail along).
 const LEAD_ADAPT_MIN_SPEED_MPS: f64 = 0.02;
 /// Along-track error in m beyond which the lead is not adapted: a transient (the object
@@ -501,7 +504,14 @@ impl Task {
             self.cfg.symmetric_gripper,
         );
         // Aim ahead horizontally only: the object rides on the table.
-        let mut lead = obj.velocity * lead_s;
+        // Second order (the filter's acceleration, e.g. a turntable's centripetal one), its
+        // part capped: a noisy acceleration must not throw the aim around.
+        let mut curve = obj.acceleration * (0.5 * lead_s * lead_s);
+        curve.z = 0.0;
+        if curve.norm() > MAX_CURVE_DISPLACEMENT_M {
+            curve *= MAX_CURVE_DISPLACEMENT_M / curve.norm();
+        }
+        let mut lead = obj.velocity * lead_s + curve;
         lead.z = 0.0;
         let lead = if lead.norm() > MAX_LEAD_DISPLACEMENT_M {
             lead * (MAX_LEAD_DISPLACEMENT_M / lead.norm())

@@ -84,7 +84,7 @@ where
 {
     let stop = Arc::new(AtomicBool::new(false));
     let retarget_m = cfg.task.retarget_position_m;
-    let kin = AnalyticIk::new(&cfg.tcp);
+    let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin).expect("core");
     let (dp, ds) = (p.clone(), stop.clone());
     let daemon = thread::spawn(move || {

@@ -48,6 +48,7 @@ fn obj(x: f64, y: f64, yaw: f64) -> PoseEstimate {
     PoseEstimate {
         position: Vector3::new(x, y, 0.02),
         velocity: Vector3::zeros(),
+        acceleration: Vector3::zeros(),
         euler,
         orientation: from_euler_zyx(&euler),
         age_s: 0.0,

@@ -24,8 +24,9 @@ pub fn run(args: &Args) -> CliResult {
     let prefix = Prefix::new(args.prefix.as_deref().unwrap_or(&cfg.prefix))?;
     let mut params = Params::iiwa14();
     params.h_s = cfg.daemon.replan_period_s;
+    params.q_margin = cfg.daemon.joint_limit_margin_rad;
     let opt = MpcOptimizer::new(params).map_err(CliError)?;
-    let kin = AnalyticIk::new(&cfg.tcp);
+    let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin)?;
     let bus = Bus::new("lbr-planner", prefix.clone())?;
     eprintln!(
