@@ -43,6 +43,18 @@ campaign: setup
 		--config-dir config > target/hil/campaign.json
 	@cat target/hil/campaign-50/campaign.md
 
+# Issue 8's fault scenarios on the full rig (real controller + planner processes, real UDP and
+# iceoryx2): per scenario survived/detail/figures in target/hil/faults.json, report folders in
+# target/hil/faults/. Exit status 1 if any scenario did not survive. FAULTS_ONLY="a b" runs some.
+FAULTS_ONLY ?=
+faults: setup
+	$(CARGO) build --release $(RIG_BINS)
+	@mkdir -p target/hil
+	$(TARGET_DIR)/release/lbr-hil faults --json --seed 1 --out target/hil/faults \
+		$(foreach s,$(FAULTS_ONLY),--only $(s)) \
+		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release \
+		--config-dir config > target/hil/faults.json
+
 fmt-check: setup
 	$(CARGO) fmt --all -- --check
 

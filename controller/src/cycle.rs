@@ -35,6 +35,9 @@ pub enum CycleError {
     Decode(FriError),
     /// The command did not fit the output buffer.
     Encode(FriError),
+    /// The message decoded but carries a NaN or infinity in a joint array or the tracking
+    /// performance; dropped before it touches any state (not answered, counted).
+    NonFinite,
 }
 
 impl CycleError {
@@ -43,6 +46,7 @@ impl CycleError {
         match self {
             Self::Decode(e) => e.code(),
             Self::Encode(e) => e.code().saturating_add(1000),
+            Self::NonFinite => 2000,
         }
     }
 }
@@ -62,8 +66,11 @@ pub struct Controller {
     last_t: Option<RobotTime>,
     stopping: bool,
     decode_errors: u64,
+    non_finite_inputs: u64,
     last_reference: Reference,
     last_command_torque: Joints,
+    /// Joint position sent in the last commanding reply, rad (slew-limit origin).
+    last_command_position: Joints,
     state: ControllerState,
 }
 
@@ -83,8 +90,10 @@ impl Controller {
             last_t: None,
             stopping: false,
             decode_errors: 0,
+            non_finite_inputs: 0,
             last_reference: Reference::default(),
             last_command_torque: [0.0; 7],
+            last_command_position: [0.0; 7],
             state: ControllerState::default(),
         }
     }
@@ -106,6 +115,15 @@ impl Controller {
                 return Err(CycleError::Decode(e));
             }
         };
+        // A NaN that reaches the cycle would be taken for missing input (a StaleInput fault and
+        // a hold) or, in the ipo position, be mirrored back to the robot. Such a datagram is
+        // not a valid robot message: drop it like an undecodable one, before the clock, the
+        // session or the velocity estimate see it. A robot that keeps sending them ends up
+        // with no answers, which the stale timeout and the robot's own quality check handle.
+        if !monitoring_is_finite(&m) {
+            self.non_finite_inputs += 1;
+            return Err(CycleError::NonFinite);
+        }
         self.on_monitoring(&m, segment, tx)
     }
 
@@ -200,7 +218,18 @@ impl Controller {
                 }
                 sp.torque = tau;
             }
-            sp.position = r.q;
+            // The joint position goes to the robot, which checks every step against its
+            // velocity limits and ends commanding on a jump (fri-protocol.md §8 mock 4;
+            // lbr_fri_ros2's CommandGuard). A re-anchored hold (a fault, a stop) moves the
+            // reference to the measured pose at once; the position sent follows it at no more
+            // than v_max per send period, the torque law still uses the hold itself.
+            let step_s = f64::from(m.send_period_ms.max(1)) * 1e-3;
+            sp.position = slew(
+                &self.last_command_position,
+                &r.q,
+                &self.cfg.supervisor.velocity_limit,
+                step_s,
+            );
             self.last_reference = r;
         } else {
             self.last_reference = Reference {
@@ -209,6 +238,9 @@ impl Controller {
             };
         }
         self.last_command_torque = sp.torque;
+        // In COMMANDING_WAIT the reply mirrors the ipo position: the origin of the first
+        // COMMANDING_ACTIVE step.
+        self.last_command_position = sp.position;
 
         let mut reply = None;
         if new != SessionState::Idle && self.client.due(m.receive_multiplier) {
@@ -318,6 +350,11 @@ impl Controller {
         self.decode_errors
     }
 
+    /// Datagrams that decoded but carried a NaN or infinity (dropped, not answered).
+    pub fn non_finite_inputs(&self) -> u64 {
+        self.non_finite_inputs
+    }
+
     /// Robot clock jumps seen.
     pub fn clock_jumps(&self) -> u64 {
         self.clock.jumps()
@@ -327,4 +364,34 @@ impl Controller {
     pub fn config(&self) -> &ControllerConfig {
         &self.cfg
     }
+}
+
+/// True when every joint array and the tracking performance of `m` are finite (absent fields
+/// count as finite; their absence is handled by the cycle).
+fn monitoring_is_finite(m: &Monitoring) -> bool {
+    let arrays = [
+        &m.measured_position,
+        &m.measured_torque,
+        &m.commanded_position,
+        &m.commanded_torque,
+        &m.external_torque,
+        &m.ipo_position,
+    ];
+    arrays
+        .iter()
+        .all(|a| a.is_none_or(|v| v.iter().all(|x| x.is_finite())))
+        && m.tracking_performance.is_none_or(f64::is_finite)
+}
+
+/// `target` approached from `from` by at most `v_max · dt_s` per joint (rad; v_max in rad/s,
+/// dt_s in s). Exactly `target` when it is within reach, so a reference moving below the
+/// velocity limits passes unchanged.
+fn slew(from: &Joints, target: &Joints, v_max: &Joints, dt_s: f64) -> Joints {
+    let mut out = *target;
+    for (((o, f), t), v) in out.iter_mut().zip(from).zip(target).zip(v_max) {
+        let max_step = v * dt_s;
+        // min/max rather than clamp: no panic path even for a bad limit.
+        *o = f + (t - f).max(-max_step).min(max_step);
+    }
+    out
 }

@@ -9,6 +9,9 @@ pub mod vision;
 pub mod campaign;
 pub mod rig;
 
+// Issue 8's fault campaign on the rig.
+pub mod faults;
+
 // Mock FRI robot, its simulation and link faults; `lbr-hil` subcommands.
 pub mod cli;
 pub mod fault;

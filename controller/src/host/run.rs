@@ -8,7 +8,7 @@ use super::config::Settings;
 use super::ipc::{self, IpcCounters, STATE_RING};
 use super::rt::{self, RtMode, RtReport};
 use super::socket::{FriSocket, Received};
-use crate::Controller;
+use crate::{Controller, CycleError};
 use lbrgrasp_shared::fri::MAX_DATAGRAM_LEN;
 use lbrgrasp_shared::msg::{ControllerState, SegmentMsg};
 use lbrgrasp_shared::slot::Slot;
@@ -136,6 +136,8 @@ pub struct Summary {
     pub foreign: u64,
     /// Datagrams that failed to decode.
     pub decode_errors: u64,
+    /// Datagrams that decoded but carried NaN/Inf (dropped, not answered).
+    pub non_finite: u64,
     /// Receive timeouts.
     pub timeouts: u64,
     /// The final state sample.
@@ -153,14 +155,15 @@ impl Summary {
     pub fn report(&self) -> String {
         let s = &self.last_state;
         let mut out = format!(
-            "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} timeouts={} \
-             segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
+            "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} non_finite_dropped={} \
+             timeouts={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
              supervisor_flags={:#x} stopped_at_rest={}\n",
             self.rt,
             self.received,
             self.sent,
             self.foreign,
             self.decode_errors,
+            self.non_finite,
             self.timeouts,
             self.segments_in,
             self.states_out,
@@ -264,6 +267,8 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
             let mut stop_since: Option<Instant> = None;
             let mut dropped_states = 0u64;
             let mut missed = 0u64;
+            // The segment of the slot not yet offered to the cycle (≈ 7 KB, on this stack).
+            let mut held: Option<SegmentMsg> = None;
             loop {
                 if stop.load(Ordering::Relaxed) && stop_since.is_none() {
                     ctrl.request_stop();
@@ -285,8 +290,20 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                 };
                 let t_rx = Instant::now();
                 received += 1;
-                let seg = reader.take().map(|m| &m.segment);
-                let reply = ctrl.on_datagram(rx.get(..n).unwrap_or(&[]), seg, &mut tx);
+                // A segment taken from the slot is offered with the next datagram that the
+                // cycle accepts: a datagram dropped before the cycle (undecodable, NaN) must not
+                // swallow it, or the planner's next segment no longer splices onto anything.
+                if held.is_none() {
+                    held = reader.take().copied();
+                }
+                let reply = ctrl.on_datagram(
+                    rx.get(..n).unwrap_or(&[]),
+                    held.as_ref().map(|m| &m.segment),
+                    &mut tx,
+                );
+                if !matches!(reply, Err(CycleError::Decode(_) | CycleError::NonFinite)) {
+                    held = None;
+                }
                 if let Ok(Some(len)) = reply {
                     if sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
                         sent += 1;
@@ -320,6 +337,7 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                 sent,
                 foreign: sock.foreign(),
                 decode_errors: ctrl.decode_errors(),
+                non_finite: ctrl.non_finite_inputs(),
                 timeouts,
                 last_state: *ctrl.state(),
                 stopped_at_rest: ctrl.is_at_rest(),

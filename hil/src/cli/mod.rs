@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod campaign;
+pub mod faults;
 pub mod mock_fri;
 pub mod run;
 
@@ -30,6 +31,8 @@ pub enum Command {
     Run(run::Args),
     /// N rig trials over objects × motions; issue 7's JSON with --json.
     Campaign(campaign::Args),
+    /// Issue 8's fault scenarios on the full rig; `{"scenarios":[…]}` with --json.
+    Faults(faults::Args),
 }
 
 /// Run the parsed command line.
@@ -38,5 +41,6 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::MockFri(a) => mock_fri::run(a),
         Command::Run(a) => run::run(a),
         Command::Campaign(a) => campaign::run(a),
+        Command::Faults(a) => faults::run(a),
     }
 }

@@ -30,6 +30,12 @@ pub struct ChildProc {
     grace: Duration,
     stdout: PathBuf,
     stderr: PathBuf,
+    /// How it was started, for [`ChildProc::restart`].
+    program: PathBuf,
+    args: Vec<String>,
+    dir: PathBuf,
+    /// Restarts so far (each restart logs to `<name>.restart<N>.{stdout,stderr}.log`).
+    restarts: u32,
 }
 
 fn code(s: ExitStatus) -> Option<i32> {
@@ -46,24 +52,69 @@ impl ChildProc {
         dir: &Path,
         grace: Duration,
     ) -> Result<Self, String> {
-        let stdout = dir.join(format!("{name}.stdout.log"));
-        let stderr = dir.join(format!("{name}.stderr.log"));
-        let out = File::create(&stdout).map_err(|e| format!("{}: {e}", stdout.display()))?;
-        let err = File::create(&stderr).map_err(|e| format!("{}: {e}", stderr.display()))?;
-        let child = Command::new(program)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::from(out))
-            .stderr(Stdio::from(err))
-            .spawn()
-            .map_err(|e| format!("cannot start {}: {e}", program.display()))?;
+        let (child, stdout, stderr) = start(name, program, args, dir)?;
         Ok(Self {
             name: name.to_string(),
             child: Some(child),
             grace,
             stdout,
             stderr,
+            program: program.to_path_buf(),
+            args: args.to_vec(),
+            dir: dir.to_path_buf(),
+            restarts: 0,
         })
+    }
+
+    /// Sends `signal` (e.g. `libc::SIGSTOP`, `SIGCONT`, `SIGKILL`, `SIGTERM`) to the child;
+    /// `false` if it is not running (already reaped) or the signal could not be sent. Used by
+    /// fault scenarios (issue 8); the child stays owned and is still reaped by [`stop`](Self::stop).
+    pub fn signal(&mut self, signal: i32) -> bool {
+        let Some(child) = self.child.as_mut() else {
+            return false;
+        };
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            return false;
+        }
+        let Ok(pid) = libc::pid_t::try_from(child.id()) else {
+            return false;
+        };
+        // SAFETY: kill(2) on a child we own and have not reaped (checked just above), so the pid
+        // cannot have been reused; no memory effects.
+        unsafe { libc::kill(pid, signal) == 0 }
+    }
+
+    /// Stops the child if it still runs (SIGTERM, grace, SIGKILL) and starts it again with the
+    /// same program and arguments; output goes to `<name>.restart<N>.{stdout,stderr}.log`.
+    pub fn restart(&mut self) -> Result<Option<StopOutcome>, String> {
+        let how = self.stop();
+        self.restarts += 1;
+        let tag = format!("{}.restart{}", self.name, self.restarts);
+        let (child, stdout, stderr) = start(&tag, &self.program, &self.args, &self.dir)?;
+        self.child = Some(child);
+        self.stdout = stdout;
+        self.stderr = stderr;
+        Ok(how)
+    }
+
+    /// Times [`restart`](Self::restart) was called.
+    pub fn restarts(&self) -> u32 {
+        self.restarts
+    }
+
+    /// Waits up to `timeout` for the child to exit by itself; its exit code (`None` inside =
+    /// killed by a signal) or `None` if it is still running.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<Option<i32>> {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(c) = self.exited() {
+                return Some(c);
+            }
+            if Instant::now() >= end {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
     }
 
     /// Short name ("controller", "planner").
@@ -126,6 +177,26 @@ impl ChildProc {
         let _ = child.wait();
         Some(StopOutcome::Killed)
     }
+}
+
+fn start(
+    name: &str,
+    program: &Path,
+    args: &[String],
+    dir: &Path,
+) -> Result<(Child, PathBuf, PathBuf), String> {
+    let stdout = dir.join(format!("{name}.stdout.log"));
+    let stderr = dir.join(format!("{name}.stderr.log"));
+    let out = File::create(&stdout).map_err(|e| format!("{}: {e}", stdout.display()))?;
+    let err = File::create(&stderr).map_err(|e| format!("{}: {e}", stderr.display()))?;
+    let child = Command::new(program)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(out))
+        .stderr(Stdio::from(err))
+        .spawn()
+        .map_err(|e| format!("cannot start {}: {e}", program.display()))?;
+    Ok((child, stdout, stderr))
 }
 
 impl Drop for ChildProc {

@@ -179,7 +179,202 @@ pub struct TrialResult {
     pub controller_rejections: u64,
     /// Wall time of the trial in s, set-up and report included.
     pub wall_s: f64,
+    /// Commanded torques as the mock robot received them (only with
+    /// [`RigSetup::record_torque`]; all zero otherwise).
+    pub torque: TorqueFigures,
 }
+
+/// Commanded joint torques seen at the robot: the torque of every command the mock robot
+/// received and accepted in COMMANDING_ACTIVE, decoded from its recorder (so it is what went
+/// over the wire, not what the controller reports about itself).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TorqueFigures {
+    /// Accepted COMMANDING_ACTIVE commands with a torque.
+    pub commands: u64,
+    /// Largest |τ| per joint in N·m.
+    pub peak_abs_nm: [f64; 7],
+    /// Largest |Δτ| / Δt per joint in N·m/s between consecutive commands, Δt being the robot
+    /// time between the monitoring messages they answer (`reflectedSequenceCounter` × send
+    /// period): the rate of the command stream the controller produced. The first command
+    /// after COMMANDING_WAIT counts against zero (the robot applied no overlay torque before).
+    pub peak_rate_nm_s: [f64; 7],
+    /// Largest |Δτ| / Δt per joint in N·m/s of the torque the robot applied (the last command
+    /// received in each robot cycle, Δt = robot time between those cycles). Above
+    /// `peak_rate_nm_s` only when host stalls bunch several replies into one robot cycle.
+    pub peak_applied_rate_nm_s: [f64; 7],
+}
+
+/// Robot-side torque bookkeeping (see [`TorqueFigures`]).
+#[derive(Debug, Clone, Default)]
+struct TorqueTracker {
+    figures: TorqueFigures,
+    /// Send period of the robot in ns.
+    period_ns: u64,
+    /// Last accepted ACTIVE command: answered sequence counter and torque (`None` after a
+    /// non-active command: the next one counts against zero torque).
+    last_cmd: Option<(u32, [f64; 7])>,
+    /// Whether the previous command was outside COMMANDING_ACTIVE.
+    from_zero: bool,
+    /// Applied torque of the previous robot cycle (sim ns, τ) and of the current one.
+    prev_tick: Option<(u64, [f64; 7])>,
+    cur_tick: Option<(u64, [f64; 7])>,
+}
+
+fn max_rate(peak: &mut [f64; 7], a: &[f64; 7], b: &[f64; 7], dt_s: f64) {
+    if dt_s > 0.0 {
+        for ((p, x), y) in peak.iter_mut().zip(a).zip(b) {
+            *p = p.max((x - y).abs() / dt_s);
+        }
+    }
+}
+
+impl TorqueTracker {
+    fn new(period_ns: u64) -> Self {
+        Self {
+            period_ns: period_ns.max(1),
+            from_zero: true,
+            ..Self::default()
+        }
+    }
+
+    fn finish_tick(&mut self) {
+        if let Some((t, tau)) = self.cur_tick.take() {
+            if let Some((t0, tau0)) = self.prev_tick {
+                let dt = t.saturating_sub(t0).max(self.period_ns) as f64 * 1e-9;
+                max_rate(&mut self.figures.peak_applied_rate_nm_s, &tau, &tau0, dt);
+            }
+            self.prev_tick = Some((t, tau));
+        }
+    }
+
+    /// One recorded received datagram.
+    fn on_received(&mut self, e: &crate::robot::recorder::Event) {
+        if e.bytes.is_empty() || e.error_code.is_some() {
+            return;
+        }
+        let Ok(cmd) = lbrgrasp_shared::fri::decode_command(&e.bytes) else {
+            return;
+        };
+        if e.session != SessionState::CommandingActive {
+            // The robot applies no overlay torque outside COMMANDING_ACTIVE.
+            self.finish_tick();
+            self.prev_tick = Some((e.sim_ns, [0.0; 7]));
+            self.last_cmd = None;
+            self.from_zero = true;
+            return;
+        }
+        let Some(tau) = cmd.joint_torque else {
+            return;
+        };
+        let f = &mut self.figures;
+        f.commands += 1;
+        for (p, t) in f.peak_abs_nm.iter_mut().zip(&tau) {
+            *p = p.max(t.abs());
+        }
+        let refl = cmd.reflected_sequence_counter;
+        match self.last_cmd {
+            Some((r0, tau0)) => {
+                let d = refl.wrapping_sub(r0);
+                // d = 0: a second answer to the same message; d ≥ 2^31: reordered.
+                if d > 0 && d < (1 << 31) {
+                    let dt = f64::from(d) * self.period_ns as f64 * 1e-9;
+                    max_rate(&mut f.peak_rate_nm_s, &tau, &tau0, dt);
+                }
+            }
+            None if self.from_zero => {
+                let dt = self.period_ns as f64 * 1e-9;
+                max_rate(&mut f.peak_rate_nm_s, &tau, &[0.0; 7], dt);
+            }
+            None => {}
+        }
+        self.from_zero = false;
+        self.last_cmd = Some((refl, tau));
+        match self.cur_tick {
+            Some((t, _)) if t == e.sim_ns => self.cur_tick = Some((t, tau)),
+            _ => {
+                self.finish_tick();
+                self.cur_tick = Some((e.sim_ns, tau));
+            }
+        }
+    }
+}
+
+/// What a fault scenario (issue 8, `lbr-hil faults`) may change about a trial before it
+/// starts. [`run_trial`] uses the defaults, which are the plain trial.
+#[derive(Debug, Clone)]
+pub struct RigSetup {
+    /// The mock robot's settings (faults, quality window, recorder).
+    pub robot: crate::robot::MockFriConfig,
+    /// `--robot` of the controller (default: the mock robot's exact address); e.g.
+    /// `127.0.0.1:0` makes the controller accept datagrams from any port of that IP.
+    pub controller_robot: Option<String>,
+    /// Extra lines appended to the run's `controller.toml` (TOML text).
+    pub controller_toml_extra: String,
+    /// Keep going when commanding ends (the scenario is about it); otherwise it ends the trial.
+    pub tolerate_session_loss: bool,
+    /// Keep going when a child exits (the scenario kills or restarts it).
+    pub tolerate_child_exit: bool,
+    /// Decode every received command for [`TorqueFigures`] (keeps the datagram bytes in the
+    /// robot's recorder).
+    pub record_torque: bool,
+}
+
+/// Everything a [`TrialHook`] may touch in one world-loop iteration.
+pub struct HookCtx<'a> {
+    /// Scene time in s (0 = the command was about to be sent).
+    pub t_s: f64,
+    /// The mock robot.
+    pub robot: &'a MockRobotHandle,
+    /// The robot's state read this iteration.
+    pub robot_state: &'a RobotState,
+    /// The controller process.
+    pub controller: &'a mut ChildProc,
+    /// The planner process.
+    pub planner: &'a mut ChildProc,
+    /// The rig's IPC ports (planner/command publisher among them).
+    pub bus: &'a mut RigBus,
+    /// The world (objects can be moved or hidden from the camera).
+    pub scene: &'a Mutex<Scene>,
+    /// Controller states received this iteration, oldest first.
+    pub states: &'a [msg::ControllerState],
+    /// Planner statuses received this iteration, oldest first.
+    pub statuses: &'a [msg::PlannerStatus],
+    /// The controller's FRI address (its UDP port on loopback).
+    pub controller_addr: std::net::SocketAddr,
+    /// Progress lines (the trial's log).
+    pub progress: &'a mut dyn FnMut(&str),
+}
+
+/// A fault scenario's hooks into one trial. Every method has a do-nothing default.
+pub trait TrialHook {
+    /// Adjusts the set-up before anything starts.
+    fn setup(&mut self, _setup: &mut RigSetup) {}
+    /// Called once the run's IPC prefix is known and before the children start (services the
+    /// scenario creates here get its QoS, e.g. a second segment publisher).
+    fn before_children(&mut self, _prefix: &str) -> Result<(), String> {
+        Ok(())
+    }
+    /// Called every world-loop iteration ([`WORLD_PERIOD`]) after the rig's own checks;
+    /// `Some(reason)` ends the trial (counted as not done, with that reason).
+    fn tick(&mut self, _ctx: &mut HookCtx<'_>) -> Option<String> {
+        None
+    }
+    /// While `true`, the planner's Done/Failed does not end the trial yet (the scenario is
+    /// still measuring); the trial then ends with the planner's outcome once it turns `false`,
+    /// or with the reason [`TrialHook::tick`] returns.
+    fn busy(&self) -> bool {
+        false
+    }
+    /// Called after the children were stopped, before the report is written; the controller
+    /// and planner stderr logs are complete.
+    fn after(&mut self, _controller: &ChildProc, _planner: &ChildProc) {}
+}
+
+/// The plain trial: no hooks.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoHook;
+
+impl TrialHook for NoHook {}
 
 impl TrialResult {
     /// Grasped, placed, no safety stop and no session loss.
@@ -357,6 +552,7 @@ struct Trial {
     sent_ns: HashMap<u32, u64>,
     miss: Option<String>,
     placed_error: Option<String>,
+    torque: TorqueTracker,
 }
 
 impl Trial {
@@ -390,6 +586,17 @@ pub fn run_trial(
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&str),
 ) -> Result<TrialResult, String> {
+    run_trial_with(paths, spec, stop, progress, &mut NoHook)
+}
+
+/// [`run_trial`] with a scenario's [`TrialHook`] (issue 8 fault campaign).
+pub fn run_trial_with(
+    paths: &RigPaths,
+    spec: &TrialSpec,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+    hook: &mut dyn TrialHook,
+) -> Result<TrialResult, String> {
     let wall = Instant::now();
     let controller_bin = paths.binary("lbr-controller")?;
     let planner_bin = paths.binary("lbr-planner")?;
@@ -401,6 +608,26 @@ pub fn run_trial(
     let cfgs = write_run_configs(paths, &spec.out_dir, &prefix, &scene_cfg, spec.object)?;
     let controller_port = free_udp_port()?;
     let robot_cfg = robot_config(paths, controller_port, spec.quality_window_ms)?;
+    let mut setup = RigSetup {
+        robot: robot_cfg.mock_fri,
+        controller_robot: None,
+        controller_toml_extra: String::new(),
+        tolerate_session_loss: false,
+        tolerate_child_exit: false,
+        record_torque: false,
+    };
+    hook.setup(&mut setup);
+    if setup.record_torque {
+        setup.robot.recorder.keep_bytes = true;
+    }
+    if !setup.controller_toml_extra.is_empty() {
+        let mut text = std::fs::read_to_string(&cfgs.controller_toml)
+            .map_err(|e| format!("{}: {e}", cfgs.controller_toml.display()))?;
+        text.push('\n');
+        text.push_str(&setup.controller_toml_extra);
+        report::write_atomic(&cfgs.controller_toml, text.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    let period_ns = u64::from(setup.robot.session.send_period_ms) * 1_000_000;
 
     // The scene: the drawn speed times the scale (an explicit speed replaces the drawn one).
     let drawn = ObjectMotion::new(
@@ -445,6 +672,7 @@ pub fn run_trial(
         sent_ns: HashMap::new(),
         miss: None,
         placed_error: None,
+        torque: TorqueTracker::new(period_ns),
     };
     trial.event(
         progress,
@@ -458,19 +686,24 @@ pub fn run_trial(
     );
 
     let mut robot = spawn_robot_rt(
-        robot_cfg.mock_fri,
+        setup.robot.clone(),
         spec.robot_priority,
         &mut trial,
         progress,
     )?;
     let mut bus = RigBus::open(&prefix)?;
+    hook.before_children(&prefix)?;
     let robot_addr = robot.local_addr();
+    let controller_robot = setup
+        .controller_robot
+        .clone()
+        .unwrap_or_else(|| robot_addr.to_string());
     let mut controller = ChildProc::spawn(
         "controller",
         &controller_bin,
         &[
             "--robot".into(),
-            robot_addr.to_string(),
+            controller_robot,
             "--port".into(),
             controller_port.to_string(),
             "--bind".into(),
@@ -545,6 +778,12 @@ pub fn run_trial(
                             flange_t_tcp: cfgs.flange_t_tcp,
                             stop,
                             timeout_s: spec.timeout_s,
+                            hook: &mut *hook,
+                            setup: &setup,
+                            controller_addr: std::net::SocketAddr::from((
+                                [127, 0, 0, 1],
+                                controller_port,
+                            )),
                         },
                         &mut trial,
                         progress,
@@ -590,6 +829,8 @@ pub fn run_trial(
         });
     }
     drain_latencies(&robot, &mut trial);
+    trial.torque.finish_tick();
+    hook.after(&controller, &planner);
     let final_state = robot.state();
     robot.stop();
 
@@ -649,6 +890,7 @@ pub fn run_trial(
         controller_cycle_max_ns: trial.controller_cycle_max_ns,
         controller_rejections: trial.controller_rejections,
         wall_s: wall.elapsed().as_secs_f64(),
+        torque: trial.torque.figures,
     })
 }
 
@@ -762,6 +1004,9 @@ struct WorldIo<'a> {
     flange_t_tcp: Isometry3<f64>,
     stop: &'a AtomicBool,
     timeout_s: f64,
+    hook: &'a mut dyn TrialHook,
+    setup: &'a RigSetup,
+    controller_addr: std::net::SocketAddr,
 }
 
 fn tcp_pose(model: &Model, flange_t_tcp: &Isometry3<f64>, q: &[f64; 7]) -> Isometry3<f64> {
@@ -781,6 +1026,7 @@ fn drain_latencies(robot: &MockRobotHandle, trial: &mut Trial) {
                 }
             }
             Direction::Received => {
+                trial.torque.on_received(&e);
                 if let Some(sent) = e
                     .reflected_sequence_counter
                     .and_then(|r| trial.sent_ns.remove(&r))
@@ -812,6 +1058,8 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
     let mut payload_object: Option<usize> = None;
     let mut next_tick = Instant::now();
     let commanding_entries = io.robot.state().counters.commanding_entries;
+    // The planner's Done/Failed while the scenario hook is still measuring.
+    let mut planner_end: Option<End> = None;
     loop {
         next_tick += WORLD_PERIOD;
         let t = trial.t();
@@ -827,16 +1075,19 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
         if s.safety != SafetyState::NormalOperation || s.counters.safety_stops > 0 {
             return End::Failed(format!("safety stop of the robot ({:?})", s.last_abort));
         }
-        if s.session != SessionState::CommandingActive
-            || s.counters.commanding_entries != commanding_entries
+        if !io.setup.tolerate_session_loss
+            && (s.session != SessionState::CommandingActive
+                || s.counters.commanding_entries != commanding_entries)
         {
             return End::Failed(format!(
                 "FRI session lost: {:?} ({:?})",
                 s.session, s.last_abort
             ));
         }
-        if let Some(why) = child_failure(&mut io.children) {
-            return End::Failed(why);
+        if !io.setup.tolerate_child_exit {
+            if let Some(why) = child_failure(&mut io.children) {
+                return End::Failed(why);
+            }
         }
         if io.stop.load(Ordering::Acquire) {
             return End::Failed("interrupted".into());
@@ -849,7 +1100,9 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
             ));
         }
 
+        let mut states = Vec::new();
         while let Some(c) = io.bus.next_state() {
+            states.push(c);
             trial.q_d = Some(c.q_d);
             trial.controller_cycle_max_ns = trial.controller_cycle_max_ns.max(c.cycle_max_ns);
             trial.controller_rejections = c.rejections;
@@ -908,8 +1161,40 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
         }
 
         // The planner's story.
+        let mut statuses = Vec::new();
         while let Some(st) = io.bus.next_status() {
+            statuses.push(st);
             if let Some(end) = on_status(trial, progress, &st) {
+                if !io.hook.busy() {
+                    return end;
+                }
+                planner_end.get_or_insert(end);
+            }
+        }
+        {
+            let [controller, planner] = &mut io.children;
+            let mut ctx = HookCtx {
+                t_s: t,
+                robot: io.robot,
+                robot_state: &s,
+                controller,
+                planner,
+                bus: io.bus,
+                scene: io.scene,
+                states: &states,
+                statuses: &statuses,
+                controller_addr: io.controller_addr,
+                progress: &mut *progress,
+            };
+            if let Some(why) = io.hook.tick(&mut ctx) {
+                return End::Failed(match planner_end {
+                    Some(End::Failed(p)) => format!("{why} (after {p})"),
+                    _ => why,
+                });
+            }
+        }
+        if !io.hook.busy() {
+            if let Some(end) = planner_end.take() {
                 return end;
             }
         }

@@ -1,0 +1,94 @@
+//! `lbr-hil faults`: issue 8's fault scenarios on the full rig ([`crate::faults`]). Progress on
+//! stderr (stdout with `--json` carries only the JSON), one line per scenario at the end, exit 0
+//! when every scenario run survived, 1 otherwise, 2 when the campaign cannot start.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::faults::{run_campaign, scenarios, to_json, FaultOptions};
+use crate::rig::RigPaths;
+
+/// Arguments of `faults`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Print `{"scenarios":[…]}` on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Run only this scenario (repeatable); `--list` shows the names.
+    #[arg(long)]
+    pub only: Vec<String>,
+    /// List the scenarios and exit.
+    #[arg(long)]
+    pub list: bool,
+    /// Seed of the scene, the vision stand-in and the link faults.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Folder for the per-scenario report folders.
+    #[arg(long, default_value = "target/hil/faults")]
+    pub out: PathBuf,
+    /// Mock robot quality window in ms (default 500, as `make demo`: a shared 2-core host
+    /// stalls for 20-30 ms now and then; 0 = config/hil.toml's value).
+    #[arg(long, default_value_t = 500)]
+    pub quality_window_ms: u32,
+    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
+    #[arg(long, default_value_t = 70)]
+    pub robot_priority: i32,
+    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Folder of the configuration files (default: ./config).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+/// Runs `lbr-hil faults`.
+pub fn run(a: Args) -> ExitCode {
+    if a.list {
+        for s in scenarios() {
+            println!("{:<20} item {:>2}: {}", s.name, s.item, s.expected);
+        }
+        return ExitCode::SUCCESS;
+    }
+    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("lbr-hil faults: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opts = FaultOptions {
+        paths,
+        out_dir: a.out,
+        quality_window_ms: (a.quality_window_ms > 0).then_some(a.quality_window_ms),
+        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        seed: a.seed,
+    };
+    let mut progress = |line: &str| eprintln!("{line}");
+    let results = match run_campaign(&opts, &a.only, &mut progress) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("lbr-hil faults: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    for r in &results {
+        eprintln!(
+            "FAULT {:<20} {} {}",
+            r.name,
+            if r.survived {
+                "survived"
+            } else {
+                "NOT SURVIVED"
+            },
+            r.detail
+        );
+    }
+    if a.json {
+        println!("{}", to_json(&results));
+    }
+    if results.iter().all(|r| r.survived) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}

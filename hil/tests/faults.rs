@@ -1,0 +1,165 @@
+//! `lbr-hil faults` end to end (issue 8): the cheapest scenarios on every `make test` — the
+//! config refusals and the controller SIGTERM / SIGKILL trials, which end a few seconds after the
+//! approach starts — with the debug binaries of this build; the whole campaign (`#[ignore]`,
+//! release binaries) with `cargo test --release -p lbrgrasp-hil --test faults -- --ignored`.
+//! Each test runs its scenarios through `--only`, so every scenario also runs alone.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// `<target>/<profile>` of this test run.
+fn profile_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_lbr-hil"))
+        .parent()
+        .map(Path::to_path_buf)
+        .expect("lbr-hil lives in <target>/<profile>/")
+}
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .expect("hil/ sits in the workspace root")
+}
+
+/// Builds `lbr-controller` and `lbr-planner` in `profile` into this run's target folder (a
+/// no-op when `cargo test --workspace` or `make` already did) and returns their folder.
+fn rig_binaries(release: bool) -> PathBuf {
+    let target = profile_dir()
+        .parent()
+        .map(Path::to_path_buf)
+        .expect("<target>");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(repo_root()).args([
+        "build",
+        "-p",
+        "lbrgrasp-controller",
+        "-p",
+        "lbrgrasp-planner",
+    ]);
+    if release {
+        cmd.args(["--release", "-p", "lbrgrasp-hil"]);
+    }
+    let out = cmd
+        .arg("--target-dir")
+        .arg(&target)
+        .output()
+        .expect("cargo runs");
+    assert!(
+        out.status.success(),
+        "building the rig binaries failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    target.join(if release { "release" } else { "debug" })
+}
+
+/// Runs `lbr-hil faults --json --only …` and returns the parsed scenarios and stderr.
+fn faults(bin: &Path, only: &[&str]) -> (Vec<serde_json::Value>, String, Option<i32>) {
+    let out_dir =
+        profile_dir()
+            .join("faults-e2e")
+            .join(format!("{}-{}", only.join("+"), std::process::id()));
+    let mut cmd = Command::new(bin.join("lbr-hil"));
+    cmd.current_dir(repo_root()).args(["faults", "--json"]);
+    for o in only {
+        cmd.args(["--only", o]);
+    }
+    let out = cmd
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--bin-dir")
+        .arg(bin)
+        .arg("--config-dir")
+        .arg(repo_root().join("config"))
+        .output()
+        .expect("lbr-hil runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("faults JSON does not parse ({e}); stderr:\n{stderr}"));
+    let list = json["scenarios"]
+        .as_array()
+        .cloned()
+        .expect("scenarios array");
+    (list, stderr, out.status.code())
+}
+
+fn assert_survived(list: &[serde_json::Value], names: &[&str], stderr: &str) {
+    assert_eq!(list.len(), names.len(), "stderr:\n{stderr}");
+    for (s, n) in list.iter().zip(names) {
+        assert_eq!(s["name"], *n);
+        assert!(s["detail"].is_string());
+        assert_eq!(
+            s["survived"], true,
+            "{n} did not survive: {}\nstderr:\n{stderr}",
+            s["detail"]
+        );
+    }
+}
+
+#[test]
+fn config_errors_are_refused_naming_the_key() {
+    // lbr-hil of this package and the children share <target>/<profile>.
+    let bin = rig_binaries(false);
+    let (list, stderr, code) = faults(&bin, &["config-errors"]);
+    assert_survived(&list, &["config-errors"], &stderr);
+    assert_eq!(code, Some(0));
+    let s = &list[0];
+    let cases = s["cases"].as_u64().expect("cases");
+    assert!(cases >= 10, "{s}");
+    assert_eq!(s["refused_naming_the_key"].as_u64(), Some(cases));
+    for (name, c) in s["per_case"].as_object().expect("per_case") {
+        assert_ne!(c["exit_code"], serde_json::json!(0), "{name}: {c}");
+        assert_eq!(c["names_key"], true, "{name}: {c}");
+    }
+}
+
+#[test]
+fn controller_sigterm_and_sigkill_end_at_rest_without_a_safety_stop() {
+    let bin = rig_binaries(false);
+    let names = ["controller-sigterm", "controller-sigkill"];
+    let (list, stderr, code) = faults(&bin, &names);
+    assert_survived(&list, &names, &stderr);
+    assert_eq!(code, Some(0));
+    for s in &list {
+        assert_eq!(s["safety_stops"], 0, "{s}");
+        assert!(
+            s["peak_torque_rate_ratio"].as_f64().expect("rate") <= 1.0 + 1e-6,
+            "{s}"
+        );
+        assert!(s["time_to_commanding_end_s"].as_f64().is_some(), "{s}");
+    }
+    assert_eq!(
+        list[0]["controller_exit_code"], 0,
+        "SIGTERM: damped stop, exit 0"
+    );
+}
+
+#[test]
+fn unknown_scenario_is_refused() {
+    let out = Command::new(env!("CARGO_BIN_EXE_lbr-hil"))
+        .current_dir(repo_root())
+        .args(["faults", "--only", "no-such-fault"])
+        .output()
+        .expect("lbr-hil runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no-such-fault") && err.contains("planner-kill"),
+        "{err}"
+    );
+}
+
+#[test]
+#[ignore = "the whole campaign: ~15 trials on the full rig, release binaries (make faults)"]
+fn every_scenario_survives() {
+    let bin = rig_binaries(true);
+    let (list, stderr, _) = faults(&bin, &[]);
+    let names: Vec<String> = list
+        .iter()
+        .map(|s| s["name"].as_str().unwrap_or("").to_string())
+        .collect();
+    let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    assert!(refs.len() >= 10, "{refs:?}");
+    assert_survived(&list, &refs, &stderr);
+}
