@@ -82,7 +82,8 @@ impl Controller {
             cfg: *cfg,
             clock: RobotClock::default(),
             velocity: VelocityEstimator::new(cfg.velocity_cutoff_hz),
-            law: ComputedTorque::new(model, gains, !cfg.gravity_compensated_by_robot),
+            law: ComputedTorque::new(model, gains, !cfg.gravity_compensated_by_robot)
+                .with_feedback_inertia(cfg.feedback_inertia),
             supervisor: Supervisor::new(cfg.supervisor),
             refs: ReferenceManager::new(cfg.segment_limits, cfg.splice),
             client: FriClient::default(),
