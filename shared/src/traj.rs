@@ -440,7 +440,10 @@ impl Segment {
             return Err(SegmentError::BadCount);
         }
         let span = self.h_ns.checked_mul(n as u64 - 1);
-        if self.h_ns == 0 || span.and_then(|d| self.t0_ns.checked_add(d)).is_none() {
+        if self.h_ns == 0
+            || self.h_ns > MAX_STEP_NS
+            || span.and_then(|d| self.t0_ns.checked_add(d)).is_none()
+        {
             return Err(SegmentError::BadStep);
         }
         let used = self.used();
@@ -463,7 +466,8 @@ impl Segment {
                 .zip(b.q.iter())
                 .chain(end.qd.iter().zip(b.qd.iter()))
                 .chain(end.qdd.iter().zip(b.qdd.iter()))
-                .any(|(x, y)| (x - y).abs() > tol);
+                // Written to reject NaN (an overflowing interval evaluates to inf − inf).
+                .any(|(x, y)| !((x - y).abs() <= tol));
             if bad {
                 return Err(SegmentError::Inconsistent { sample: idx(k) });
             }
@@ -521,6 +525,10 @@ impl Segment {
     }
 }
 
+/// Largest sample step `h` in ns a segment may have (1 s; the planner uses 0.1 s). Bounds the
+/// interval evaluation, whose jerk term grows with `h³`.
+pub const MAX_STEP_NS: u64 = 1_000_000_000;
+
 fn check_limits(s: &Sample, l: &SegmentLimits, k: usize) -> Result<(), SegmentError> {
     for (j, (((q, lo), hi), qd_max)) in
         s.q.iter()
@@ -529,13 +537,15 @@ fn check_limits(s: &Sample, l: &SegmentLimits, k: usize) -> Result<(), SegmentEr
             .zip(l.qd_max.iter())
             .enumerate()
     {
-        if q < lo || q > hi {
+        // Every comparison is written so that NaN fails it (interior FOH points are computed,
+        // not checked for finiteness separately).
+        if !(lo <= q && q <= hi) {
             return Err(SegmentError::PositionLimit {
                 sample: idx(k),
                 joint: idx(j),
             });
         }
-        if s.qd.get(j).is_some_and(|v| v.abs() > *qd_max) {
+        if s.qd.get(j).is_some_and(|v| !(v.abs() <= *qd_max)) {
             return Err(SegmentError::VelocityLimit {
                 sample: idx(k),
                 joint: idx(j),
@@ -543,7 +553,7 @@ fn check_limits(s: &Sample, l: &SegmentLimits, k: usize) -> Result<(), SegmentEr
         }
     }
     for (j, (a, max)) in s.qdd.iter().zip(l.qdd_max.iter()).enumerate() {
-        if a.abs() > *max {
+        if !(a.abs() <= *max) {
             return Err(SegmentError::AccelerationLimit {
                 sample: idx(k),
                 joint: idx(j),

@@ -88,9 +88,42 @@ fn validation_rejections_have_codes() {
     let mut s = good;
     s.h_ns = 0;
     assert_eq!(s.validate(&l), Err(SegmentError::BadStep));
+    let mut s = good;
+    s.h_ns = lbrgrasp_shared::traj::MAX_STEP_NS + 1;
+    assert_eq!(s.validate(&l), Err(SegmentError::BadStep));
     assert_eq!(good.check_timing(7, 0), Err(SegmentError::OutOfOrder));
     assert_eq!(good.check_timing(6, 1), Err(SegmentError::Late));
     assert_eq!(good.check_timing(6, 0), Ok(()));
+}
+
+/// A segment whose interval evaluation overflows (huge jerk over a long step: jerk·τ³ → ∞,
+/// ∞ − ∞ → NaN) is rejected, never accepted with NaN between its samples (found by the
+/// `segment` fuzz target).
+#[test]
+fn overflowing_interval_is_rejected() {
+    let l = SegmentLimits::iiwa14();
+    for (h_ns, u) in [
+        (lbrgrasp_shared::traj::MAX_STEP_NS, 5.5e303),
+        (H_NS, f64::MAX),
+        (H_NS, -f64::MAX),
+    ] {
+        let mut s = Segment::hold(9, 0, [0.0; DOF]);
+        s.n = 3;
+        s.h_ns = h_ns;
+        s.samples[0].jerk[3] = u;
+        s.samples[1].jerk[3] = -u;
+        let r = s.validate(&l);
+        assert!(
+            matches!(
+                r,
+                Err(SegmentError::Inconsistent { .. }
+                    | SegmentError::PositionLimit { .. }
+                    | SegmentError::VelocityLimit { .. }
+                    | SegmentError::AccelerationLimit { .. })
+            ),
+            "h {h_ns} u {u}: {r:?}"
+        );
+    }
 }
 
 #[test]
