@@ -242,6 +242,7 @@ impl PlannerConfig {
             ));
         }
         PoseFilter::new(self.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        self.task.validate().map_err(ConfigError::Invalid)?;
         if !self.places.contains_key(&self.default_place) {
             return Err(ConfigError::Invalid(format!(
                 "default_place \"{}\" is not in [places]",
@@ -592,10 +593,19 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.pending = None;
         }
         if let Some(prev) = self.ctrl.filter(|c| s.rejections > c.rejections) {
-            self.counters.controller_rejections += s.rejections - prev.rejections;
-            // The controller refused our pending segment and runs on with the active one: plan
-            // that t0 again from the state before the rejected plan, if the optimiser can rewind.
-            if let Some(p) = self.pending.take() {
+            self.counters.controller_rejections = self
+                .counters
+                .controller_rejections
+                .saturating_add(s.rejections - prev.rejections);
+            // A rejection while the controller holds our last segment (pending or active) was
+            // someone else's segment: ours stands, nothing to rewind.
+            let ours_accepted = self.segment_id != 0
+                && (s.pending_segment_id == self.segment_id
+                    || s.active_segment_id == self.segment_id);
+            // Otherwise the controller refused our pending segment and runs on with the active
+            // one: plan that t0 again from the state before the rejected plan, if the
+            // optimiser can rewind.
+            if let Some(p) = self.pending.take_if(|_| !ours_accepted) {
                 match p.base {
                     Some(b) => {
                         self.opt.restore(&b);

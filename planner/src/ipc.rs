@@ -198,8 +198,14 @@ impl Bus {
     }
 
     /// Sleeps up to `d`; `Err(Terminated)` after SIGINT/SIGTERM.
+    /// A signal that interrupts the wait (SIGCONT after a stall, SIGCHLD) is not a termination
+    /// request: only iceoryx2's `TerminationRequest` (SIGINT/SIGTERM) ends the daemon.
     pub fn wait(&self, d: Duration) -> Result<(), IpcError> {
-        self.node.wait(d).map_err(|_| IpcError::Terminated)
+        match self.node.wait(d) {
+            Ok(()) => Ok(()),
+            Err(iceoryx2::node::NodeWaitFailure::Interrupt) => Ok(()),
+            Err(_) => Err(IpcError::Terminated),
+        }
     }
 }
 

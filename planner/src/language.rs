@@ -87,7 +87,7 @@ pub fn parse(text: &str) -> Result<Command, LanguageError> {
     if words.first() == Some(&"please") {
         words.remove(0);
     }
-    if words.len() > 1 && words.last() == Some(&"please") {
+    while words.len() > 1 && words.last() == Some(&"please") {
         words.pop();
     }
     if words.len() == 1 && words.first().is_some_and(|w| STOP_WORDS.contains(w)) {

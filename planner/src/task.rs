@@ -150,6 +150,53 @@ const LEAD_ADAPT_MIN_SPEED_MPS: f64 = 0.02;
 /// reversed, or the TCP is still catching up), not a steady lag.
 const LEAD_ADAPT_MAX_ERROR_M: f64 = 0.03;
 
+impl TaskConfig {
+    /// Checks every value; the error names the key (`task.<field>`).
+    pub fn validate(&self) -> Result<(), String> {
+        let non_negative = [
+            ("pre_grasp_height_m", self.pre_grasp_height_m),
+            ("pre_place_height_m", self.pre_place_height_m),
+            ("retreat_height_m", self.retreat_height_m),
+            ("grasp_close_lead_s", self.grasp_close_lead_s),
+            ("approach_lead_s", self.approach_lead_s),
+            ("lead_adapt_time_s", self.lead_adapt_time_s),
+            ("lead_adapt_max_s", self.lead_adapt_max_s),
+        ];
+        let positive = [
+            ("retarget_position_m", self.retarget_position_m),
+            ("retarget_yaw_rad", self.retarget_yaw_rad),
+            ("search_timeout_s", self.search_timeout_s),
+            ("lost_timeout_s", self.lost_timeout_s),
+            ("grasp_wait_s", self.grasp_wait_s),
+            ("release_wait_s", self.release_wait_s),
+            ("gripper_open_width_m", self.gripper_open_width_m),
+            ("gripper_force_n", self.gripper_force_n),
+            ("grasp_close_tol_m", self.grasp_close_tol_m),
+            ("grasp_close_speed_mps", self.grasp_close_speed_mps),
+            ("descend_tol_m", self.descend_tol_m),
+        ];
+        for (k, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("task.{k} must be finite and >= 0 (got {v})"));
+            }
+        }
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("task.{k} must be finite and > 0 (got {v})"));
+            }
+        }
+        for (k, v) in [
+            ("grasp_height_m", self.grasp_height_m),
+            ("grasp_yaw_offset_rad", self.grasp_yaw_offset_rad),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("task.{k} must be finite (got {v})"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for TaskConfig {
     fn default() -> Self {
         Self {

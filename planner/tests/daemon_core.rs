@@ -317,6 +317,35 @@ fn config_is_validated() {
     assert!(PlannerConfig::from_toml(&bad).is_err());
     let bad = text.replace("gate_nis = 22.46", "gate_nis = 22.46\nbogus = 1");
     assert!(PlannerConfig::from_toml(&bad).is_err());
+    // Task values: a negative distance or timeout is refused, naming the key.
+    for (from, to, key) in [
+        (
+            "retarget_position_m = 0.005",
+            "retarget_position_m = -0.01",
+            "task.retarget_position_m",
+        ),
+        (
+            "lost_timeout_s = 3.0",
+            "lost_timeout_s = 0.0",
+            "task.lost_timeout_s",
+        ),
+        (
+            "approach_lead_s = 0.78",
+            "approach_lead_s = -1.0",
+            "task.approach_lead_s",
+        ),
+        (
+            "joint_limit_margin_rad = 0.05",
+            "joint_limit_margin_rad = -0.05",
+            "daemon.joint_limit_margin_rad",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let e = PlannerConfig::from_toml(&text.replace(from, to))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key), "{to}: {e}");
+    }
     // The optimiser's h must match the replanning period.
     let mut c = PlannerConfig::from_toml(&text).unwrap();
     c.daemon.replan_period_s = 0.05;

@@ -33,6 +33,10 @@ fn variants_normalise() {
         Ok(grasp("green-block", None))
     );
     assert_eq!(parse("Please, take the cup!"), Ok(grasp("cup", None)));
+    assert_eq!(
+        parse("grasp the cup and put it in the box please please"),
+        Ok(grasp("cup", Some("box")))
+    );
     assert_eq!(parse("pick the drill"), Ok(grasp("drill", None)));
     assert_eq!(
         parse("grasp the orange block and place it on the red tray"),
