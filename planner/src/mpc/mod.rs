@@ -12,8 +12,11 @@
 //! waypoint index), `w1`, `w2`, `sigma`, `gamma`, `epsilon`.
 //!
 //! Per-joint separation (mp-trajopt.md §6): without the table constraint every cost and
-//! constraint is per joint, so the step is solved as seven one-joint SOCPs (on up to
-//! [`Params::threads`] threads) — the same optimum as the coupled SOCP at a fraction of the cost.
+//! constraint is per joint, so the step is solved as seven one-joint SOCPs — the same optimum as
+//! the coupled SOCP at a fraction of the cost — on the calling thread plus, with
+//! [`Params::threads`] > 1, one persistent worker thread (module `pool`: no spawn per step, joints
+//! claimed longest-first). A joint at rest on all its targets is not solved: its optimum is the
+//! rest trajectory, exactly (see `rest_is_optimal`).
 //! The table plane (TCP height `z(q) ≥ z_min`, linearised around the shifted previous plan with a
 //! penalised slack) couples the joints. It is switched on only where it can matter: when the
 //! linearisation trajectory comes within `activation_margin` of the plane, or when the decoupled
@@ -23,10 +26,13 @@
 //!
 //! Solvers are built once per structure (one per horizon length N, per joint, plus the coupled
 //! one) in [`Planner::new`] with presolve off, and every step only updates `q`, `b` (and `A`'s
-//! values for the table rows) in place (mp-trajopt.md §2.3). The returned samples are re-integrated
-//! from the solver's jerks with the exact FOH model (and the terminal rest restored by a
-//! minimum-norm jerk correction of solver-residual size), so they satisfy the discrete model to
-//! rounding and end exactly at rest.
+//! values for the table rows) in place (mp-trajopt.md §2.3); the per-joint right-hand sides are
+//! written into buffers kept from step to step. Clarabel's iterative refinement is off (half the
+//! solve time here, see [`SolverSettings::refine_max_iter`]). The returned samples are
+//! re-integrated from the solver's jerks with the exact FOH model, after a minimum-norm jerk
+//! correction of solver-residual size that restores the terminal rest and puts any sample that
+//! left its position box (tolerance box or joint limit) by solver residual back on the bound, so
+//! the samples satisfy the discrete model to rounding, end exactly at rest and meet the boxes.
 //!
 //! Guarantees: [`Planner::step`] never panics on its inputs; a failed or infeasible solve is
 //! reported as [`MpcError::Solve`] with its [`Outcome`] and the previous plan (which ends at rest)

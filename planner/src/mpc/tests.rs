@@ -263,3 +263,58 @@ fn hold_at_the_goal_needs_no_solve() {
         assert!(s.qd.iter().chain(&s.qdd).chain(&s.jerk).all(|v| *v == 0.0));
     }
 }
+
+/// The post-solve correction puts a sample that left its box by solver-residual size back on the
+/// bound, keeps the terminal rest, leaves u_0 and u_{N−1}, and changes the jerks only a little.
+#[test]
+fn correction_restores_a_slightly_violated_box() {
+    let (h, n) = (0.1, 12);
+    let x0 = [0.2, 0.3, -0.5];
+    let mut u: Vec<f64> = (0..n).map(|k| 2.0 * (k as f64 * 0.7).sin()).collect();
+    u[n - 1] = 0.0;
+    correct_plan(&mut u, x0, h, &[], &[]);
+    let mut q = Vec::new();
+    rollout(x0, &u, h, |_, x| q.push(x[0]));
+    // Boxes 1e-6 rad inside the current samples 1 and 6 (one from above, one from below).
+    let mut lo = vec![-10.0; n];
+    let mut hi = vec![10.0; n];
+    hi[1] = q[0] - 1e-6;
+    lo[6] = q[5] + 1e-6;
+    let before = u.clone();
+    correct_plan(&mut u, x0, h, &lo, &hi);
+    let mut states = Vec::new();
+    rollout(x0, &u, h, |_, x| states.push(x));
+    assert!(
+        (states[0][0] - hi[1]).abs() < 1e-12,
+        "{} vs {}",
+        states[0][0],
+        hi[1]
+    );
+    assert!(
+        (states[5][0] - lo[6]).abs() < 1e-12,
+        "{} vs {}",
+        states[5][0],
+        lo[6]
+    );
+    let last = states.last().unwrap();
+    assert!(last[1].abs() < 1e-12 && last[2].abs() < 1e-12, "{last:?}");
+    assert_eq!(u[0], before[0]);
+    assert_eq!(u[n - 1], 0.0);
+    let du = u
+        .iter()
+        .zip(&before)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(du < 0.1, "jerk change {du}");
+    // A violation far beyond solver residuals is not "repaired".
+    let mut far = u.clone();
+    let mut hi_far = vec![10.0; n];
+    hi_far[3] = states[2][0] - 1e-2;
+    correct_plan(&mut far, x0, h, &lo, &hi_far);
+    let d = far
+        .iter()
+        .zip(&u)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-9, "{d}");
+}
