@@ -3,7 +3,16 @@
 //!
 //! Cases: `first` = first step from rest (N = 20, no tolerance boxes); `mid` = a step in the
 //! middle of a waypoint motion (N = 20, waypoint box imposed); `mid_coupled` = the same step
-//! forced through the coupled 7-joint SOCP (table constraint active).
+//! forced through the coupled 7-joint SOCP (table constraint active); the other `mid_*` cases are
+//! single levers (one thread, loose tolerances, Clarabel's iterative refinement back on, no
+//! equilibration).
+//!
+//! Lever table: with `MPC_LEVERS='k=v,k=v;k=v…'` set (keys `gap`, `feas`, `rabs`, `rrel`, `rit`,
+//! `reg`, `eq`, `thr`: see `levers`), the bench instead replays every step of whole motions (the
+//! case above plus `MPC_MOTIONS` random ones, σ = `MPC_SIGMA`) for the defaults and each variant,
+//! and prints CPU per step, iterations, failures, the largest plan deviation and cost excess over a
+//! tight reference (gap 1e-10, refinement on) and the waypoint-box excess of the re-integrated
+//! plans.
 
 use criterion::{criterion_group, Criterion};
 use lbrgrasp_planner::mpc::{Params, Planner, PlannerState, Table};
@@ -151,8 +160,9 @@ fn motion(
     out
 }
 
-/// Lever table (run with `MPC_LEVERS=1`): per variant, CPU per step (one thread), iterations and
-/// the largest deviation of its plans from the reference plans over a whole motion.
+/// Lever table (run with `MPC_LEVERS` set, see the module docs; `MPC_REPS` replays every step that
+/// many times, `MPC_DEVS` lists the steps that deviate): per variant, CPU per step (one thread),
+/// iterations, failures and the deviation of its plans from the tight reference plans.
 fn levers() {
     let mut reference = Params::iiwa14();
     reference.threads = 1;
