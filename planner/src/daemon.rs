@@ -107,6 +107,21 @@ pub struct DaemonConfig {
     /// the controller's `supervisor.position_margin_deg` (2° = 0.035 rad), where it faults.
     #[serde(default = "default_joint_limit_margin_rad")]
     pub joint_limit_margin_rad: f64,
+    /// Lowest height in m (base frame) of the TCP point in every plan: the table top plus a
+    /// clearance (MP-TrajOpt's linearised table plane, `mpc::Table`).
+    #[serde(default = "default_table_tcp_z_min_m")]
+    pub table_tcp_z_min_m: f64,
+    /// The table rows are added to a plan whose TCP comes within this distance in m of
+    /// `table_tcp_z_min_m` (coupled solve; farther away the plane cannot be active).
+    #[serde(default = "default_table_activation_margin_m")]
+    pub table_activation_margin_m: f64,
+}
+
+fn default_table_tcp_z_min_m() -> f64 {
+    0.003
+}
+fn default_table_activation_margin_m() -> f64 {
+    0.02
 }
 
 fn default_joint_limit_margin_rad() -> f64 {
@@ -125,6 +140,8 @@ impl Default for DaemonConfig {
             max_solve_failures: 3,
             poll_s: 0.0005,
             joint_limit_margin_rad: default_joint_limit_margin_rad(),
+            table_tcp_z_min_m: default_table_tcp_z_min_m(),
+            table_activation_margin_m: default_table_activation_margin_m(),
         }
     }
 }
@@ -231,6 +248,15 @@ impl PlannerConfig {
         pos("daemon.at_rest_tol_rad_s", d.at_rest_tol_rad_s)?;
         pos("daemon.poll_s", d.poll_s)?;
         pos("daemon.joint_limit_margin_rad", d.joint_limit_margin_rad)?;
+        pos(
+            "daemon.table_activation_margin_m",
+            d.table_activation_margin_m,
+        )?;
+        if !d.table_tcp_z_min_m.is_finite() {
+            return Err(ConfigError::Invalid(
+                "daemon.table_tcp_z_min_m must be finite".into(),
+            ));
+        }
         if d.joint_limit_margin_rad > 0.5 {
             return Err(ConfigError::Invalid(
                 "daemon.joint_limit_margin_rad must be at most 0.5 rad".into(),
