@@ -73,9 +73,28 @@ test: fmt-check clippy nostd unit
 bench: setup
 	$(CARGO) bench --workspace
 
-# Coverage-guided fuzzing of the FRI decoders (libFuzzer) for FUZZ_SECONDS (default 60).
+# Coverage-guided fuzzing (libFuzzer) of every decoder of outside input: FRI datagrams, IPC
+# payloads and the planner daemon's receivers, trajectory segments and the controller's reference
+# manager, the command language, and the controller, planner, scene and mock-robot config loaders.
+# FUZZ_SECONDS per target (default 60), FUZZ_TARGETS="a b" for some; fails if any target crashes.
 fuzz: setup
 	bash fuzz/run.sh
+
+# Issue 8's soak: grasp after grasp on the full rig (objects x motions as in the campaign) with
+# faults drawn per trial (FRI loss 0-2 % each way, jitter <= 0.5 ms, vision outliers and dropout
+# bursts) for SOAK_MINUTES (default 30). Counts in target/hil/soak.json and
+# target/hil/soak-<SOAK_MINUTES>min/soak.txt; fails on any safety stop, FRI session loss or
+# process crash (grasp failures are counted, not fatal).
+.PHONY: soak
+SOAK_MINUTES ?= 30
+SOAK_SEED ?= 1
+soak: setup
+	$(CARGO) build --release $(RIG_BINS)
+	@mkdir -p target/hil
+	$(TARGET_DIR)/release/lbr-hil soak --minutes $(SOAK_MINUTES) --seed $(SOAK_SEED) --json \
+		--out target/hil/soak-$(SOAK_MINUTES)min --quality-window-ms $(HIL_QUALITY_WINDOW_MS) \
+		--bin-dir $(TARGET_DIR)/release --config-dir config > target/hil/soak.json; \
+		status=$$?; cat target/hil/soak-$(SOAK_MINUTES)min/soak.txt; exit $$status
 
 # Build release binaries and install them, config and systemd units on an RT host over ssh/rsync
 # (deploy/README.md "Running on a real iiwa"). Usage: make deploy HOST=user@rt-host [PREFIX=/opt/lbrgrasp]

@@ -19,7 +19,7 @@ fuzz_target!(|data: &[u8]| {
             params.h_s = cfg.daemon.replan_period_s;
             // The optimiser may refuse a period (its own validation); the daemon must not panic.
             if let Ok(opt) = MpcOptimizer::new(params) {
-                let kin = AnalyticIk::new(&cfg.tcp);
+                let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
                 if let Err(e) = Core::new(cfg, opt, kin) {
                     panic!("validated planner config refused by the daemon: {e}");
                 }

@@ -96,7 +96,7 @@ fn core() -> Core<NoSolve, AnalyticIk> {
         q: JointVector::zeros(),
         t0: RobotNs(0),
     };
-    let kin = AnalyticIk::new(&cfg.tcp);
+    let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     Core::new(cfg, opt, kin).expect("daemon core")
 }
 

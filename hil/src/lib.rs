@@ -12,6 +12,9 @@ pub mod rig;
 // Issue 8's fault campaign on the rig.
 pub mod faults;
 
+// Issue 8's soak: grasp after grasp on the rig with random faults.
+pub mod soak;
+
 // Mock FRI robot, its simulation and link faults; `lbr-hil` subcommands.
 pub mod cli;
 pub mod fault;

@@ -12,6 +12,7 @@ pub mod campaign;
 pub mod faults;
 pub mod mock_fri;
 pub mod run;
+pub mod soak;
 
 /// The hardware-in-the-loop rig of lbrgrasp.
 #[derive(Debug, Parser)]
@@ -33,6 +34,8 @@ pub enum Command {
     Campaign(campaign::Args),
     /// Issue 8's fault scenarios on the full rig; `{"scenarios":[…]}` with --json.
     Faults(faults::Args),
+    /// Grasp after grasp on the rig with random faults for --minutes; counts at the end.
+    Soak(soak::Args),
 }
 
 /// Run the parsed command line.
@@ -42,5 +45,6 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Run(a) => run::run(a),
         Command::Campaign(a) => campaign::run(a),
         Command::Faults(a) => faults::run(a),
+        Command::Soak(a) => soak::run(a),
     }
 }

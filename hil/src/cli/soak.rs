@@ -1,0 +1,132 @@
+//! `lbr-hil soak --minutes M [--seed S] [--json] [--bin-dir D] [--config-dir C]`: grasp after
+//! grasp on the full rig with random faults per trial ([`crate::soak`]). Progress per trial on
+//! stderr; the counts on stdout (JSON with `--json`), also in `<dir>/soak.{json,txt}`. Exit 0
+//! when the soak ran healthy (no safety stop, no FRI session loss, no process crash; grasp
+//! failures are counted, not fatal), 1 when it did not, 2 when it could not run.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::cli::run::stop_flag;
+use crate::rig::RigPaths;
+use crate::scene::MotionKind;
+use crate::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+
+/// Arguments of `soak`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Wall-time budget in minutes; a new trial starts while the elapsed time is below it.
+    #[arg(long)]
+    pub minutes: f64,
+    /// Seed of trial 0 (trial i uses seed + i for the scene, vision and faults).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print the counts as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Stop after this many trials even if time is left.
+    #[arg(long)]
+    pub max_trials: Option<usize>,
+    /// Motions to cycle through, comma-separated (default: all five, moving first).
+    #[arg(long, value_delimiter = ',')]
+    pub motions: Vec<String>,
+    /// Largest FRI datagram loss per direction in % (drawn 0..=this per trial).
+    #[arg(long, default_value_t = 2.0)]
+    pub max_loss_pct: f64,
+    /// Largest monitoring datagram jitter in ms (drawn 0..=this per trial).
+    #[arg(long, default_value_t = 0.5)]
+    pub max_jitter_ms: f64,
+    /// Soak folder (default: target/hil/soak-<unix seconds>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Longest time in s of one trial.
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
+    #[arg(long, default_value_t = 70)]
+    pub robot_priority: i32,
+    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`).
+    #[arg(long)]
+    pub quality_window_ms: Option<u32>,
+    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Folder of the configuration files (default: ./config).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+/// Runs `lbr-hil soak`.
+pub fn run(a: Args) -> ExitCode {
+    let usage = |why: &str| {
+        eprintln!("lbr-hil soak: {why}");
+        ExitCode::from(2)
+    };
+    if !(a.minutes.is_finite() && a.minutes > 0.0) {
+        return usage("--minutes must be > 0");
+    }
+    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) {
+        return usage("--timeout-s must be > 0");
+    }
+    if !((0.0..=100.0).contains(&a.max_loss_pct) && a.max_jitter_ms.is_finite())
+        || a.max_jitter_ms < 0.0
+    {
+        return usage("--max-loss-pct must be in 0..=100 and --max-jitter-ms ≥ 0");
+    }
+    if a.max_trials == Some(0) {
+        return usage("--max-trials must be ≥ 1");
+    }
+    let motions = if a.motions.is_empty() {
+        crate::campaign::MOTION_ORDER.to_vec()
+    } else {
+        match a
+            .motions
+            .iter()
+            .map(|m| m.parse::<MotionKind>())
+            .collect::<Result<Vec<_>, _>>()
+        {
+            Ok(m) => m,
+            Err(e) => return usage(&format!("--motions: {e}")),
+        }
+    };
+    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+        Ok(p) => p,
+        Err(e) => return usage(&e),
+    };
+    let spec = SoakSpec {
+        minutes: a.minutes,
+        max_trials: a.max_trials,
+        seed: a.seed,
+        motions,
+        faults: FaultRanges {
+            loss_pct_max: a.max_loss_pct,
+            jitter_ms_max: a.max_jitter_ms,
+            ..FaultRanges::default()
+        },
+        timeout_s: a.timeout_s,
+        dir: a
+            .out
+            .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
+        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        quality_window_ms: a.quality_window_ms,
+    };
+    let stop = stop_flag();
+    let mut progress = |line: &str| eprintln!("{line}");
+    match run_soak(&paths, &spec, &stop, &mut progress) {
+        Err(e) => usage(&e),
+        Ok(s) => {
+            eprint!("{}", s.text());
+            eprintln!("soak folder: {}", spec.dir.display());
+            if a.json {
+                println!("{}", s.to_json());
+            } else {
+                print!("{}", s.text());
+            }
+            if s.trials > 0 && s.healthy() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
