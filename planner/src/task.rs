@@ -114,6 +114,24 @@ pub struct TaskConfig {
     /// Largest extra lead in s (either sign) of the adaptation.
     #[serde(default = "default_lead_adapt_max_s")]
     pub lead_adapt_max_s: f64,
+    /// Intercept: an object moving faster than `intercept_min_speed_mps` is met where the
+    /// filter predicts it this many s ahead; that grasp point stays the goal (the arm arrives
+    /// there at rest, through the pre-grasp without stopping) while the object keeps heading
+    /// for it, and the gripper closes as it arrives. 0 = off (follow with the lead instead;
+    /// the default — experimental, see the issue notes).
+    #[serde(default = "default_intercept_time_s")]
+    pub intercept_time_s: f64,
+    /// Object speed in m/s from which it is intercepted rather than followed.
+    #[serde(default = "default_intercept_min_speed_mps")]
+    pub intercept_min_speed_mps: f64,
+    /// Distance in m by which the object's predicted path may miss the intercept point (and
+    /// it may be past it) before a new intercept point is chosen.
+    #[serde(default = "default_intercept_tol_m")]
+    pub intercept_tol_m: f64,
+    /// Largest object speed in m/s at which the jaws close on it from a TCP at rest (below the
+    /// gripper's relative-speed limit at contact).
+    #[serde(default = "default_intercept_close_speed_mps")]
+    pub intercept_close_speed_mps: f64,
 }
 
 fn default_close_tol_m() -> f64 {
@@ -136,12 +154,44 @@ fn default_lead_adapt_time_s() -> f64 {
 fn default_lead_adapt_max_s() -> f64 {
     0.6
 }
+fn default_intercept_time_s() -> f64 {
+    // Off: on the rig the meeting point was re-chosen nearly every frame (the filter's
+    // velocity direction wanders by more than `intercept_tol_m` over the distance ahead).
+    0.0
+}
+fn default_intercept_min_speed_mps() -> f64 {
+    0.03
+}
+fn default_intercept_tol_m() -> f64 {
+    0.01
+}
+fn default_intercept_close_speed_mps() -> f64 {
+    0.12
+}
 fn default_descend_tol_m() -> f64 {
     0.03
 }
 
 /// Largest aim-ahead displacement in m (a bad velocity estimate never throws the goal far).
 const MAX_LEAD_DISPLACEMENT_M: f64 = 0.15;
+/// The object position (m) the filter predicts `t_s` ahead, horizontally (second-order part
+/// capped like the lead's).
+fn predict_xy(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
+    let mut curve = obj.acceleration * (0.5 * t_s * t_s);
+    curve.z = 0.0;
+    if curve.norm() > MAX_CURVE_DISPLACEMENT_M {
+        curve *= MAX_CURVE_DISPLACEMENT_M / curve.norm();
+    }
+    let mut ahead = obj.velocity * t_s + curve;
+    ahead.z = 0.0;
+    if ahead.norm() > MAX_LEAD_DISPLACEMENT_M {
+        ahead *= MAX_LEAD_DISPLACEMENT_M / ahead.norm();
+    }
+    obj.position + ahead
+}
+
+/// TCP speed in m/s below which the TCP counts as waiting at rest for an intercepted object.
+const TCP_AT_REST_MPS: f64 = 0.02;
 /// Largest second-order (acceleration) part of the aim-ahead displacement in m.
 const MAX_CURVE_DISPLACEMENT_M: f64 = 0.04;
 /// Object speed in m/s below which the lead is not adapted (no direction to trail along).
@@ -161,6 +211,8 @@ impl TaskConfig {
             ("approach_lead_s", self.approach_lead_s),
             ("lead_adapt_time_s", self.lead_adapt_time_s),
             ("lead_adapt_max_s", self.lead_adapt_max_s),
+            ("intercept_time_s", self.intercept_time_s),
+            ("intercept_min_speed_mps", self.intercept_min_speed_mps),
         ];
         let positive = [
             ("retarget_position_m", self.retarget_position_m),
@@ -174,6 +226,8 @@ impl TaskConfig {
             ("grasp_close_tol_m", self.grasp_close_tol_m),
             ("grasp_close_speed_mps", self.grasp_close_speed_mps),
             ("descend_tol_m", self.descend_tol_m),
+            ("intercept_tol_m", self.intercept_tol_m),
+            ("intercept_close_speed_mps", self.intercept_close_speed_mps),
         ];
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -221,6 +275,10 @@ impl Default for TaskConfig {
             descend_tol_m: default_descend_tol_m(),
             lead_adapt_time_s: default_lead_adapt_time_s(),
             lead_adapt_max_s: default_lead_adapt_max_s(),
+            intercept_time_s: default_intercept_time_s(),
+            intercept_min_speed_mps: default_intercept_min_speed_mps(),
+            intercept_tol_m: default_intercept_tol_m(),
+            intercept_close_speed_mps: default_intercept_close_speed_mps(),
         }
     }
 }
@@ -390,6 +448,8 @@ pub struct Task {
     descending: bool,
     /// Figures behind the last closing decision (status text).
     note: String,
+    /// Object position (m) where the current intercept meets it, if intercepting.
+    intercept: Option<Vector3<f64>>,
     /// Extra lead in s from the adaptation, and when it was last updated.
     extra_lead_s: f64,
     lead_updated: Option<MonoNs>,
@@ -436,6 +496,7 @@ impl Task {
             q_pre: None,
             descending: false,
             note: String::new(),
+            intercept: None,
             extra_lead_s: 0.0,
             lead_updated: None,
             since: MonoNs(0),
@@ -489,6 +550,7 @@ impl Task {
         self.descending = false;
         self.extra_lead_s = 0.0;
         self.lead_updated = None;
+        self.intercept = None;
         self.lost_since = None;
         self.unreachable_since = None;
         self.enter(TaskState::Searching, now);
@@ -540,6 +602,7 @@ impl Task {
         obj: &PoseEstimate,
         q_near: &JointVector,
         lead_s: f64,
+        aim: Option<Vector3<f64>>,
     ) -> Result<(JointVector, JointVector, f64, Vector3<f64>), String> {
         let reference = match self.grasp_yaw {
             Some(y) => y,
@@ -565,7 +628,8 @@ impl Task {
         } else {
             lead
         };
-        let grasp_p = obj.position + lead + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let aim = aim.unwrap_or(obj.position + lead);
+        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
         let seed_pre = self.q_pre.unwrap_or(*q_near);
         let q_w = kin
@@ -605,9 +669,29 @@ impl Task {
         out: &mut TaskOutput,
         now: MonoNs,
     ) -> bool {
+        let speed = obj.velocity.xy().norm();
+        let intercepting =
+            self.cfg.intercept_time_s > 0.0 && speed >= self.cfg.intercept_min_speed_mps;
+        if !intercepting {
+            self.intercept = None;
+        }
+        if let Some(pi) = self
+            .intercept
+            .filter(|pi| intercepting && self.heading_for(obj, pi))
+        {
+            // The object is still on its way to the meeting point: the goal stands.
+            let _ = pi;
+            self.target = Some((obj.position, obj.euler.x));
+            return true;
+        }
+        let meet = intercepting.then(|| predict_xy(obj, self.cfg.intercept_time_s));
         let aimed = self
-            .approach_goal(kin, obj, q, self.lead_s())
-            .or_else(|_| self.approach_goal(kin, obj, q, 0.0));
+            .approach_goal(kin, obj, q, self.lead_s(), meet)
+            .or_else(|_| self.approach_goal(kin, obj, q, 0.0, None));
+        self.intercept = match (&aimed, meet) {
+            (Ok(_), Some(m)) => Some(m),
+            _ => None,
+        };
         match aimed {
             Ok((q_w, q_g, yaw, pre_p)) => {
                 self.unreachable_since = None;
@@ -638,7 +722,7 @@ impl Task {
     /// TCP is already down). An IK failure keeps the current goal: the jaws are closing anyway
     /// and the gripper's own check decides the grasp.
     fn track(&mut self, kin: &mut dyn Kinematics, obj: &PoseEstimate, q: &JointVector) -> bool {
-        match self.approach_goal(kin, obj, q, self.lead_s()) {
+        match self.approach_goal(kin, obj, q, self.lead_s(), self.intercept) {
             Ok((_, q_g, yaw, _)) => {
                 self.grasp_yaw = Some(yaw);
                 self.target = Some((obj.position, obj.euler.x));
@@ -676,9 +760,14 @@ impl Task {
         // Now and predicted: a TCP still catching up would satisfy the prediction alone (it
         // decelerates before it gets there).
         let err_now = tcp.translation.vector - grasp;
+        // Matched motion (following), or a TCP at rest that the object runs into (intercept:
+        // the object's own speed at contact stays below the gripper's limit).
+        let at_rest = v_tcp.norm() <= TCP_AT_REST_MPS;
+        let following = err_now.norm() <= 1.5 * self.cfg.grasp_close_tol_m
+            && rel.norm() <= self.cfg.grasp_close_speed_mps;
+        let meeting = at_rest && obj.velocity.norm() <= self.cfg.intercept_close_speed_mps;
         let ok = err.norm() <= self.cfg.grasp_close_tol_m
-            && err_now.norm() <= 1.5 * self.cfg.grasp_close_tol_m
-            && rel.norm() <= self.cfg.grasp_close_speed_mps
+            && (following || meeting)
             && yaw_err.abs() <= self.cfg.retarget_yaw_rad;
         if ok {
             let (t, o) = (tcp.translation.vector, obj.position);
@@ -703,6 +792,22 @@ impl Task {
     /// Why the last transition happened, for `planner/status` ("" when nothing to add).
     pub fn note(&self) -> &str {
         &self.note
+    }
+
+    /// Whether the object, moving on as the filter predicts, passes within `intercept_tol_m`
+    /// of the intercept point `pi` (m) and has not passed it by more than that.
+    fn heading_for(&self, obj: &PoseEstimate, pi: &Vector3<f64>) -> bool {
+        let v = obj.velocity.xy();
+        let speed = v.norm();
+        if speed <= f64::EPSILON {
+            return false;
+        }
+        let dir = v / speed;
+        let d = (pi - obj.position).xy();
+        let along = d.dot(&dir);
+        let cross = (d - dir * along).norm();
+        let tol = self.cfg.intercept_tol_m;
+        cross <= tol && along >= -tol && along <= speed * (self.cfg.intercept_time_s + 1.0)
     }
 
     /// Aim-ahead time in s: the configured lead plus the adapted extra lead.

@@ -294,6 +294,7 @@ fn unreachable_object_fails_with_reason() {
 /// 0.15 m, and an aimed point out of reach falls back to the estimate itself.
 #[test]
 fn moving_object_is_aimed_ahead() {
+    // Following (intercept off, the default).
     let (mut t, mut k) = started();
     let mut o = obj(0.5, 0.1, 0.0);
     o.velocity = Vector3::new(0.0, 0.08, 0.01);
@@ -505,4 +506,48 @@ fn retarget_only_on_a_fresh_measurement() {
         t.step(&mut k, &input(ms(30), Some(&drifted), false))
             .goal_changed
     );
+}
+
+/// Intercept: a moving object is met where it will be `intercept_time_s` ahead; that goal
+/// stands while the object heads for it, a new one is chosen when it deviates, and the jaws
+/// close from a TCP at rest as the object arrives.
+#[test]
+fn moving_object_is_intercepted() {
+    let cfg = TaskConfig {
+        intercept_time_s: 1.5,
+        ..TaskConfig::default()
+    };
+    let lead = cfg.intercept_time_s;
+    let mut t = Task::new(cfg, PLACE);
+    t.start("orange drill", PLACE, ms(0)).unwrap();
+    let mut k = FakeKin::default();
+    let mut o = obj(0.5, 0.0, 0.0);
+    o.velocity = Vector3::new(0.0, 0.08, 0.0);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let g = *t.goal().unwrap();
+    assert!((g.goal[1] - 0.08 * lead).abs() < 1e-12, "{g:?}");
+    assert!(g.waypoint.is_some());
+    // Moved 2 cm along its path: still heading for the meeting point → same goal.
+    let mut o2 = obj(0.5, 0.02, 0.0);
+    o2.velocity = o.velocity;
+    let out = t.step(&mut k, &input(ms(260), Some(&o2), false));
+    assert!(!out.goal_changed);
+    assert_eq!(t.goal().unwrap().version, g.version);
+    // Off its path by 3 cm: a new meeting point.
+    let mut o3 = obj(0.53, 0.04, 0.0);
+    o3.velocity = o.velocity;
+    let out = t.step(&mut k, &input(ms(510), Some(&o3), false));
+    assert!(out.goal_changed);
+    let g3 = t.goal().unwrap().goal;
+    assert!((g3[0] - 0.53).abs() < 1e-12 && (g3[1] - (0.04 + 0.08 * lead)).abs() < 1e-12);
+    // TCP at rest at the meeting point, the object 0.2 s × 0.08 m/s short of it: close.
+    let meet = JointVector::from_column_slice(&[g3[0], g3[1], g3[2], 0.0, 0.0, 0.0, 0.0]);
+    let mut o4 = obj(0.53, g3[1] - 0.08 * 0.2, 0.0);
+    o4.velocity = o.velocity;
+    let mut inp = input(ms(2000), Some(&o4), false);
+    inp.fresh = false;
+    inp.q_ref = meet;
+    let out = t.step(&mut k, &inp);
+    assert_eq!(*t.state(), TaskState::Grasp, "{}", t.note());
+    assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
 }
