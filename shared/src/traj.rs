@@ -428,6 +428,8 @@ impl Segment {
     /// positions, velocities and accelerations within `limits` at every sample and at three
     /// interior points of every interval, consecutive samples consistent with the FOH model, and
     /// the last sample at rest. Bounded cost (≤ 32 × 4 × 7 evaluations, a few µs); no allocation.
+    // `!(x <= tol)` on purpose: it is true for NaN, where `x > tol` is false.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     pub fn validate(&self, limits: &SegmentLimits) -> Result<(), SegmentError> {
         if self.id == 0 {
             return Err(SegmentError::ZeroId);
@@ -529,6 +531,8 @@ impl Segment {
 /// interval evaluation, whose jerk term grows with `h³`.
 pub const MAX_STEP_NS: u64 = 1_000_000_000;
 
+// `!(lo <= q && q <= hi)` on purpose: it is true for NaN.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn check_limits(s: &Sample, l: &SegmentLimits, k: usize) -> Result<(), SegmentError> {
     for (j, (((q, lo), hi), qd_max)) in
         s.q.iter()
