@@ -38,7 +38,15 @@ pub enum CycleError {
     /// The message decoded but carries a NaN or infinity in a joint array or the tracking
     /// performance; dropped before it touches any state (not answered, counted).
     NonFinite,
+    /// The message is a duplicate of, or up to [`REORDER_WINDOW`] older than, the last one
+    /// handled (link reordering or duplication): dropped, not answered, counted. Its answer
+    /// would be late anyway, and handling it would step the measured pose back in time.
+    OutOfOrder,
 }
+
+/// How far back (messages) a `sequenceCounter` still counts as reordered; a larger step back
+/// is a robot that restarted its counter and is accepted.
+pub const REORDER_WINDOW: u32 = 1000;
 
 impl CycleError {
     /// Reason code: the FRI codec's code (+1000 for encode errors).
@@ -47,6 +55,7 @@ impl CycleError {
             Self::Decode(e) => e.code(),
             Self::Encode(e) => e.code().saturating_add(1000),
             Self::NonFinite => 2000,
+            Self::OutOfOrder => 2001,
         }
     }
 }
@@ -67,6 +76,8 @@ pub struct Controller {
     stopping: bool,
     decode_errors: u64,
     non_finite_inputs: u64,
+    out_of_order_inputs: u64,
+    last_sequence: Option<u32>,
     last_reference: Reference,
     last_command_torque: Joints,
     /// Joint position sent in the last commanding reply, rad (slew-limit origin).
@@ -92,6 +103,8 @@ impl Controller {
             stopping: false,
             decode_errors: 0,
             non_finite_inputs: 0,
+            out_of_order_inputs: 0,
+            last_sequence: None,
             last_reference: Reference::default(),
             last_command_torque: [0.0; 7],
             last_command_position: [0.0; 7],
@@ -125,6 +138,14 @@ impl Controller {
             self.non_finite_inputs += 1;
             return Err(CycleError::NonFinite);
         }
+        if let Some(last) = self.last_sequence {
+            let back = last.wrapping_sub(m.sequence_counter);
+            if back < REORDER_WINDOW {
+                self.out_of_order_inputs += 1;
+                return Err(CycleError::OutOfOrder);
+            }
+        }
+        self.last_sequence = Some(m.sequence_counter);
         self.on_monitoring(&m, segment, tx)
     }
 
@@ -354,6 +375,11 @@ impl Controller {
     /// Datagrams that decoded but carried a NaN or infinity (dropped, not answered).
     pub fn non_finite_inputs(&self) -> u64 {
         self.non_finite_inputs
+    }
+
+    /// Duplicated or reordered monitoring messages (dropped, not answered).
+    pub fn out_of_order_inputs(&self) -> u64 {
+        self.out_of_order_inputs
     }
 
     /// Robot clock jumps seen.

@@ -121,3 +121,57 @@ fn commanded_position_is_slew_limited_when_the_hold_jumps() {
     // The measured step also trips the velocity check (a fault hold, which re-anchors at the
     // measured pose the same way): the slew limit holds for both.
 }
+
+/// Link reordering and duplication (issue 8 scenario 3, jitter): a monitoring message older
+/// than the last one handled, or the same one again, is dropped and counted — handling it would
+/// step the measured pose back in time (a velocity spike) — while a robot that restarts its
+/// counter is followed.
+#[test]
+fn reordered_and_duplicated_monitoring_is_dropped() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    for _ in 0..20 {
+        cycle(&mut robot, &mut ctrl, None);
+    }
+    let mut rx = [0u8; MAX_DATAGRAM_LEN];
+    let mut tx = [0u8; MAX_DATAGRAM_LEN];
+    // Message k is held back, k+1 arrives first, then k.
+    let n_k = robot.datagram(&mut rx);
+    let old = rx;
+    robot.step(None);
+    let c = cycle(&mut robot, &mut ctrl, None).expect("k+1 answered");
+    let qd_before = ctrl.state().qd;
+    assert_eq!(
+        ctrl.on_datagram(&old[..n_k], None, &mut tx),
+        Err(CycleError::OutOfOrder)
+    );
+    assert_eq!(CycleError::OutOfOrder.code(), 2001);
+    assert_eq!(
+        ctrl.state().qd,
+        qd_before,
+        "the old message did not reach the estimate"
+    );
+    // A duplicate of the last handled message.
+    robot.seq = robot.seq.wrapping_sub(1);
+    let n = robot.datagram(&mut rx);
+    assert_eq!(
+        ctrl.on_datagram(&rx[..n], None, &mut tx),
+        Err(CycleError::OutOfOrder)
+    );
+    robot.seq = robot.seq.wrapping_add(1);
+    assert_eq!(ctrl.out_of_order_inputs(), 2);
+    assert!(c.joint_torque.is_some());
+    // Control goes on; a counter restart (far back) is accepted.
+    for _ in 0..10 {
+        cycle(&mut robot, &mut ctrl, None).expect("answered");
+    }
+    robot.seq = robot.seq.wrapping_add(5000);
+    cycle(&mut robot, &mut ctrl, None).expect("a jump forward is accepted");
+    robot.seq = 0;
+    for _ in 0..10 {
+        cycle(&mut robot, &mut ctrl, None).expect("answered after a counter restart");
+    }
+    assert_eq!(ctrl.out_of_order_inputs(), 2);
+    assert_eq!(ctrl.fault(), None);
+}

@@ -138,6 +138,8 @@ pub struct Summary {
     pub decode_errors: u64,
     /// Datagrams that decoded but carried NaN/Inf (dropped, not answered).
     pub non_finite: u64,
+    /// Duplicated or reordered monitoring messages (dropped, not answered).
+    pub out_of_order: u64,
     /// Receive timeouts.
     pub timeouts: u64,
     /// The final state sample.
@@ -156,7 +158,7 @@ impl Summary {
         let s = &self.last_state;
         let mut out = format!(
             "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} non_finite_dropped={} \
-             timeouts={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
+             out_of_order_dropped={} timeouts={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
              supervisor_flags={:#x} stopped_at_rest={}\n",
             self.rt,
             self.received,
@@ -164,6 +166,7 @@ impl Summary {
             self.foreign,
             self.decode_errors,
             self.non_finite,
+            self.out_of_order,
             self.timeouts,
             self.segments_in,
             self.states_out,
@@ -301,7 +304,10 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                     held.as_ref().map(|m| &m.segment),
                     &mut tx,
                 );
-                if !matches!(reply, Err(CycleError::Decode(_) | CycleError::NonFinite)) {
+                if !matches!(
+                    reply,
+                    Err(CycleError::Decode(_) | CycleError::NonFinite | CycleError::OutOfOrder)
+                ) {
                     held = None;
                 }
                 if let Ok(Some(len)) = reply {
@@ -338,6 +344,7 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                 foreign: sock.foreign(),
                 decode_errors: ctrl.decode_errors(),
                 non_finite: ctrl.non_finite_inputs(),
+                out_of_order: ctrl.out_of_order_inputs(),
                 timeouts,
                 last_state: *ctrl.state(),
                 stopped_at_rest: ctrl.is_at_rest(),
