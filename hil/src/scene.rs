@@ -268,7 +268,7 @@ impl Default for SceneConfig {
                 y_m: [-0.8, 0.8],
             },
             workspace: WorkspaceConfig {
-                x_m: [0.40, 0.65],
+                x_m: [0.44, 0.66],
                 y_m: [-0.30, 0.30],
             },
             place: PlaceConfig {

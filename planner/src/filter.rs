@@ -145,6 +145,8 @@ pub struct PoseEstimate {
     pub acceleration: Vector3<f64>,
     /// ZYX Euler angles `[ψ, φ, θ]` (yaw, pitch, roll) in rad, each wrapped to (−π, π].
     pub euler: Vector3<f64>,
+    /// Rates of the Euler angles in rad/s.
+    pub euler_rate: Vector3<f64>,
     /// Orientation as unit quaternion.
     pub orientation: UnitQuaternion<f64>,
     /// Time in s since the last accepted measurement's capture.
@@ -418,6 +420,7 @@ impl PoseFilter {
             velocity: Vector3::new(x[3], x[4], x[5]),
             acceleration: Vector3::new(x[6], x[7], x[8]),
             euler,
+            euler_rate: Vector3::new(x[12], x[13], x[14]),
             orientation: from_euler_zyx(&euler),
             age_s: age_s.max(0.0),
             std_position: ((p[(0, 0)] + p[(1, 1)] + p[(2, 2)]) / 3.0).sqrt(),

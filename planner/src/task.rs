@@ -190,6 +190,8 @@ fn predict_xy(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
     obj.position + ahead
 }
 
+/// Largest aim-ahead yaw in rad.
+const MAX_LEAD_YAW_RAD: f64 = 0.5;
 /// TCP speed in m/s below which the TCP counts as waiting at rest for an intercepted object.
 const TCP_AT_REST_MPS: f64 = 0.02;
 /// Largest second-order (acceleration) part of the aim-ahead displacement in m.
@@ -608,8 +610,11 @@ impl Task {
             Some(y) => y,
             None => tcp_yaw(&kin.fk(q_near)),
         };
+        // The yaw aimed ahead like the position (a turntable turns the object as it carries
+        // it), capped: a noisy rate must not swing the wrist.
+        let turn = (obj.euler_rate.x * lead_s).clamp(-MAX_LEAD_YAW_RAD, MAX_LEAD_YAW_RAD);
         let yaw = fold_yaw(
-            obj.euler.x + self.cfg.grasp_yaw_offset_rad,
+            obj.euler.x + turn + self.cfg.grasp_yaw_offset_rad,
             reference,
             self.cfg.symmetric_gripper,
         );
@@ -744,9 +749,9 @@ impl Task {
         obj: &PoseEstimate,
         input: &TaskInput<'_>,
     ) -> bool {
-        let Some(yaw) = self.grasp_yaw else {
+        if self.grasp_yaw.is_none() {
             return false;
-        };
+        }
         // TCP velocity by a forward difference of the reference over 10 ms (m/s).
         const DT_S: f64 = 0.01;
         let tcp = kin.fk(&input.q_ref);
@@ -756,7 +761,13 @@ impl Task {
         let grasp = obj.position + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let err = (tcp.translation.vector + v_tcp * lead) - (grasp + obj.velocity * lead);
         let rel = v_tcp - obj.velocity;
-        let yaw_err = fold_yaw(tcp_yaw(&tcp), yaw, self.cfg.symmetric_gripper) - yaw;
+        // Against the object's yaw at contact (not the last target's: a turning object has
+        // moved on since).
+        let yaw_at_contact = obj.euler.x
+            + (obj.euler_rate.x * lead).clamp(-MAX_LEAD_YAW_RAD, MAX_LEAD_YAW_RAD)
+            + self.cfg.grasp_yaw_offset_rad;
+        let yaw_err =
+            fold_yaw(tcp_yaw(&tcp), yaw_at_contact, self.cfg.symmetric_gripper) - yaw_at_contact;
         // Now and predicted: a TCP still catching up would satisfy the prediction alone (it
         // decelerates before it gets there).
         let err_now = tcp.translation.vector - grasp;

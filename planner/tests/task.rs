@@ -50,6 +50,7 @@ fn obj(x: f64, y: f64, yaw: f64) -> PoseEstimate {
         velocity: Vector3::zeros(),
         acceleration: Vector3::zeros(),
         euler,
+        euler_rate: Vector3::zeros(),
         orientation: from_euler_zyx(&euler),
         age_s: 0.0,
         std_position: 0.001,
