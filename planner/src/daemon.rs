@@ -35,6 +35,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
+/// `supervisor_flags` bit of `controller/state` set while a fault is latched (the controller's
+/// `supervisor::flags::FAULTED`).
+const FAULTED_FLAG: u32 = 1 << 31;
+
 /// Controller trajectory time in ns (robot clock).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Default)]
 pub struct RobotNs(pub u64);
@@ -641,8 +645,19 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 }
             }
         }
+        let newly_faulted = s.supervisor_flags & FAULTED_FLAG != 0
+            && self
+                .ctrl
+                .is_none_or(|c| c.supervisor_flags & FAULTED_FLAG == 0);
         self.ctrl = Some(*s);
         self.ctrl_rx = now;
+        if newly_faulted && !self.task.state().is_terminal() {
+            // The controller holds where the fault caught it and refuses nothing, but the task
+            // cannot go on: say so now instead of waiting for a motion that will not happen.
+            let q = JointVector::from(s.q_d);
+            self.task
+                .fail(FailReason::ControllerFault(s.supervisor_flags), &q, now);
+        }
     }
 
     /// Where to hold: the start of the next plan if planning, else the controller's reference.

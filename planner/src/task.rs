@@ -298,6 +298,8 @@ pub enum FailReason {
     PlannerError(String),
     /// No controller state.
     ControllerLost,
+    /// The controller's supervisor latched a fault (its `supervisor_flags`): it holds, damped.
+    ControllerFault(u32),
     /// Stopped by command.
     Cancelled,
 }
@@ -310,7 +312,7 @@ impl FailReason {
             Self::ObjectLost => FailureCode::ObjectLost,
             Self::Unreachable(_) => FailureCode::Unreachable,
             Self::PlannerError(_) => FailureCode::PlannerError,
-            Self::ControllerLost => FailureCode::ControllerLost,
+            Self::ControllerLost | Self::ControllerFault(_) => FailureCode::ControllerLost,
             Self::Cancelled => FailureCode::Cancelled,
         }
     }
@@ -324,6 +326,10 @@ impl std::fmt::Display for FailReason {
             Self::Unreachable(w) => write!(f, "unreachable: {w}"),
             Self::PlannerError(w) => write!(f, "planner error: {w}"),
             Self::ControllerLost => f.write_str("no controller state"),
+            Self::ControllerFault(flags) => write!(
+                f,
+                "controller fault (supervisor flags {flags:#010x}): it holds, damped"
+            ),
             Self::Cancelled => f.write_str("cancelled"),
         }
     }

@@ -3,7 +3,7 @@
 
 use lbrgrasp_planner::daemon::{Core, Outbox, PlannerConfig};
 use lbrgrasp_planner::filter::MonoNs;
-use lbrgrasp_planner::task::{tcp_yaw, top_down, Kinematics};
+use lbrgrasp_planner::task::{tcp_yaw, top_down, FailReason, Kinematics, TaskState};
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::msg::*;
 use lbrgrasp_shared::traj::{Segment, SpliceTolerance};
@@ -41,6 +41,7 @@ struct Rig {
     active: Option<Segment>,
     pending: Option<Segment>,
     rejections: u64,
+    flags: u32,
     seen: Vec<Segment>,
     status: Vec<PlannerStatus>,
 }
@@ -61,6 +62,7 @@ impl Rig {
             active: None,
             pending: None,
             rejections: 0,
+            flags: 0,
             seen: vec![],
             status: vec![],
         }
@@ -85,6 +87,9 @@ impl Rig {
                 q_d: q,
                 qd_d: qd,
                 rejections: self.rejections,
+                active_segment_id: self.active.map_or(0, |s| s.id),
+                pending_segment_id: self.pending.map_or(0, |s| s.id),
+                supervisor_flags: self.flags,
                 ..ControllerState::default()
             },
             MonoNs(now_ns),
@@ -285,6 +290,56 @@ fn rejection_replans_the_same_t0() {
     assert!(s.id > rejected.id);
     r.accept(s, t);
     assert_eq!(r.core.counters().controller_rejections, 1);
+}
+
+/// A rejection counted while the controller holds our last segment was someone else's (a
+/// second publisher on controller/segment): nothing is re-planned, the chain goes on.
+#[test]
+fn foreign_rejection_does_not_rewind() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    let mut t = 0;
+    let accepted = loop {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+        if let Some(s) = r.tick(t) {
+            r.accept(s, t);
+            if t > 300 * MS {
+                break s;
+            }
+        }
+        t += 5 * MS;
+    };
+    r.rejections += 1;
+    let t = t + 5 * MS;
+    let next = r.tick(t);
+    assert!(
+        next.is_none_or(|s| s.t0_ns != accepted.t0_ns),
+        "re-planned an accepted t0"
+    );
+    assert_eq!(r.pending.map(|s| s.id), Some(accepted.id));
+    assert_eq!(r.core.counters().controller_rejections, 1);
+}
+
+/// A latched supervisor fault in controller/state fails the task at once with the flags in
+/// the reason (the controller holds, damped), instead of waiting for a motion that never comes.
+#[test]
+fn controller_fault_fails_the_task_with_its_flags() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 300 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    assert!(!r.core.task().state().is_terminal());
+    r.flags = (1 << 31) | (1 << 4);
+    r.tick(300 * MS);
+    match r.core.task().state() {
+        TaskState::Failed(FailReason::ControllerFault(f)) => assert_eq!(*f, r.flags),
+        s => panic!("{s:?}"),
+    }
 }
 
 #[test]
