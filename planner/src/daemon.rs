@@ -649,6 +649,12 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             && self
                 .ctrl
                 .is_none_or(|c| c.supervisor_flags & FAULTED_FLAG == 0);
+        // Segment ids must exceed every id the controller has seen: a restarted planner (or a
+        // restarted chain) continues above the controller's, never from 1.
+        let seen = s.active_segment_id.max(s.pending_segment_id);
+        if seen >= self.next_id {
+            self.next_id = seen.saturating_add(1);
+        }
         self.ctrl = Some(*s);
         self.ctrl_rx = now;
         if newly_faulted && !self.task.state().is_terminal() {

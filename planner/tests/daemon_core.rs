@@ -322,6 +322,27 @@ fn foreign_rejection_does_not_rewind() {
     assert_eq!(r.core.counters().controller_rejections, 1);
 }
 
+/// A planner (re)started next to a controller that already ran segments numbers its own above
+/// the controller's ids (the controller refuses ids that do not increase).
+#[test]
+fn segment_ids_continue_above_the_controllers() {
+    let mut r = Rig::new();
+    r.active = Some(Segment::hold(500, 0, Q0));
+    r.command(1, "grasp the plier", 0);
+    let mut t = 0;
+    let first = loop {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+        if let Some(s) = r.tick(t) {
+            break s;
+        }
+        t += 5 * MS;
+        assert!(t < 2_000 * MS, "no segment");
+    };
+    assert!(first.id > 500, "id {}", first.id);
+}
+
 /// A latched supervisor fault in controller/state fails the task at once with the flags in
 /// the reason (the controller holds, damped), instead of waiting for a motion that never comes.
 #[test]
