@@ -200,7 +200,8 @@ pub struct ControllerExit {
     pub rejections: u64,
     /// Reason code of the last rejection (0 = none; 100 = not accepting, e.g. fault hold).
     pub last_rejection: u64,
-    /// Supervisor fault flags at the end (0 = healthy).
+    /// Supervisor word at exit (flags, latched fault code in bits 16..24); the rig's own stop
+    /// sets some, so it is informative only, not a fault count.
     pub supervisor_flags: u64,
     /// Whether the arm was at rest when the controller ended.
     pub stopped_at_rest: bool,
@@ -316,6 +317,8 @@ pub struct SoakTrial {
     pub controller: Option<ControllerExit>,
     /// Segments the controller rejected (its exit summary, else its last state).
     pub segments_rejected: u64,
+    /// First supervisor flags the controller reported during the run (rig `supervisor` event).
+    pub supervisor_during_run: Option<String>,
     /// Commands the mock robot found invalid.
     pub robot_invalid_commands: u64,
     /// Largest `max_i |q_i − q_d,i|` over the trace in rad.
@@ -357,7 +360,8 @@ pub struct SoakSummary {
     pub robot_invalid_commands: u64,
     /// Largest tracking error in rad of any trial.
     pub max_tracking_error_rad: f64,
-    /// Trials whose controller ended with supervisor fault flags set (a fault hold).
+    /// Trials in which the controller reported supervisor flags during the run (the rig's
+    /// `supervisor` events from `controller/state`, before the rig stopped anything).
     pub supervisor_fault_trials: usize,
     /// Fault ranges drawn from.
     pub fault_ranges: Option<FaultRanges>,
@@ -388,8 +392,8 @@ impl SoakSummary {
         self.process_crashes += usize::from(t.crash.is_some());
         if let Some(c) = t.controller {
             self.controller_rejected_datagrams += c.decode_errors + c.foreign_dropped;
-            self.supervisor_fault_trials += usize::from(c.supervisor_flags != 0);
         }
+        self.supervisor_fault_trials += usize::from(t.supervisor_during_run.is_some());
         self.controller_rejected_segments += t.segments_rejected;
         self.robot_invalid_commands += t.robot_invalid_commands;
         self.max_tracking_error_rad = self.max_tracking_error_rad.max(t.max_tracking_error_rad);
@@ -407,7 +411,7 @@ impl SoakSummary {
             "soak: {} trials in {:.1} min (budget {} min, seed {}): grasped {}, placed {}, \
              succeeded {}\n  safety stops {}, FRI session losses {}, process crashes {}\n  \
              controller rejected datagrams {}, rejected segments {}, robot invalid commands {}\n  \
-             controller supervisor fault holds {}, max tracking error {:.4} rad\n",
+             trials with supervisor flags during the run {}, max tracking error {:.4} rad\n",
             self.trials,
             self.elapsed_s / 60.0,
             self.minutes,
@@ -499,6 +503,12 @@ pub fn soak_trial(
         segments_rejected: controller.map_or(r.controller_rejections, |c| {
             c.rejections.max(r.controller_rejections)
         }),
+        supervisor_during_run: r
+            .record
+            .events
+            .iter()
+            .find(|e| e.kind == "supervisor")
+            .map(|e| e.detail.clone()),
         robot_invalid_commands: r.robot.invalid_commands,
         max_tracking_error_rad: r
             .record
@@ -575,7 +585,7 @@ pub fn run_soak(
         let st = soak_trial(i, &name, faults, &r, &out_dir);
         progress(&format!(
             "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
-             crash={} datagrams_rejected={} segments_rejected={} supervisor_flags={} \
+             crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
              max_tracking={:.4} rad wall={:.1}s{}",
             i + 1,
             if st.succeeded { "OK  " } else { "FAIL" },
@@ -588,8 +598,7 @@ pub fn run_soak(
                 .map_or("?".into(), |c| (c.decode_errors + c.foreign_dropped)
                     .to_string()),
             st.segments_rejected,
-            st.controller
-                .map_or("?".into(), |c| format!("{:#x}", c.supervisor_flags)),
+            st.supervisor_during_run.as_deref().unwrap_or("none"),
             st.max_tracking_error_rad,
             st.wall_s,
             st.failure
@@ -793,6 +802,7 @@ mod tests {
                 stopped_at_rest: true,
             }),
             segments_rejected: 4,
+            supervisor_during_run: stop.then(|| "fault flags 0x4".to_string()),
             robot_invalid_commands: 0,
             max_tracking_error_rad: if ok { 0.01 } else { 0.02 },
             wall_s: 10.0,
@@ -806,9 +816,10 @@ mod tests {
         assert_eq!(s.controller_rejected_datagrams, 6);
         assert_eq!(s.controller_rejected_segments, 8);
         assert_eq!(s.max_tracking_error_rad, 0.02);
-        assert_eq!(s.supervisor_fault_trials, 2);
+        assert_eq!(s.supervisor_fault_trials, 0);
         s.add(trial(false, true, Some("safety stop of the robot")));
         assert!(!s.healthy());
+        assert_eq!(s.supervisor_fault_trials, 1);
         let j: serde_json::Value = serde_json::from_str(&s.to_json()).expect("json");
         assert_eq!(j["trials"], 3);
         assert_eq!(j["safety_stops"], 1);
