@@ -196,6 +196,10 @@ pub struct ControllerExit {
     pub decode_errors: u64,
     /// Datagrams dropped for a foreign source.
     pub foreign_dropped: u64,
+    /// Datagrams that decoded but carried NaN/Inf (0 if the controller does not report it).
+    pub non_finite_dropped: u64,
+    /// Datagrams dropped as older than one already answered (0 if not reported).
+    pub out_of_order_dropped: u64,
     /// Segments rejected.
     pub rejections: u64,
     /// Reason code of the last rejection (0 = none; 100 = not accepting, e.g. fault hold).
@@ -205,6 +209,16 @@ pub struct ControllerExit {
     pub supervisor_flags: u64,
     /// Whether the arm was at rest when the controller ended.
     pub stopped_at_rest: bool,
+}
+
+impl ControllerExit {
+    /// Datagrams the controller dropped for any reason (decode, foreign source, NaN, order).
+    pub fn datagrams_dropped(&self) -> u64 {
+        self.decode_errors
+            + self.foreign_dropped
+            + self.non_finite_dropped
+            + self.out_of_order_dropped
+    }
 }
 
 /// Parses the controller's exit summary out of its stderr text; `None` if there is none (the
@@ -221,6 +235,8 @@ pub fn parse_controller_exit(text: &str) -> Option<ControllerExit> {
     Some(ControllerExit {
         decode_errors: num("decode_errors")?,
         foreign_dropped: num("foreign_dropped")?,
+        non_finite_dropped: num("non_finite_dropped").unwrap_or(0),
+        out_of_order_dropped: num("out_of_order_dropped").unwrap_or(0),
         rejections: num("rejections")?,
         last_rejection: num("last_rejection").unwrap_or(0),
         supervisor_flags: field("supervisor_flags")
@@ -352,7 +368,7 @@ pub struct SoakSummary {
     pub session_losses: u64,
     /// Trials with a crashed or hung process.
     pub process_crashes: usize,
-    /// Datagrams the controller dropped (decode errors + foreign source).
+    /// Datagrams the controller dropped (decode errors, foreign source, NaN, out of order).
     pub controller_rejected_datagrams: u64,
     /// Segments the controller rejected.
     pub controller_rejected_segments: u64,
@@ -391,7 +407,7 @@ impl SoakSummary {
         self.session_losses += t.session_losses;
         self.process_crashes += usize::from(t.crash.is_some());
         if let Some(c) = t.controller {
-            self.controller_rejected_datagrams += c.decode_errors + c.foreign_dropped;
+            self.controller_rejected_datagrams += c.datagrams_dropped();
         }
         self.supervisor_fault_trials += usize::from(t.supervisor_during_run.is_some());
         self.controller_rejected_segments += t.segments_rejected;
@@ -595,8 +611,7 @@ pub fn run_soak(
             st.session_losses,
             st.crash.as_deref().unwrap_or("no"),
             st.controller
-                .map_or("?".into(), |c| (c.decode_errors + c.foreign_dropped)
-                    .to_string()),
+                .map_or("?".into(), |c| c.datagrams_dropped().to_string()),
             st.segments_rejected,
             st.supervisor_during_run.as_deref().unwrap_or("none"),
             st.max_tracking_error_rad,
@@ -705,7 +720,7 @@ mod tests {
     #[test]
     fn controller_exit_summary_is_parsed() {
         let text = "lbr-controller: up\nlbr-controller summary: rt ok\n  received=1000 sent=998 \
-                    foreign_dropped=3 decode_errors=17 timeouts=2 segments_in=40 states_out=200 \
+                    foreign_dropped=3 decode_errors=17 out_of_order_dropped=4 timeouts=2 segments_in=40 states_out=200 \
                     cycles=1000 active_segment=40 rejections=5 last_rejection=11 \
                     supervisor_flags=0x0 stopped_at_rest=true\nlatency …\n";
         let c = parse_controller_exit(text).expect("summary");
@@ -714,6 +729,8 @@ mod tests {
             ControllerExit {
                 decode_errors: 17,
                 foreign_dropped: 3,
+                non_finite_dropped: 0,
+                out_of_order_dropped: 4,
                 rejections: 5,
                 last_rejection: 11,
                 supervisor_flags: 0,
@@ -796,6 +813,8 @@ mod tests {
             controller: Some(ControllerExit {
                 decode_errors: 2,
                 foreign_dropped: 1,
+                non_finite_dropped: 1,
+                out_of_order_dropped: 0,
                 rejections: 4,
                 last_rejection: 12,
                 supervisor_flags: 0x4,
@@ -813,7 +832,7 @@ mod tests {
         assert!(s.healthy());
         assert_eq!((s.trials, s.grasped, s.placed, s.succeeded), (2, 1, 1, 1));
         assert_eq!(s.failures_by_reason.get("grasp missed (TooFast)"), Some(&1));
-        assert_eq!(s.controller_rejected_datagrams, 6);
+        assert_eq!(s.controller_rejected_datagrams, 8);
         assert_eq!(s.controller_rejected_segments, 8);
         assert_eq!(s.max_tracking_error_rad, 0.02);
         assert_eq!(s.supervisor_fault_trials, 0);

@@ -125,15 +125,16 @@ fn one_static_trial_soak_is_healthy_and_counted() {
     assert_eq!(t["object"], "orange drill");
     // The controller ended with its exit summary, and the counts come from it.
     assert!(t["controller"].is_object(), "no controller summary: {t}");
-    assert_eq!(
-        json["controller_rejected_datagrams"],
-        t["controller"]["decode_errors"]
-            .as_u64()
-            .unwrap_or(u64::MAX)
-            + t["controller"]["foreign_dropped"]
-                .as_u64()
-                .unwrap_or(u64::MAX)
-    );
+    let dropped: u64 = [
+        "decode_errors",
+        "foreign_dropped",
+        "non_finite_dropped",
+        "out_of_order_dropped",
+    ]
+    .iter()
+    .map(|k| t["controller"][*k].as_u64().expect("count"))
+    .sum();
+    assert_eq!(json["controller_rejected_datagrams"], dropped);
     let err = json["max_tracking_error_rad"].as_f64().expect("tracking");
     assert!(
         err.is_finite() && err > 0.0 && err < 0.1,
