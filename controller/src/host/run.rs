@@ -254,12 +254,16 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
         let _ = (writer, consumer);
     }
 
+    const RT_STACK_BYTES: usize = 8 * 1024 * 1024;
     let stop_timeout = Duration::from_secs_f64(settings.stop_timeout_s);
     let opts_rt = opts.clone();
     let rt_counters = counters.clone();
     let rt_thread = std::thread::Builder::new()
         .name("fri-rt".into())
-        .stack_size(2 * rt::PREFAULT_STACK_BYTES)
+        // Unoptimised builds keep copies of the segment slot (~22 KB each) on the stack in the
+        // cycle: 512 KB overflowed there. 8 MiB is plenty for both; mlockall locks it, the
+        // first 256 KB are pre-faulted explicitly.
+        .stack_size(RT_STACK_BYTES)
         .spawn(move || -> Result<Summary, String> {
             rt::make_current_thread_rt(opts_rt.rt, opts_rt.priority, opts_rt.cpu, &mut report)?;
             let mut ctrl = Box::new(Controller::new(&cfg, &model));

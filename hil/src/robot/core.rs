@@ -471,7 +471,16 @@ impl RobotCore {
                 .active_command
                 .and_then(|c| c.joint_position)
                 .unwrap_or_else(|| arr(&self.q_hold));
-            let dt = self.receive_period().as_secs_f64() * self.cfg.session.position_step_margin;
+            // The step is judged per robot period since the command it follows: a reply lost
+            // (or dropped as late) in between is not a jump of two periods (at most 10 count).
+            let periods = self.active_command.map_or(1, |a| {
+                c.reflected_sequence_counter
+                    .wrapping_sub(a.reflected_sequence_counter)
+                    .clamp(1, 10)
+            });
+            let dt = self.receive_period().as_secs_f64()
+                * self.cfg.session.position_step_margin
+                * f64::from(periods);
             let vmax = self.base_model.velocity_limits();
             if p.iter()
                 .zip(prev.iter())
