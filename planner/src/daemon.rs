@@ -103,7 +103,8 @@ pub struct DaemonConfig {
     pub at_goal_tol_rad: f64,
     /// Reference joint speed (rad/s, max over joints) below which the robot counts as at rest.
     pub at_rest_tol_rad_s: f64,
-    /// Consecutive optimiser failures after which the task fails.
+    /// Consecutive optimiser failures after which the task fails (a failed solve is retried
+    /// half a period later, so 3 span about 0.1 s at the default period).
     pub max_solve_failures: u32,
     /// Idle sleep of the loop in s (poll interval of the subscribers).
     pub poll_s: f64,
@@ -364,6 +365,10 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     last_solve_s: f64,
     horizon: (u32, u32),
     solve_failures: u32,
+    /// After a failed solve, no new attempt before this host time (one half period later): a
+    /// failure under load (MaxTime) is not retried at once, so `max_solve_failures` spans time
+    /// rather than a burst of ticks.
+    retry_after: Option<MonoNs>,
     segment_id: u64,
     /// Capture time of the latest accepted pose, and of the one behind the current goal.
     last_pose_capture: u64,
@@ -433,6 +438,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             last_solve_s: 0.0,
             horizon: (0, 0),
             solve_failures: 0,
+            retry_after: None,
             segment_id: 0,
             last_pose_capture: 0,
             fresh_pose: false,
@@ -835,6 +841,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
             Err(e) => {
                 self.counters.solve_failures += 1;
+                self.retry_after = Some(MonoNs(now.0.saturating_add(h / 2)));
                 // At rest at the goal the kept plan already holds there: a failed step there
                 // changes nothing (it is counted, not fatal).
                 if !self.at_goal() {
@@ -965,10 +972,12 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
                 self.pending = None;
             }
+            let backing_off = self.retry_after.is_some_and(|t| now < t);
             let plan_now = match &self.pending {
-                None => true,
+                None => !backing_off,
                 Some(p) => {
-                    goal.version != p.planned_version
+                    !backing_off
+                        && goal.version != p.planned_version
                         && p.base.is_some()
                         && p.t0.0 > t_ctrl.0 + lead
                 }

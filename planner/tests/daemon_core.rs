@@ -343,6 +343,49 @@ fn segment_ids_continue_above_the_controllers() {
     assert!(first.id > 500, "id {}", first.id);
 }
 
+/// A failed solve (MaxTime under load) is retried half a period later, not at the next tick:
+/// three failures in a row fail the task only after they have spanned ~0.1 s.
+#[test]
+fn failed_solves_back_off_before_the_task_fails() {
+    let fail = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let mut opt = TestOptimizer::new();
+    opt.fail_next = fail.clone();
+    let mut r = Rig::new();
+    r.core = Core::new(cfg(), opt, FakeKin).unwrap();
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, 300 * MS, 5 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+    });
+    fail.store(3, std::sync::atomic::Ordering::Relaxed);
+    let mut t = 300 * MS;
+    // Until the first failure.
+    while r.core.counters().solve_failures == 0 {
+        if let Some(s) = r.tick(t) {
+            r.accept(s, t);
+        }
+        t += 5 * MS;
+        assert!(t < 1_000 * MS, "no solve attempted");
+    }
+    let first = t;
+    while t < first + 30 * MS {
+        r.tick(t);
+        t += 5 * MS;
+    }
+    assert_eq!(r.core.counters().solve_failures, 1, "retried within 30 ms");
+    assert!(!r.core.task().state().is_terminal());
+    while t < first + 200 * MS {
+        r.tick(t);
+        t += 5 * MS;
+    }
+    assert_eq!(r.core.counters().solve_failures, 3);
+    assert!(matches!(
+        r.core.task().state(),
+        TaskState::Failed(FailReason::PlannerError(_))
+    ));
+}
+
 /// A latched supervisor fault in controller/state fails the task at once with the flags in
 /// the reason (the controller holds, damped), instead of waiting for a motion that never comes.
 #[test]

@@ -16,6 +16,8 @@ pub struct TestOptimizer {
     plan: Segment,
     next_t0: u64,
     goal: JointVector,
+    /// Steps still to fail (shared by every snapshot, so a restore does not undo it).
+    pub fail_next: std::sync::Arc<std::sync::atomic::AtomicU32>,
 }
 
 impl TestOptimizer {
@@ -25,6 +27,7 @@ impl TestOptimizer {
             plan: Segment::hold(1, 0, Q0),
             next_t0: 0,
             goal: JointVector::from(Q0),
+            fail_next: Default::default(),
         }
     }
 }
@@ -61,6 +64,14 @@ impl Optimizer for TestOptimizer {
         *self = s.clone();
     }
     fn step(&mut self) -> Result<StepOut, String> {
+        use std::sync::atomic::Ordering;
+        if self
+            .fail_next
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
+            .is_ok()
+        {
+            return Err("injected failure (MaxTime)".into());
+        }
         let t = std::time::Instant::now();
         let x0 = self.plan.eval(self.next_t0);
         let p = 3.0_f64;
