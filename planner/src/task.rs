@@ -194,6 +194,12 @@ fn predict_xy(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
 const MAX_LEAD_YAW_RAD: f64 = 0.5;
 /// TCP speed in m/s below which the TCP counts as waiting at rest for an intercepted object.
 const TCP_AT_REST_MPS: f64 = 0.02;
+/// The object yaw (rad) the filter predicts `t_s` ahead, the turn capped at
+/// `MAX_LEAD_YAW_RAD`.
+fn yaw_ahead(obj: &PoseEstimate, t_s: f64) -> f64 {
+    obj.euler.x + (obj.euler_rate.x * t_s).clamp(-MAX_LEAD_YAW_RAD, MAX_LEAD_YAW_RAD)
+}
+
 /// Largest second-order (acceleration) part of the aim-ahead displacement in m.
 const MAX_CURVE_DISPLACEMENT_M: f64 = 0.04;
 /// Object speed in m/s below which the lead is not adapted (no direction to trail along).
@@ -618,28 +624,13 @@ impl Task {
         };
         // The yaw aimed ahead like the position (a turntable turns the object as it carries
         // it), capped: a noisy rate must not swing the wrist.
-        let turn = (obj.euler_rate.x * lead_s).clamp(-MAX_LEAD_YAW_RAD, MAX_LEAD_YAW_RAD);
         let yaw = fold_yaw(
-            obj.euler.x + turn + self.cfg.grasp_yaw_offset_rad,
+            yaw_ahead(obj, lead_s) + self.cfg.grasp_yaw_offset_rad,
             reference,
             self.cfg.symmetric_gripper,
         );
         // Aim ahead horizontally only: the object rides on the table.
-        // Second order (the filter's acceleration, e.g. a turntable's centripetal one), its
-        // part capped: a noisy acceleration must not throw the aim around.
-        let mut curve = obj.acceleration * (0.5 * lead_s * lead_s);
-        curve.z = 0.0;
-        if curve.norm() > MAX_CURVE_DISPLACEMENT_M {
-            curve *= MAX_CURVE_DISPLACEMENT_M / curve.norm();
-        }
-        let mut lead = obj.velocity * lead_s + curve;
-        lead.z = 0.0;
-        let lead = if lead.norm() > MAX_LEAD_DISPLACEMENT_M {
-            lead * (MAX_LEAD_DISPLACEMENT_M / lead.norm())
-        } else {
-            lead
-        };
-        let aim = aim.unwrap_or(obj.position + lead);
+        let aim = aim.unwrap_or_else(|| predict_xy(obj, lead_s));
         let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
         let seed_pre = self.q_pre.unwrap_or(*q_near);
@@ -686,12 +677,8 @@ impl Task {
         if !intercepting {
             self.intercept = None;
         }
-        if let Some(pi) = self
-            .intercept
-            .filter(|pi| intercepting && self.heading_for(obj, pi))
-        {
+        if intercepting && self.intercept.is_some_and(|pi| self.heading_for(obj, &pi)) {
             // The object is still on its way to the meeting point: the goal stands.
-            let _ = pi;
             self.target = Some((obj.position, obj.euler.x));
             return true;
         }
@@ -769,9 +756,7 @@ impl Task {
         let rel = v_tcp - obj.velocity;
         // Against the object's yaw at contact (not the last target's: a turning object has
         // moved on since).
-        let yaw_at_contact = obj.euler.x
-            + (obj.euler_rate.x * lead).clamp(-MAX_LEAD_YAW_RAD, MAX_LEAD_YAW_RAD)
-            + self.cfg.grasp_yaw_offset_rad;
+        let yaw_at_contact = yaw_ahead(obj, lead) + self.cfg.grasp_yaw_offset_rad;
         let yaw_err =
             fold_yaw(tcp_yaw(&tcp), yaw_at_contact, self.cfg.symmetric_gripper) - yaw_at_contact;
         // Now and predicted: a TCP still catching up would satisfy the prediction alone (it
