@@ -25,7 +25,9 @@ pub struct FaultConfig {
     pub incoming_loss_pct: f64,
     /// Fixed delay added to every sent datagram, in ms.
     pub delay_ms: f64,
-    /// Uniform random extra delay 0..jitter added to every sent datagram, in ms.
+    /// Uniform random extra delay 0..jitter added to every sent datagram, in ms. The link stays
+    /// first-in first-out: a datagram is never delivered before the one sent ahead of it
+    /// (reordering is `reorder_pct`'s fault, not jitter's).
     pub jitter_ms: f64,
     /// Probability that a sent datagram is sent twice, in %.
     pub duplicate_pct: f64,
@@ -113,6 +115,8 @@ pub struct FaultInjector {
     queue: VecDeque<(Instant, Vec<u8>)>,
     /// A datagram held back for reordering; released after the next one.
     held: Option<Vec<u8>>,
+    /// Due time of the datagram queued last: the next one is not due before it.
+    last_due: Option<Instant>,
     /// What was done so far.
     pub counters: FaultCounters,
 }
@@ -125,6 +129,7 @@ impl FaultInjector {
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             queue: VecDeque::new(),
             held: None,
+            last_due: None,
             counters: FaultCounters::default(),
         }
     }
@@ -176,7 +181,13 @@ impl FaultInjector {
         } else {
             0.0
         };
-        let due = now + Duration::from_secs_f64((self.cfg.delay_ms + jitter) * 1e-3);
+        // One path, one queue: jitter delays a datagram, and the ones behind it wait for it
+        // (a switched link is FIFO). Without this, datagrams submitted back to back (the
+        // robot catching up after a host stall) overtook each other, and the client dropped
+        // the older one as reordered: a loss the link settings did not ask for.
+        let drawn = now + Duration::from_secs_f64((self.cfg.delay_ms + jitter) * 1e-3);
+        let due = self.last_due.map_or(drawn, |last| drawn.max(last));
+        self.last_due = Some(due);
         let duplicate = self.chance(self.cfg.duplicate_pct);
         if self.held.is_none() && self.chance(self.cfg.reorder_pct) {
             self.counters.reordered += 1;
@@ -288,6 +299,37 @@ mod tests {
         assert!(out.is_empty());
         f.due(t0 + Duration::from_millis(5), &mut out);
         assert_eq!(out, vec![vec![1]]);
+    }
+
+    #[test]
+    fn jitter_never_reorders_even_back_to_back() {
+        let mut f = FaultInjector::new(FaultConfig {
+            jitter_ms: 0.5,
+            seed: 3,
+            ..FaultConfig::default()
+        });
+        let t0 = Instant::now();
+        let mut out = Vec::new();
+        // 200 datagrams 10 µs apart (a burst after a stall): each has its own random delay.
+        for i in 0..200u32 {
+            f.submit(t0 + Duration::from_micros(10) * i, i.to_le_bytes().to_vec());
+        }
+        let mut due: Vec<Instant> = f.queue.iter().map(|(t, _)| *t).collect();
+        assert!(
+            due.windows(2).all(|w| w[0] <= w[1]),
+            "due times not monotone"
+        );
+        // The delays are still drawn: the last is later than the plain send time.
+        due.sort();
+        assert!(due
+            .last()
+            .is_some_and(|t| *t > t0 + Duration::from_micros(10) * 199));
+        f.due(t0 + Duration::from_secs(1), &mut out);
+        let seq: Vec<u32> = out
+            .iter()
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        assert_eq!(seq, (0..200).collect::<Vec<_>>());
     }
 
     #[test]

@@ -38,6 +38,7 @@ use serde::Serialize;
 use crate::campaign::{self, MOTION_ORDER};
 use crate::report::{self, RunEvent};
 use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
+use crate::robot::quality::{RunFollowUp, WindowBreakdown};
 use crate::robot::HilConfig;
 use crate::scene::{MotionKind, ObjectKind, SceneFileConfig};
 
@@ -327,6 +328,15 @@ pub struct SoakTrial {
     pub safety_stop: bool,
     /// FRI session losses.
     pub session_losses: u64,
+    /// The mock robot's quality window when commanding last ended on quality: the evidence of
+    /// a session loss (late vs unanswered replies, the longest untimely run, stalls).
+    pub quality_loss: Option<WindowBreakdown>,
+    /// What became of the longest untimely run of that window shortly after.
+    pub quality_loss_follow_up: Option<RunFollowUp>,
+    /// The robot's quality window with the lowest timely fraction while commanding.
+    pub worst_window: Option<WindowBreakdown>,
+    /// What became of its longest untimely run shortly after.
+    pub worst_window_follow_up: Option<RunFollowUp>,
     /// A child process crash or hang.
     pub crash: Option<String>,
     /// Controller exit summary (absent if it had none).
@@ -514,6 +524,10 @@ pub fn soak_trial(
         failure: summary.failure,
         safety_stop: r.safety_stop,
         session_losses: r.session_losses,
+        quality_loss: r.robot.last_quality_loss,
+        quality_loss_follow_up: r.robot.last_quality_loss_follow_up,
+        worst_window: r.robot.worst_window,
+        worst_window_follow_up: r.robot.worst_window_follow_up,
         crash,
         controller,
         segments_rejected: controller.map_or(r.controller_rejections, |c| {
@@ -620,6 +634,30 @@ pub fn run_soak(
                 .as_deref()
                 .map_or(String::new(), |f| format!(" failure: {f}"))
         ));
+        if let Some(b) = st.worst_window {
+            progress(&format!(
+                "soak trial {}: worst quality window {}",
+                i + 1,
+                b.text()
+            ));
+            if let Some(f) = st.worst_window_follow_up {
+                progress(&format!(
+                    "soak trial {}: worst window follow-up {}",
+                    i + 1,
+                    f.text()
+                ));
+            }
+        }
+        if let Some(b) = st.quality_loss {
+            progress(&format!("soak trial {}: quality loss {}", i + 1, b.text()));
+            if let Some(f) = st.quality_loss_follow_up {
+                progress(&format!(
+                    "soak trial {}: quality loss follow-up {}",
+                    i + 1,
+                    f.text()
+                ));
+            }
+        }
         sum.add(st);
         sum.elapsed_s = started.elapsed().as_secs_f64();
         report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())
@@ -809,6 +847,10 @@ mod tests {
             failure: failure.map(String::from),
             safety_stop: stop,
             session_losses: 0,
+            quality_loss: None,
+            quality_loss_follow_up: None,
+            worst_window: None,
+            worst_window_follow_up: None,
             crash: None,
             controller: Some(ControllerExit {
                 decode_errors: 2,

@@ -27,7 +27,9 @@ use lbrgrasp_shared::fri::{
 use lbrgrasp_shared::{JointVector, Model};
 
 use super::config::{MockFriConfig, Mode};
-use super::quality::{is_sufficient, QualityEstimator, QualityReport};
+use super::quality::{
+    is_sufficient, QualityEstimator, QualityReport, RunFollowUp, WindowBreakdown,
+};
 use crate::sim::{DriveInput, Friction, Sim, Torques};
 
 /// Why a decoded command was rejected by the robot. `code()` is recorded as 1000 + code.
@@ -92,7 +94,21 @@ pub struct Counters {
     pub commanding_entries: u64,
     /// Safety stops.
     pub safety_stops: u64,
+    /// The quality window when commanding last ended on quality (the evidence of a session loss).
+    pub last_quality_loss: Option<WindowBreakdown>,
+    /// What became of the longest untimely run of that window [`QUALITY_FOLLOW_UP`] later.
+    pub last_quality_loss_follow_up: Option<RunFollowUp>,
+    /// The quality window with the lowest timely fraction seen in COMMANDING_ACTIVE (the
+    /// closest the session came to being lost), even if it never was.
+    pub worst_window: Option<WindowBreakdown>,
+    /// What became of the longest untimely run of the worst window [`QUALITY_FOLLOW_UP`] later.
+    pub worst_window_follow_up: Option<RunFollowUp>,
 }
+
+/// How long after a session loss on quality the messages of its longest untimely run are
+/// looked at again (late replies have arrived by then; lost ones never will); at most half the
+/// quality window, so that the run is still in it.
+pub const QUALITY_FOLLOW_UP: Duration = Duration::from_millis(200);
 
 /// What the handle may ask of the robot.
 #[derive(Debug, Clone, PartialEq)]
@@ -212,6 +228,14 @@ pub struct RobotCore {
     commanding_first_seq: Option<u32>,
     safety: SafetyState,
     last_abort: Option<AbortReason>,
+    /// Pending follow-up of a quality loss: (due, first seq, count).
+    follow_up: Option<(Instant, u32, u32)>,
+    /// Pending follow-up of the worst window.
+    worst_follow_up: Option<(Instant, u32, u32)>,
+    /// Timely fraction of the worst window so far.
+    worst_fraction: f64,
+    /// When COMMANDING_ACTIVE was last entered.
+    active_since: Option<Instant>,
     epoch_ns: u64,
     /// Counters.
     pub counters: Counters,
@@ -281,6 +305,10 @@ impl RobotCore {
             commanding_first_seq: None,
             safety: SafetyState::NormalOperation,
             last_abort: None,
+            follow_up: None,
+            worst_follow_up: None,
+            worst_fraction: f64::INFINITY,
+            active_since: None,
             epoch_ns,
             counters: Counters::default(),
             cfg,
@@ -304,6 +332,10 @@ impl RobotCore {
 
     fn receive_period(&self) -> Duration {
         self.period * self.cfg.session.receive_multiplier
+    }
+
+    fn follow_up_after(&self) -> Duration {
+        QUALITY_FOLLOW_UP.min(Duration::from_millis(u64::from(self.cfg.quality.window_ms)) / 2)
     }
 
     fn torque_mode(&self) -> bool {
@@ -374,6 +406,18 @@ impl RobotCore {
 
     /// A datagram from the client arrived at `now`.
     pub fn on_datagram(&mut self, now: Instant, bytes: &[u8]) -> RxOutcome {
+        self.on_datagram_fetched(now, now, bytes)
+    }
+
+    /// A datagram reached the robot's socket at `now` and was taken from it at `fetched`
+    /// (`≥ now`): the reply is judged at `now`, the wire time, as a real controller's network
+    /// stack would; the wait in the socket is kept for the quality breakdown.
+    pub fn on_datagram_fetched(
+        &mut self,
+        now: Instant,
+        fetched: Instant,
+        bytes: &[u8],
+    ) -> RxOutcome {
         self.counters.received += 1;
         let decoded = if self.cfg.frame27 {
             frame27::decode_command(bytes)
@@ -399,7 +443,9 @@ impl RobotCore {
                 };
             }
         };
-        let latency = self.quality.on_reply(cmd.reflected_sequence_counter, now);
+        let latency = self
+            .quality
+            .on_reply_fetched(cmd.reflected_sequence_counter, now, fetched);
         self.reflected = cmd.sequence_counter;
         // A reply in flight while the session entered COMMANDING_* answers a monitoring
         // message: it is judged by the state of the message it answers.
@@ -567,11 +613,20 @@ impl RobotCore {
             }
             SessionState::CommandingWait | SessionState::CommandingActive => {
                 if !ok {
+                    let b = self.quality.breakdown(now);
+                    self.counters.last_quality_loss = Some(b);
+                    self.counters.last_quality_loss_follow_up = None;
+                    self.follow_up = Some((
+                        now + self.follow_up_after(),
+                        b.longest_run_first_seq,
+                        b.longest_run,
+                    ));
                     self.leave_commanding(AbortReason::Quality, now);
                 } else if self.session == SessionState::CommandingWait
                     && self.mirror_count >= self.cfg.session.commanding_wait_cycles
                 {
                     self.session = SessionState::CommandingActive;
+                    self.active_since = Some(now);
                     self.counters.commanding_entries += 1;
                     self.active_command = self.last_command;
                 }
@@ -618,6 +673,38 @@ impl RobotCore {
     /// consistent with each other (the skipped time shows in the period statistics).
     pub fn tick(&mut self, now: Instant) -> Option<Monitoring> {
         self.report = self.quality.evaluate(now);
+        if let Some((due, first, count)) = self.follow_up {
+            if now >= due {
+                self.counters.last_quality_loss_follow_up =
+                    Some(self.quality.follow_up(first, count));
+                self.follow_up = None;
+            }
+        }
+        if let Some((due, first, count)) = self.worst_follow_up {
+            if now >= due {
+                self.counters.worst_window_follow_up = Some(self.quality.follow_up(first, count));
+                self.worst_follow_up = None;
+            }
+        }
+        // The worst window of commanding (the start-up of the client, still in the window for
+        // one window length after COMMANDING_ACTIVE, is not): walked only at a new low.
+        let window = Duration::from_millis(u64::from(self.cfg.quality.window_ms));
+        if self.session == SessionState::CommandingActive
+            && self
+                .active_since
+                .is_some_and(|t| now.saturating_duration_since(t) >= window)
+            && self.report.timely_fraction < self.worst_fraction
+        {
+            self.worst_fraction = self.report.timely_fraction;
+            let b = self.quality.breakdown(now);
+            self.counters.worst_window = Some(b);
+            self.counters.worst_window_follow_up = None;
+            self.worst_follow_up = Some((
+                now + self.follow_up_after(),
+                b.longest_run_first_seq,
+                b.longest_run,
+            ));
+        }
         self.update_session(now);
         let dt_ns = self.period.as_nanos() as u64;
         self.torques = if self.safety == SafetyState::NormalOperation {
@@ -938,5 +1025,34 @@ mod tests {
         let a = c.tick(t0).and_then(|m| m.timestamp).expect("ts");
         let b = c.tick(t0).and_then(|m| m.timestamp).expect("ts");
         assert_eq!(b.as_nanos() - a.as_nanos(), 1_000_000);
+    }
+
+    #[test]
+    fn a_session_loss_keeps_its_evidence() {
+        let mut cfg = MockFriConfig::default();
+        cfg.session.auto_overlay_after_ms = Some(0);
+        let mut c = core(cfg);
+        let t0 = Instant::now();
+        run(&mut c, t0, 0, 400, good_client);
+        assert_eq!(c.session(), SessionState::CommandingActive);
+        // A clean 300 ms of commanding with every 25th reply lost: the worst window is known.
+        run(&mut c, t0, 400, 300, |m, k| {
+            (k % 25 != 0).then(|| good_client(m, k)).flatten()
+        });
+        assert_eq!(c.session(), SessionState::CommandingActive);
+        let worst = c.counters.worst_window.expect("worst window");
+        assert!(worst.unanswered >= 3 && worst.late == 0, "{worst:?}");
+        assert!(c.counters.last_quality_loss.is_none());
+        // Then the client falls silent: commanding ends on quality within ~10 ms (100 ms window).
+        run(&mut c, t0, 700, 30, |_, _| None);
+        assert_eq!(c.state().last_abort, Some(AbortReason::Quality));
+        let b = c.counters.last_quality_loss.expect("breakdown at the loss");
+        assert_eq!(b.late, 0, "{b:?}");
+        assert!(b.longest_run >= 5 && b.longest_run <= 12, "{b:?}");
+        assert!(b.judged >= 90 && b.timely < b.judged * 9 / 10 + 1, "{b:?}");
+        // Half a window later the run is looked at again: nobody answered it.
+        run(&mut c, t0, 730, 60, |_, _| None);
+        let f = c.counters.last_quality_loss_follow_up.expect("follow-up");
+        assert_eq!((f.messages, f.answered), (b.longest_run, 0), "{f:?}");
     }
 }

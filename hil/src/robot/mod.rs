@@ -17,6 +17,7 @@ pub mod core;
 pub mod quality;
 pub mod recorder;
 pub mod timing;
+pub mod wire;
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,6 +65,18 @@ struct Shared {
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     // A panic in the robot thread must not hide the state from the test: take it anyway.
     m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The lock if it is free right now. The robot loop only ever tries: a handle thread at normal
+/// priority preempted while holding a lock would otherwise stall the real-time loop for a
+/// scheduler slice (no priority inheritance in `std::sync::Mutex`); what is not published
+/// this cycle is published the next.
+fn try_lock<T>(m: &Mutex<T>) -> Option<MutexGuard<'_, T>> {
+    match m.try_lock() {
+        Ok(g) => Some(g),
+        Err(std::sync::TryLockError::Poisoned(e)) => Some(e.into_inner()),
+        Err(std::sync::TryLockError::WouldBlock) => None,
+    }
 }
 
 /// The mock robot (namespace for [`MockRobot::spawn`]).
@@ -306,32 +319,35 @@ fn publish_events(shared: &Shared, pending: &mut Vec<Event>) {
     }
 }
 
-/// One datagram as it arrived, time-stamped by the receiver thread.
-struct Arrival {
-    at: Instant,
-    bytes: Vec<u8>,
-}
+/// Most datagrams taken from the socket per cycle: a client flooding the robot cannot keep the
+/// loop from sending (what is left waits for the next cycle, with its wire time).
+const MAX_RECEIVED_PER_CYCLE: usize = 256;
 
-/// Receiver thread: blocks on the socket and time-stamps every datagram on arrival, so reply
-/// latency is measured from the wire and not from when the robot loop gets round to it.
-fn receiver(socket: UdpSocket, tx: std::sync::mpsc::Sender<Arrival>, shared: Arc<Shared>) {
-    // Wake up regularly to see a stop request.
-    if socket
-        .set_read_timeout(Some(Duration::from_millis(20)))
-        .is_err()
-    {
-        return;
-    }
-    let mut buf = [0u8; 2048];
-    while !shared.stop.load(Ordering::Acquire) && !shared.finished.load(Ordering::Acquire) {
-        // Errors are timeouts, or an ICMP "port unreachable" from a client not yet listening
-        // (Linux reports it on the next receive): neither is the robot's problem.
-        if let Ok((n, _from)) = socket.recv_from(&mut buf) {
-            let at = Instant::now();
-            let bytes = buf.get(..n).unwrap_or_default().to_vec();
-            if tx.send(Arrival { at, bytes }).is_err() {
-                return;
+/// Takes everything that has arrived from the socket, without waiting, and hands it to the
+/// robot with its wire time ([`wire`]): the kernel's receive stamp, so a reply is judged by
+/// when it reached the robot, not by when this loop came round to it. Done by the robot's own
+/// (real-time) thread right before it judges quality: a separate receiver thread at normal
+/// priority, starved on a loaded host, left replies in the socket while the robot judged them
+/// missing.
+fn receive_all(
+    core: &mut RobotCore,
+    socket: &UdpSocket,
+    buf: &mut [u8],
+    faults: &mut FaultInjector,
+    pending: &mut Vec<Event>,
+    start: Instant,
+) {
+    for _ in 0..MAX_RECEIVED_PER_CYCLE {
+        match wire::recv(socket, buf, true) {
+            Ok(r) => {
+                let bytes = buf.get(..r.len).unwrap_or_default();
+                handle_arrival(core, faults, pending, start, &r, bytes);
             }
+            // Nothing (more) there.
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return,
+            // An ICMP "port unreachable" from a client not yet listening (Linux reports it on
+            // the next receive) or an interrupted call: not the robot's problem, read on.
+            Err(_) => {}
         }
     }
 }
@@ -341,23 +357,24 @@ fn handle_arrival(
     faults: &mut FaultInjector,
     pending: &mut Vec<Event>,
     start: Instant,
-    a: &Arrival,
+    r: &wire::Received,
+    bytes: &[u8],
 ) {
     if faults.drop_incoming() {
         return;
     }
-    let r = core.on_datagram(a.at, &a.bytes);
+    let out = core.on_datagram_fetched(r.wire, r.fetched, bytes);
     record(
         pending,
         core,
         start,
-        a.at,
+        r.wire,
         Direction::Received,
-        &a.bytes,
+        bytes,
         Meta {
-            seq: r.command.map(|c| c.sequence_counter),
-            reflected: r.command.map(|c| c.reflected_sequence_counter),
-            error_code: r.error_code(),
+            seq: out.command.map(|c| c.sequence_counter),
+            reflected: out.command.map(|c| c.reflected_sequence_counter),
+            error_code: out.error_code(),
         },
     );
 }
@@ -383,26 +400,20 @@ fn run(
     shared: &Arc<Shared>,
 ) {
     let period = core.period();
-    // Only this thread (the send loop) becomes real-time; the receiver thread only time-stamps.
+    // This one thread sends, receives and judges; it alone becomes real-time.
     if let Some(p) = core.config().session.rt_priority {
         *lock(&shared.rt) = Some(timing::set_fifo(p));
     }
-    let (tx, rx) = std::sync::mpsc::channel();
-    let receiver_thread = match socket.try_clone() {
-        Ok(s) => {
-            let sh = Arc::clone(shared);
-            std::thread::Builder::new()
-                .name("mock-fri-rx".into())
-                .spawn(move || receiver(s, tx, sh))
-                .ok()
-        }
-        Err(_) => None,
-    };
+    // Without kernel stamps the fetch time is used (wire::recv falls back per datagram).
+    let _ = wire::enable_timestamps(&socket);
+    let mut rx_buf = [0u8; 2048];
     let start = Instant::now() + faults.late_start();
     let end = shared.duration.map(|d| start + d);
     let mut out_buf = [0u8; fri::MAX_DATAGRAM_LEN];
     let mut due = Vec::new();
     let mut pending = Vec::new();
+    // (deadline, sent) of sends not yet in the shared period statistics.
+    let mut pending_stats: Vec<(Instant, Instant)> = Vec::new();
     let mut k: u32 = 0;
     while !shared.stop.load(Ordering::Acquire) {
         let deadline = start + period * k;
@@ -416,24 +427,31 @@ fn run(
         }
         timing::sleep_until(deadline);
         // Everything that arrived up to now belongs to this cycle.
-        while let Ok(a) = rx.try_recv() {
-            handle_arrival(&mut core, &mut faults, &mut pending, start, &a);
-        }
+        receive_all(
+            &mut core,
+            &socket,
+            &mut rx_buf,
+            &mut faults,
+            &mut pending,
+            start,
+        );
         let now = Instant::now();
-        for r in lock(&shared.requests).drain(..) {
-            if let Request::SetFaults(f) = r {
-                faults.set_config(f);
+        if let Some(mut requests) = try_lock(&shared.requests) {
+            for r in requests.drain(..) {
+                if let Request::SetFaults(f) = r {
+                    faults.set_config(f);
+                }
+                core.request(&r, now);
             }
-            core.request(&r, now);
         }
         if let Some(m) = core.tick(deadline) {
             if let Ok(n) = core.encode(&m, &mut out_buf) {
                 let bytes = out_buf.get(..n).unwrap_or_default();
                 let sent_at = Instant::now();
-                lock(&shared.stats).record(deadline, sent_at);
                 faults.submit(sent_at, bytes.to_vec());
                 flush(&mut faults, &socket, client, &mut due);
                 core.on_sent(m.sequence_counter, sent_at);
+                pending_stats.push((deadline, sent_at));
                 record(
                     &mut pending,
                     &core,
@@ -450,8 +468,15 @@ fn run(
             }
         }
         publish_events(shared, &mut pending);
-        *lock(&shared.state) = core.state();
-        *lock(&shared.faults) = faults.counters;
+        if let Some(mut st) = try_lock(&shared.stats) {
+            pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
+        }
+        if let Some(mut st) = try_lock(&shared.state) {
+            *st = core.state();
+        }
+        if let Some(mut f) = try_lock(&shared.faults) {
+            *f = faults.counters;
+        }
         // Next deadline; if the host overran by whole periods, skip them (no burst of
         // catch-up datagrams, as a real controller would not send one).
         k = k.wrapping_add(1);
@@ -462,12 +487,15 @@ fn run(
             k = k.wrapping_add(u32::try_from(behind).unwrap_or(u32::MAX));
         }
     }
-    // Whatever is still queued goes to the recorder before the handle reads it for the last time.
+    // Whatever is still queued goes out before the handle reads it for the last time.
     pending
         .drain(..)
         .for_each(|e| lock(&shared.recorder).push(e));
-    shared.finished.store(true, Ordering::Release);
-    if let Some(t) = receiver_thread {
-        let _ = t.join();
+    {
+        let mut st = lock(&shared.stats);
+        pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
     }
+    *lock(&shared.state) = core.state();
+    *lock(&shared.faults) = faults.counters;
+    shared.finished.store(true, Ordering::Release);
 }
