@@ -4,10 +4,17 @@
 //! Every sent monitoring message is remembered with its send time, by `sequenceCounter`, in a
 //! ring over the last `window_ms`. A reply carries `reflectedSequenceCounter`; the first reply to
 //! a message sets that message's latency (duplicates and replies to unknown counters count
-//! nothing). Once a message is older than the reply deadline (`timely_periods` receive periods),
-//! it is *judged*: timely if answered within the deadline, else late or lost. With a receive
+//! nothing), measured to when the reply reached the robot's socket (the kernel's receive stamp,
+//! [`super::wire`]), not to when the mock got round to reading it: on a shared host the mock's
+//! own thread is held off for milliseconds at times, and a real controller's network stack
+//! receives on time regardless of its application. How long each reply waited in the socket is
+//! kept apart, for [`QualityEstimator::breakdown`], the evidence of a quality drop.
+//!
+//! Once a message is older than the reply deadline (`timely_periods` receive periods), it is
+//! *judged*: timely if answered within the deadline, else late or lost. With a receive
 //! multiplier `n`, only one message in `n` is expected to be answered, so the expected count of
-//! judged messages is divided by `n`.
+//! judged messages is divided by `n`. A client that really falls silent still loses the
+//! session exactly as before: its replies never reach the socket.
 //!
 //! `timely fraction = timely replies / expected replies` over the judged part of the window:
 //! ≥ `excellent` → EXCELLENT, ≥ `good` → GOOD, ≥ `fair` → FAIR, else POOR. Until half a window
