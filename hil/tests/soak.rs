@@ -1,10 +1,10 @@
 //! `lbr-hil soak` (issue 8 "soak") end to end: the real `lbr-hil`, `lbr-controller` and
 //! `lbr-planner run` over real UDP and iceoryx2, faults drawn per trial.
 //!
-//! The one-trial test runs one static trial (budget 0.01 min, `--max-trials 1`, ~15 s) with the
-//! binaries of this test's own profile (built here if `cargo test -p lbrgrasp-hil` did not build
-//! them; a no-op under `cargo test --workspace`), a 500 ms quality window so a loaded host's
-//! stalls do not end commanding, and checks the counts and the exit code. The multi-minute soak over all
+//! The one-trial test runs one static trial (budget 0.01 min, `--max-trials 1`, ~17 s in debug)
+//! with the binaries of this test's own profile (built here only if missing, e.g. under
+//! `cargo test -p lbrgrasp-hil`), a 500 ms quality window as the soak uses, and checks the counts
+//! and the exit code. The multi-minute soak over all
 //! motions is `#[ignore]` (run it with `make soak` or `--include-ignored` in release).
 
 use std::path::{Path, PathBuf};
@@ -17,8 +17,11 @@ fn repo_root() -> PathBuf {
         .expect("hil/ sits in the workspace root")
 }
 
-/// `<target>/<profile>/` of this test run, with `lbr-controller` and `lbr-planner` built there
-/// (same profile as this test).
+/// `<target>/<profile>/` of this test run, with `lbr-controller` and `lbr-planner` there (same
+/// profile as this test). `cargo test --workspace` (`make test`) has built them before any test
+/// runs, and they are used as they are: a `cargo build -p …` of a subset of the workspace may
+/// unify features differently and rebuild dependencies inside the test. Only when they are
+/// missing (`cargo test -p lbrgrasp-hil` alone) are they built here.
 fn rig_binaries() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     let profile_dir = exe
@@ -26,6 +29,12 @@ fn rig_binaries() -> PathBuf {
         .nth(2)
         .map(Path::to_path_buf)
         .expect("test executable is inside <target>/<profile>/deps/");
+    if ["lbr-controller", "lbr-planner"]
+        .iter()
+        .all(|b| profile_dir.join(b).is_file())
+    {
+        return profile_dir;
+    }
     let target = profile_dir.parent().expect("target folder").to_path_buf();
     let release = profile_dir.file_name().is_some_and(|n| n == "release");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
@@ -79,11 +88,10 @@ fn soak_refuses_bad_arguments_with_a_message() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-// The debug lbr-controller aborts at start-up ("thread 'fri-rt' has overflowed its stack", its
-// RT thread's stack is too small for the unoptimised cycle; reported in the notes), so this runs
-// in release for now: `cargo test --release -p lbrgrasp-hil --test soak -- --include-ignored`.
+// Runs in every profile: the debug lbr-controller has had an 8 MiB RT stack since 393688b, and
+// the mock robot judges replies at the wire, so a debug rig on a loaded host stays commanding
+// (17–19 s per run in debug, once the binaries are built).
 #[test]
-#[ignore = "debug lbr-controller overflows its RT thread stack; run in release with --include-ignored"]
 fn one_static_trial_soak_is_healthy_and_counted() {
     let bin = rig_binaries();
     let out_dir = std::env::temp_dir().join(format!("lbrhil-soak-test-{}", std::process::id()));
