@@ -5,7 +5,9 @@
 //! lateness, and is reported separately ([`super::quality::WindowBreakdown`]).
 //!
 //! The kernel stamps with CLOCK_REALTIME; the age of the stamp (realtime now − stamp) is taken
-//! off the monotonic [`Instant`] read at the same moment, so no clock offset is kept. A stamp
+//! off the monotonic [`Instant`] read at the same moment, so no clock offset is kept. Stamping
+//! is switched on asynchronously by the kernel: the first datagrams after
+//! [`enable_timestamps`] may carry the read time instead, which only makes them look later. A stamp
 //! that is missing, in the future or older than [`MAX_AGE`] (a step of the wall clock) falls
 //! back to the fetch time.
 
@@ -178,27 +180,31 @@ mod tests {
     fn a_datagram_left_in_the_socket_keeps_its_arrival_time() {
         let rx = UdpSocket::bind("127.0.0.1:0").expect("bind");
         enable_timestamps(&rx).expect("SO_TIMESTAMPNS");
-        rx.set_read_timeout(Some(Duration::from_secs(2)))
-            .expect("timeout");
         let tx = UdpSocket::bind("127.0.0.1:0").expect("bind");
-        let sent = Instant::now();
-        tx.send_to(b"hello", rx.local_addr().expect("addr"))
-            .expect("send");
-        // The reader comes late: the wire time must still be the arrival, not the fetch.
-        std::thread::sleep(Duration::from_millis(30));
+        let to = rx.local_addr().expect("addr");
         let mut buf = [0u8; 64];
-        let r = recv(&rx, &mut buf, true).expect("recv");
-        assert_eq!(r.len, 5);
-        assert_eq!(buf.get(..5), Some(&b"hello"[..]));
-        assert!(r.stamped);
-        assert!(r.wire <= r.fetched);
-        // Generous bounds: the stamp is within a few ms of the send, the fetch ≥ 30 ms after.
-        let wire_after_send = r.wire.saturating_duration_since(sent);
-        assert!(
-            wire_after_send < Duration::from_millis(10),
-            "{wire_after_send:?}"
-        );
-        assert!(r.fetched - r.wire >= Duration::from_millis(20), "{r:?}");
+        // The kernel switches receive stamping on asynchronously (a datagram that arrives
+        // before has no stamp and is stamped when read): a few attempts, each must be sane.
+        let mut kept = None;
+        for _ in 0..10 {
+            let sent = Instant::now();
+            tx.send_to(b"hello", to).expect("send");
+            // The reader comes late: the wire time must still be the arrival, not the fetch.
+            std::thread::sleep(Duration::from_millis(30));
+            let r = recv(&rx, &mut buf, true).expect("recv");
+            assert_eq!(r.len, 5);
+            assert_eq!(buf.get(..5), Some(&b"hello"[..]));
+            assert!(r.stamped && r.wire <= r.fetched, "{r:?}");
+            assert!(r.fetched - sent >= Duration::from_millis(30), "{r:?}");
+            // Generous bounds: the stamp within a few ms of the send, the fetch ≥ 20 ms after it.
+            if r.wire.saturating_duration_since(sent) < Duration::from_millis(10)
+                && r.fetched - r.wire >= Duration::from_millis(20)
+            {
+                kept = Some(r);
+                break;
+            }
+        }
+        assert!(kept.is_some(), "no datagram kept its arrival time");
         // Nothing more: without waiting.
         let e = recv(&rx, &mut buf, true).expect_err("empty");
         assert_eq!(e.kind(), io::ErrorKind::WouldBlock);
