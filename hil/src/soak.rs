@@ -18,8 +18,10 @@
 //! exited before the rig stopped it, ignored SIGTERM, or has no exit summary), datagrams the
 //! controller dropped (decode errors + foreign source, from its exit summary), segments it
 //! rejected, and the largest joint tracking error `max |q − q_d|` in rad seen in any trace
-//! sample. The soak is *healthy* ([`SoakSummary::healthy`]) when no safety stop, no session loss
-//! and no crash happened; grasp failures alone do not make it unhealthy.
+//! sample; per trial also the mock robot's worst quality window (and its window at a session
+//! loss), the controller's longest RT cycle and the host's steal time, the evidence when a
+//! session is lost. The soak is *healthy* ([`SoakSummary::healthy`]) when no safety stop, no
+//! session loss and no crash happened; grasp failures alone do not make it unhealthy.
 //!
 //! A new trial starts while the elapsed wall time is below the budget, so a soak overruns its
 //! budget by at most one trial (≤ the trial timeout plus set-up); `max_trials` caps the count.
@@ -210,6 +212,9 @@ pub struct ControllerExit {
     pub supervisor_flags: u64,
     /// Whether the arm was at rest when the controller ended.
     pub stopped_at_rest: bool,
+    /// Longest receive → send time of one cycle of its RT thread, in µs (0 if not reported). A
+    /// value of tens of ms is the host holding the SCHED_FIFO thread off in mid-cycle.
+    pub cycle_max_us: u64,
 }
 
 impl ControllerExit {
@@ -244,6 +249,12 @@ pub fn parse_controller_exit(text: &str) -> Option<ControllerExit> {
             .and_then(|v| u64::from_str_radix(v.trim_start_matches("0x"), 16).ok())
             .unwrap_or(0),
         stopped_at_rest: field("stopped_at_rest") == Some("true"),
+        cycle_max_us: tail
+            .find("latency recv->send:")
+            .and_then(|i| tail.get(i..))
+            .and_then(|l| l.split_whitespace().find_map(|w| w.strip_prefix("max=")))
+            .and_then(|v| v.trim_end_matches("us").parse::<f64>().ok())
+            .map_or(0, |us| us.round() as u64),
     })
 }
 
@@ -351,6 +362,19 @@ pub struct SoakTrial {
     pub max_tracking_error_rad: f64,
     /// Wall time of the trial in s.
     pub wall_s: f64,
+    /// CPU time the hypervisor took from this machine's CPUs during the trial (steal, summed
+    /// over CPUs, /proc/stat), in ms; `None` where not readable. Tens of ms in one trial go with
+    /// stalls of real-time threads that no priority prevents.
+    pub host_steal_ms: Option<u64>,
+}
+
+/// Steal time of all CPUs so far (/proc/stat `cpu` line, 8th value, in USER_HZ = 1/100 s
+/// ticks), in ms.
+pub fn host_steal_ms() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = text.lines().find(|l| l.starts_with("cpu "))?;
+    let ticks: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    Some(ticks * 10)
 }
 
 /// The soak's counts (issue 8 "soak"), also its JSON.
@@ -547,6 +571,7 @@ pub fn soak_trial(
             .map(report::Sample::tracking_error_rad)
             .fold(0.0, f64::max),
         wall_s: r.wall_s,
+        host_steal_ms: None,
     }
 }
 
@@ -610,13 +635,17 @@ pub fn run_soak(
             quality_window_ms: spec.quality_window_ms,
         };
         let mut sub = |line: &str| progress(&format!("  {line}"));
+        let steal_before = host_steal_ms();
         let r = rig::run_trial(&trial_paths, &t, stop, &mut sub)
             .map_err(|e| format!("soak trial {}: {e}", i + 1))?;
-        let st = soak_trial(i, &name, faults, &r, &out_dir);
+        let mut st = soak_trial(i, &name, faults, &r, &out_dir);
+        st.host_steal_ms = steal_before
+            .zip(host_steal_ms())
+            .map(|(a, b)| b.saturating_sub(a));
         progress(&format!(
             "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
              crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
-             max_tracking={:.4} rad wall={:.1}s{}",
+             max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
             i + 1,
             if st.succeeded { "OK  " } else { "FAIL" },
             campaign::yes(st.grasped),
@@ -629,6 +658,11 @@ pub fn run_soak(
             st.segments_rejected,
             st.supervisor_during_run.as_deref().unwrap_or("none"),
             st.max_tracking_error_rad,
+            st.controller.map_or("?".into(), |c| format!(
+                "{:.1}ms",
+                c.cycle_max_us as f64 * 1e-3
+            )),
+            st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
             st.wall_s,
             st.failure
                 .as_deref()
@@ -760,7 +794,8 @@ mod tests {
         let text = "lbr-controller: up\nlbr-controller summary: rt ok\n  received=1000 sent=998 \
                     foreign_dropped=3 decode_errors=17 out_of_order_dropped=4 timeouts=2 segments_in=40 states_out=200 \
                     cycles=1000 active_segment=40 rejections=5 last_rejection=11 \
-                    supervisor_flags=0x0 stopped_at_rest=true\nlatency …\n";
+                    supervisor_flags=0x0 stopped_at_rest=true\nlatency recv->send: n=62579 \
+                    p50=25us p90=29us p99=51us p99.9=77us max=100176.5us\n";
         let c = parse_controller_exit(text).expect("summary");
         assert_eq!(
             c,
@@ -772,13 +807,22 @@ mod tests {
                 rejections: 5,
                 last_rejection: 11,
                 supervisor_flags: 0,
-                stopped_at_rest: true
+                stopped_at_rest: true,
+                cycle_max_us: 100_177,
             }
         );
         assert_eq!(
             parse_controller_exit("lbr-controller: IPC thread panicked"),
             None
         );
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn host_steal_is_read_and_does_not_go_back() {
+        let a = host_steal_ms().expect("/proc/stat steal");
+        let b = host_steal_ms().expect("/proc/stat steal");
+        assert!(b >= a);
     }
 
     #[test]
@@ -861,12 +905,14 @@ mod tests {
                 last_rejection: 12,
                 supervisor_flags: 0x4,
                 stopped_at_rest: true,
+                cycle_max_us: 30,
             }),
             segments_rejected: 4,
             supervisor_during_run: stop.then(|| "fault flags 0x4".to_string()),
             robot_invalid_commands: 0,
             max_tracking_error_rad: if ok { 0.01 } else { 0.02 },
             wall_s: 10.0,
+            host_steal_ms: Some(0),
         };
         let mut s = SoakSummary::default();
         s.add(trial(true, false, None));
