@@ -2,8 +2,11 @@
 //! whenever it has moved `delta` rad, under ideal tracking — the measurement behind the task's
 //! `approach_lead_s` (re-targeted every step the lag is 0.68–0.91 s for 0.08–0.3 rad/s on A1).
 //!
-//! `cargo run --release -p lbrgrasp-planner --example track_lag -- [RATE_RAD_S] [DELTA_RAD] [LEAD_S]`
-use lbrgrasp_planner::mpc::{Params, Planner};
+//! With MOVING_S > 0 the goal is handed over as moving (`mpc::TargetMotion`, extrapolated
+//! MOVING_S ahead) instead of standing still.
+//!
+//! `cargo run --release -p lbrgrasp-planner --example track_lag -- [RATE_RAD_S] [DELTA_RAD] [LEAD_S] [MOVING_S]`
+use lbrgrasp_planner::mpc::{Params, Planner, TargetMotion, MOTION_POINTS};
 use lbrgrasp_shared::model::JointVector;
 
 fn main() {
@@ -17,6 +20,8 @@ fn main() {
     let rate = *args.first().unwrap_or(&0.155); // rad/s on A1
     let delta = *args.get(1).unwrap_or(&0.022); // rad
     let lead = *args.get(2).unwrap_or(&0.0); // s
+                                             // > 0: moving targets (mpc::TargetMotion) extrapolated this long instead of a still goal.
+    let moving_s = *args.get(3).unwrap_or(&0.0);
     let mut p = Params::iiwa14();
     p.solver.time_limit_s = 10.0;
     let mut pl = Planner::new(p).unwrap();
@@ -36,6 +41,19 @@ fn main() {
             let mut aim = g;
             aim[0] += rate * lead;
             pl.set_targets(None, &aim).unwrap();
+            if moving_s > 0.0 {
+                let dt = moving_s / (MOTION_POINTS - 1) as f64;
+                let table: [JointVector; MOTION_POINTS] =
+                    std::array::from_fn(|i| goal_at(t + lead + i as f64 * dt));
+                pl.set_target_motion(Some(TargetMotion {
+                    t_ref_ns: (t * 1e9) as u64,
+                    dt_s: dt,
+                    len: MOTION_POINTS,
+                    waypoint: table,
+                    goal: table,
+                }))
+                .unwrap();
+            }
         }
         let r = pl.step().unwrap();
         let x = pl.next_initial_state();

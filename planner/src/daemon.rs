@@ -64,11 +64,12 @@ pub trait Optimizer {
     fn h_ns(&self) -> u64;
     /// At rest at `q` (rad); the first plan starts at `t0` (controller clock).
     fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String>;
-    /// New waypoint/goal (rad); resets N_s and N.
+    /// New waypoint/goal (rad); resets N_s and N. `motion`: how they move on (a moving object).
     fn set_targets(
         &mut self,
         waypoint: Option<&JointVector>,
         goal: &JointVector,
+        motion: Option<&crate::mpc::TargetMotion>,
     ) -> Result<(), String>;
     /// Controller time at which the next plan starts.
     fn next_t0(&self) -> RobotNs;
@@ -756,7 +757,20 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
         };
         if goal.version != self.opt_version {
-            if let Err(e) = self.opt.set_targets(goal.waypoint.as_ref(), &goal.goal) {
+            // A moving goal's reference time on the controller clock (no clock yet: still).
+            let motion = goal.motion.and_then(|m| {
+                self.robot_now(m.stamp).map(|t| crate::mpc::TargetMotion {
+                    t_ref_ns: t.0,
+                    dt_s: m.dt_s,
+                    len: m.len,
+                    waypoint: m.waypoint,
+                    goal: m.goal,
+                })
+            });
+            if let Err(e) =
+                self.opt
+                    .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())
+            {
                 self.fail_task(FailReason::Unreachable(e), now, out);
                 return;
             }
@@ -1157,9 +1171,11 @@ impl Optimizer for MpcOptimizer {
         &mut self,
         waypoint: Option<&JointVector>,
         goal: &JointVector,
+        motion: Option<&crate::mpc::TargetMotion>,
     ) -> Result<(), String> {
         self.planner
             .set_targets(waypoint, goal)
+            .and_then(|()| self.planner.set_target_motion(motion.copied()))
             .map_err(|e| e.to_string())
     }
     fn next_t0(&self) -> RobotNs {

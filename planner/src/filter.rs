@@ -82,12 +82,13 @@ pub struct FilterConfig {
 }
 
 impl Default for FilterConfig {
+    /// Tuned to the vision stand-in in motion (see config/planner.toml `[filter]`).
     fn default() -> Self {
         Self {
-            jerk_psd_position: 0.05,
-            jerk_psd_orientation: 0.5,
-            meas_std_position: 0.005,
-            meas_std_orientation: 0.03,
+            jerk_psd_position: 0.005,
+            jerk_psd_orientation: 0.02,
+            meas_std_position: 0.006,
+            meas_std_orientation: 0.05,
             init_std_rate: 0.3,
             init_std_accel: 1.0,
             gate_nis: 22.46,

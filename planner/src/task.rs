@@ -21,6 +21,7 @@
 //! joint-space [`MotionGoal`] and gripper actions. It never blocks and never panics.
 
 use crate::filter::{MonoNs, PoseEstimate};
+use crate::mpc::MOTION_POINTS;
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::msg::{FailureCode, TaskStateCode};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -132,7 +133,37 @@ pub struct TaskConfig {
     /// gripper's relative-speed limit at contact).
     #[serde(default = "default_intercept_close_speed_mps")]
     pub intercept_close_speed_mps: f64,
+    /// A moving object (speed ≥ `moving_target_min_speed_mps`) is handed to MP-TrajOpt as a
+    /// moving target ([`GoalMotion`], `mpc::TargetMotion`): grasp and pre-grasp move on with the
+    /// object's predicted motion for this many s of each plan, so the arm follows with matched
+    /// velocity instead of trailing a goal it reaches at rest (then no `approach_lead_s`).
+    /// 0 = off (aim ahead by `approach_lead_s` instead).
+    #[serde(default = "default_moving_target_horizon_s")]
+    pub moving_target_horizon_s: f64,
+    /// Object speed in m/s from which its targets move (slower: still targets, which end in
+    /// the goal box and at rest).
+    #[serde(default = "default_moving_target_min_speed_mps")]
+    pub moving_target_min_speed_mps: f64,
 }
+
+fn default_moving_target_horizon_s() -> f64 {
+    1.5
+}
+fn default_moving_target_min_speed_mps() -> f64 {
+    0.02
+}
+/// Largest joint change in rad between neighbouring points of a moving target's table: more is
+/// an IK branch change, not motion, and the table ends there.
+const MOTION_MAX_STEP_RAD: f64 = 0.3;
+/// Largest yaw turn in rad of a moving target's table (a noisy yaw rate must not swing the
+/// wrist far).
+const MAX_MOTION_YAW_RAD: f64 = 1.5;
+/// Object yaw rate in rad/s from which the wrist branch is chosen for travel (below it: the
+/// fold nearest the current yaw).
+const TURN_MIN_RATE_RAD_S: f64 = 0.3;
+/// Time in s the object's turning must stay followable by A7 on the current fold; less, and
+/// the fold with the most travel left is taken (a grasp needs 1–3 s of following).
+const A7_ROOM_S: f64 = 1.5;
 
 fn default_close_tol_m() -> f64 {
     0.008
@@ -190,6 +221,36 @@ fn predict_xy(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
     obj.position + ahead
 }
 
+/// Largest turn rate in rad/s of the path prediction of a moving target (the filter's
+/// acceleration is noisy; a hand or a turntable turns slower than this).
+const MAX_PATH_TURN_RAD_S: f64 = 1.5;
+
+/// The object position (m) `t_s` ahead along its path: constant speed and constant turn rate of
+/// the velocity (the turn rate from the filter's velocity and acceleration, `(v × a)_z / |v|²`),
+/// horizontally. Exact for a turntable and a conveyor, and unlike the second-order prediction
+/// it stays on a circle for a long horizon; the speed-up part of the acceleration is left out.
+fn predict_path(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
+    let v = obj.velocity.xy();
+    let a = obj.acceleration.xy();
+    let v2 = v.norm_squared();
+    if v2 <= f64::EPSILON {
+        return obj.position;
+    }
+    let w = ((v.x * a.y - v.y * a.x) / v2).clamp(-MAX_PATH_TURN_RAD_S, MAX_PATH_TURN_RAD_S);
+    let th = w * t_s;
+    // ∫₀ᵗ R(wτ) v dτ = [sin(th)/w, -(1-cos th)/w; (1-cos th)/w, sin(th)/w] v.
+    let (s, c) = if th.abs() < 1e-6 {
+        (t_s, 0.5 * w * t_s * t_s)
+    } else {
+        (th.sin() / w, (1.0 - th.cos()) / w)
+    };
+    let mut ahead = Vector3::new(s * v.x - c * v.y, c * v.x + s * v.y, 0.0);
+    if ahead.norm() > MAX_LEAD_DISPLACEMENT_M * 2.0 {
+        ahead *= MAX_LEAD_DISPLACEMENT_M * 2.0 / ahead.norm();
+    }
+    obj.position + ahead
+}
+
 /// Largest aim-ahead yaw in rad.
 const MAX_LEAD_YAW_RAD: f64 = 0.5;
 /// TCP speed in m/s below which the TCP counts as waiting at rest for an intercepted object.
@@ -221,6 +282,11 @@ impl TaskConfig {
             ("lead_adapt_max_s", self.lead_adapt_max_s),
             ("intercept_time_s", self.intercept_time_s),
             ("intercept_min_speed_mps", self.intercept_min_speed_mps),
+            ("moving_target_horizon_s", self.moving_target_horizon_s),
+            (
+                "moving_target_min_speed_mps",
+                self.moving_target_min_speed_mps,
+            ),
         ];
         let positive = [
             ("retarget_position_m", self.retarget_position_m),
@@ -287,6 +353,8 @@ impl Default for TaskConfig {
             intercept_min_speed_mps: default_intercept_min_speed_mps(),
             intercept_tol_m: default_intercept_tol_m(),
             intercept_close_speed_mps: default_intercept_close_speed_mps(),
+            moving_target_horizon_s: default_moving_target_horizon_s(),
+            moving_target_min_speed_mps: default_moving_target_min_speed_mps(),
         }
     }
 }
@@ -395,6 +463,34 @@ pub struct MotionGoal {
     pub goal: JointVector,
     /// Increases whenever waypoint or goal change: the MPC resets `N_s`/`N` on a new version.
     pub version: u64,
+    /// How waypoint and goal move on (a moving object); `None` = they stand still.
+    pub motion: Option<GoalMotion>,
+}
+
+/// Motion of a [`MotionGoal`]'s waypoint and goal: their IK solutions (rad) along the object's
+/// predicted motion, `dt_s` apart from `stamp` on (the daemon hands them to MP-TrajOpt as
+/// `mpc::TargetMotion` in controller time).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GoalMotion {
+    /// Host time of the first point.
+    pub stamp: MonoNs,
+    /// Spacing of the points in s.
+    pub dt_s: f64,
+    /// Valid points (1..=`mpc::MOTION_POINTS`).
+    pub len: usize,
+    /// Pre-grasp solutions in rad.
+    pub waypoint: [JointVector; MOTION_POINTS],
+    /// Grasp solutions in rad.
+    pub goal: [JointVector; MOTION_POINTS],
+}
+
+/// An aimed grasp: pre-grasp and grasp solutions and how they move.
+struct Aim {
+    q_w: JointVector,
+    q_g: JointVector,
+    yaw: f64,
+    pre_p: Vector3<f64>,
+    motion: Option<GoalMotion>,
 }
 
 /// Gripper action requested by the task.
@@ -472,6 +568,8 @@ pub struct Task {
     lost_since: Option<MonoNs>,
     /// Since when every re-target of a moving object has been out of reach (the goal stays).
     unreachable_since: Option<MonoNs>,
+    /// A7's position limits in rad (iiwa 14 datasheet), for the wrist-branch choice.
+    a7_limits: (f64, f64),
 }
 
 /// Yaw in rad of a top-down TCP (angle of its x axis in the base xy plane).
@@ -485,6 +583,21 @@ pub fn top_down(position: &Vector3<f64>, yaw: f64) -> Isometry3<f64> {
     let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
         * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
     Isometry3::from_parts(Translation3::from(*position), r)
+}
+
+/// IK seed (rad) of the canonical top-down posture for a TCP at `p` (m, base frame) with yaw
+/// `yaw` (rad): A1 towards the point, A3 = A5 = 0, elbow and wrist bent as in the grasps of the
+/// workspace, and A7 = A1 − yaw − π, the value that posture needs, taken the 2π-turn nearest
+/// `a7_near` (rad). Seeded with it, the nearest-solution IK returns that posture (A3 = A5 = 0)
+/// whenever it is within the limits. Seeded with the previous solution instead, a chase drifts
+/// along the redundancy: a turning object winds A7 up, the IK shares the turn with A1, A3 and
+/// A5, and the arm ends in contorted postures (A5 ≈ 2.3 rad measured on the turntable) from
+/// which the next motion is long or out of reach.
+pub fn posture_seed(p: &Vector3<f64>, yaw: f64, a7_near: f64) -> JointVector {
+    let a1 = p.y.atan2(p.x);
+    let a7 = a1 - yaw - PI;
+    let a7 = a7 + (2.0 * PI) * ((a7_near - a7) / (2.0 * PI)).round();
+    JointVector::from_column_slice(&[a1, 0.8, 0.0, -1.6, 0.0, 0.7, a7])
 }
 
 /// `yaw + kπ` (rad) nearest to `reference` when `symmetric`, else `yaw` wrapped near it.
@@ -516,6 +629,10 @@ impl Task {
             since: MonoNs(0),
             lost_since: None,
             unreachable_since: None,
+            a7_limits: {
+                let m = lbrgrasp_shared::model::Model::iiwa14();
+                (m.position_lower()[6], m.position_upper()[6])
+            },
         }
     }
 
@@ -594,11 +711,21 @@ impl Task {
     }
 
     fn set_goal(&mut self, waypoint: Option<JointVector>, goal: JointVector) {
+        self.set_moving_goal(waypoint, goal, None);
+    }
+
+    fn set_moving_goal(
+        &mut self,
+        waypoint: Option<JointVector>,
+        goal: JointVector,
+        motion: Option<GoalMotion>,
+    ) {
         self.version += 1;
         self.goal = Some(MotionGoal {
             waypoint,
             goal,
             version: self.version,
+            motion,
         });
     }
 
@@ -609,7 +736,153 @@ impl Task {
         out.state_changed = true;
     }
 
-    /// Grasp and pre-grasp for the object estimate; IK near `q_near` / the previous solutions.
+    /// Whether `obj` is handed to MP-TrajOpt as a moving target.
+    fn moving(&self, obj: &PoseEstimate) -> bool {
+        self.cfg.moving_target_horizon_s > 0.0
+            && obj.velocity.xy().norm() >= self.cfg.moving_target_min_speed_mps
+    }
+
+    /// Gripper yaw (rad) for the object yaw `yaw_obj` (rad, offset included) at the grasp
+    /// point `aim` (m): the fold nearest `reference` (continuity), unless the object turns
+    /// (turntable, hand): then the first target takes the fold (±π, ±2π for a symmetric
+    /// gripper) with the most A7 travel left in the turning direction, and later ones keep the
+    /// fold until A7 would reach its limit within `A7_ROOM_S` at the object's yaw rate. A turning object otherwise drives A7 into its limit,
+    /// where the IK jumps to another arm branch mid-chase. `switch = false` keeps continuity
+    /// (while the jaws close).
+    // Private helper: the inputs are the aimed point's figures, bundling them buys nothing.
+    #[allow(clippy::too_many_arguments)]
+    fn choose_yaw(
+        &self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        aim: &Vector3<f64>,
+        yaw_obj: f64,
+        reference: f64,
+        seed: &JointVector,
+        switch: bool,
+    ) -> f64 {
+        let near = fold_yaw(yaw_obj, reference, self.cfg.symmetric_gripper);
+        let w = obj.euler_rate.x;
+        if !switch || !w.is_finite() || w.abs() < TURN_MIN_RATE_RAD_S {
+            return near;
+        }
+        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let a7_near = seed.get(6).copied().unwrap_or(0.0);
+        let mut a7 = |y: f64| {
+            kin.ik(&top_down(&grasp_p, y), &posture_seed(&grasp_p, y, a7_near))
+                .ok()
+                .and_then(|q| q.get(6).copied())
+        };
+        let (Some(q7), Some(q7_turned)) = (a7(near), a7(near + 0.05 * w.signum())) else {
+            return near;
+        };
+        let lo = self.a7_limits.0;
+        let hi = self.a7_limits.1;
+        let up = q7_turned > q7;
+        let room = |q: f64| if up { hi - q } else { q - lo };
+        // The first target takes the fold with the most travel; later the fold is kept (a
+        // switch swings the wrist by π while the target turns on) until it runs out.
+        if self.grasp_yaw.is_some() && room(q7) >= A7_ROOM_S * w.abs() {
+            return near;
+        }
+        let period = if self.cfg.symmetric_gripper {
+            PI
+        } else {
+            2.0 * PI
+        };
+        let mut best = (room(q7), near);
+        for k in [-2.0, -1.0, 1.0, 2.0] {
+            let y = near + k * period;
+            if let Some(q) = a7(y) {
+                if room(q) > best.0 {
+                    best = (room(q), y);
+                }
+            }
+        }
+        best.1
+    }
+
+    /// The IK solutions of pre-grasp and grasp along the predicted path of `obj`
+    /// ([`predict_path`]) from the grasp point `first` (m) on, every
+    /// `moving_target_horizon_s / (MOTION_POINTS − 1)` s from `lead_s` on, each seeded with the
+    /// one before (`q_w`, `q_g` are the first). The yaw turns on at the filter's yaw rate (up
+    /// to `MAX_MOTION_YAW_RAD`). The table ends before the first pose out of reach or a joint
+    /// jump (an IK branch change); `None` if it would have a single point.
+    #[allow(clippy::too_many_arguments)]
+    fn motion_table(
+        &self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        lead_s: f64,
+        first: &Vector3<f64>,
+        yaw: f64,
+        q_w: &JointVector,
+        q_g: &JointVector,
+        now: MonoNs,
+    ) -> Option<GoalMotion> {
+        let dt = self.cfg.moving_target_horizon_s / (MOTION_POINTS - 1) as f64;
+        let m_first = *first;
+        let mut m = GoalMotion {
+            stamp: now,
+            dt_s: dt,
+            len: 1,
+            waypoint: [*q_w; MOTION_POINTS],
+            goal: [*q_g; MOTION_POINTS],
+        };
+        let turn = obj.euler_rate.x;
+        let start = predict_path(obj, lead_s);
+        for i in 1..MOTION_POINTS {
+            let tau = i as f64 * dt;
+            // Along the path from the first point (which `approach_goal` aimed like a still
+            // target's, so both modes agree on where the object is now).
+            let p = m_first + (predict_path(obj, lead_s + tau) - start);
+            let y = yaw + (turn * tau).clamp(-MAX_MOTION_YAW_RAD, MAX_MOTION_YAW_RAD);
+            let (Some(w_prev), Some(g_prev)) = (m.waypoint.get(i - 1), m.goal.get(i - 1)) else {
+                break;
+            };
+            let Ok((w, g, _)) = self.grasp_pair(kin, &p, y, w_prev) else {
+                break;
+            };
+            if (w - w_prev).amax() > MOTION_MAX_STEP_RAD
+                || (g - g_prev).amax() > MOTION_MAX_STEP_RAD
+            {
+                break;
+            }
+            if let (Some(ws), Some(gs)) = (m.waypoint.get_mut(i), m.goal.get_mut(i)) {
+                *ws = w;
+                *gs = g;
+            }
+            m.len = i + 1;
+        }
+        (m.len > 1).then_some(m)
+    }
+
+    /// Pre-grasp and grasp solutions (rad) for the grasp point `grasp_xy` (m, on the object's
+    /// height) and gripper yaw (rad); IK seeded with `seed_pre` and the pre-grasp solution.
+    fn grasp_pair(
+        &self,
+        kin: &mut dyn Kinematics,
+        aim: &Vector3<f64>,
+        yaw: f64,
+        seed_pre: &JointVector,
+    ) -> Result<(JointVector, JointVector, Vector3<f64>), String> {
+        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
+        // The canonical posture, A7 on the turn of the seed (continuity).
+        let a7_near = seed_pre.get(6).copied().unwrap_or(0.0);
+        let q_w = kin
+            .ik(&top_down(&pre_p, yaw), &posture_seed(&pre_p, yaw, a7_near))
+            .map_err(|e| format!("pre-grasp {:.3?}: {e}", pre_p.as_slice()))?;
+        let q_g = kin
+            .ik(&top_down(&grasp_p, yaw), &q_w)
+            .map_err(|e| format!("grasp {:.3?}: {e}", grasp_p.as_slice()))?;
+        Ok((q_w, q_g, pre_p))
+    }
+
+    /// Grasp and pre-grasp for the object estimate (at `now`); IK near `q_near` / the previous
+    /// solutions. Aimed `lead_s` ahead, or at `aim` (an intercept point). A moving object's
+    /// targets also get their motion ([`GoalMotion`], [`Task::motion_table`]).
+    #[allow(clippy::too_many_arguments)]
     fn approach_goal(
         &mut self,
         kin: &mut dyn Kinematics,
@@ -617,30 +890,38 @@ impl Task {
         q_near: &JointVector,
         lead_s: f64,
         aim: Option<Vector3<f64>>,
-    ) -> Result<(JointVector, JointVector, f64, Vector3<f64>), String> {
+        now: MonoNs,
+        switch: bool,
+    ) -> Result<Aim, String> {
         let reference = match self.grasp_yaw {
             Some(y) => y,
             None => tcp_yaw(&kin.fk(q_near)),
         };
+        // Aim ahead horizontally only: the object rides on the table.
+        let p0 = aim.unwrap_or_else(|| predict_xy(obj, lead_s));
+        let seed_pre = self.q_pre.unwrap_or(*q_near);
         // The yaw aimed ahead like the position (a turntable turns the object as it carries
         // it), capped: a noisy rate must not swing the wrist.
-        let yaw = fold_yaw(
+        let yaw = self.choose_yaw(
+            kin,
+            obj,
+            &p0,
             yaw_ahead(obj, lead_s) + self.cfg.grasp_yaw_offset_rad,
             reference,
-            self.cfg.symmetric_gripper,
+            &seed_pre,
+            switch,
         );
-        // Aim ahead horizontally only: the object rides on the table.
-        let aim = aim.unwrap_or_else(|| predict_xy(obj, lead_s));
-        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
-        let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
-        let seed_pre = self.q_pre.unwrap_or(*q_near);
-        let q_w = kin
-            .ik(&top_down(&pre_p, yaw), &seed_pre)
-            .map_err(|e| format!("pre-grasp {:.3?}: {e}", pre_p.as_slice()))?;
-        let q_g = kin
-            .ik(&top_down(&grasp_p, yaw), &q_w)
-            .map_err(|e| format!("grasp {:.3?}: {e}", grasp_p.as_slice()))?;
-        Ok((q_w, q_g, yaw, pre_p))
+        let (q_w, q_g, pre_p) = self.grasp_pair(kin, &p0, yaw, &seed_pre)?;
+        let motion = (aim.is_none() && self.moving(obj))
+            .then(|| self.motion_table(kin, obj, lead_s, &p0, yaw, &q_w, &q_g, now))
+            .flatten();
+        Ok(Aim {
+            q_w,
+            q_g,
+            yaw,
+            pre_p,
+            motion,
+        })
     }
 
     /// Whether the TCP of the reference `q_ref` (rad) has reached the pre-grasp point `pre_p`
@@ -683,24 +964,25 @@ impl Task {
             return true;
         }
         let meet = intercepting.then(|| predict_xy(obj, self.cfg.intercept_time_s));
+        let lead = self.lead_s(obj);
         let aimed = self
-            .approach_goal(kin, obj, q, self.lead_s(), meet)
-            .or_else(|_| self.approach_goal(kin, obj, q, 0.0, None));
+            .approach_goal(kin, obj, q, lead, meet, now, true)
+            .or_else(|_| self.approach_goal(kin, obj, q, 0.0, None, now, true));
         self.intercept = match (&aimed, meet) {
             (Ok(_), Some(m)) => Some(m),
             _ => None,
         };
         match aimed {
-            Ok((q_w, q_g, yaw, pre_p)) => {
+            Ok(a) => {
                 self.unreachable_since = None;
-                self.q_pre = Some(q_w);
-                self.grasp_yaw = Some(yaw);
+                self.q_pre = Some(a.q_w);
+                self.grasp_yaw = Some(a.yaw);
                 self.target = Some((obj.position, obj.euler.x));
                 if !self.descending {
-                    self.descending = self.at_pre_grasp(kin, q_ref, &pre_p);
+                    self.descending = self.at_pre_grasp(kin, q_ref, &a.pre_p);
                 }
-                let waypoint = if self.descending { None } else { Some(q_w) };
-                self.set_goal(waypoint, q_g);
+                let waypoint = if self.descending { None } else { Some(a.q_w) };
+                self.set_moving_goal(waypoint, a.q_g, a.motion);
                 out.goal_changed = true;
                 true
             }
@@ -719,12 +1001,19 @@ impl Task {
     /// While closing: follows the object with the grasp pose alone (no pre-grasp waypoint, the
     /// TCP is already down). An IK failure keeps the current goal: the jaws are closing anyway
     /// and the gripper's own check decides the grasp.
-    fn track(&mut self, kin: &mut dyn Kinematics, obj: &PoseEstimate, q: &JointVector) -> bool {
-        match self.approach_goal(kin, obj, q, self.lead_s(), self.intercept) {
-            Ok((_, q_g, yaw, _)) => {
-                self.grasp_yaw = Some(yaw);
+    fn track(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        q: &JointVector,
+        now: MonoNs,
+    ) -> bool {
+        let lead = self.lead_s(obj);
+        match self.approach_goal(kin, obj, q, lead, self.intercept, now, false) {
+            Ok(a) => {
+                self.grasp_yaw = Some(a.yaw);
                 self.target = Some((obj.position, obj.euler.x));
-                self.set_goal(None, q_g);
+                self.set_moving_goal(None, a.q_g, a.motion);
                 true
             }
             Err(_) => false,
@@ -767,25 +1056,31 @@ impl Task {
         let at_rest = v_tcp.norm() <= TCP_AT_REST_MPS;
         let following = err_now.norm() <= 1.5 * self.cfg.grasp_close_tol_m
             && rel.norm() <= self.cfg.grasp_close_speed_mps;
-        let meeting = at_rest && obj.velocity.norm() <= self.cfg.intercept_close_speed_mps;
+        // Only when intercepting: a TCP that merely paused above a slow object is not meeting it.
+        let meeting = self.intercept.is_some()
+            && at_rest
+            && obj.velocity.norm() <= self.cfg.intercept_close_speed_mps;
         let ok = err.norm() <= self.cfg.grasp_close_tol_m
             && (following || meeting)
             && yaw_err.abs() <= self.cfg.retarget_yaw_rad;
         if ok {
             let (t, o) = (tcp.translation.vector, obj.position);
             self.note = format!(
-                "closing: TCP [{:.3}, {:.3}, {:.3}] object [{:.3}, {:.3}, {:.3}] m, predicted \
-                 error {:.1} mm, relative speed {:.3} m/s, yaw error {:.3} rad, lead {:.2} s",
+                "closing ({}): TCP [{:.3}, {:.3}, {:.3}] object [{:.3}, {:.3}, {:.3}] m, error \
+                 {:.1} mm now, {:.1} mm predicted, relative speed {:.3} m/s, yaw error {:.3} rad, \
+                 lead {:.2} s",
+                if following { "following" } else { "meeting" },
                 t.x,
                 t.y,
                 t.z,
                 o.x,
                 o.y,
                 o.z,
+                err_now.norm() * 1e3,
                 err.norm() * 1e3,
                 rel.norm(),
                 yaw_err,
-                self.lead_s()
+                self.lead_s(obj)
             );
         }
         ok
@@ -812,9 +1107,14 @@ impl Task {
         cross <= tol && along >= -tol && along <= speed * (self.cfg.intercept_time_s + 1.0)
     }
 
-    /// Aim-ahead time in s: the configured lead plus the adapted extra lead.
-    fn lead_s(&self) -> f64 {
-        self.cfg.approach_lead_s + self.extra_lead_s
+    /// Aim-ahead time in s for `obj`: the adapted extra lead, plus the configured lead unless
+    /// the object is a moving target (which has no lag of its own to cancel).
+    fn lead_s(&self, obj: &PoseEstimate) -> f64 {
+        if self.moving(obj) {
+            self.extra_lead_s
+        } else {
+            self.cfg.approach_lead_s + self.extra_lead_s
+        }
     }
 
     /// Lead adaptation (see [`TaskConfig::lead_adapt_time_s`]): integrates the time by which
@@ -874,11 +1174,12 @@ impl Task {
             reference,
             self.cfg.symmetric_gripper,
         );
+        let a7_near = q.get(6).copied().unwrap_or(0.0);
         let q_w = match waypoint_height {
             Some(h) => {
                 let pw = p + Vector3::new(0.0, 0.0, h);
                 Some(
-                    kin.ik(&top_down(&pw, yaw), q)
+                    kin.ik(&top_down(&pw, yaw), &posture_seed(&pw, yaw, a7_near))
                         .map_err(|e| format!("pre-place {:.3?}: {e}", pw.as_slice()))?,
                 )
             }
@@ -886,7 +1187,10 @@ impl Task {
         };
         let pg = p + Vector3::new(0.0, 0.0, goal_height);
         let q_g = kin
-            .ik(&top_down(&pg, yaw), &q_w.unwrap_or(*q))
+            .ik(
+                &top_down(&pg, yaw),
+                &q_w.unwrap_or_else(|| posture_seed(&pg, yaw, a7_near)),
+            )
             .map_err(|e| format!("place {:.3?}: {e}", pg.as_slice()))?;
         self.grasp_yaw = Some(yaw);
         Ok((q_w, q_g))
@@ -917,7 +1221,7 @@ impl Task {
                     }
                     if self.ready_to_close(kin, obj, input) {
                         // Close before any re-target: the grasp goal follows in Grasp.
-                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q) {
+                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
                             out.goal_changed = true;
                         }
                         out.gripper = Some(GripperAction::Close {
@@ -957,7 +1261,7 @@ impl Task {
                 if in_state_s < self.cfg.grasp_wait_s {
                     // Keep tracking a moving object while the jaws close.
                     if let Some(obj) = input.object {
-                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q) {
+                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
                             out.goal_changed = true;
                         }
                     }

@@ -3,8 +3,8 @@
 
 use lbrgrasp_planner::filter::{from_euler_zyx, MonoNs, PoseEstimate};
 use lbrgrasp_planner::task::{
-    fold_yaw, tcp_yaw, top_down, FailReason, GripperAction, Kinematics, Place, Task, TaskConfig,
-    TaskInput, TaskState,
+    fold_yaw, posture_seed, tcp_yaw, top_down, FailReason, GripperAction, Kinematics, Place, Task,
+    TaskConfig, TaskInput, TaskState,
 };
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -170,7 +170,7 @@ fn symmetric_gripper_yaw_folds_to_the_nearer_one() {
 }
 
 #[test]
-fn retargets_only_beyond_tolerance_with_ik_near_previous() {
+fn retargets_only_beyond_tolerance_with_the_posture_seed() {
     let (mut t, mut k) = started();
     let o = obj(0.5, 0.1, 0.3);
     t.step(&mut k, &input(ms(10), Some(&o), false));
@@ -181,7 +181,8 @@ fn retargets_only_beyond_tolerance_with_ik_near_previous() {
     let out = t.step(&mut k, &input(ms(20), Some(&small), false));
     assert!(!out.goal_changed);
     assert_eq!(t.goal().unwrap().version, v1);
-    // 3 cm: re-target, new version (MPC resets N_s/N), pre-grasp IK seeded at the old pre-grasp.
+    // 3 cm: re-target, new version (MPC resets N_s/N), pre-grasp IK seeded with the canonical
+    // posture for the new point, A7 on the turn of the old pre-grasp.
     let n_asked = k.asked.len();
     let moved = obj(0.53, 0.1, 0.3);
     let out = t.step(&mut k, &input(ms(30), Some(&moved), false));
@@ -189,7 +190,9 @@ fn retargets_only_beyond_tolerance_with_ik_near_previous() {
     let g = *t.goal().unwrap();
     assert!(g.version > v1);
     assert!((g.goal[0] - 0.53).abs() < 1e-12);
-    assert_eq!(k.asked[n_asked].1, qw1);
+    let (pose, seed) = k.asked[n_asked];
+    let want = posture_seed(&pose.translation.vector, tcp_yaw(&pose), qw1[6]);
+    assert_eq!(seed, want);
     // Yaw beyond tolerance also re-targets.
     let turned = obj(0.53, 0.1, 0.5);
     assert!(
@@ -294,9 +297,45 @@ fn unreachable_object_fails_with_reason() {
 /// A moving object is aimed at `p + v·approach_lead_s` (horizontally), the lead is capped at
 /// 0.15 m, and an aimed point out of reach falls back to the estimate itself.
 #[test]
-fn moving_object_is_aimed_ahead() {
-    // Following (intercept off, the default).
+fn moving_object_is_a_moving_target() {
     let (mut t, mut k) = started();
+    let mut o = obj(0.5, 0.1, 0.0);
+    o.velocity = Vector3::new(0.0, 0.08, 0.0);
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let g = *t.goal().unwrap();
+    // Aimed at the estimate itself; the table runs along the object's path.
+    assert!((g.goal[1] - 0.1).abs() < 1e-12, "y {}", g.goal[1]);
+    let m = g.motion.expect("motion table");
+    assert_eq!(m.stamp, ms(10));
+    for i in 0..m.len {
+        let y = 0.1 + 0.08 * i as f64 * m.dt_s;
+        assert!((m.goal[i][1] - y).abs() < 1e-12 && (m.waypoint[i][1] - y).abs() < 1e-12);
+        assert!((m.waypoint[i][2] - m.goal[i][2] - 0.05).abs() < 1e-12);
+    }
+    // Slower than moving_target_min_speed_mps: a still target.
+    o.velocity = Vector3::new(0.0, 0.01, 0.0);
+    o.position.y = 0.2;
+    t.step(&mut k, &input(ms(20), Some(&o), false));
+    assert!(t.goal().unwrap().motion.is_none());
+    // Beyond reach along the way (0.9 m in the fake): the table ends before it.
+    let mut edge = obj(0.0, 0.85, 0.0);
+    edge.velocity = Vector3::new(0.0, 0.1, 0.0);
+    t.step(&mut k, &input(ms(30), Some(&edge), false));
+    let m = t.goal().unwrap().motion.expect("table up to the edge");
+    assert!(m.len < lbrgrasp_planner::mpc::MOTION_POINTS);
+    assert!(m.goal[..m.len].iter().all(|q| q[1] <= 0.9));
+}
+
+#[test]
+fn moving_object_is_aimed_ahead_with_still_targets() {
+    // Following with still targets (moving targets off, intercept off).
+    let cfg = TaskConfig {
+        moving_target_horizon_s: 0.0,
+        ..TaskConfig::default()
+    };
+    let mut t = Task::new(cfg, PLACE);
+    t.start("orange drill", PLACE, ms(0)).unwrap();
+    let mut k = FakeKin::default();
     let mut o = obj(0.5, 0.1, 0.0);
     o.velocity = Vector3::new(0.0, 0.08, 0.01);
     t.step(&mut k, &input(ms(10), Some(&o), false));

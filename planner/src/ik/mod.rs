@@ -221,7 +221,11 @@ pub fn fk(q: &JointVector) -> Isometry3<f64> {
 }
 
 fn iso(r: &Matrix3<f64>, p: &Vector3<f64>) -> Isometry3<f64> {
-    let rot = UnitQuaternion::from_matrix(r);
+    // `r` is a product of exact rotations, orthonormal to rounding: the closed-form conversion.
+    // (`UnitQuaternion::from_matrix` iterates from the identity and, for rotations by about π —
+    // every top-down TCP is one — can converge to a wrong rotation: a 1e-16 rad change of A3
+    // and A5 flipped the flange z axis up, the TCP 0.3 m off.)
+    let rot = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r));
     Isometry3::from_parts(Translation3::from(*p), rot)
 }
 

@@ -358,11 +358,71 @@ struct Horizon {
     k_w: Option<usize>,
     /// Goal index (= N − 1) in the coordinates of the current plan, once reachable.
     k_g: Option<usize>,
+    /// The targets move (see [`TargetMotion`]); `None` = static targets.
+    motion: Option<TargetMotion>,
+}
+
+/// Points of a [`TargetMotion`] table.
+pub const MOTION_POINTS: usize = 16;
+
+/// Targets that move on during the horizon: an object on a conveyor, a turntable or in a hand.
+///
+/// With static targets MP-TrajOpt plans to arrive at rest at the goal, and re-targeted at every
+/// step it trails a goal moving at a constant rate by 0.7–0.9 s (`examples/track_lag.rs`): the
+/// terminal rest pulls every plan back. With a motion, the cost target of sample `k` is the
+/// table's value at `τ = t_k − t_ref` (linear interpolation between points `dt_s` apart; before
+/// the first point the first, after the last the last: the target stands still from then on),
+/// clamped to the position box, for waypoint and goal alike. The table holds IK solutions of
+/// the object's predicted poses, so the target follows the object's Cartesian path exactly, not
+/// a joint-space extrapolation of it. The plan then follows the target with matched velocity
+/// over its first part and still ends at rest (the terminal steady state and every box limit
+/// stay: each plan remains a safe, complete stop). Tolerance boxes `Q_w`, `Q_g` and the horizon
+/// shrinking of §1.3 are off while the targets move (they pin a static point to a fixed
+/// sample); the task decides when the waypoint is passed and when to close.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetMotion {
+    /// Controller time in ns of the tables' first point.
+    pub t_ref_ns: u64,
+    /// Spacing of the points in s (> 0).
+    pub dt_s: f64,
+    /// Valid points (1..=MOTION_POINTS).
+    pub len: usize,
+    /// Waypoint (rad) at `t_ref + i·dt`.
+    pub waypoint: [JointVector; MOTION_POINTS],
+    /// Goal (rad) at `t_ref + i·dt`.
+    pub goal: [JointVector; MOTION_POINTS],
+}
+
+impl TargetMotion {
+    /// Joint `j` of `table` at controller time `t_ns` (rad).
+    fn at(&self, table: &[JointVector; MOTION_POINTS], j: usize, t_ns: u64) -> f64 {
+        let tau = (t_ns as f64 - self.t_ref_ns as f64) / 1e9;
+        let x = (tau / self.dt_s).max(0.0);
+        let last = self.len.clamp(1, MOTION_POINTS) - 1;
+        // Validated finite and positive, so `x` is finite and ≥ 0.
+        let i = (x.floor() as usize).min(last);
+        let f = if i == last { 0.0 } else { x - i as f64 };
+        let v = |i: usize| table.get(i).and_then(|q| q.get(j)).copied().unwrap_or(0.0);
+        v(i) + f * (v((i + 1).min(last)) - v(i))
+    }
+
+    fn validate(&self) -> bool {
+        let used = self.len.clamp(1, MOTION_POINTS);
+        self.dt_s.is_finite()
+            && self.dt_s > 0.0
+            && (1..=MOTION_POINTS).contains(&self.len)
+            && self.waypoint[..used]
+                .iter()
+                .chain(&self.goal[..used])
+                .all(|q| q.iter().all(|v| v.is_finite()))
+    }
 }
 
 /// Per-step decision of the horizon and the boxes, in the coordinates of the new plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Split {
+    /// Controller time in ns of the plan's sample 0.
+    t0_ns: u64,
     n: usize,
     k_w: Option<usize>,
     goal_box: bool,
@@ -661,13 +721,44 @@ impl Planner {
             w2,
             k_w: None,
             k_g: None,
+            motion: None,
         });
         Ok(())
     }
 
+    /// Makes the current targets move ([`TargetMotion`]) or stand still (`None`). Call after
+    /// [`Planner::set_targets`], which resets to still targets.
+    pub fn set_target_motion(&mut self, motion: Option<TargetMotion>) -> Result<(), MpcError> {
+        let hz = self.horizon.as_mut().ok_or(MpcError::NoTargets)?;
+        if let Some(m) = &motion {
+            if !m.validate() {
+                return Err(MpcError::Params(
+                    "target motion: dt_s > 0, len in 1..=MOTION_POINTS, finite tables",
+                ));
+            }
+            // Moving targets have no tolerance boxes and no shrinking horizon.
+            hz.k_w = None;
+            hz.k_g = None;
+        }
+        hz.motion = motion;
+        Ok(())
+    }
+
     /// Decides N, the waypoint index and the boxes of the next plan from the shifted current plan.
-    fn split(&self, hz: &mut Horizon, shift: usize, guess: &[Sample]) -> (Split, bool) {
+    fn split(&self, hz: &mut Horizon, t0_ns: u64, shift: usize, guess: &[Sample]) -> (Split, bool) {
         let p = &self.params;
+        if hz.motion.is_some() {
+            // Moving targets: full horizon, no boxes (see `TargetMotion`).
+            let split = Split {
+                t0_ns,
+                n: p.n_max,
+                k_w: None,
+                goal_box: false,
+                fresh_w: false,
+                fresh_g: false,
+            };
+            return (split, false);
+        }
         let mut promoted = false;
         let mut fresh_w = false;
         let mut fresh_g = false;
@@ -708,6 +799,7 @@ impl Planner {
         let n = hz.k_g.map_or(p.n_max, |k| k + 1);
         (
             Split {
+                t0_ns,
                 n,
                 k_w: hz.k_w,
                 goal_box: hz.k_g.is_some(),
@@ -746,6 +838,19 @@ impl Planner {
             if let (Some(l), Some(h)) = (q_lo.last_mut(), q_hi.last_mut()) {
                 *l = l.max(hz.goal[j] - p.epsilon);
                 *h = h.min(hz.goal[j] + p.epsilon);
+            }
+        }
+        if let Some(m) = &hz.motion {
+            // Moving targets: each sample's target moves on with its time (no boxes, so the
+            // waypoint, while set, is the target of the whole horizon).
+            let table = if hz.waypoint.is_some() {
+                &m.waypoint
+            } else {
+                &m.goal
+            };
+            for (k, t) in target.iter_mut().enumerate() {
+                let t_k = split.t0_ns.saturating_add(k as u64 * self.h_ns);
+                *t = m.at(table, j, t_k).clamp(lo, hi);
             }
         }
         JointData {
@@ -868,7 +973,7 @@ impl Planner {
             .map(<[Sample]>::to_vec)
             .unwrap_or_default();
         let before = hz;
-        let (split, promoted) = self.split(&mut hz, start, &guess);
+        let (split, promoted) = self.split(&mut hz, t0, start, &guess);
         let timer = Instant::now();
         let mut result = self.solve_split(&hz, &split, &x0, &guess);
         let mut retried = false;
@@ -884,6 +989,7 @@ impl Planner {
                 hz.k_g = None;
             }
             used_split = Split {
+                t0_ns: t0,
                 n: hz.k_g.map_or(self.params.n_max, |k| k + 1),
                 k_w: hz.k_w,
                 goal_box: hz.k_g.is_some(),

@@ -318,3 +318,106 @@ fn correction_restores_a_slightly_violated_box() {
         .fold(0.0, f64::max);
     assert!(d < 1e-9, "{d}");
 }
+
+/// A goal moving at a constant joint rate, handed over as a moving target and re-targeted as
+/// it moves, is followed with matched velocity and a lag of a few ms (a still goal re-targeted
+/// the same way trails by 0.7–0.9 s); every plan still ends at rest.
+#[test]
+fn moving_target_is_followed_with_matched_velocity() {
+    let rate = 0.15; // rad/s on A1 and A7
+    let q0 = JointVector::from_column_slice(&[0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0]);
+    let goal_at = |t: f64| {
+        let mut g = q0;
+        g[0] += rate * t;
+        g[6] -= rate * t;
+        g
+    };
+    let mut p = Planner::new(test_params()).unwrap();
+    p.reset(&q0, 0).unwrap();
+    let dt = 0.1;
+    for k in 0..60 {
+        let t = k as f64 * 0.1;
+        if k % 2 == 0 {
+            let table: [JointVector; MOTION_POINTS] =
+                std::array::from_fn(|i| goal_at(t + i as f64 * dt));
+            p.set_targets(None, &goal_at(t)).unwrap();
+            p.set_target_motion(Some(TargetMotion {
+                t_ref_ns: (t * 1e9) as u64,
+                dt_s: dt,
+                len: MOTION_POINTS,
+                waypoint: table,
+                goal: table,
+            }))
+            .unwrap();
+        }
+        let r = p.step().unwrap();
+        assert!(
+            !r.goal_box && r.n == p.params().n_max,
+            "moving: full horizon, no box"
+        );
+        let last = p.plan().samples().last().copied().unwrap();
+        assert!(
+            last.qd
+                .iter()
+                .chain(last.qdd.iter())
+                .all(|v| v.abs() < 1e-9),
+            "ends at rest"
+        );
+    }
+    let x = p.next_initial_state();
+    let t = 6.0;
+    let g = goal_at(t);
+    assert!(
+        (x.q[0] - g[0]).abs() < 0.003,
+        "A1 lag {} rad",
+        g[0] - x.q[0]
+    );
+    assert!(
+        (x.q[6] - g[6]).abs() < 0.003,
+        "A7 lag {} rad",
+        x.q[6] - g[6]
+    );
+    assert!(
+        (x.qd[0] - rate).abs() < 0.01 && (x.qd[6] + rate).abs() < 0.01,
+        "{:?}",
+        x.qd
+    );
+}
+
+#[test]
+fn bad_target_motion_is_refused() {
+    let q0 = JointVector::from_column_slice(&[0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0]);
+    let mut p = Planner::new(test_params()).unwrap();
+    p.reset(&q0, 0).unwrap();
+    let m = TargetMotion {
+        t_ref_ns: 0,
+        dt_s: 0.1,
+        len: MOTION_POINTS,
+        waypoint: [q0; MOTION_POINTS],
+        goal: [q0; MOTION_POINTS],
+    };
+    assert!(matches!(
+        p.set_target_motion(Some(m)),
+        Err(MpcError::NoTargets)
+    ));
+    p.set_targets(None, &q0).unwrap();
+    for bad in [
+        TargetMotion { len: 0, ..m },
+        TargetMotion { dt_s: 0.0, ..m },
+        TargetMotion {
+            dt_s: f64::NAN,
+            ..m
+        },
+        TargetMotion {
+            goal: [JointVector::repeat(f64::NAN); MOTION_POINTS],
+            ..m
+        },
+    ] {
+        assert!(matches!(
+            p.set_target_motion(Some(bad)),
+            Err(MpcError::Params(_))
+        ));
+    }
+    p.set_target_motion(Some(m)).unwrap();
+    p.set_target_motion(None).unwrap();
+}

@@ -46,7 +46,12 @@ impl Optimizer for TestOptimizer {
         self.goal = *q;
         Ok(())
     }
-    fn set_targets(&mut self, _w: Option<&JointVector>, g: &JointVector) -> Result<(), String> {
+    fn set_targets(
+        &mut self,
+        _w: Option<&JointVector>,
+        g: &JointVector,
+        _m: Option<&lbrgrasp_planner::mpc::TargetMotion>,
+    ) -> Result<(), String> {
         self.goal = *g;
         Ok(())
     }
