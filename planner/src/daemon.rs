@@ -1115,6 +1115,33 @@ impl Kinematics for AnalyticIk {
         let q = crate::ik::nearest(tcp_pose, &self.tcp, q_near)
             .map(|s| s.q)
             .map_err(|e| e.to_string())?;
+        self.off_the_limits(q)
+    }
+
+    fn ik_along(
+        &mut self,
+        tcp_pose: &nalgebra::Isometry3<f64>,
+        q_prev: &JointVector,
+    ) -> Result<JointVector, String> {
+        // The branch and arm angle of `q_prev`: one analytic solve (~1 µs against ~0.4 ms for
+        // the nearest-solution search), continuous along a path. A singular `q_prev` (no arm
+        // angle) falls back to the search.
+        let q = match crate::ik::arm_angle(q_prev) {
+            Ok((gc, psi)) => {
+                crate::ik::solve(tcp_pose, &self.tcp, gc, psi).map_err(|e| e.to_string())?
+            }
+            Err(_) => return self.ik(tcp_pose, q_prev),
+        };
+        self.off_the_limits(q)
+    }
+
+    fn fk(&mut self, q: &JointVector) -> nalgebra::Isometry3<f64> {
+        crate::ik::fk(q) * self.tcp
+    }
+}
+
+impl AnalyticIk {
+    fn off_the_limits(&self, q: JointVector) -> Result<JointVector, String> {
         // The optimiser keeps the same margin off the limits (and the controller faults
         // inside its own, smaller one): a solution closer to a limit counts as out of reach.
         let m = lbrgrasp_shared::model::Model::iiwa14();
@@ -1132,10 +1159,6 @@ impl Kinematics for AnalyticIk {
             )),
             None => Ok(q),
         }
-    }
-
-    fn fk(&mut self, q: &JointVector) -> nalgebra::Isometry3<f64> {
-        crate::ik::fk(q) * self.tcp
     }
 }
 

@@ -35,6 +35,16 @@ pub trait Kinematics {
         tcp_pose: &Isometry3<f64>,
         q_near: &JointVector,
     ) -> Result<JointVector, String>;
+    /// Joint solution (rad) for a TCP pose that continues `q_prev` (rad) along a path: the same
+    /// IK branch and arm angle (fast), for poses close to `q_prev`'s. Default: [`Kinematics::ik`]
+    /// near `q_prev`.
+    fn ik_along(
+        &mut self,
+        tcp_pose: &Isometry3<f64>,
+        q_prev: &JointVector,
+    ) -> Result<JointVector, String> {
+        self.ik(tcp_pose, q_prev)
+    }
     /// TCP pose (base frame, m) of a configuration (rad).
     fn fk(&mut self, q: &JointVector) -> Isometry3<f64>;
 }
@@ -840,7 +850,14 @@ impl Task {
             let (Some(w_prev), Some(g_prev)) = (m.waypoint.get(i - 1), m.goal.get(i - 1)) else {
                 break;
             };
-            let Ok((w, g, _)) = self.grasp_pair(kin, &p, y, w_prev) else {
+            // Each point continues the one before on its branch (the first is the canonical
+            // posture): one analytic solve per pose, not a search.
+            let grasp_p = p + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+            let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
+            let (Ok(w), Ok(g)) = (
+                kin.ik_along(&top_down(&pre_p, y), w_prev),
+                kin.ik_along(&top_down(&grasp_p, y), g_prev),
+            ) else {
                 break;
             };
             if (w - w_prev).amax() > MOTION_MAX_STEP_RAD
