@@ -41,6 +41,9 @@ pub fn trial_plan(i: usize) -> (ObjectKind, MotionKind) {
 /// Campaign settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CampaignSpec {
+    /// Index of the first trial of the plan ([`trial_plan`]); 0 = the whole campaign from the
+    /// start. A later start re-runs a part (CI's short campaign, a failed trial).
+    pub first: usize,
     /// Number of trials.
     pub trials: usize,
     /// Seed of trial 0.
@@ -99,7 +102,7 @@ pub fn run_campaign(
     std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
     let mut trials = Vec::with_capacity(spec.trials);
     let mut results = Vec::with_capacity(spec.trials);
-    for i in 0..spec.trials {
+    for (n, i) in (spec.first..spec.first.saturating_add(spec.trials)).enumerate() {
         if stop.load(std::sync::atomic::Ordering::Acquire) {
             progress("campaign interrupted");
             break;
@@ -120,7 +123,7 @@ pub fn run_campaign(
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",
-            i + 1,
+            n + 1,
             spec.trials,
             object.phrase(),
             motion.name(),
@@ -133,7 +136,7 @@ pub fn run_campaign(
                 progress(&format!(
                     "trial {}/{}: {} grasped={} placed={} time_to_grasp={} replans={} \
                      wall={:.1}s{}",
-                    i + 1,
+                    n + 1,
                     spec.trials,
                     if s.succeeded() { "OK  " } else { "FAIL" },
                     yes(s.grasped),
@@ -150,7 +153,7 @@ pub fn run_campaign(
             }
             Err(e) => {
                 // A set-up error (missing binary or config) would fail every trial the same way.
-                return Err(format!("trial {}: {e}", i + 1));
+                return Err(format!("trial {} (plan index {i}): {e}", n + 1));
             }
         }
     }

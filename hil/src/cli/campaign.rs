@@ -16,6 +16,10 @@ pub struct Args {
     /// Number of trials (50 = the seed's 10 objects × 5).
     #[arg(long, default_value_t = 50)]
     pub trials: usize,
+    /// Index of the first trial in the campaign's plan (trial i: object i mod 10, motion
+    /// (i div 10 + i mod 10) mod 5 of linear, circular, random walk, moved once, static).
+    #[arg(long, default_value_t = 0)]
+    pub first: usize,
     /// Seed of trial 0 (trial i uses seed + i).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -63,6 +67,7 @@ pub fn run(a: Args) -> ExitCode {
         }
     };
     let spec = CampaignSpec {
+        first: a.first,
         trials: a.trials,
         seed: a.seed,
         speed_scale: a.speed_scale,
