@@ -7,7 +7,7 @@
 //! `cargo run --release -p lbrgrasp-planner --example follow -- [line|circle] [SPEED_MPS] [SECONDS]`
 use lbrgrasp_planner::daemon::{AnalyticIk, TcpConfig};
 use lbrgrasp_planner::filter::{MonoNs, PoseEstimate};
-use lbrgrasp_planner::mpc::{Params, Planner, Table, TargetMotion};
+use lbrgrasp_planner::mpc::{Params, Planner, Table};
 use lbrgrasp_planner::task::{Kinematics, Place, Task, TaskConfig, TaskInput, TaskState};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -97,13 +97,7 @@ fn main() {
                 version = g.version;
                 pl.set_targets(g.waypoint.as_ref(), &g.goal)
                     .expect("targets");
-                let m = g.motion.map(|m| TargetMotion {
-                    t_ref_ns: m.stamp.0,
-                    dt_s: m.dt_s,
-                    len: m.len,
-                    waypoint: m.waypoint,
-                    goal: m.goal,
-                });
+                let m = g.motion.map(|m| m.to_target_motion(m.stamp.0));
                 pl.set_target_motion(m).expect("motion");
             }
         }

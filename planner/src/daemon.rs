@@ -758,15 +758,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         };
         if goal.version != self.opt_version {
             // A moving goal's reference time on the controller clock (no clock yet: still).
-            let motion = goal.motion.and_then(|m| {
-                self.robot_now(m.stamp).map(|t| crate::mpc::TargetMotion {
-                    t_ref_ns: t.0,
-                    dt_s: m.dt_s,
-                    len: m.len,
-                    waypoint: m.waypoint,
-                    goal: m.goal,
-                })
-            });
+            let motion = goal
+                .motion
+                .and_then(|m| self.robot_now(m.stamp).map(|t| m.to_target_motion(t.0)));
             if let Err(e) =
                 self.opt
                     .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())

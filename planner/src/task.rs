@@ -494,6 +494,19 @@ pub struct GoalMotion {
     pub goal: [JointVector; MOTION_POINTS],
 }
 
+impl GoalMotion {
+    /// The same tables for MP-TrajOpt, with `stamp` expressed as controller time `t_ref_ns`.
+    pub fn to_target_motion(&self, t_ref_ns: u64) -> crate::mpc::TargetMotion {
+        crate::mpc::TargetMotion {
+            t_ref_ns,
+            dt_s: self.dt_s,
+            len: self.len,
+            waypoint: self.waypoint,
+            goal: self.goal,
+        }
+    }
+}
+
 /// An aimed grasp: pre-grasp and grasp solutions and how they move.
 struct Aim {
     q_w: JointVector,

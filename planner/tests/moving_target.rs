@@ -5,7 +5,7 @@
 
 use lbrgrasp_planner::daemon::{AnalyticIk, TcpConfig};
 use lbrgrasp_planner::filter::{from_euler_zyx, MonoNs, PoseEstimate};
-use lbrgrasp_planner::mpc::{Params, Planner, Table, TargetMotion, MOTION_POINTS};
+use lbrgrasp_planner::mpc::{Params, Planner, Table, MOTION_POINTS};
 use lbrgrasp_planner::task::{
     posture_seed, top_down, GripperAction, Kinematics, Place, Task, TaskConfig, TaskInput,
     TaskState,
@@ -201,14 +201,8 @@ fn closes_within(object: impl Fn(f64) -> PoseEstimate, seconds: f64) -> Option<(
         if g.version != version {
             version = g.version;
             pl.set_targets(g.waypoint.as_ref(), &g.goal).unwrap();
-            pl.set_target_motion(g.motion.map(|m| TargetMotion {
-                t_ref_ns: m.stamp.0,
-                dt_s: m.dt_s,
-                len: m.len,
-                waypoint: m.waypoint,
-                goal: m.goal,
-            }))
-            .unwrap();
+            pl.set_target_motion(g.motion.map(|m| m.to_target_motion(m.stamp.0)))
+                .unwrap();
         }
         pl.step().unwrap();
     }
