@@ -8,7 +8,7 @@
 //! object, motion and seed as `lbr-hil campaign`) several times faster than real time.
 //!
 //! `cargo run --release -p lbrgrasp-hil --example offline -- [--trials N] [--seed S]
-//!  [--motion M] [--first K] [--verbose]`
+//!  [--motion M] [--first K] [--planner-config FILE] [--no-gripper-state] [--verbose|--trace]`
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -27,14 +27,45 @@ const DT_S: f64 = 0.002;
 /// Robot clock = host clock + this (separate time domains, as on the rig).
 const ROBOT_OFFSET_NS: u64 = 5_000_000_000;
 const Q0: [f64; 7] = [0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0];
+/// Options: MP-TrajOpt parameters to try (not in planner.toml) and what to print.
+#[derive(Default)]
+struct Tune {
+    sigma: Option<f64>,
+    gamma: Option<f64>,
+    d_min: Option<f64>,
+    /// The vision stand-in's frames carry the true pose (timing, dropouts kept).
+    perfect_vision: bool,
+    /// Print state changes and per-trial figures; `trace`: also the signals every 0.1 s.
+    verbose: bool,
+    trace: bool,
+    /// Feed `gripper/state` to the planner (else a miss ends the trial).
+    feedback: bool,
+}
+
+struct Stat {
+    e: f64,
+    v: f64,
+    ok: bool,
+    fe: f64,
+    fv: f64,
+    h: f64,
+    dz: f64,
+    /// Aimed goal (now) to the truth, horizontal, m.
+    ae: f64,
+    /// TCP to the aimed goal (now), horizontal, m.
+    te: f64,
+    /// Moving-target horizon, s.
+    hz: f64,
+}
+
 struct Outcome {
     grasped: bool,
     t_s: f64,
     why: String,
 }
 
-fn planner_config(root: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> PlannerConfig {
-    let text = std::fs::read_to_string(root.join("config/planner.toml")).expect("planner.toml");
+fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> PlannerConfig {
+    let text = std::fs::read_to_string(path).expect("planner config");
     let mut cfg = PlannerConfig::from_toml(&text).expect("planner config");
     // As the rig writes it (`rig::write_run_configs`): the scene's place box, the object's
     // grasp height.
@@ -49,16 +80,26 @@ fn planner_config(root: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> Pla
 }
 
 fn trial(
-    root: &Path,
+    planner_toml: &Path,
     scene_cfg: &SceneFileConfig,
     kind: ObjectKind,
     motion: MotionKind,
     seed: u64,
-    verbose: bool,
+    tune: &Tune,
 ) -> Outcome {
-    let cfg = planner_config(root, scene_cfg, kind);
+    let (verbose, trace, feedback) = (tune.verbose, tune.trace, tune.feedback);
+    let cfg = planner_config(planner_toml, scene_cfg, kind);
     let mut params = Params::iiwa14();
     params.h_s = cfg.daemon.replan_period_s;
+    if let Some(v) = tune.sigma {
+        params.sigma = v;
+    }
+    if let Some(v) = tune.d_min {
+        params.d_min = v;
+    }
+    if let Some(v) = tune.gamma {
+        params.gamma = v;
+    }
     params.q_margin = cfg.daemon.joint_limit_margin_rad;
     params.table = Some(Table {
         z_min: cfg.daemon.table_tcp_z_min_m,
@@ -84,6 +125,37 @@ fn trial(
         &mut out,
     );
     let mut last_state = String::new();
+    let (mut gripper_cmd_seq, mut gripper_state_seq) = (0, 0);
+    let mut misses = 0;
+    let mut stats: Vec<Stat> = Vec::new();
+    let summary = |stats: &mut Vec<Stat>| {
+        if stats.is_empty() {
+            return;
+        }
+        let n = stats.len();
+        let ok = stats.iter().filter(|s| s.ok).count();
+        let pct = |f: &dyn Fn(&Stat) -> f64| {
+            let mut v: Vec<f64> = stats.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            (v[n / 10], v[n / 2])
+        };
+        let e = pct(&|s| s.e * 1e3);
+        let h = pct(&|s| s.h * 1e3);
+        let dz = pct(&|s| s.dz * 1e3);
+        let v = pct(&|s| s.v);
+        let fe = pct(&|s| s.fe * 1e3);
+        let fv = pct(&|s| s.fv);
+        let ae = pct(&|s| s.ae * 1e3);
+        let te = pct(&|s| s.te * 1e3);
+        let hz = pct(&|s| s.hz);
+        println!(
+            "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s²; graspable {:.1} %",
+            n as f64 * DT_S,
+            e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, hz.0, hz.1,
+            100.0 * ok as f64 / n as f64
+        );
+        stats.clear();
+    };
     let mut t = 0.0;
     while t < 90.0 {
         t += DT_S;
@@ -110,7 +182,11 @@ fn trial(
             },
             MonoNs(host_ns),
         );
-        while let Some(o) = vision.poll(t, &scene) {
+        while let Some(mut o) = vision.poll(t, &scene) {
+            if tune.perfect_vision {
+                o.position_m = o.truth.translation.vector;
+                o.orientation = o.truth.rotation;
+            }
             let qo = o.orientation.quaternion();
             core.on_pose(&ObjectPose {
                 query_id: o.query_id,
@@ -119,6 +195,16 @@ fn trial(
                 orientation: [qo.w, qo.i, qo.j, qo.k],
                 confidence: f64::from(o.confidence),
                 label: Phrase::new_truncated(&o.label),
+            });
+        }
+        if feedback {
+            gripper_state_seq += 1;
+            core.on_gripper_state(&msg::GripperState {
+                seq: gripper_state_seq,
+                command_seq: gripper_cmd_seq,
+                status: gripper.status(),
+                reserved: 0,
+                width_m: gripper.width_m(),
             });
         }
         core.tick(MonoNs(host_ns), &mut out);
@@ -139,6 +225,7 @@ fn trial(
             pending = Some(s);
         }
         if let Some(g) = out.gripper.take() {
+            gripper_cmd_seq = g.seq;
             gripper.command(if g.action == msg::GripperCommand::CLOSE {
                 GripperCommand::Close { force_n: g.force_n }
             } else {
@@ -147,33 +234,124 @@ fn trial(
         }
         out.status.clear();
         let tcp = fk.fk(&nalgebra::SVector::from(q));
+        if verbose && last_state == "Approach" {
+            if let Some(c) = gripper.check_grasp(&scene, 0, t, &tcp) {
+                let g = gripper.config();
+                let spec = &scene.objects[0].spec.grasp;
+                let [ex, ey, ez] = c.offset_in_grasp_m;
+                let ok = ex.abs() <= c.across_allowance_m
+                    && ey.abs() <= 0.5 * (gripper.width_m() - spec.width_m) - g.closing_margin_m
+                    && ez.abs() <= g.height_tolerance_m
+                    && c.yaw_error_rad.abs() <= g.yaw_tolerance_rad
+                    && c.relative_speed_mps <= g.relative_speed_tolerance_mps;
+                let truth = scene.objects[0].motion.pose_at(t).translation.vector;
+                let v_true = scene.objects[0].motion.velocity_at(t).linear_mps;
+                let (fe, fv) = core
+                    .filter()
+                    .estimate_at(MonoNs(host_ns))
+                    .map_or((0.0, 0.0), |e| {
+                        (
+                            (e.position - truth).xy().norm(),
+                            (e.velocity - v_true).xy().norm(),
+                        )
+                    });
+                // The goal the MPC chases now: the motion table interpolated at now.
+                let aim_q = core.task().goal().map(|g| match g.motion {
+                    Some(m) => {
+                        let x = (t - m.stamp.0 as f64 * 1e-9) / m.dt_s;
+                        let i = (x.max(0.0).floor() as usize).min(m.len - 1);
+                        let j = (i + 1).min(m.len - 1);
+                        let f = (x - i as f64).clamp(0.0, 1.0);
+                        m.goal[i] * (1.0 - f) + m.goal[j] * f
+                    }
+                    None => g.goal,
+                });
+                let grasp_z = scene.objects[0].spec.grasp.offset_m[2];
+                let (ae, te) = aim_q.map_or((0.0, 0.0), |aq| {
+                    let a = fk.fk(&aq).translation.vector;
+                    let truth_g = truth + nalgebra::Vector3::new(0.0, 0.0, grasp_z);
+                    (
+                        (a - truth_g).xy().norm(),
+                        (tcp.translation.vector - a).xy().norm(),
+                    )
+                });
+                if trace && ((t / DT_S).round() as u64).is_multiple_of(50) {
+                    let e = core.filter().estimate_at(MonoNs(host_ns));
+                    let a = aim_q.map(|aq| fk.fk(&aq).translation.vector);
+                    let g = core.task().goal();
+                    println!(
+                        "    t {t:6.2} truth [{:.3} {:.3}] v [{:.3} {:.3}] est [{:.3} {:.3}] v [{:.3} {:.3}] aim [{:.3} {:.3}] tcp [{:.3} {:.3} {:.3}] lead {:.2} table {} wp {}",
+                        truth.x, truth.y, v_true.x, v_true.y,
+                        e.map_or(0.0, |e| e.position.x), e.map_or(0.0, |e| e.position.y),
+                        e.map_or(0.0, |e| e.velocity.x), e.map_or(0.0, |e| e.velocity.y),
+                        a.map_or(0.0, |a| a.x), a.map_or(0.0, |a| a.y),
+                        tcp.translation.x, tcp.translation.y, tcp.translation.z,
+                        core.task().extra_lead_s(),
+                        g.and_then(|g| g.motion).map_or(0, |m| m.len),
+                        g.is_some_and(|g| g.waypoint.is_some()),
+                    );
+                    if let Some(aq) = aim_q {
+                        let dq = nalgebra::SVector::<f64, 7>::from(q) - aq;
+                        println!(
+                            "           q - aim [{:.3} {:.3} {:.3} {:.3} {:.3} {:.3} {:.3}] rad, qd [{:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}]",
+                            dq[0], dq[1], dq[2], dq[3], dq[4], dq[5], dq[6],
+                            qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], qd[6]
+                        );
+                    }
+                }
+                let gp = scene
+                    .grasp_pose(0, t)
+                    .map_or(tcp.translation.vector, |g| g.translation.vector);
+                let d = tcp.translation.vector - gp;
+                stats.push(Stat {
+                    e: c.position_error_m,
+                    v: c.relative_speed_mps,
+                    ok,
+                    fe,
+                    fv,
+                    h: d.xy().norm(),
+                    dz: d.z,
+                    ae,
+                    te,
+                    hz: core.task().unexplained_accel_mps2(),
+                });
+            }
+        }
         if let Some(ev) = gripper.step(t, &tcp, &mut scene) {
+            summary(&mut stats);
             match ev.kind {
                 GripperEventKind::Grasped { check, .. } => {
                     return Outcome {
                         grasped: true,
                         t_s: t,
                         why: format!(
-                            "grasped {:.1} mm, {:.3} m/s",
+                            "grasped {:.1} mm, {:.3} m/s after {misses} misses",
                             check.position_error_m * 1e3,
                             check.relative_speed_mps
                         ),
                     }
                 }
                 GripperEventKind::Missed { reason, check, .. } => {
-                    return Outcome {
-                        grasped: false,
-                        t_s: t,
-                        why: match check {
-                            Some(c) => format!(
-                                "missed ({reason:?}) {:.1} mm {:?} mm, yaw {:.3}, {:.3} m/s",
-                                c.position_error_m * 1e3,
-                                c.offset_in_grasp_m.map(|v| (v * 1e3).round()),
-                                c.yaw_error_rad,
-                                c.relative_speed_mps
-                            ),
-                            None => format!("missed ({reason:?})"),
-                        },
+                    let why = match check {
+                        Some(c) => format!(
+                            "missed ({reason:?}) {:.1} mm {:?} mm, yaw {:.3}, {:.3} m/s",
+                            c.position_error_m * 1e3,
+                            c.offset_in_grasp_m.map(|v| (v * 1e3).round()),
+                            c.yaw_error_rad,
+                            c.relative_speed_mps
+                        ),
+                        None => format!("missed ({reason:?})"),
+                    };
+                    misses += 1;
+                    if verbose || !feedback {
+                        println!("  {t:6.2} s {why}");
+                    }
+                    if !feedback {
+                        return Outcome {
+                            grasped: false,
+                            t_s: t,
+                            why,
+                        };
                     }
                 }
                 _ => {}
@@ -188,6 +366,7 @@ fn trial(
             last_state = name;
         }
         if let TaskState::Failed(f) = st {
+            summary(&mut stats);
             return Outcome {
                 grasped: false,
                 t_s: t,
@@ -195,6 +374,7 @@ fn trial(
             };
         }
     }
+    summary(&mut stats);
     Outcome {
         grasped: false,
         t_s: t,
@@ -214,9 +394,24 @@ fn main() {
     let first: usize = get("--first").and_then(|v| v.parse().ok()).unwrap_or(0);
     let seed: u64 = get("--seed").and_then(|v| v.parse().ok()).unwrap_or(1);
     let only: Option<MotionKind> = get("--motion").and_then(|m| m.parse().ok());
-    let verbose = args.iter().any(|a| a == "--verbose");
+    let trace = args.iter().any(|a| a == "--trace");
+    let verbose = trace || args.iter().any(|a| a == "--verbose");
+    // Without `gripper/state` (a gripper without feedback): a miss ends the trial.
+    let feedback = !args.iter().any(|a| a == "--no-gripper-state");
+    let tune = Tune {
+        sigma: get("--sigma").and_then(|v| v.parse().ok()),
+        gamma: get("--gamma").and_then(|v| v.parse().ok()),
+        d_min: get("--d-min").and_then(|v| v.parse().ok()),
+        perfect_vision: args.iter().any(|a| a == "--perfect-vision"),
+        verbose,
+        trace,
+        feedback,
+    };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scene_cfg = SceneFileConfig::load(&root.join("config/scene.toml")).expect("scene.toml");
+    let planner_toml = get("--planner-config")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| root.join("config/planner.toml"));
     let mut per: BTreeMap<&str, (u32, u32)> = BTreeMap::new();
     let wall = std::time::Instant::now();
     for i in first..trials {
@@ -225,7 +420,7 @@ fn main() {
             continue;
         }
         let s = seed.wrapping_add(i as u64);
-        let o = trial(&root, &scene_cfg, kind, motion, s, verbose);
+        let o = trial(&planner_toml, &scene_cfg, kind, motion, s, &tune);
         println!(
             "trial {i:2} seed {s:3} {:12} {:12} {} at {:5.1} s: {}",
             kind.phrase(),

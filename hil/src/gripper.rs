@@ -332,6 +332,24 @@ impl Gripper {
         matches!(self.jaws, Jaws::Moving { width_m, target_m, .. } if width_m != target_m)
     }
 
+    /// What a gripper driver reports (`msg::GripperState::status`): moving, opened, holding an
+    /// object, or closed on nothing.
+    pub fn status(&self) -> u32 {
+        match self.jaws {
+            Jaws::Holding { .. } => msg::GripperState::HOLDING,
+            Jaws::Moving {
+                width_m, target_m, ..
+            } if width_m == target_m => {
+                if target_m <= 0.0 {
+                    msg::GripperState::EMPTY
+                } else {
+                    msg::GripperState::OPENED
+                }
+            }
+            Jaws::Moving { .. } => msg::GripperState::MOVING,
+        }
+    }
+
     /// Applies a command; its effect unfolds over the following `step` calls.
     pub fn command(&mut self, cmd: GripperCommand) {
         let width_m = self.width_m();

@@ -86,6 +86,7 @@ fn main() {
             at_goal: false,
             q_ref: q,
             qd_ref: qd,
+            gripper: None,
         };
         let out = task.step(&mut kin, &input);
         if out.gripper.is_some() {

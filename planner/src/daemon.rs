@@ -24,7 +24,9 @@
 use crate::filter::{FilterConfig, MonoNs, PoseFilter, UpdateOutcome};
 use crate::ipc::{Bus, IpcError, Prefix};
 use crate::language::{self, Command};
-use crate::task::{FailReason, GripperAction, Kinematics, Place, Task, TaskConfig, TaskInput};
+use crate::task::{
+    FailReason, GripperAction, GripperFeedback, Kinematics, Place, Task, TaskConfig, TaskInput,
+};
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::msg::{
     self, ControllerState, FailureCode, GripperCommand, ObjectPose, Phrase, PlannerCommand,
@@ -362,6 +364,8 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     query_id: u64,
     status_seq: u64,
     gripper_seq: u64,
+    /// Latest `gripper/state` (none on a gripper without feedback).
+    gripper_state: Option<msg::GripperState>,
     last_status: MonoNs,
     last_solve_s: f64,
     horizon: (u32, u32),
@@ -435,6 +439,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             query_id: 0,
             status_seq: 0,
             gripper_seq: 0,
+            gripper_state: None,
             last_status: MonoNs(0),
             last_solve_s: 0.0,
             horizon: (0, 0),
@@ -458,6 +463,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// The task.
     pub fn task(&self) -> &Task {
         &self.task
+    }
+
+    /// The pose filter (diagnostics: the estimate the task works with).
+    pub fn filter(&self) -> &PoseFilter {
+        &self.filter
     }
 
     /// Controller time at host time `now`, from the latest controller state.
@@ -616,6 +626,22 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
             Err(_) => self.counters.invalid_input += 1,
         }
+    }
+
+    /// A report from `gripper/state`; an invalid one is counted and dropped.
+    pub fn on_gripper_state(&mut self, g: &msg::GripperState) {
+        if g.validate().is_err() {
+            self.counters.invalid_input += 1;
+            return;
+        }
+        // An older report than the one we have (a restarted driver starts again at 1: taken).
+        if self
+            .gripper_state
+            .is_some_and(|p| g.seq <= p.seq && g.seq > 1)
+        {
+            return;
+        }
+        self.gripper_state = Some(*g);
     }
 
     /// A state from `controller/state`, received at host time `now`.
@@ -955,6 +981,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 .ctrl
                 .map(|c| JointVector::from(c.qd_d))
                 .unwrap_or_else(JointVector::zeros),
+            // Only a report on our latest command says anything about it.
+            gripper: self
+                .gripper_state
+                .filter(|g| g.command_seq == self.gripper_seq && self.gripper_seq != 0)
+                .and_then(|g| GripperFeedback::from_status(g.status)),
         };
         let step = self.task.step(&mut self.kin, &input);
         if let Some(a) = step.gripper {
@@ -1010,6 +1041,7 @@ pub struct Ports {
     command: crate::ipc::Sub<PlannerCommand>,
     pose: crate::ipc::Sub<ObjectPose>,
     state: crate::ipc::Sub<ControllerState>,
+    gripper_state: crate::ipc::Sub<msg::GripperState>,
 }
 
 impl Ports {
@@ -1023,6 +1055,7 @@ impl Ports {
             command: bus.subscriber(&msg::SERVICE_PLANNER_COMMAND)?,
             pose: bus.subscriber(&msg::SERVICE_OBJECT_POSE)?,
             state: bus.subscriber(&msg::SERVICE_CONTROLLER_STATE)?,
+            gripper_state: bus.subscriber(&msg::SERVICE_GRIPPER_STATE)?,
         })
     }
 
@@ -1067,6 +1100,9 @@ pub fn run<O: Optimizer, K: Kinematics>(
         }
         while let Some(p) = ports.pose.recv()? {
             core.on_pose(&p);
+        }
+        while let Some(g) = ports.gripper_state.recv()? {
+            core.on_gripper_state(&g);
         }
         // The tick right after the poses: a re-target is planned and published in this pass.
         core.tick(MonoNs::now(), &mut out);

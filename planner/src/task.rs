@@ -154,6 +154,36 @@ pub struct TaskConfig {
     /// the goal box and at rest).
     #[serde(default = "default_moving_target_min_speed_mps")]
     pub moving_target_min_speed_mps: f64,
+    /// Grasp attempts before the task fails (`GraspFailed`). A gripper that reports closing on
+    /// nothing (`gripper/state` EMPTY) after a close, or losing the object while carrying it,
+    /// opens again and the object is approached anew, from the pre-grasp. Without gripper
+    /// feedback every close counts as a grasp.
+    #[serde(default = "default_max_grasp_attempts")]
+    pub max_grasp_attempts: u32,
+    /// Shortest moving-target horizon in s. The horizon shrinks from
+    /// `moving_target_horizon_s` to this for an object whose motion the constant-speed,
+    /// constant-turn prediction does not explain (a hand): linearly as the unexplained
+    /// acceleration (averaged change of the velocity estimate beyond the predicted turn) goes
+    /// through `moving_target_accel_band_mps2`.
+    #[serde(default = "default_moving_target_min_horizon_s")]
+    pub moving_target_min_horizon_s: f64,
+    /// Unexplained acceleration in m/s² from which the horizon shrinks, and at which it reaches
+    /// `moving_target_min_horizon_s`. The lower end sits above the noise floor of the
+    /// estimate at the vision's noise (0.05–0.09 m/s² for a conveyor or a turntable on the rig),
+    /// the upper end below a hand's (0.15–0.2 m/s²).
+    #[serde(default = "default_moving_target_accel_band_mps2")]
+    pub moving_target_accel_band_mps2: [f64; 2],
+}
+
+fn default_moving_target_min_horizon_s() -> f64 {
+    0.5
+}
+fn default_moving_target_accel_band_mps2() -> [f64; 2] {
+    [0.10, 0.15]
+}
+
+fn default_max_grasp_attempts() -> u32 {
+    5
 }
 
 fn default_moving_target_horizon_s() -> f64 {
@@ -176,10 +206,13 @@ const TURN_MIN_RATE_RAD_S: f64 = 0.3;
 const A7_ROOM_S: f64 = 1.5;
 
 fn default_close_tol_m() -> f64 {
-    0.008
+    // The gripper captures ±15 mm across and ±20 mm along its jaws; the estimate's own error
+    // (≈ 10 mm on a hand-held object) is what this leaves room for.
+    0.012
 }
 fn default_close_speed_mps() -> f64 {
-    0.04
+    // The gripper's limit at contact is 0.15 m/s.
+    0.08
 }
 fn default_close_lead_s() -> f64 {
     0.2
@@ -190,7 +223,9 @@ fn default_approach_lead_s() -> f64 {
     0.78
 }
 fn default_lead_adapt_time_s() -> f64 {
-    1.5
+    // Off: moving targets have no lag of their own to cancel, and on a hand-held object the
+    // integral winds up to its limit and throws the aim ahead (offline trials, issue 7).
+    0.0
 }
 fn default_lead_adapt_max_s() -> f64 {
     0.6
@@ -234,19 +269,43 @@ fn predict_xy(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
 /// Largest turn rate in rad/s of the path prediction of a moving target (the filter's
 /// acceleration is noisy; a hand or a turntable turns slower than this).
 const MAX_PATH_TURN_RAD_S: f64 = 1.5;
+/// How far in rad/s the path's turn rate (from velocity and acceleration) may differ from the
+/// object's own yaw rate, plus this fraction of the yaw rate, for the path to count as turning
+/// with the object (a turntable).
+const TURN_AGREE_RAD_S: f64 = 0.15;
+const TURN_AGREE_FRACTION: f64 = 0.5;
 
-/// The object position (m) `t_s` ahead along its path: constant speed and constant turn rate of
-/// the velocity (the turn rate from the filter's velocity and acceleration, `(v × a)_z / |v|²`),
-/// horizontally. Exact for a turntable and a conveyor, and unlike the second-order prediction
-/// it stays on a circle for a long horizon; the speed-up part of the acceleration is left out.
-fn predict_path(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
+/// Turn rate in rad/s of the predicted path of `obj`: the object's own yaw rate when its path
+/// turns with it, as on a turntable (the curvature of the path, `(v × a)_z / |v|²`, agrees with
+/// the yaw rate), else 0. A hand turns an object independently of where it carries it, and the
+/// curvature of a slow, jerky path divided by a small `|v|²` is noise: extrapolated over a
+/// second it curls the prediction into a small circle.
+fn path_turn_rate(obj: &PoseEstimate) -> f64 {
     let v = obj.velocity.xy();
     let a = obj.acceleration.xy();
     let v2 = v.norm_squared();
-    if v2 <= f64::EPSILON {
+    let w_yaw = obj.euler_rate.x;
+    if v2 <= f64::EPSILON || !w_yaw.is_finite() {
+        return 0.0;
+    }
+    let w_path = (v.x * a.y - v.y * a.x) / v2;
+    if (w_path - w_yaw).abs() <= TURN_AGREE_RAD_S + TURN_AGREE_FRACTION * w_yaw.abs() {
+        w_yaw.clamp(-MAX_PATH_TURN_RAD_S, MAX_PATH_TURN_RAD_S)
+    } else {
+        0.0
+    }
+}
+
+/// The object position (m) `t_s` ahead along its path: constant speed and constant turn rate of
+/// the velocity ([`path_turn_rate`]), horizontally. Exact for a turntable and a conveyor, and
+/// unlike the second-order prediction it stays on a circle for a long horizon; the speed-up part
+/// of the acceleration is left out.
+fn predict_path(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
+    let v = obj.velocity.xy();
+    if v.norm_squared() <= f64::EPSILON {
         return obj.position;
     }
-    let w = ((v.x * a.y - v.y * a.x) / v2).clamp(-MAX_PATH_TURN_RAD_S, MAX_PATH_TURN_RAD_S);
+    let w = path_turn_rate(obj);
     let th = w * t_s;
     // ∫₀ᵗ R(wτ) v dτ = [sin(th)/w, -(1-cos th)/w; (1-cos th)/w, sin(th)/w] v.
     let (s, c) = if th.abs() < 1e-6 {
@@ -260,6 +319,12 @@ fn predict_path(obj: &PoseEstimate, t_s: f64) -> Vector3<f64> {
     }
     obj.position + ahead
 }
+
+/// Time constant in s of the average of the unexplained acceleration.
+const ACCEL_AVERAGE_S: f64 = 1.0;
+/// Time in s between the two velocity estimates whose difference measures the unexplained
+/// acceleration.
+const VELOCITY_BASELINE_S: f64 = 0.5;
 
 /// Largest aim-ahead yaw in rad.
 const MAX_LEAD_YAW_RAD: f64 = 0.5;
@@ -313,6 +378,24 @@ impl TaskConfig {
             ("intercept_tol_m", self.intercept_tol_m),
             ("intercept_close_speed_mps", self.intercept_close_speed_mps),
         ];
+        let [a_lo, a_hi] = self.moving_target_accel_band_mps2;
+        if !(a_lo.is_finite() && a_hi.is_finite() && 0.0 <= a_lo && a_lo < a_hi) {
+            return Err(format!(
+                "task.moving_target_accel_band_mps2 must be [low, high] with 0 <= low < high (got [{a_lo}, {a_hi}])"
+            ));
+        }
+        if !(self.moving_target_min_horizon_s.is_finite()
+            && self.moving_target_min_horizon_s >= 0.0
+            && self.moving_target_min_horizon_s <= self.moving_target_horizon_s)
+        {
+            return Err(format!(
+                "task.moving_target_min_horizon_s must be in [0, moving_target_horizon_s = {}] (got {})",
+                self.moving_target_horizon_s, self.moving_target_min_horizon_s
+            ));
+        }
+        if self.max_grasp_attempts == 0 {
+            return Err("task.max_grasp_attempts must be >= 1 (got 0)".into());
+        }
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("task.{k} must be finite and >= 0 (got {v})"));
@@ -363,6 +446,9 @@ impl Default for TaskConfig {
             intercept_min_speed_mps: default_intercept_min_speed_mps(),
             intercept_tol_m: default_intercept_tol_m(),
             intercept_close_speed_mps: default_intercept_close_speed_mps(),
+            max_grasp_attempts: default_max_grasp_attempts(),
+            moving_target_min_horizon_s: default_moving_target_min_horizon_s(),
+            moving_target_accel_band_mps2: default_moving_target_accel_band_mps2(),
             moving_target_horizon_s: default_moving_target_horizon_s(),
             moving_target_min_speed_mps: default_moving_target_min_speed_mps(),
         }
@@ -386,6 +472,8 @@ pub enum FailReason {
     ControllerFault(u32),
     /// Stopped by command.
     Cancelled,
+    /// Every one of this many grasp attempts closed the gripper on nothing.
+    GraspFailed(u32),
 }
 
 impl FailReason {
@@ -398,6 +486,7 @@ impl FailReason {
             Self::PlannerError(_) => FailureCode::PlannerError,
             Self::ControllerLost | Self::ControllerFault(_) => FailureCode::ControllerLost,
             Self::Cancelled => FailureCode::Cancelled,
+            Self::GraspFailed(_) => FailureCode::GraspFailed,
         }
     }
 }
@@ -415,6 +504,7 @@ impl std::fmt::Display for FailReason {
                 "controller fault (supervisor flags {flags:#010x}): it holds, damped"
             ),
             Self::Cancelled => f.write_str("cancelled"),
+            Self::GraspFailed(n) => write!(f, "grasp failed: {n} attempts closed on nothing"),
         }
     }
 }
@@ -549,6 +639,36 @@ pub struct TaskInput<'a> {
     pub q_ref: JointVector,
     /// The controller's current reference joint velocity in rad/s (TCP velocity now).
     pub qd_ref: JointVector,
+    /// The gripper's report on the latest gripper command of the task; `None` without one
+    /// (no gripper feedback, or not yet reported).
+    pub gripper: Option<GripperFeedback>,
+}
+
+/// The gripper driver's report on the task's latest gripper command (`gripper/state`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GripperFeedback {
+    /// The jaws are moving.
+    Moving,
+    /// Opened.
+    Opened,
+    /// Stopped on an object: it is held.
+    Holding,
+    /// Closed to the end of the stroke: nothing between the jaws.
+    Empty,
+}
+
+impl GripperFeedback {
+    /// From `msg::GripperState::status`; `None` for an unknown code.
+    pub fn from_status(status: u32) -> Option<Self> {
+        use lbrgrasp_shared::msg::GripperState as G;
+        match status {
+            G::MOVING => Some(Self::Moving),
+            G::OPENED => Some(Self::Opened),
+            G::HOLDING => Some(Self::Holding),
+            G::EMPTY => Some(Self::Empty),
+            _ => None,
+        }
+    }
 }
 
 /// What one step changed.
@@ -593,6 +713,16 @@ pub struct Task {
     unreachable_since: Option<MonoNs>,
     /// A7's position limits in rad (iiwa 14 datasheet), for the wrist-branch choice.
     a7_limits: (f64, f64),
+    /// Grasp attempts so far (closes of the gripper in this task).
+    attempts: u32,
+    /// Acceleration in m/s² of the object that its path prediction does not explain (averaged
+    /// over about a second), and when it was last updated.
+    unexplained_accel: f64,
+    accel_updated: Option<MonoNs>,
+    /// Recent velocity estimates (host time, horizontal velocity m/s, path turn rate rad/s).
+    velocity_history: std::collections::VecDeque<(MonoNs, nalgebra::Vector2<f64>, f64)>,
+    /// When the gripper was told to open again after a missed grasp (no close before it is).
+    reopened: Option<MonoNs>,
 }
 
 /// Yaw in rad of a top-down TCP (angle of its x axis in the base xy plane).
@@ -656,6 +786,11 @@ impl Task {
                 let m = lbrgrasp_shared::model::Model::iiwa14();
                 (m.position_lower()[6], m.position_upper()[6])
             },
+            attempts: 0,
+            reopened: None,
+            unexplained_accel: 0.0,
+            accel_updated: None,
+            velocity_history: std::collections::VecDeque::new(),
         }
     }
 
@@ -707,6 +842,11 @@ impl Task {
         self.intercept = None;
         self.lost_since = None;
         self.unreachable_since = None;
+        self.attempts = 0;
+        self.reopened = None;
+        self.unexplained_accel = 0.0;
+        self.accel_updated = None;
+        self.velocity_history.clear();
         self.enter(TaskState::Searching, now);
         Ok(())
     }
@@ -843,7 +983,7 @@ impl Task {
         q_g: &JointVector,
         now: MonoNs,
     ) -> Option<GoalMotion> {
-        let dt = self.cfg.moving_target_horizon_s / (MOTION_POINTS - 1) as f64;
+        let dt = self.motion_horizon_s() / (MOTION_POINTS - 1) as f64;
         let m_first = *first;
         let mut m = GoalMotion {
             stamp: now,
@@ -1172,6 +1312,63 @@ impl Task {
         self.extra_lead_s = (self.extra_lead_s + along / speed * dt / ti).clamp(-max, max);
     }
 
+    /// Averages the acceleration of `obj` that [`predict_path`] does not explain: the change of
+    /// the velocity estimate over `VELOCITY_BASELINE_S` beyond the turn the path prediction
+    /// made of it then, divided by that time (time constant `ACCEL_AVERAGE_S`). A difference of
+    /// velocity estimates half a second apart, not the filter's acceleration, which is noise at
+    /// the vision's noise level.
+    fn observe_motion(&mut self, obj: &PoseEstimate, now: MonoNs) {
+        let v = obj.velocity.xy();
+        let w = path_turn_rate(obj);
+        if !(v.x.is_finite() && v.y.is_finite() && w.is_finite()) {
+            return;
+        }
+        while self
+            .velocity_history
+            .get(1)
+            .is_some_and(|(t, _, _)| now.secs_since(*t) >= VELOCITY_BASELINE_S)
+        {
+            self.velocity_history.pop_front();
+        }
+        let baseline = self
+            .velocity_history
+            .front()
+            .copied()
+            .filter(|(t, _, _)| now.secs_since(*t) >= VELOCITY_BASELINE_S);
+        self.velocity_history.push_back((now, v, w));
+        let Some((t0, v0, w0)) = baseline else { return };
+        let dt = now.secs_since(t0);
+        let (s, c) = (w0 * dt).sin_cos();
+        let predicted = nalgebra::Vector2::new(c * v0.x - s * v0.y, s * v0.x + c * v0.y);
+        let a = (v - predicted).norm() / dt;
+        let last = self.accel_updated.replace(now);
+        self.unexplained_accel = match last {
+            None => a,
+            Some(t) => {
+                let k = (now.secs_since(t) / ACCEL_AVERAGE_S).clamp(0.0, 1.0);
+                self.unexplained_accel + k * (a - self.unexplained_accel)
+            }
+        };
+    }
+
+    /// The averaged unexplained acceleration in m/s² (diagnostics).
+    pub fn unexplained_accel_mps2(&self) -> f64 {
+        self.unexplained_accel
+    }
+
+    /// Horizon in s of a moving target's table: `moving_target_horizon_s`, shortened linearly
+    /// to `moving_target_min_horizon_s` as the unexplained acceleration goes through
+    /// `moving_target_accel_band_mps2`. A conveyor or a turntable is predicted far ahead; a hand
+    /// only briefly — a long prediction of a velocity that will not last sends the arm where the
+    /// object will not be.
+    pub fn motion_horizon_s(&self) -> f64 {
+        let max = self.cfg.moving_target_horizon_s;
+        let min = self.cfg.moving_target_min_horizon_s.min(max);
+        let [lo, hi] = self.cfg.moving_target_accel_band_mps2;
+        let f = ((self.unexplained_accel - lo) / (hi - lo)).clamp(0.0, 1.0);
+        max - f * (max - min)
+    }
+
     /// Extra lead in s the adaptation has reached (diagnostics).
     pub fn extra_lead_s(&self) -> f64 {
         self.extra_lead_s
@@ -1226,6 +1423,53 @@ impl Task {
         Ok((q_w, q_g))
     }
 
+    /// Whether the gripper may close: not before it has opened again after a missed grasp
+    /// (`release_wait_s`, and no longer moving if it reports).
+    fn may_close(&self, input: &TaskInput<'_>) -> bool {
+        self.reopened.is_none_or(|t| {
+            input.now.secs_since(t) >= self.cfg.release_wait_s
+                && input.gripper != Some(GripperFeedback::Moving)
+        })
+    }
+
+    /// A grasp attempt failed (the gripper reports nothing between its jaws): open and approach
+    /// the object again from the pre-grasp, or fail after `max_grasp_attempts`.
+    fn missed(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        input: &TaskInput<'_>,
+        out: &mut TaskOutput,
+        what: &str,
+    ) {
+        let now = input.now;
+        if self.attempts >= self.cfg.max_grasp_attempts {
+            self.fail_now(FailReason::GraspFailed(self.attempts), out, now);
+            return;
+        }
+        out.gripper = Some(GripperAction::Open {
+            width_m: self.cfg.gripper_open_width_m,
+        });
+        self.reopened = Some(now);
+        // Back up: the next goal goes through the pre-grasp again.
+        self.descending = false;
+        self.target = None;
+        self.intercept = None;
+        self.enter(TaskState::Approach, now);
+        out.state_changed = true;
+        if let Some(obj) = input.object {
+            self.retarget(kin, obj, &input.q, &input.q_ref, out, now);
+        }
+        self.note = format!(
+            "{what}: attempt {} of {} missed, approaching again from the pre-grasp",
+            self.attempts, self.cfg.max_grasp_attempts
+        );
+    }
+
+    /// Grasp attempts so far in this task.
+    pub fn attempts(&self) -> u32 {
+        self.attempts
+    }
+
     /// Advances the machine by one step.
     pub fn step(&mut self, kin: &mut dyn Kinematics, input: &TaskInput<'_>) -> TaskOutput {
         let mut out = TaskOutput::default();
@@ -1248,8 +1492,10 @@ impl Task {
                     let reacquired = self.lost_since.take().is_some();
                     if input.fresh {
                         self.adapt_lead(kin, obj, input);
+                        self.observe_motion(obj, now);
                     }
-                    if self.ready_to_close(kin, obj, input) {
+                    let may_close = self.may_close(input);
+                    if may_close && self.ready_to_close(kin, obj, input) {
                         // Close before any re-target: the grasp goal follows in Grasp.
                         if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
                             out.goal_changed = true;
@@ -1257,15 +1503,17 @@ impl Task {
                         out.gripper = Some(GripperAction::Close {
                             force_n: self.cfg.gripper_force_n,
                         });
+                        self.attempts += 1;
                         self.enter(TaskState::Grasp, now);
                         out.state_changed = true;
                     } else if reacquired || (input.fresh && self.moved(obj)) {
                         self.retarget(kin, obj, &input.q, &input.q_ref, &mut out, now);
-                    } else if input.at_goal {
+                    } else if input.at_goal && may_close {
                         self.note = "closing at rest at the grasp".into();
                         out.gripper = Some(GripperAction::Close {
                             force_n: self.cfg.gripper_force_n,
                         });
+                        self.attempts += 1;
                         self.enter(TaskState::Grasp, now);
                         out.state_changed = true;
                     }
@@ -1287,6 +1535,12 @@ impl Task {
                     Some(_) => {}
                 },
             },
+            TaskState::Grasp if input.gripper == Some(GripperFeedback::Empty) => {
+                self.missed(kin, input, &mut out, "the gripper closed on nothing");
+            }
+            TaskState::Transport if input.gripper == Some(GripperFeedback::Empty) => {
+                self.missed(kin, input, &mut out, "the object was lost while carried");
+            }
             TaskState::Grasp => {
                 if in_state_s < self.cfg.grasp_wait_s {
                     // Keep tracking a moving object while the jaws close.

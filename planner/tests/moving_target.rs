@@ -51,6 +51,7 @@ fn first_goal(o: &PoseEstimate) -> lbrgrasp_planner::task::MotionGoal {
         at_goal: false,
         q_ref: home(),
         qd_ref: JointVector::zeros(),
+        gripper: None,
     };
     task.step(&mut kin(), &input);
     assert_eq!(*task.state(), TaskState::Approach);
@@ -192,6 +193,7 @@ fn closes_within(object: impl Fn(f64) -> PoseEstimate, seconds: f64) -> Option<(
             at_goal: false,
             q_ref: q,
             qd_ref: qd,
+            gripper: None,
         };
         let out = task.step(&mut k, &input);
         if let Some(GripperAction::Close { .. }) = out.gripper {

@@ -3,8 +3,8 @@
 
 use lbrgrasp_planner::filter::{from_euler_zyx, MonoNs, PoseEstimate};
 use lbrgrasp_planner::task::{
-    fold_yaw, posture_seed, tcp_yaw, top_down, FailReason, GripperAction, Kinematics, Place, Task,
-    TaskConfig, TaskInput, TaskState,
+    fold_yaw, posture_seed, tcp_yaw, top_down, FailReason, GripperAction, GripperFeedback,
+    Kinematics, Place, Task, TaskConfig, TaskInput, TaskState,
 };
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -79,6 +79,7 @@ fn input(now: MonoNs, o: Option<&PoseEstimate>, at_goal: bool) -> TaskInput<'_> 
         at_goal,
         q_ref: home(),
         qd_ref: JointVector::zeros(),
+        gripper: None,
     }
 }
 
@@ -590,4 +591,103 @@ fn moving_object_is_intercepted() {
     let out = t.step(&mut k, &inp);
     assert_eq!(*t.state(), TaskState::Grasp, "{}", t.note());
     assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
+}
+
+/// Gripper feedback (`gripper/state`): a close that ends on nothing opens again and the object is
+/// approached anew from the pre-grasp; a held object goes on to the place; after
+/// `max_grasp_attempts` empty closes the task fails with `GraspFailed`.
+#[test]
+fn an_empty_close_re_approaches_and_the_attempts_are_bounded() {
+    let cfg = TaskConfig {
+        max_grasp_attempts: 2,
+        ..TaskConfig::default()
+    };
+    let mut t = Task::new(cfg, PLACE);
+    t.start("orange drill", PLACE, ms(0)).unwrap();
+    let mut k = FakeKin::default();
+    let o = obj(0.5, 0.1, 0.3);
+    let with = |now: MonoNs, at_goal: bool, g: Option<GripperFeedback>| TaskInput {
+        gripper: g,
+        ..input(now, None, at_goal)
+    };
+    t.step(&mut k, &input(ms(100), Some(&o), false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    let out = t.step(&mut k, &input(ms(200), Some(&o), true));
+    assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
+    assert_eq!((t.state().clone(), t.attempts()), (TaskState::Grasp, 1));
+
+    // Still closing, then closed on nothing: open, back to Approach through the pre-grasp.
+    let mut inp = with(ms(300), true, Some(GripperFeedback::Moving));
+    inp.object = Some(&o);
+    t.step(&mut k, &inp);
+    assert_eq!(*t.state(), TaskState::Grasp);
+    let mut inp = with(ms(500), true, Some(GripperFeedback::Empty));
+    inp.object = Some(&o);
+    let out = t.step(&mut k, &inp);
+    assert!(matches!(out.gripper, Some(GripperAction::Open { .. })));
+    assert_eq!(*t.state(), TaskState::Approach);
+    assert!(t.note().contains("attempt 1 of 2"), "{}", t.note());
+    let g = *t.goal().unwrap();
+    assert!(
+        g.waypoint.is_some(),
+        "the re-approach goes through the pre-grasp"
+    );
+
+    // At the grasp again, but the jaws have not opened yet: no close.
+    let mut inp = with(ms(700), true, Some(GripperFeedback::Moving));
+    inp.object = Some(&o);
+    inp.fresh = false;
+    let out = t.step(&mut k, &inp);
+    assert!(out.gripper.is_none() && *t.state() == TaskState::Approach);
+    // Opened and the release time passed: the second attempt.
+    let mut inp = with(ms(1200), true, Some(GripperFeedback::Opened));
+    inp.object = Some(&o);
+    inp.fresh = false;
+    let out = t.step(&mut k, &inp);
+    assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
+    assert_eq!(t.attempts(), 2);
+    // Empty again: attempts exhausted.
+    let out = t.step(&mut k, &with(ms(1500), true, Some(GripperFeedback::Empty)));
+    assert!(out.state_changed);
+    assert_eq!(*t.state(), TaskState::Failed(FailReason::GraspFailed(2)));
+}
+
+#[test]
+fn a_held_object_goes_on_and_one_lost_while_carried_is_approached_again() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(100), Some(&o), false));
+    t.step(&mut k, &input(ms(200), Some(&o), true));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    let held = |now| TaskInput {
+        gripper: Some(GripperFeedback::Holding),
+        ..input(now, None, true)
+    };
+    t.step(&mut k, &held(ms(600)));
+    assert_eq!(*t.state(), TaskState::Grasp);
+    t.step(&mut k, &held(ms(1100)));
+    assert_eq!(*t.state(), TaskState::Transport);
+    // Slipped out on the way (the jaws closed on nothing): approach it where it is seen.
+    let fallen = obj(0.45, 0.0, 0.0);
+    let out = t.step(
+        &mut k,
+        &TaskInput {
+            gripper: Some(GripperFeedback::Empty),
+            ..input(ms(1500), Some(&fallen), false)
+        },
+    );
+    assert!(matches!(out.gripper, Some(GripperAction::Open { .. })));
+    assert_eq!(*t.state(), TaskState::Approach);
+    let g = *t.goal().unwrap();
+    assert!((g.goal[0] - 0.45).abs() < 1e-12 && g.waypoint.is_some());
+    assert!(t.note().contains("lost while carried"), "{}", t.note());
+}
+
+#[test]
+fn max_grasp_attempts_zero_is_refused() {
+    let cfg = TaskConfig {
+        max_grasp_attempts: 0,
+        ..TaskConfig::default()
+    };
+    assert!(cfg.validate().unwrap_err().contains("max_grasp_attempts"));
 }

@@ -37,6 +37,8 @@ pub const TYPE_NAME_SEGMENT: &str = "lbrgrasp::SegmentMsg";
 pub const TYPE_NAME_CONTROLLER_STATE: &str = "lbrgrasp::ControllerState";
 /// Stable iceoryx2 type name of [`GripperCommand`].
 pub const TYPE_NAME_GRIPPER_COMMAND: &str = "lbrgrasp::GripperCommand";
+/// Stable iceoryx2 type name of [`GripperState`].
+pub const TYPE_NAME_GRIPPER_STATE: &str = "lbrgrasp::GripperState";
 
 /// Why a payload was rejected.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -415,6 +417,8 @@ pub enum FailureCode {
     Cancelled = 7,
     /// A command arrived that is invalid in the current state (e.g. busy).
     Rejected = 8,
+    /// Every grasp attempt closed the gripper on nothing (`gripper/state` said so).
+    GraspFailed = 9,
 }
 
 impl TryFrom<u32> for FailureCode {
@@ -430,6 +434,7 @@ impl TryFrom<u32> for FailureCode {
             6 => Self::ControllerLost,
             7 => Self::Cancelled,
             8 => Self::Rejected,
+            9 => Self::GraspFailed,
             c => return Err(MsgError::UnknownCode("failure", c)),
         })
     }
@@ -607,6 +612,54 @@ impl GripperCommand {
     }
 }
 
+/// `gripper/state`: what the gripper driver reports about its jaws, like the object-detection
+/// status of common adaptive grippers (a Robotiq 2F's `gOBJ`): still moving, stopped on an
+/// object, or at the end of the stroke with nothing between the jaws.
+#[repr(C)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
+#[cfg_attr(feature = "ipc", type_name("lbrgrasp::GripperState"))]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GripperState {
+    /// Sequence number, increasing.
+    pub seq: u64,
+    /// `seq` of the last [`GripperCommand`] the driver executes (0 = none yet).
+    pub command_seq: u64,
+    /// One of [`GripperState::MOVING`], [`GripperState::OPENED`], [`GripperState::HOLDING`],
+    /// [`GripperState::EMPTY`].
+    pub status: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Jaw opening in m.
+    pub width_m: f64,
+}
+
+impl GripperState {
+    /// `status`: the jaws are moving.
+    pub const MOVING: u32 = 0;
+    /// `status`: opened to the commanded width.
+    pub const OPENED: u32 = 1;
+    /// `status`: closing stopped on an object (it is held).
+    pub const HOLDING: u32 = 2;
+    /// `status`: closed to the end of the stroke, nothing between the jaws (a missed grasp or a
+    /// lost object).
+    pub const EMPTY: u32 = 3;
+
+    /// Checks a received state.
+    pub fn validate(&self) -> Result<(), MsgError> {
+        if self.status > Self::EMPTY {
+            return Err(MsgError::UnknownCode("status", self.status));
+        }
+        if self.reserved != 0 {
+            return Err(MsgError::ReservedNotZero);
+        }
+        finite("width_m", &[self.width_m])?;
+        if !(0.0..=GripperCommand::MAX_WIDTH_M).contains(&self.width_m) {
+            return Err(MsgError::OutOfRange("width_m"));
+        }
+        Ok(())
+    }
+}
+
 /// Name (below the prefix) and creator QoS of one service. Every process opens a service with
 /// exactly these values (`open_or_create`), so whichever starts first creates it compatibly;
 /// iceoryx2 refuses an opener asking for more than the creator set (realtime-and-ipc.md §1.4).
@@ -685,6 +738,16 @@ pub const SERVICE_SEGMENT: ServiceSpec = ServiceSpec {
 pub const SERVICE_CONTROLLER_STATE: ServiceSpec = ServiceSpec {
     name: "controller/state",
     type_name: TYPE_NAME_CONTROLLER_STATE,
+    history_size: 1,
+    subscriber_max_buffer_size: 4,
+    max_publishers: 1,
+    max_subscribers: 4,
+    safe_overflow: true,
+};
+/// `gripper/state` (published by the gripper driver at a few tens of Hz).
+pub const SERVICE_GRIPPER_STATE: ServiceSpec = ServiceSpec {
+    name: "gripper/state",
+    type_name: TYPE_NAME_GRIPPER_STATE,
     history_size: 1,
     subscriber_max_buffer_size: 4,
     max_publishers: 1,

@@ -137,8 +137,11 @@ fn query_command_status_gripper_validation() {
     assert_eq!(s.validate(), Err(MsgError::UnknownCode("failure", 99)));
     for c in 0..=8 {
         assert_eq!(TaskStateCode::try_from(c).unwrap() as u32, c);
+    }
+    for c in 0..=9 {
         assert_eq!(FailureCode::try_from(c).unwrap() as u32, c);
     }
+    assert!(FailureCode::try_from(10).is_err());
 
     let g = GripperCommand {
         seq: 1,
@@ -156,6 +159,27 @@ fn query_command_status_gripper_validation() {
     }
     .validate()
     .is_err());
+
+    let gs = GripperState {
+        seq: 3,
+        command_seq: 1,
+        status: GripperState::EMPTY,
+        reserved: 0,
+        width_m: 0.0,
+    };
+    assert_eq!(gs.validate(), Ok(()));
+    assert_eq!(
+        GripperState { status: 4, ..gs }.validate(),
+        Err(MsgError::UnknownCode("status", 4))
+    );
+    assert!(GripperState { reserved: 1, ..gs }.validate().is_err());
+    assert!(GripperState {
+        width_m: f64::NAN,
+        ..gs
+    }
+    .validate()
+    .is_err());
+    assert!(GripperState { width_m: 0.6, ..gs }.validate().is_err());
 
     let mut cs = ControllerState::default();
     assert_eq!(cs.validate(), Ok(()));
@@ -181,6 +205,9 @@ fn layout_is_pinned() {
     assert_eq!(align_of::<ObjectPose>(), 8);
     assert_eq!(size_of::<PlannerCommand>(), 272);
     assert_eq!(size_of::<GripperCommand>(), 32);
+    assert_eq!(offset_of!(GripperState, status), 16);
+    assert_eq!(offset_of!(GripperState, width_m), 24);
+    assert_eq!(size_of::<GripperState>(), 32);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The rig's iceoryx2 ports (DESIGN.md "IPC"): it publishes `planner/command` (the user) and
 //! subscribes `planner/status`, `controller/state` (for q_d and the controller's figures) and
-//! `gripper/command` (the rig plays the gripper driver). Creator QoS comes from
+//! `gripper/command`, and publishes `gripper/state` (the rig plays the gripper driver). Creator QoS comes from
 //! `shared::msg::SERVICE_*`, so whichever process opens a service first creates it identically.
 //!
 //! Every received payload is validated before use; invalid ones are counted and dropped.
@@ -10,13 +10,22 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use lbrgrasp_shared::msg::{
-    ControllerState, GripperCommand, PlannerCommand, PlannerStatus, ServiceSpec,
-    SERVICE_CONTROLLER_STATE, SERVICE_GRIPPER_COMMAND, SERVICE_PLANNER_COMMAND,
-    SERVICE_PLANNER_STATUS,
+    ControllerState, GripperCommand, GripperState, PlannerCommand, PlannerStatus, ServiceSpec,
+    SERVICE_CONTROLLER_STATE, SERVICE_GRIPPER_COMMAND, SERVICE_GRIPPER_STATE,
+    SERVICE_PLANNER_COMMAND, SERVICE_PLANNER_STATUS,
 };
 
 type Svc = ipc::Service;
 type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+
+/// The service factories, kept alive with the ports.
+type Services = (
+    Factory<PlannerCommand>,
+    Factory<PlannerStatus>,
+    Factory<ControllerState>,
+    Factory<GripperCommand>,
+    Factory<GripperState>,
+);
 
 /// Counters of the rig's IPC side.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -34,12 +43,8 @@ pub struct RigBus {
     status: Subscriber<Svc, PlannerStatus, ()>,
     state: Subscriber<Svc, ControllerState, ()>,
     gripper: Subscriber<Svc, GripperCommand, ()>,
-    _services: (
-        Factory<PlannerCommand>,
-        Factory<PlannerStatus>,
-        Factory<ControllerState>,
-        Factory<GripperCommand>,
-    ),
+    gripper_state: Publisher<Svc, GripperState, ()>,
+    _services: Services,
     /// What was dropped.
     pub counters: BusCounters,
 }
@@ -71,7 +76,7 @@ fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 }
 
 impl RigBus {
-    /// Opens (or creates) the four services under `prefix` and their ports.
+    /// Opens (or creates) the five services under `prefix` and their ports.
     pub fn open(prefix: &str) -> Result<Self, String> {
         let node = NodeBuilder::new()
             .create::<Svc>()
@@ -80,6 +85,7 @@ impl RigBus {
         let status = open::<PlannerStatus>(&node, prefix, &SERVICE_PLANNER_STATUS)?;
         let state = open::<ControllerState>(&node, prefix, &SERVICE_CONTROLLER_STATE)?;
         let gripper = open::<GripperCommand>(&node, prefix, &SERVICE_GRIPPER_COMMAND)?;
+        let gripper_state = open::<GripperState>(&node, prefix, &SERVICE_GRIPPER_STATE)?;
         let port = |what: &str, e: String| format!("iceoryx2 port {prefix}/{what}: {e}");
         let command = cmd
             .publisher_builder()
@@ -97,13 +103,18 @@ impl RigBus {
             .subscriber_builder()
             .create()
             .map_err(|e| port("gripper/command", format!("{e:?}")))?;
+        let gripper_state_pub = gripper_state
+            .publisher_builder()
+            .create()
+            .map_err(|e| port("gripper/state", format!("{e:?}")))?;
         Ok(Self {
             _node: node,
             command,
             status: status_sub,
             state: state_sub,
             gripper: gripper_sub,
-            _services: (cmd, status, state, gripper),
+            gripper_state: gripper_state_pub,
+            _services: (cmd, status, state, gripper, gripper_state),
             counters: BusCounters::default(),
         })
     }
@@ -116,6 +127,13 @@ impl RigBus {
                 self.counters.transfer_errors += 1;
                 0
             }
+        }
+    }
+
+    /// Publishes the gripper's state (the driver's report).
+    pub fn send_gripper_state(&mut self, s: GripperState) {
+        if self.gripper_state.send_copy(s).is_err() {
+            self.counters.transfer_errors += 1;
         }
     }
 

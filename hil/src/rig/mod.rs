@@ -49,6 +49,8 @@ use crate::vision::{spawn_ipc, SceneClock, VisionIpcStats, VisionSim};
 
 /// Period of the world loop (gripper, payload, trace): 2 ms, well above the gripper's 100 Hz.
 pub const WORLD_PERIOD: Duration = Duration::from_millis(2);
+/// Period in s of the `gripper/state` reports (a gripper driver's status rate).
+const GRIPPER_STATE_PERIOD_S: f64 = 0.02;
 /// Trace sample period in s.
 const SAMPLE_PERIOD_S: f64 = 0.01;
 /// Period in s of draining the mock robot's recorder for reply latencies.
@@ -1056,6 +1058,10 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
     let mut next_sample = 0.0;
     let mut next_latency = 0.0;
     let mut payload_object: Option<usize> = None;
+    let mut gripper_command_seq = 0;
+    let mut gripper_state_seq = 0;
+    let mut last_gripper_report = (0, u32::MAX);
+    let mut next_gripper_report = 0.0;
     let mut next_tick = Instant::now();
     let commanding_entries = io.robot.state().counters.commanding_entries;
     // The planner's Done/Failed while the scenario hook is still measuring.
@@ -1119,6 +1125,7 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
         // The gripper: commands from the planner, physics at the TCP.
         let tcp = tcp_pose(io.model, &io.flange_t_tcp, &s.q);
         while let Some(g) = io.bus.next_gripper() {
+            gripper_command_seq = g.seq;
             let cmd = if g.action == msg::GripperCommand::CLOSE {
                 GripperCommand::Close { force_n: g.force_n }
             } else {
@@ -1138,6 +1145,20 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
         };
         if let Some(ev) = gripper_event {
             on_gripper_event(trial, progress, &ev.kind, ev.t_s);
+        }
+        // The driver's report: at 50 Hz, and at once when it changes.
+        let report = (gripper_command_seq, io.gripper.status());
+        if report != last_gripper_report || t >= next_gripper_report {
+            last_gripper_report = report;
+            next_gripper_report = t + GRIPPER_STATE_PERIOD_S;
+            gripper_state_seq += 1;
+            io.bus.send_gripper_state(msg::GripperState {
+                seq: gripper_state_seq,
+                command_seq: report.0,
+                status: report.1,
+                reserved: 0,
+                width_m: io.gripper.width_m(),
+            });
         }
         if payload.map(|p| p.object) != payload_object {
             match payload {
