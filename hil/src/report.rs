@@ -107,6 +107,9 @@ pub struct RunOutcome {
     pub time_to_grasp_s: Option<f64>,
     /// Number of replanning steps that changed the goal (closed-loop replanning).
     pub replans: u32,
+    /// Gripper close commands (a miss the gripper reports is followed by another attempt).
+    #[serde(default)]
+    pub grasp_attempts: u32,
     /// Why the run failed, if it did.
     pub failure: Option<String>,
 }
@@ -235,6 +238,7 @@ impl RunRecord {
             placed: self.outcome.placed,
             time_to_grasp_s: self.outcome.time_to_grasp_s,
             replans: self.outcome.replans,
+            grasp_attempts: self.outcome.grasp_attempts,
             max_tracking_error_rad: self.max_tracking_error_rad(),
             failure: self.outcome.failure.clone(),
         }
@@ -257,6 +261,9 @@ pub struct TrialSummary {
     pub time_to_grasp_s: Option<f64>,
     /// Closed-loop replanning steps.
     pub replans: u32,
+    /// Gripper close commands (1 = grasped at the first attempt; absent in older reports).
+    #[serde(default)]
+    pub grasp_attempts: u32,
     /// Largest tracking error in rad.
     pub max_tracking_error_rad: f64,
     /// Why it failed (`null` on success).

@@ -77,6 +77,7 @@ fn synthetic_run() -> RunRecord {
             placed: true,
             time_to_grasp_s: Some(5.1),
             replans: 48,
+            grasp_attempts: 1,
             failure: None,
         },
         outline: Some(TopViewOutline::from(&SceneConfig::default())),
@@ -220,6 +221,7 @@ fn campaign_json_has_issue_7s_shape() {
         placed: false,
         time_to_grasp_s: None,
         replans: 3,
+        grasp_attempts: 2,
         max_tracking_error_rad: 0.0125,
         failure: Some("grasp missed: relative speed 0.09 m/s".into()),
     };
@@ -228,14 +230,15 @@ fn campaign_json_has_issue_7s_shape() {
     let json = c.to_json();
     let expected_first = format!(
         "{{\"trials\":[{{\"object\":\"orange drill\",\"motion\":\"linear\",\"grasped\":true,\
-         \"placed\":true,\"time_to_grasp_s\":5.1,\"replans\":48,\"max_tracking_error_rad\":{},\
+         \"placed\":true,\"time_to_grasp_s\":5.1,\"replans\":48,\"grasp_attempts\":1,\
+         \"max_tracking_error_rad\":{},\
          \"failure\":null}},",
         synthetic_run().max_tracking_error_rad()
     );
     assert!(json.starts_with(&expected_first), "{json}");
     assert!(json.contains(
         "{\"object\":\"scale\",\"motion\":\"random_walk\",\"grasped\":false,\"placed\":false,\
-         \"time_to_grasp_s\":null,\"replans\":3,\"max_tracking_error_rad\":0.0125,\
+         \"time_to_grasp_s\":null,\"replans\":3,\"grasp_attempts\":2,\"max_tracking_error_rad\":0.0125,\
          \"failure\":\"grasp missed: relative speed 0.09 m/s\"}"
     ));
     assert!(json.ends_with("],\"success_rate\":0.75}"), "{json}");

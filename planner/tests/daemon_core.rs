@@ -44,6 +44,7 @@ struct Rig {
     flags: u32,
     seen: Vec<Segment>,
     status: Vec<PlannerStatus>,
+    grippers: Vec<GripperCommand>,
 }
 
 fn cfg() -> PlannerConfig {
@@ -65,6 +66,7 @@ impl Rig {
             flags: 0,
             seen: vec![],
             status: vec![],
+            grippers: vec![],
         }
     }
 
@@ -97,6 +99,7 @@ impl Rig {
         let mut out = Outbox::default();
         self.core.tick(MonoNs(now_ns), &mut out);
         self.status.extend(out.status);
+        self.grippers.extend(out.gripper);
         let s = out.segment?;
         self.seen.push(s);
         Some(s)
@@ -470,4 +473,61 @@ fn config_is_validated() {
     c.daemon.replan_period_s = 0.05;
     c.daemon.publish_lead_s = 0.01;
     assert!(Core::new(c, TestOptimizer::new(), FakeKin).is_err());
+}
+
+/// `gripper/state`: an invalid report is counted and dropped; a report on an older command says
+/// nothing; EMPTY on the close command re-opens the gripper and the task approaches again.
+#[test]
+fn gripper_state_on_the_close_command_drives_the_retry() {
+    let mut r = Rig::new();
+    r.command(1, "grasp the plier", 0);
+    let mut bad = GripperState {
+        seq: 1,
+        status: 7,
+        ..GripperState::default()
+    };
+    r.core.on_gripper_state(&bad);
+    assert_eq!(r.core.counters().invalid_input, 1);
+    bad.status = GripperState::OPENED;
+    bad.width_m = f64::NAN;
+    r.core.on_gripper_state(&bad);
+    assert_eq!(r.core.counters().invalid_input, 2);
+
+    // Approach a still object until the task closes the gripper.
+    let mut t = 0;
+    while t < 20_000 * MS && r.grippers.is_empty() {
+        if t % (33 * MS) == 0 {
+            r.pose(t, 0.5, 0.1);
+        }
+        if let Some(s) = r.tick(t) {
+            r.accept(s, t);
+        }
+        t += 5 * MS;
+    }
+    let close = *r.grippers.first().expect("the task closes the gripper");
+    assert_eq!(close.action, GripperCommand::CLOSE);
+    let close_seq = close.seq;
+    assert_eq!(*r.core.task().state(), TaskState::Grasp);
+    // A report still on the command before (none here: 0) changes nothing.
+    r.core.on_gripper_state(&GripperState {
+        seq: 2,
+        command_seq: close_seq - 1,
+        status: GripperState::EMPTY,
+        ..GripperState::default()
+    });
+    r.tick(t);
+    assert_eq!(*r.core.task().state(), TaskState::Grasp);
+    // Closed on nothing: open, approach again.
+    r.core.on_gripper_state(&GripperState {
+        seq: 3,
+        command_seq: close_seq,
+        status: GripperState::EMPTY,
+        ..GripperState::default()
+    });
+    r.pose(t + 5 * MS, 0.5, 0.1);
+    r.tick(t + 5 * MS);
+    let g = *r.grippers.last().expect("an open command");
+    assert_eq!((g.action, g.seq), (GripperCommand::OPEN, close_seq + 1));
+    assert_eq!(*r.core.task().state(), TaskState::Approach);
+    assert_eq!(r.core.task().attempts(), 1);
 }

@@ -1127,6 +1127,7 @@ fn world_loop(io: &mut WorldIo<'_>, trial: &mut Trial, progress: &mut dyn FnMut(
         while let Some(g) = io.bus.next_gripper() {
             gripper_command_seq = g.seq;
             let cmd = if g.action == msg::GripperCommand::CLOSE {
+                trial.record.outcome.grasp_attempts += 1;
                 GripperCommand::Close { force_n: g.force_n }
             } else {
                 GripperCommand::Open
