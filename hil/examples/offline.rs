@@ -70,7 +70,7 @@ fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> Pla
     // As the rig writes it (`rig::write_run_configs`): the scene's place box, the object's
     // grasp height.
     let [cx, cy, cz] = scene.scene.place.center_m;
-    let z = cz + 0.5 * kind.spec().size_m[2] + 0.01;
+    let z = cz + 0.5 * kind.spec().size_m[2] + 0.02;
     if let Some(p) = cfg.places.get_mut(&cfg.default_place) {
         p.position = [cx, cy, z];
         p.yaw = 0.0;

@@ -7,6 +7,7 @@ use lbrgrasp_hil::gripper::{
     Gripper, GripperCommand, GripperConfig, GripperEvent, GripperEventKind, MissReason,
 };
 use lbrgrasp_hil::scene::{MotionKind, ObjectKind, ObjectState, Scene, SceneConfig};
+use lbrgrasp_shared::msg;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 const DT: f64 = 0.001;
@@ -47,9 +48,11 @@ fn closing_on_nothing_takes_the_full_stroke_time() {
     let mut g = Gripper::new(cfg);
     let mut scene = static_scene(ObjectKind::BlueBlock);
     assert_eq!(g.width_m(), cfg.stroke_m);
+    assert_eq!(g.status(), msg::GripperState::OPENED);
     let far = Isometry3::translation(0.0, 0.5, 0.6);
     g.step(0.0, &far, &mut scene);
     g.command(GripperCommand::Close { force_n: 50.0 });
+    assert_eq!(g.status(), msg::GripperState::MOVING);
     let (events, _) = run(&mut g, &mut scene, 0.0, 1.0, |_, _| far);
     assert_eq!(events.len(), 1, "{events:?}");
     assert!(
@@ -65,11 +68,14 @@ fn closing_on_nothing_takes_the_full_stroke_time() {
         }
     ));
     assert_eq!(g.width_m(), 0.0);
+    // What a driver reports: closed on nothing.
+    assert_eq!(g.status(), msg::GripperState::EMPTY);
     // Opening takes open_time_s.
     g.command(GripperCommand::Open);
     let (_, _) = run(&mut g, &mut scene, 1.0, 0.5 * cfg.open_time_s, |_, _| far);
     assert!((g.width_m() - 0.5 * cfg.stroke_m).abs() < 1e-3 * cfg.stroke_m + 1e-9);
     assert!(g.is_moving());
+    assert_eq!(g.status(), msg::GripperState::MOVING);
     let (_, _) = run(
         &mut g,
         &mut scene,
@@ -79,6 +85,7 @@ fn closing_on_nothing_takes_the_full_stroke_time() {
     );
     assert_eq!(g.width_m(), cfg.stroke_m);
     assert!(!g.is_moving());
+    assert_eq!(g.status(), msg::GripperState::OPENED);
 }
 
 #[test]
@@ -103,6 +110,7 @@ fn grasp_at_the_grasp_frame_holds_carries_and_places() {
     assert!(check.position_error_m < 1e-9 && check.relative_speed_mps < 1e-9);
     assert_eq!(g.width_m(), spec.grasp.width_m);
     assert_eq!(g.force_n(), 100.0);
+    assert_eq!(g.status(), msg::GripperState::HOLDING);
     let payload = g.payload(&scene);
     assert_eq!(payload.map(|p| p.mass_kg), Some(spec.mass_kg));
     let com = payload.map(|p| p.com_in_tcp_m).unwrap_or_default();

@@ -467,7 +467,9 @@ fn write_run_configs(
         .ok_or("planner.toml: `default_place` missing")?
         .to_string();
     let [cx, cy, cz] = scene.scene.place.center_m;
-    let z = cz + 0.5 * object.spec().size_m[2] + 0.01;
+    // 2 cm above the floor: released, not pressed into it (a wrist that sags under the load
+    // brings the object lower than planned).
+    let z = cz + 0.5 * object.spec().size_m[2] + 0.02;
     let places = sub_table(&mut plan, "places")?;
     let place = sub_table(places, &default_place)?;
     place.insert(
