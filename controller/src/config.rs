@@ -75,7 +75,7 @@ impl ControllerConfig {
             // A grasped tool (the 1.3 kg drill, 0.15 m beyond the flange) adds about 0.03 kg·m²
             // about A6 and 0.05 about A4 that the model does not know: without this floor its
             // weight held A6 0.049 rad off (fault at 0.05); with it 0.024 rad (HIL, drill trial).
-            feedback_inertia: [0.0, 0.0, 0.0, 0.1, 0.05, 0.05, 0.005],
+            feedback_inertia: [0.0, 0.0, 0.0, 0.15, 0.08, 0.1, 0.005],
             gravity_compensated_by_robot: true,
             velocity_cutoff_hz: 100.0,
             max_clock_step_ns: 20_000_000,

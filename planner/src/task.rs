@@ -1396,12 +1396,39 @@ impl Task {
         let p =
             Vector3::from(self.place.position) + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let reference = self.grasp_yaw.unwrap_or_else(|| tcp_yaw(&kin.fk(q)));
-        let yaw = fold_yaw(
+        let near = fold_yaw(
             self.place.yaw + self.cfg.grasp_yaw_offset_rad,
             reference,
             self.cfg.symmetric_gripper,
         );
         let a7_near = q.get(6).copied().unwrap_or(0.0);
+        // On the way to the place: the fold whose pre-place solution is nearest the canonical
+        // posture (A3 = A5 = 0), A7 travel breaking ties. The fold nearest the grasp yaw can sit
+        // A7 against its limit (a turntable grasp turns the wrist far), where the IK swings A3
+        // and A5 by a radian and the carried object sweeps a wide path. The retreat keeps the
+        // place's fold.
+        let period = if self.cfg.symmetric_gripper {
+            PI
+        } else {
+            2.0 * PI
+        };
+        let yaw = match waypoint_height {
+            Some(h) => {
+                let pw = p + Vector3::new(0.0, 0.0, h);
+                [near, near + period, near - period]
+                    .into_iter()
+                    .filter_map(|y| {
+                        let q = kin
+                            .ik(&top_down(&pw, y), &posture_seed(&pw, y, a7_near))
+                            .ok()?;
+                        let (q3, q5, q7) = (q.get(2)?, q.get(4)?, q.get(6)?);
+                        Some((y, q3.abs() + q5.abs() + 0.1 * (q7 - a7_near).abs()))
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map_or(near, |(y, _)| y)
+            }
+            None => near,
+        };
         let q_w = match waypoint_height {
             Some(h) => {
                 let pw = p + Vector3::new(0.0, 0.0, h);
