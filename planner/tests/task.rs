@@ -691,3 +691,48 @@ fn max_grasp_attempts_zero_is_refused() {
     };
     assert!(cfg.validate().unwrap_err().contains("max_grasp_attempts"));
 }
+
+/// The predicted path turns only when the object turns with it (a turntable: the path's
+/// curvature agrees with the object's yaw rate); a hand turns the object independently of
+/// where it carries it, and its path is predicted straight.
+#[test]
+fn the_path_turns_with_a_turntable_not_with_a_hand() {
+    let last_x = |yaw_rate: f64| {
+        let (mut t, mut k) = started();
+        // On a circle about (0.4, 0.1) of radius 0.1 m at 0.07 m/s: centripetal acceleration
+        // v²/r towards the centre.
+        let mut o = obj(0.5, 0.1, 0.0);
+        o.velocity = Vector3::new(0.0, 0.07, 0.0);
+        o.acceleration = Vector3::new(-0.049, 0.0, 0.0);
+        o.euler_rate = Vector3::new(yaw_rate, 0.0, 0.0);
+        t.step(&mut k, &input(ms(10), Some(&o), false));
+        let m = t.goal().unwrap().motion.expect("motion table");
+        m.goal[m.len - 1][0]
+    };
+    // Turntable (yaw rate v/r = 0.7 rad/s): the path bends towards the centre.
+    assert!(last_x(0.7) < 0.5 - 0.02, "turntable {}", last_x(0.7));
+    // Hand (yaw rate 0.1 rad/s, independent of the path): straight on.
+    assert!((last_x(0.1) - 0.5).abs() < 1e-9, "hand {}", last_x(0.1));
+}
+
+/// The moving-target horizon stays long for a constant velocity and shrinks to
+/// `moving_target_min_horizon_s` for a velocity that keeps changing (a hand).
+#[test]
+fn the_moving_target_horizon_shrinks_for_unpredictable_motion() {
+    let run = |wobble: f64| {
+        let (mut t, mut k) = started();
+        for i in 0..90u64 {
+            let ts = i as f64 * 0.033;
+            let mut o = obj(0.5, 0.1 + 0.05 * ts, 0.0);
+            // Velocity swinging ±wobble m/s across the path with a 1 s period.
+            let vx = wobble * (2.0 * PI * ts).sin();
+            o.velocity = Vector3::new(vx, 0.05, 0.0);
+            t.step(&mut k, &input(MonoNs(i * 33_000_000), Some(&o), false));
+        }
+        t.motion_horizon_s()
+    };
+    let cfg = TaskConfig::default();
+    assert_eq!(run(0.0), cfg.moving_target_horizon_s);
+    // 0.1 m/s swings once a second: ~0.4 m/s² of unexplained acceleration.
+    assert_eq!(run(0.1), cfg.moving_target_min_horizon_s);
+}
