@@ -100,6 +100,11 @@ pub struct TaskConfig {
     /// object (below the gripper's limit, which applies at contact).
     #[serde(default = "default_close_speed_mps")]
     pub grasp_close_speed_mps: f64,
+    /// Largest gripper yaw error in rad (mod π for a symmetric gripper) against the object's yaw
+    /// predicted to contact at which the gripper closes on a moving object (below the
+    /// gripper's own limit at contact, 0.2 rad in the rig).
+    #[serde(default = "default_close_yaw_rad")]
+    pub grasp_close_yaw_rad: f64,
     /// Time in s from the close command to jaw contact: the closing decision is taken on the
     /// TCP and the object predicted this far ahead.
     #[serde(default = "default_close_lead_s")]
@@ -213,6 +218,9 @@ fn default_close_tol_m() -> f64 {
 fn default_close_speed_mps() -> f64 {
     // The gripper's limit at contact is 0.15 m/s.
     0.08
+}
+fn default_close_yaw_rad() -> f64 {
+    0.1
 }
 fn default_close_lead_s() -> f64 {
     0.2
@@ -374,6 +382,7 @@ impl TaskConfig {
             ("gripper_force_n", self.gripper_force_n),
             ("grasp_close_tol_m", self.grasp_close_tol_m),
             ("grasp_close_speed_mps", self.grasp_close_speed_mps),
+            ("grasp_close_yaw_rad", self.grasp_close_yaw_rad),
             ("descend_tol_m", self.descend_tol_m),
             ("intercept_tol_m", self.intercept_tol_m),
             ("intercept_close_speed_mps", self.intercept_close_speed_mps),
@@ -437,6 +446,7 @@ impl Default for TaskConfig {
             gripper_force_n: 40.0,
             grasp_close_tol_m: default_close_tol_m(),
             grasp_close_speed_mps: default_close_speed_mps(),
+            grasp_close_yaw_rad: default_close_yaw_rad(),
             grasp_close_lead_s: default_close_lead_s(),
             approach_lead_s: default_approach_lead_s(),
             descend_tol_m: default_descend_tol_m(),
@@ -1193,7 +1203,7 @@ impl Task {
     /// Whether to close now: the TCP of the controller reference and the grasp point, both
     /// predicted `grasp_close_lead_s` ahead (constant velocity), are within `grasp_close_tol_m`,
     /// their relative speed is below `grasp_close_speed_mps` and the yaw is within
-    /// `retarget_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
+    /// `grasp_close_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
     /// the arm moves with it, where `at_goal` (at rest at a goal) never holds.
     fn ready_to_close(
         &mut self,
@@ -1232,7 +1242,7 @@ impl Task {
             && obj.velocity.norm() <= self.cfg.intercept_close_speed_mps;
         let ok = err.norm() <= self.cfg.grasp_close_tol_m
             && (following || meeting)
-            && yaw_err.abs() <= self.cfg.retarget_yaw_rad;
+            && yaw_err.abs() <= self.cfg.grasp_close_yaw_rad;
         if ok {
             let (t, o) = (tcp.translation.vector, obj.position);
             self.note = format!(
