@@ -100,6 +100,12 @@ pub struct TaskConfig {
     /// object (below the gripper's limit, which applies at contact).
     #[serde(default = "default_close_speed_mps")]
     pub grasp_close_speed_mps: f64,
+    /// Tolerance in m along the jaws' closing axis (the TCP's y axis), where a parallel gripper
+    /// centres the object as it closes and so captures more than across the jaws: with it, the
+    /// closing test is `grasp_close_tol_m` across the jaws and vertically and this along them
+    /// (1.5 times each now) instead of `grasp_close_tol_m` on the distance. 0 = the distance test.
+    #[serde(default = "default_close_along_tol_m")]
+    pub grasp_close_along_tol_m: f64,
     /// Largest gripper yaw error in rad (mod π for a symmetric gripper) against the object's yaw
     /// predicted to contact at which the gripper closes on a moving object (below the
     /// gripper's own limit at contact, 0.2 rad in the rig).
@@ -218,6 +224,11 @@ fn default_close_tol_m() -> f64 {
 fn default_close_speed_mps() -> f64 {
     // The gripper's limit at contact is 0.15 m/s.
     0.08
+}
+fn default_close_along_tol_m() -> f64 {
+    // The rig's gripper captures up to half its free opening minus 5 mm along the jaws (about
+    // 20 mm for the campaign's objects), 15 mm across.
+    0.018
 }
 fn default_close_yaw_rad() -> f64 {
     0.1
@@ -387,6 +398,12 @@ impl TaskConfig {
             ("intercept_tol_m", self.intercept_tol_m),
             ("intercept_close_speed_mps", self.intercept_close_speed_mps),
         ];
+        if !(self.grasp_close_along_tol_m.is_finite() && self.grasp_close_along_tol_m >= 0.0) {
+            return Err(format!(
+                "task.grasp_close_along_tol_m must be finite and >= 0 (got {})",
+                self.grasp_close_along_tol_m
+            ));
+        }
         let [a_lo, a_hi] = self.moving_target_accel_band_mps2;
         if !(a_lo.is_finite() && a_hi.is_finite() && 0.0 <= a_lo && a_lo < a_hi) {
             return Err(format!(
@@ -447,6 +464,7 @@ impl Default for TaskConfig {
             grasp_close_tol_m: default_close_tol_m(),
             grasp_close_speed_mps: default_close_speed_mps(),
             grasp_close_yaw_rad: default_close_yaw_rad(),
+            grasp_close_along_tol_m: default_close_along_tol_m(),
             grasp_close_lead_s: default_close_lead_s(),
             approach_lead_s: default_approach_lead_s(),
             descend_tol_m: default_descend_tol_m(),
@@ -1234,13 +1252,25 @@ impl Task {
         // Matched motion (following), or a TCP at rest that the object runs into (intercept:
         // the object's own speed at contact stays below the gripper's limit).
         let at_rest = v_tcp.norm() <= TCP_AT_REST_MPS;
-        let following = err_now.norm() <= 1.5 * self.cfg.grasp_close_tol_m
-            && rel.norm() <= self.cfg.grasp_close_speed_mps;
+        // Within the capture region, scaled by `k`: a ball, or a box aligned with the jaws.
+        let tol = self.cfg.grasp_close_tol_m;
+        let along_tol = self.cfg.grasp_close_along_tol_m;
+        let (sy, cy) = tcp_yaw(&tcp).sin_cos();
+        let inside = |e: &Vector3<f64>, k: f64| {
+            if along_tol > 0.0 {
+                let along = -sy * e.x + cy * e.y;
+                let across = cy * e.x + sy * e.y;
+                across.abs() <= k * tol && along.abs() <= k * along_tol && e.z.abs() <= k * tol
+            } else {
+                e.norm() <= k * tol
+            }
+        };
+        let following = inside(&err_now, 1.5) && rel.norm() <= self.cfg.grasp_close_speed_mps;
         // Only when intercepting: a TCP that merely paused above a slow object is not meeting it.
         let meeting = self.intercept.is_some()
             && at_rest
             && obj.velocity.norm() <= self.cfg.intercept_close_speed_mps;
-        let ok = err.norm() <= self.cfg.grasp_close_tol_m
+        let ok = inside(&err, 1.0)
             && (following || meeting)
             && yaw_err.abs() <= self.cfg.grasp_close_yaw_rad;
         if ok {

@@ -419,11 +419,49 @@ fn closes_on_a_moving_object_only_when_matched() {
         TaskState::Approach
     );
     // At the point but at rest while the object moves at 0.07 m/s: the predicted points
-    // 0.2 s ahead are 14 mm apart → no.
+    // 0.2 s ahead are 14 mm apart, along the jaws' closing axis (TCP y at yaw 0), within the
+    // 18 mm there (the jaws centre the object) → close.
+    assert_eq!(run(tcp_at(0.5, 0.1, 0.0), qd_with(0.0)).1, TaskState::Grasp);
+    // The same 14 mm across the jaws (object and gripper turned by π/2) exceeds the 12 mm
+    // there → no.
+    let across = |q_ref: JointVector, qd_ref: JointVector| {
+        let (mut t, mut k) = started();
+        let mut o = obj(0.5, 0.1, PI / 2.0);
+        o.velocity = v;
+        t.step(&mut k, &input(ms(10), Some(&o), false));
+        let mut inp = input(ms(20), Some(&o), false);
+        inp.fresh = false;
+        inp.q_ref = q_ref;
+        inp.qd_ref = qd_ref;
+        t.step(&mut k, &inp);
+        t.state().clone()
+    };
     assert_eq!(
-        run(tcp_at(0.5, 0.1, 0.0), qd_with(0.0)).1,
+        across(tcp_at(0.5, 0.1, PI / 2.0), qd_with(0.0)),
         TaskState::Approach
     );
+    // ... but matched there: close.
+    assert_eq!(
+        across(tcp_at(0.5, 0.097, PI / 2.0), qd_with(0.07)),
+        TaskState::Grasp
+    );
+    // With the distance test (grasp_close_along_tol_m = 0) the at-rest case does not close.
+    let (mut t, mut k) = {
+        let cfg = TaskConfig {
+            grasp_close_along_tol_m: 0.0,
+            ..TaskConfig::default()
+        };
+        let mut t = Task::new(cfg, PLACE);
+        t.start("orange drill", PLACE, ms(0)).unwrap();
+        (t, FakeKin::default())
+    };
+    t.step(&mut k, &input(ms(10), Some(&o), false));
+    let mut inp = input(ms(20), Some(&o), false);
+    inp.fresh = false;
+    inp.q_ref = tcp_at(0.5, 0.1, 0.0);
+    inp.qd_ref = qd_with(0.0);
+    t.step(&mut k, &inp);
+    assert_eq!(*t.state(), TaskState::Approach);
     // Matched position and speed but the yaw 0.3 rad off: no.
     assert_eq!(
         run(tcp_at(0.5, 0.097, 0.3), qd_with(0.07)).1,
