@@ -1,7 +1,8 @@
 //! The planner daemon (issue 6; DESIGN "Time, segments and the atomic swap", "Planner details"):
 //! command text → phrase → `vision/query`; `vision/object_pose` → [`PoseFilter`] → [`Task`] →
 //! IK → trajectory optimiser → `controller/segment`, with replies and state on `planner/status`
-//! and gripper actions on `gripper/command`.
+//! and gripper actions on `gripper/command`; the driver's `gripper/state` on the latest command
+//! (closed on nothing → the task re-opens and approaches again) when a driver publishes it.
 //!
 //! Timing (all on the controller's clock, [`RobotNs`], mapped from host time with the latest
 //! `controller/state` pair `(t, monotonic)`):
