@@ -268,3 +268,79 @@ fn forward_kinematics_is_right_for_rotations_by_pi() {
         }
     }
 }
+
+/// The way to the box keeps the canonical posture whatever wrist fold the grasp took: after
+/// grasping a turning object (the fold with the most A7 travel, A7 near a limit) the place goal
+/// takes the fold whose pre-place solution has A3 ≈ A5 ≈ 0. The fold nearest the grasp yaw had
+/// swung A3 and A5 by 1.2–1.4 rad on the rig and swept the carried drill low and wide.
+#[test]
+fn the_place_goal_keeps_the_canonical_posture_after_a_turntable_grasp() {
+    let place = Place {
+        position: [0.30, -0.55, 0.0345],
+        yaw: 0.0,
+    };
+    let mut worst: f64 = 0.0;
+    for (x, y) in [(0.55, 0.0), (0.50, 0.2), (0.60, -0.2)] {
+        for k in 0..12 {
+            let yaw = -3.0 + 0.5 * k as f64;
+            for w in [0.7, -0.7] {
+                let o = estimate(
+                    Vector3::new(x, y, 0.03),
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    yaw,
+                    w,
+                );
+                let mut task = Task::new(TaskConfig::default(), place);
+                task.start("block", place, MonoNs(0)).unwrap();
+                let mut k = kin();
+                let step = |task: &mut Task,
+                            k: &mut AnalyticIk,
+                            t_ms: u64,
+                            at_goal: bool,
+                            q: JointVector| {
+                    task.step(
+                        k,
+                        &TaskInput {
+                            now: MonoNs(t_ms * 1_000_000),
+                            object: Some(&o),
+                            fresh: false,
+                            q,
+                            at_goal,
+                            q_ref: q,
+                            qd_ref: JointVector::zeros(),
+                            gripper: None,
+                        },
+                    )
+                };
+                let first = TaskInput {
+                    now: MonoNs(1_000_000),
+                    object: Some(&o),
+                    fresh: true,
+                    q: home(),
+                    at_goal: false,
+                    q_ref: home(),
+                    qd_ref: JointVector::zeros(),
+                    gripper: None,
+                };
+                task.step(&mut k, &first);
+                let Some(g) = task.goal().copied() else {
+                    continue; // out of reach at this yaw: nothing to carry
+                };
+                // At the grasp, at rest: close; after the wait, on to the box.
+                step(&mut task, &mut k, 10, true, g.goal);
+                assert_eq!(*task.state(), TaskState::Grasp, "yaw {yaw} w {w}");
+                step(&mut task, &mut k, 2000, true, g.goal);
+                assert_eq!(*task.state(), TaskState::Transport, "yaw {yaw} w {w}");
+                let t = task.goal().copied().expect("transport goal");
+                for q in [t.waypoint.expect("pre-place"), t.goal] {
+                    worst = worst.max(q[2].abs() + q[4].abs());
+                }
+            }
+        }
+    }
+    assert!(
+        worst < 0.2,
+        "|A3| + |A5| on the way to the box up to {worst:.2} rad"
+    );
+}
