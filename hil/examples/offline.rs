@@ -382,36 +382,82 @@ fn trial(
     }
 }
 
+/// Offline grasp trials (see the module documentation).
+#[derive(Debug, clap::Parser)]
+struct Args {
+    /// Trials of the campaign's list to run, from `--first` (trial `i` has seed `seed + i`).
+    #[arg(long, default_value_t = 50)]
+    trials: usize,
+    /// First trial.
+    #[arg(long, default_value_t = 0)]
+    first: usize,
+    /// Campaign seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Only trials of this motion (static, linear, circular, random_walk, moved_once).
+    #[arg(long)]
+    motion: Option<MotionKind>,
+    /// Planner configuration (default: the repository's config/planner.toml).
+    #[arg(long)]
+    planner_config: Option<std::path::PathBuf>,
+    /// MP-TrajOpt σ instead of the paper's.
+    #[arg(long)]
+    sigma: Option<f64>,
+    /// MP-TrajOpt γ instead of the paper's.
+    #[arg(long)]
+    gamma: Option<f64>,
+    /// MP-TrajOpt d_min instead of the paper's.
+    #[arg(long)]
+    d_min: Option<f64>,
+    /// The vision frames carry the true pose (timing and dropouts kept).
+    #[arg(long)]
+    perfect_vision: bool,
+    /// No `gripper/state` (a gripper without feedback): a miss ends the trial.
+    #[arg(long)]
+    no_gripper_state: bool,
+    /// Print state changes and per-trial medians.
+    #[arg(long)]
+    verbose: bool,
+    /// Also print the signals every 0.1 s.
+    #[arg(long)]
+    trace: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
-    let trials: usize = get("--trials").and_then(|v| v.parse().ok()).unwrap_or(50);
-    let first: usize = get("--first").and_then(|v| v.parse().ok()).unwrap_or(0);
-    let seed: u64 = get("--seed").and_then(|v| v.parse().ok()).unwrap_or(1);
-    let only: Option<MotionKind> = get("--motion").and_then(|m| m.parse().ok());
-    let trace = args.iter().any(|a| a == "--trace");
-    let verbose = trace || args.iter().any(|a| a == "--verbose");
-    // Without `gripper/state` (a gripper without feedback): a miss ends the trial.
-    let feedback = !args.iter().any(|a| a == "--no-gripper-state");
+    let args = <Args as clap::Parser>::parse();
+    let (trials, first, seed, only) = (args.trials, args.first, args.seed, args.motion);
     let tune = Tune {
-        sigma: get("--sigma").and_then(|v| v.parse().ok()),
-        gamma: get("--gamma").and_then(|v| v.parse().ok()),
-        d_min: get("--d-min").and_then(|v| v.parse().ok()),
-        perfect_vision: args.iter().any(|a| a == "--perfect-vision"),
-        verbose,
-        trace,
-        feedback,
+        sigma: args.sigma,
+        gamma: args.gamma,
+        d_min: args.d_min,
+        perfect_vision: args.perfect_vision,
+        verbose: args.verbose || args.trace,
+        trace: args.trace,
+        feedback: !args.no_gripper_state,
     };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let scene_cfg = SceneFileConfig::load(&root.join("config/scene.toml")).expect("scene.toml");
-    let planner_toml = get("--planner-config")
-        .map(std::path::PathBuf::from)
+    let scene_cfg = match SceneFileConfig::load(&root.join("config/scene.toml")) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("offline: {e}");
+            std::process::exit(2);
+        }
+    };
+    let planner_toml = args
+        .planner_config
         .unwrap_or_else(|| root.join("config/planner.toml"));
+    // Checked once up front: a bad file is an error with its reason, not a panic per trial.
+    if let Err(e) = std::fs::read_to_string(&planner_toml)
+        .map_err(|e| e.to_string())
+        .and_then(|t| {
+            PlannerConfig::from_toml(&t)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        })
+    {
+        eprintln!("offline: {}: {e}", planner_toml.display());
+        std::process::exit(2);
+    }
     let mut per: BTreeMap<&str, (u32, u32)> = BTreeMap::new();
     let wall = std::time::Instant::now();
     for i in first..trials {
