@@ -14,11 +14,11 @@ use std::path::Path;
 
 use lbrgrasp_hil::campaign::trial_plan;
 use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
+use lbrgrasp_hil::rig::{run_grasp_height_m, run_place_m};
 use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneFileConfig};
 use lbrgrasp_hil::vision::{QueryOutcome, VisionSim};
 use lbrgrasp_planner::daemon::{AnalyticIk, Core, MpcOptimizer, Outbox, PlannerConfig};
 use lbrgrasp_planner::filter::MonoNs;
-use lbrgrasp_planner::mpc::{Params, Table};
 use lbrgrasp_planner::task::{Kinematics, TaskState};
 use lbrgrasp_shared::msg::{self, ControllerState, ObjectPose, Phrase, PlannerCommand};
 use lbrgrasp_shared::traj::Segment;
@@ -54,8 +54,8 @@ struct Stat {
     ae: f64,
     /// TCP to the aimed goal (now), horizontal, m.
     te: f64,
-    /// Moving-target horizon, s.
-    hz: f64,
+    /// The task's unexplained acceleration, m/s².
+    accel: f64,
 }
 
 struct Outcome {
@@ -67,15 +67,12 @@ struct Outcome {
 fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> PlannerConfig {
     let text = std::fs::read_to_string(path).expect("planner config");
     let mut cfg = PlannerConfig::from_toml(&text).expect("planner config");
-    // As the rig writes it (`rig::write_run_configs`): the scene's place box, the object's
-    // grasp height.
-    let [cx, cy, cz] = scene.scene.place.center_m;
-    let z = cz + 0.5 * kind.spec().size_m[2] + 0.02;
+    // As the rig writes it for a run: the scene's place box, the object's grasp height.
     if let Some(p) = cfg.places.get_mut(&cfg.default_place) {
-        p.position = [cx, cy, z];
+        p.position = run_place_m(scene, kind);
         p.yaw = 0.0;
     }
-    cfg.task.grasp_height_m = kind.spec().grasp.offset_m[2];
+    cfg.task.grasp_height_m = run_grasp_height_m(kind);
     cfg
 }
 
@@ -89,8 +86,7 @@ fn trial(
 ) -> Outcome {
     let (verbose, trace, feedback) = (tune.verbose, tune.trace, tune.feedback);
     let cfg = planner_config(planner_toml, scene_cfg, kind);
-    let mut params = Params::iiwa14();
-    params.h_s = cfg.daemon.replan_period_s;
+    let mut params = cfg.mpc_params();
     if let Some(v) = tune.sigma {
         params.sigma = v;
     }
@@ -100,13 +96,6 @@ fn trial(
     if let Some(v) = tune.gamma {
         params.gamma = v;
     }
-    params.q_margin = cfg.daemon.joint_limit_margin_rad;
-    params.table = Some(Table {
-        z_min: cfg.daemon.table_tcp_z_min_m,
-        tcp_offset: nalgebra::Vector3::from(cfg.tcp.position),
-        activation_margin: cfg.daemon.table_activation_margin_m,
-        slack_weight: 1e4,
-    });
     let mut fk = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let opt = MpcOptimizer::new(params).expect("optimiser");
@@ -147,11 +136,11 @@ fn trial(
         let fv = pct(&|s| s.fv);
         let ae = pct(&|s| s.ae * 1e3);
         let te = pct(&|s| s.te * 1e3);
-        let hz = pct(&|s| s.hz);
+        let accel = pct(&|s| s.accel);
         println!(
             "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s²; graspable {:.1} %",
             n as f64 * DT_S,
-            e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, hz.0, hz.1,
+            e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, accel.0, accel.1,
             100.0 * ok as f64 / n as f64
         );
         stats.clear();
@@ -313,7 +302,7 @@ fn trial(
                     dz: d.z,
                     ae,
                     te,
-                    hz: core.task().unexplained_accel_mps2(),
+                    accel: core.task().unexplained_accel_mps2(),
                 });
             }
         }

@@ -223,6 +223,21 @@ pub enum ConfigError {
 }
 
 impl PlannerConfig {
+    /// The MP-TrajOpt parameters the daemon runs with: the paper's on the iiwa 14 limits, with
+    /// this config's period, joint-limit margin and table plane.
+    pub fn mpc_params(&self) -> crate::mpc::Params {
+        let mut p = crate::mpc::Params::iiwa14();
+        p.h_s = self.daemon.replan_period_s;
+        p.q_margin = self.daemon.joint_limit_margin_rad;
+        p.table = Some(crate::mpc::Table {
+            z_min: self.daemon.table_tcp_z_min_m,
+            tcp_offset: Vector3::from(self.tcp.position),
+            activation_margin: self.daemon.table_activation_margin_m,
+            slack_weight: 1e4,
+        });
+        p
+    }
+
     /// Parses and validates TOML text.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let c: PlannerConfig =

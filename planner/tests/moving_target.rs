@@ -40,20 +40,33 @@ fn home() -> JointVector {
     JointVector::from_column_slice(&[0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0])
 }
 
+/// The task's input with the controller's reference at rest at `q` (rad), no gripper feedback.
+fn at_rest<'a>(
+    now: MonoNs,
+    o: &'a PoseEstimate,
+    fresh: bool,
+    q: JointVector,
+    at_goal: bool,
+) -> TaskInput<'a> {
+    TaskInput {
+        now,
+        object: Some(o),
+        fresh,
+        q,
+        at_goal,
+        q_ref: q,
+        qd_ref: JointVector::zeros(),
+        gripper: None,
+    }
+}
+
 fn first_goal(o: &PoseEstimate) -> lbrgrasp_planner::task::MotionGoal {
     let mut task = Task::new(TaskConfig::default(), PLACE);
     task.start("block", PLACE, MonoNs(0)).unwrap();
-    let input = TaskInput {
-        now: MonoNs(1_000_000),
-        object: Some(o),
-        fresh: true,
-        q: home(),
-        at_goal: false,
-        q_ref: home(),
-        qd_ref: JointVector::zeros(),
-        gripper: None,
-    };
-    task.step(&mut kin(), &input);
+    task.step(
+        &mut kin(),
+        &at_rest(MonoNs(1_000_000), o, true, home(), false),
+    );
     assert_eq!(*task.state(), TaskState::Approach);
     *task.goal().expect("a goal")
 }
@@ -294,43 +307,17 @@ fn the_place_goal_keeps_the_canonical_posture_after_a_turntable_grasp() {
                 let mut task = Task::new(TaskConfig::default(), place);
                 task.start("block", place, MonoNs(0)).unwrap();
                 let mut k = kin();
-                let step = |task: &mut Task,
-                            k: &mut AnalyticIk,
-                            t_ms: u64,
-                            at_goal: bool,
-                            q: JointVector| {
-                    task.step(
-                        k,
-                        &TaskInput {
-                            now: MonoNs(t_ms * 1_000_000),
-                            object: Some(&o),
-                            fresh: false,
-                            q,
-                            at_goal,
-                            q_ref: q,
-                            qd_ref: JointVector::zeros(),
-                            gripper: None,
-                        },
-                    )
+                let step = |task: &mut Task, k: &mut AnalyticIk, t_ms: u64, q: JointVector| {
+                    task.step(k, &at_rest(MonoNs(t_ms * 1_000_000), &o, false, q, true))
                 };
-                let first = TaskInput {
-                    now: MonoNs(1_000_000),
-                    object: Some(&o),
-                    fresh: true,
-                    q: home(),
-                    at_goal: false,
-                    q_ref: home(),
-                    qd_ref: JointVector::zeros(),
-                    gripper: None,
-                };
-                task.step(&mut k, &first);
+                task.step(&mut k, &at_rest(MonoNs(1_000_000), &o, true, home(), false));
                 let Some(g) = task.goal().copied() else {
                     continue; // out of reach at this yaw: nothing to carry
                 };
                 // At the grasp, at rest: close; after the wait, on to the box.
-                step(&mut task, &mut k, 10, true, g.goal);
+                step(&mut task, &mut k, 10, g.goal);
                 assert_eq!(*task.state(), TaskState::Grasp, "yaw {yaw} w {w}");
-                step(&mut task, &mut k, 2000, true, g.goal);
+                step(&mut task, &mut k, 2000, g.goal);
                 assert_eq!(*task.state(), TaskState::Transport, "yaw {yaw} w {w}");
                 let t = task.goal().copied().expect("transport goal");
                 for q in [t.waypoint.expect("pre-place"), t.goal] {

@@ -399,16 +399,18 @@ fn closes_on_a_moving_object_only_when_matched() {
     let tcp_at = |x: f64, y: f64, yaw: f64| {
         JointVector::from_column_slice(&[x, y, 0.02, yaw, 0.0, 0.0, 0.0])
     };
-    let run = |q_ref: JointVector, qd_ref: JointVector| {
+    // Sees `o`, then steps once with the controller's reference at `q_ref`, `qd_ref`.
+    let run_with = |o: &PoseEstimate, q_ref: JointVector, qd_ref: JointVector| {
         let (mut t, mut k) = started();
-        t.step(&mut k, &input(ms(10), Some(&o), false));
-        let mut inp = input(ms(20), Some(&o), false);
+        t.step(&mut k, &input(ms(10), Some(o), false));
+        let mut inp = input(ms(20), Some(o), false);
         inp.fresh = false;
         inp.q_ref = q_ref;
         inp.qd_ref = qd_ref;
         let out = t.step(&mut k, &inp);
         (out, t.state().clone())
     };
+    let run = |q_ref: JointVector, qd_ref: JointVector| run_with(&o, q_ref, qd_ref);
     // Matched: 3 mm behind, same speed → close (not at rest, not at the goal).
     let (out, s) = run(tcp_at(0.5, 0.097, 0.0), qd_with(0.07));
     assert_eq!(s, TaskState::Grasp);
@@ -424,18 +426,9 @@ fn closes_on_a_moving_object_only_when_matched() {
     assert_eq!(run(tcp_at(0.5, 0.1, 0.0), qd_with(0.0)).1, TaskState::Grasp);
     // The same 14 mm across the jaws (object and gripper turned by π/2) exceeds the 12 mm
     // there → no.
-    let across = |q_ref: JointVector, qd_ref: JointVector| {
-        let (mut t, mut k) = started();
-        let mut o = obj(0.5, 0.1, PI / 2.0);
-        o.velocity = v;
-        t.step(&mut k, &input(ms(10), Some(&o), false));
-        let mut inp = input(ms(20), Some(&o), false);
-        inp.fresh = false;
-        inp.q_ref = q_ref;
-        inp.qd_ref = qd_ref;
-        t.step(&mut k, &inp);
-        t.state().clone()
-    };
+    let mut turned = obj(0.5, 0.1, PI / 2.0);
+    turned.velocity = v;
+    let across = |q_ref: JointVector, qd_ref: JointVector| run_with(&turned, q_ref, qd_ref).1;
     assert_eq!(
         across(tcp_at(0.5, 0.1, PI / 2.0), qd_with(0.0)),
         TaskState::Approach

@@ -438,6 +438,22 @@ struct RunConfigs {
 }
 
 /// Writes the run's `controller.toml` and `planner.toml` into `dir`.
+/// The place a run's planner puts `object` at (object origin, m, base frame): the scene's place
+/// box, 2 cm above its floor — released, not pressed into it (a wrist that sags under the load
+/// brings the object lower than planned).
+pub fn run_place_m(scene: &SceneFileConfig, object: ObjectKind) -> [f64; 3] {
+    let [cx, cy, cz] = scene.scene.place.center_m;
+    [cx, cy, cz + 0.5 * object.spec().size_m[2] + 0.02]
+}
+
+/// The grasp height above the object origin (m) a run's planner gets for `object`. It comes
+/// from the object's model (FoundationPose needs the CAD model anyway; its grasp annotation
+/// travels with it). The planner has no per-object horizontal grasp offset, so that part of the
+/// grasp frame stays unknown to it.
+pub fn run_grasp_height_m(object: ObjectKind) -> f64 {
+    object.spec().grasp.offset_m[2]
+}
+
 fn write_run_configs(
     paths: &RigPaths,
     dir: &Path,
@@ -466,10 +482,7 @@ fn write_run_configs(
         .and_then(toml::Value::as_str)
         .ok_or("planner.toml: `default_place` missing")?
         .to_string();
-    let [cx, cy, cz] = scene.scene.place.center_m;
-    // 2 cm above the floor: released, not pressed into it (a wrist that sags under the load
-    // brings the object lower than planned).
-    let z = cz + 0.5 * object.spec().size_m[2] + 0.02;
+    let [cx, cy, z] = run_place_m(scene, object);
     let places = sub_table(&mut plan, "places")?;
     let place = sub_table(places, &default_place)?;
     place.insert(
@@ -477,10 +490,7 @@ fn write_run_configs(
         toml::Value::Array(vec![cx.into(), cy.into(), z.into()]),
     );
     place.insert("yaw".into(), 0.0.into());
-    // The grasp height above the object origin comes from the object's model (FoundationPose
-    // needs the CAD model anyway; its grasp annotation travels with it). The planner has no
-    // per-object horizontal grasp offset, so that part of the grasp frame stays unknown to it.
-    let grasp_z = object.spec().grasp.offset_m[2];
+    let grasp_z = run_grasp_height_m(object);
     sub_table(&mut plan, "task")?.insert("grasp_height_m".into(), grasp_z.into());
     let tcp = plan.get("tcp").and_then(toml::Value::as_table);
     let pos = floats(tcp.and_then(|t| t.get("position"))).unwrap_or(vec![0.0, 0.0, 0.15]);

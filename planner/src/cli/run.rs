@@ -3,7 +3,6 @@
 
 use lbrgrasp_planner::daemon::{self, AnalyticIk, Core, MpcOptimizer, PlannerConfig};
 use lbrgrasp_planner::ipc::{Bus, Prefix};
-use lbrgrasp_planner::mpc::{Params, Table};
 
 use super::{CliError, CliResult};
 
@@ -22,16 +21,7 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let cfg = PlannerConfig::load(&args.config)?;
     let prefix = Prefix::new(args.prefix.as_deref().unwrap_or(&cfg.prefix))?;
-    let mut params = Params::iiwa14();
-    params.h_s = cfg.daemon.replan_period_s;
-    params.q_margin = cfg.daemon.joint_limit_margin_rad;
-    params.table = Some(Table {
-        z_min: cfg.daemon.table_tcp_z_min_m,
-        tcp_offset: nalgebra::Vector3::from(cfg.tcp.position),
-        activation_margin: cfg.daemon.table_activation_margin_m,
-        slack_weight: 1e4,
-    });
-    let opt = MpcOptimizer::new(params).map_err(CliError)?;
+    let opt = MpcOptimizer::new(cfg.mpc_params()).map_err(CliError)?;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin)?;
     let bus = Bus::new("lbr-planner", prefix.clone())?;
