@@ -187,7 +187,7 @@ pub struct TaskConfig {
 }
 
 fn default_moving_target_min_horizon_s() -> f64 {
-    0.5
+    0.3
 }
 fn default_moving_target_accel_band_mps2() -> [f64; 2] {
     [0.10, 0.15]
