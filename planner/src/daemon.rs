@@ -124,6 +124,19 @@ pub struct DaemonConfig {
     /// `table_tcp_z_min_m` (coupled solve; farther away the plane cannot be active).
     #[serde(default = "default_table_activation_margin_m")]
     pub table_activation_margin_m: f64,
+    /// While the object is needed (Searching, Approach) and no pose has been accepted for this
+    /// long in s, since the query or since the track was lost, the phrase is sent to
+    /// `vision/query` again (a new query id). Recovers a detector that missed the object in
+    /// one view (the seed's OWLv2 found it in 46 of 50 trials), a tracker that lost it (the
+    /// seed cannot re-identify the object then), a query sent before the vision node was up, and
+    /// a vision node that restarted. Must exceed the detector's grounding time (OWLv2:
+    /// 0.2–0.6 s): a re-query restarts it. 0 = off (one query per task).
+    #[serde(default = "default_vision_requery_s")]
+    pub vision_requery_s: f64,
+}
+
+fn default_vision_requery_s() -> f64 {
+    2.0
 }
 
 fn default_table_tcp_z_min_m() -> f64 {
@@ -151,6 +164,7 @@ impl Default for DaemonConfig {
             joint_limit_margin_rad: default_joint_limit_margin_rad(),
             table_tcp_z_min_m: default_table_tcp_z_min_m(),
             table_activation_margin_m: default_table_activation_margin_m(),
+            vision_requery_s: default_vision_requery_s(),
         }
     }
 }
@@ -276,6 +290,11 @@ impl PlannerConfig {
             "daemon.table_activation_margin_m",
             d.table_activation_margin_m,
         )?;
+        if !(d.vision_requery_s.is_finite() && d.vision_requery_s >= 0.0) {
+            return Err(ConfigError::Invalid(
+                "daemon.vision_requery_s must be finite and >= 0 (0 = off)".into(),
+            ));
+        }
         if !d.table_tcp_z_min_m.is_finite() {
             return Err(ConfigError::Invalid(
                 "daemon.table_tcp_z_min_m must be finite".into(),
@@ -343,6 +362,8 @@ pub struct Counters {
     pub late_dropped: u64,
     /// Segments the controller reported as rejected.
     pub controller_rejections: u64,
+    /// Queries sent again because no pose came (`daemon.vision_requery_s`).
+    pub requeries: u64,
 }
 
 /// The pending segment (published, not yet active).
@@ -393,6 +414,9 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     segment_id: u64,
     /// Capture time of the latest accepted pose, and of the one behind the current goal.
     last_pose_capture: u64,
+    /// Host time of the last query, and since when no track is held (re-query).
+    query_sent: MonoNs,
+    untracked_since: Option<MonoNs>,
     /// An accepted pose arrived since the last tick.
     fresh_pose: bool,
     /// When the current tick started (wall clock, for the lateness check).
@@ -463,6 +487,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             retry_after: None,
             segment_id: 0,
             last_pose_capture: 0,
+            query_sent: MonoNs(0),
+            untracked_since: None,
             fresh_pose: false,
             tick_started: std::time::Instant::now(),
             goal_capture: 0,
@@ -474,6 +500,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Counters.
     pub fn counters(&self) -> Counters {
         self.counters
+    }
+
+    /// The configuration it runs with.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.cfg
     }
 
     /// The task.
@@ -600,6 +631,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                                 Ok(q) => {
                                     self.query_id += 1;
                                     self.filter.reset();
+                                    self.query_sent = now;
+                                    self.untracked_since = None;
                                     out.query = Some(q);
                                     self.status(
                                     now,
@@ -983,6 +1016,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         } else {
             None
         };
+        self.requery_if_untracked(est.is_some(), now, out);
         let input = TaskInput {
             now,
             object: est.as_ref(),
@@ -1045,6 +1079,43 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.last_status = now;
             out.status.push(self.status(now, 0, FailureCode::None, ""));
         }
+    }
+}
+
+impl<O: Optimizer, K: Kinematics> Core<O, K> {
+    /// Sends the task's phrase to `vision/query` again (new query id) once the object has been
+    /// needed and untracked for `daemon.vision_requery_s`, counted from the later of the last
+    /// query and the loss of the track.
+    fn requery_if_untracked(&mut self, tracking: bool, now: MonoNs, out: &mut Outbox) {
+        let period = self.cfg.daemon.vision_requery_s;
+        let needed = matches!(
+            self.task.state(),
+            crate::task::TaskState::Searching | crate::task::TaskState::Approach
+        );
+        if tracking || !needed || period <= 0.0 {
+            self.untracked_since = None;
+            return;
+        }
+        let since = *self.untracked_since.get_or_insert(now);
+        let from = MonoNs(since.0.max(self.query_sent.0));
+        if now.secs_since(from) < period {
+            return;
+        }
+        let object = self.task.object().to_string();
+        let Ok(q) = VisionQuery::track(self.query_id + 1, &object) else {
+            return;
+        };
+        self.query_id += 1;
+        self.query_sent = now;
+        self.counters.requeries += 1;
+        out.query = Some(q);
+        let note = format!(
+            "no pose of \"{object}\" for {:.1} s: asked vision again (query {})",
+            now.secs_since(since),
+            self.query_id
+        );
+        out.status
+            .push(self.status(now, 0, FailureCode::None, &note));
     }
 }
 

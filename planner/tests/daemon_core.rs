@@ -45,6 +45,7 @@ struct Rig {
     seen: Vec<Segment>,
     status: Vec<PlannerStatus>,
     grippers: Vec<GripperCommand>,
+    queries: Vec<VisionQuery>,
 }
 
 fn cfg() -> PlannerConfig {
@@ -67,6 +68,7 @@ impl Rig {
             seen: vec![],
             status: vec![],
             grippers: vec![],
+            queries: vec![],
         }
     }
 
@@ -100,6 +102,7 @@ impl Rig {
         self.core.tick(MonoNs(now_ns), &mut out);
         self.status.extend(out.status);
         self.grippers.extend(out.gripper);
+        self.queries.extend(out.query);
         let s = out.segment?;
         self.seen.push(s);
         Some(s)
@@ -134,8 +137,12 @@ impl Rig {
     }
 
     fn pose(&mut self, now_ns: u64, x: f64, y: f64) {
+        self.pose_for(1, now_ns, x, y);
+    }
+
+    fn pose_for(&mut self, query_id: u64, now_ns: u64, x: f64, y: f64) {
         self.core.on_pose(&ObjectPose {
-            query_id: 1,
+            query_id,
             capture_ns: now_ns,
             position: [x, y, 0.05],
             orientation: [1.0, 0.0, 0.0, 0.0],
@@ -461,6 +468,11 @@ fn config_is_validated() {
             "joint_limit_margin_rad = -0.05",
             "daemon.joint_limit_margin_rad",
         ),
+        (
+            "vision_requery_s = 2.0",
+            "vision_requery_s = -2.0",
+            "daemon.vision_requery_s",
+        ),
     ] {
         assert!(text.contains(from), "{from}");
         let e = PlannerConfig::from_toml(&text.replace(from, to))
@@ -530,4 +542,96 @@ fn gripper_state_on_the_close_command_drives_the_retry() {
     assert_eq!((g.action, g.seq), (GripperCommand::OPEN, close_seq + 1));
     assert_eq!(*r.core.task().state(), TaskState::Approach);
     assert_eq!(r.core.task().attempts(), 1);
+}
+
+/// No pose while searching: the phrase goes to `vision/query` again every
+/// `daemon.vision_requery_s` (new query id, a status says so) until the search times out; poses
+/// of the old query are ignored, the new query's are tracked; a track lost while approaching is
+/// asked for again too; 0 turns it off.
+#[test]
+fn vision_is_asked_again_while_the_object_is_not_seen() {
+    let mut r = Rig::new();
+    let period = r.core.config().daemon.vision_requery_s;
+    assert!(period > 0.6, "above the detector's grounding time");
+    let period_ns = (period * 1e9) as u64;
+    r.command(1, "grasp the plier", 0);
+    run_until(&mut r, 0, period_ns - 50 * MS, 10 * MS, |_, _| {});
+    assert_eq!(r.core.counters().requeries, 0);
+    run_until(
+        &mut r,
+        period_ns - 50 * MS,
+        period_ns + 50 * MS,
+        10 * MS,
+        |_, _| {},
+    );
+    assert_eq!(r.core.counters().requeries, 1);
+    let q = r.queries.last().expect("a re-query");
+    assert_eq!((q.query_id, q.phrase.as_str().unwrap()), (2, "plier"));
+    assert!(r
+        .status
+        .iter()
+        .any(|s| s.message.as_str().unwrap().contains("asked vision again")));
+
+    // The first query's poses no longer count; the second's are tracked.
+    let t1 = period_ns + 60 * MS;
+    let ignored = r.core.counters().poses_ignored;
+    r.pose_for(1, t1, 0.5, 0.1);
+    assert_eq!(r.core.counters().poses_ignored, ignored + 1);
+    let t2 = t1 + 400 * MS;
+    run_until(&mut r, t1, t2, 10 * MS, |r, t| {
+        if t % (33 * MS) == 0 {
+            r.pose_for(2, t, 0.5, 0.1);
+        }
+    });
+    assert_eq!(r.core.task().state(), &TaskState::Approach);
+    assert_eq!(r.core.counters().requeries, 1);
+
+    // Lost while approaching: asked again one period after the track is lost (it is lost
+    // `filter.lost_after_s` after the last pose), before the task gives up on the object.
+    let lost_ns = (r.core.config().filter.lost_after_s * 1e9) as u64;
+    let lost_timeout_ns = (r.core.config().task.lost_timeout_s * 1e9) as u64;
+    assert!(lost_ns + period_ns < lost_timeout_ns);
+    run_until(
+        &mut r,
+        t2,
+        t2 + lost_ns + period_ns + 100 * MS,
+        10 * MS,
+        |_, _| {},
+    );
+    assert_eq!(r.core.counters().requeries, 2);
+    assert_eq!(r.queries.last().unwrap().query_id, 3);
+
+    // Off.
+    let mut c = r.core.config().clone();
+    c.daemon.vision_requery_s = 0.0;
+    r.core = Core::new(c, TestOptimizer::new(), FakeKin).unwrap();
+    r.queries.clear();
+    r.command(2, "grasp the plier", 0);
+    run_until(&mut r, 0, 3 * period_ns, 10 * MS, |_, _| {});
+    assert_eq!(r.core.counters().requeries, 0);
+    assert!(r.queries.is_empty());
+}
+
+/// The search still ends: re-queries every period, then Failed(NotFound) at the search
+/// timeout, and none after.
+#[test]
+fn re_queries_stop_when_the_search_times_out() {
+    let mut r = Rig::new();
+    let cfg = r.core.config().clone();
+    r.command(1, "grasp the plier", 0);
+    let end = ((cfg.task.search_timeout_s + 3.0) * 1e9) as u64;
+    run_until(&mut r, 0, end, 10 * MS, |_, _| {});
+    assert_eq!(
+        r.core.task().state(),
+        &TaskState::Failed(FailReason::NotFound)
+    );
+    // One per period; the one due at the timeout itself may or may not go out first.
+    let n = cfg.task.search_timeout_s / cfg.daemon.vision_requery_s;
+    let (lo, hi) = (n.ceil() as u64 - 1, n.floor() as u64);
+    let sent = r.core.counters().requeries;
+    assert!(
+        (lo..=hi).contains(&sent),
+        "{sent} re-queries, expected {lo}..={hi}"
+    );
+    assert_eq!(r.queries.len() as u64, sent);
 }
