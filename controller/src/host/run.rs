@@ -142,6 +142,8 @@ pub struct Summary {
     pub out_of_order: u64,
     /// Receive timeouts.
     pub timeouts: u64,
+    /// Timed-out receives that woke up late and waited the grace (`socket` module doc).
+    pub late_wakeups: u64,
     /// The final state sample.
     pub last_state: ControllerState,
     /// Whether the arm was at rest when the loop ended.
@@ -158,7 +160,7 @@ impl Summary {
         let s = &self.last_state;
         let mut out = format!(
             "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} non_finite_dropped={} \
-             out_of_order_dropped={} timeouts={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
+             out_of_order_dropped={} timeouts={} late_wakeups={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
              supervisor_flags={:#x} stopped_at_rest={}\n",
             self.rt,
             self.received,
@@ -168,6 +170,7 @@ impl Summary {
             self.non_finite,
             self.out_of_order,
             self.timeouts,
+            self.late_wakeups,
             self.segments_in,
             self.states_out,
             s.cycles,
@@ -350,6 +353,7 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                 non_finite: ctrl.non_finite_inputs(),
                 out_of_order: ctrl.out_of_order_inputs(),
                 timeouts,
+                late_wakeups: sock.late_wakeups(),
                 last_state: *ctrl.state(),
                 stopped_at_rest: ctrl.is_at_rest(),
                 segments_in: 0,

@@ -2,10 +2,25 @@
 //! to the sender of the last datagram like the SDK, and drops and counts every datagram whose
 //! source is not the configured robot (nobody else commands the arm). Receive and send never
 //! allocate.
+//!
+//! **Late wake-ups.** A receive that times out is normally the robot falling silent (the
+//! stale-input fault). But if this thread wakes up more than [`LATE_WAKE`] after its deadline, it
+//! was not running (a virtual machine paused, or a host that is not real-time): the robot may have
+//! sent on time and lost the race to the timer when both resumed. Then the receive waits
+//! [`LATE_WAKE_GRACE`] more for a datagram before reporting the timeout, and counts it
+//! ([`FriSocket::late_wakeups`]). On a PREEMPT_RT host a SCHED_FIFO thread wakes within
+//! ~0.1 ms, so this never triggers there; a robot that really stopped sending is still reported,
+//! at most `LATE_WAKE_GRACE` later.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
+
+/// A timed-out receive whose wake-up came this long after its deadline had this thread not
+/// running (see the module doc).
+pub const LATE_WAKE: Duration = Duration::from_millis(5);
+/// How long such a receive waits on for the robot's datagram (two cycles at 1 kHz).
+pub const LATE_WAKE_GRACE: Duration = Duration::from_millis(2);
 
 /// What a receive produced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -23,6 +38,9 @@ pub struct FriSocket {
     foreign: u64,
     timeout: Duration,
     shortened: bool,
+    late_wake: Duration,
+    grace: Duration,
+    late_wakeups: u64,
 }
 
 impl FriSocket {
@@ -37,7 +55,23 @@ impl FriSocket {
             foreign: 0,
             timeout,
             shortened: false,
+            late_wake: LATE_WAKE,
+            grace: LATE_WAKE_GRACE,
+            late_wakeups: 0,
         })
+    }
+
+    /// Sets the late wake-up threshold and grace (defaults [`LATE_WAKE`], [`LATE_WAKE_GRACE`];
+    /// a zero grace turns the grace off).
+    pub fn set_late_wake(&mut self, threshold: Duration, grace: Duration) {
+        self.late_wake = threshold;
+        self.grace = grace;
+    }
+
+    /// Timed-out receives that woke up late and were given the grace (whether or not a
+    /// datagram then came).
+    pub fn late_wakeups(&self) -> u64 {
+        self.late_wakeups
     }
 
     /// Local address.
@@ -50,12 +84,34 @@ impl FriSocket {
     }
 
     /// Waits for the next datagram from the robot, dropping others, for at most the timeout
-    /// (measured from the call, so foreign traffic cannot postpone stale detection).
+    /// (measured from the call, so foreign traffic cannot postpone stale detection), plus the
+    /// late wake-up grace when this thread woke up late (module doc).
     pub fn recv(&mut self, buf: &mut [u8]) -> io::Result<Received> {
         let deadline = Instant::now() + self.timeout;
-        if self.shortened {
-            self.sock.set_read_timeout(Some(self.timeout))?;
-            self.shortened = false;
+        match self.recv_until(buf, deadline, self.timeout)? {
+            Received::Timeout if !self.grace.is_zero() => {
+                let woke = Instant::now();
+                if woke.saturating_duration_since(deadline) <= self.late_wake {
+                    return Ok(Received::Timeout);
+                }
+                self.late_wakeups += 1;
+                self.recv_until(buf, woke + self.grace, self.grace)
+            }
+            r => Ok(r),
+        }
+    }
+
+    /// One wait of at most `wait` (the socket's read timeout), until `deadline` across foreign
+    /// datagrams.
+    fn recv_until(
+        &mut self,
+        buf: &mut [u8],
+        deadline: Instant,
+        wait: Duration,
+    ) -> io::Result<Received> {
+        if self.shortened || wait != self.timeout {
+            self.sock.set_read_timeout(Some(wait))?;
+            self.shortened = wait != self.timeout;
         }
         loop {
             match self.sock.recv_from(buf) {
