@@ -4,6 +4,7 @@
 //! the controller SIGTERM / SIGKILL trials and the whole campaign. Each test runs its scenarios
 //! through `--only`, so every scenario also runs alone.
 
+use lbrgrasp_tests::{release_binaries, repo_root};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -13,13 +14,6 @@ fn profile_dir() -> PathBuf {
         .parent()
         .map(Path::to_path_buf)
         .expect("lbr-hil lives in <target>/<profile>/")
-}
-
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .expect("hil/ sits in the workspace root")
 }
 
 /// The rig binaries of this profile: `cargo test --workspace` (`make test`) builds
@@ -34,36 +28,6 @@ fn this_profile_binaries() -> PathBuf {
         );
     }
     dir
-}
-
-/// Builds the three rig binaries in release into this run's target folder (for the ignored
-/// full-rig tests; a no-op when `make faults` already did) and returns their folder.
-fn release_binaries() -> PathBuf {
-    let target = profile_dir()
-        .parent()
-        .map(Path::to_path_buf)
-        .expect("<target>");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .current_dir(repo_root())
-        .args([
-            "build",
-            "--release",
-            "-p",
-            "lbrgrasp-controller",
-            "-p",
-            "lbrgrasp-planner",
-        ])
-        .args(["-p", "lbrgrasp-hil", "--target-dir"])
-        .arg(&target)
-        .output()
-        .expect("cargo runs");
-    assert!(
-        out.status.success(),
-        "building the rig binaries failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    target.join("release")
 }
 
 /// Runs `lbr-hil faults --json --only …` and returns the parsed scenarios and stderr.

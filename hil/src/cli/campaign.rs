@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use crate::campaign::{default_dir, run_campaign, CampaignSpec};
 use crate::cli::run::stop_flag;
-use crate::rig::RigPaths;
+use crate::cli::RigArgs;
 
 /// Arguments of `campaign`.
 #[derive(Debug, clap::Args)]
@@ -35,19 +35,13 @@ pub struct Args {
     /// Longest time in s of one trial.
     #[arg(long, default_value_t = 90.0)]
     pub timeout_s: f64,
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
     /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
     /// longer tolerates longer host stalls before the robot ends commanding.
     #[arg(long)]
     pub quality_window_ms: Option<u32>,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
+    /// Binaries, configuration, robot thread.
+    #[command(flatten)]
+    pub rig: RigArgs,
 }
 
 /// Runs `lbr-hil campaign`.
@@ -59,7 +53,7 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);
     }
-    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+    let paths = match a.rig.paths() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("lbr-hil campaign: {e}");
@@ -75,7 +69,7 @@ pub fn run(a: Args) -> ExitCode {
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
-        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        robot_priority: a.rig.robot_priority(),
         quality_window_ms: a.quality_window_ms,
     };
     let stop = stop_flag();

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use crate::cli::RigArgs;
 use crate::faults::{run_campaign, scenarios, to_json, FaultOptions};
-use crate::rig::RigPaths;
 
 /// Arguments of `faults`.
 #[derive(Debug, clap::Args)]
@@ -30,15 +30,9 @@ pub struct Args {
     /// stalls for 20-30 ms now and then; 0 = config/hil.toml's value).
     #[arg(long, default_value_t = 500)]
     pub quality_window_ms: u32,
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
+    /// Binaries, configuration, robot thread.
+    #[command(flatten)]
+    pub rig: RigArgs,
 }
 
 /// Runs `lbr-hil faults`.
@@ -49,7 +43,7 @@ pub fn run(a: Args) -> ExitCode {
         }
         return ExitCode::SUCCESS;
     }
-    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+    let paths = match a.rig.paths() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("lbr-hil faults: {e}");
@@ -60,7 +54,7 @@ pub fn run(a: Args) -> ExitCode {
         paths,
         out_dir: a.out,
         quality_window_ms: (a.quality_window_ms > 0).then_some(a.quality_window_ms),
-        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        robot_priority: a.rig.robot_priority(),
         seed: a.seed,
     };
     let mut progress = |line: &str| eprintln!("{line}");

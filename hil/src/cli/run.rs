@@ -8,7 +8,8 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use crate::campaign::yes;
-use crate::rig::{run_trial, RigPaths, TrialSpec};
+use crate::cli::RigArgs;
+use crate::rig::{run_trial, TrialSpec};
 use crate::scene::{MotionKind, ObjectKind};
 
 /// Arguments of `run`.
@@ -32,20 +33,13 @@ pub struct Args {
     /// Longest trial time in s from the command to Done.
     #[arg(long, default_value_t = 90.0)]
     pub timeout_s: f64,
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority); below the
-    /// controller's default 80 so the controller preempts the robot, not the other way round.
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
     /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
     /// longer tolerates longer host stalls before the robot ends commanding.
     #[arg(long)]
     pub quality_window_ms: Option<u32>,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
+    /// Binaries, configuration, robot thread.
+    #[command(flatten)]
+    pub rig: RigArgs,
 }
 
 /// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children
@@ -94,7 +88,7 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }
-    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+    let paths = match a.rig.paths() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("lbr-hil run: {e}");
@@ -114,7 +108,7 @@ pub fn run(a: Args) -> ExitCode {
         seed: a.seed,
         timeout_s: a.timeout_s,
         out_dir: out,
-        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        robot_priority: a.rig.robot_priority(),
         quality_window_ms: a.quality_window_ms,
     };
     let stop = stop_flag();

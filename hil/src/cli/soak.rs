@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::cli::run::stop_flag;
-use crate::rig::RigPaths;
+use crate::cli::RigArgs;
 use crate::scene::MotionKind;
 use crate::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
 
@@ -42,18 +42,12 @@ pub struct Args {
     /// Longest time in s of one trial.
     #[arg(long, default_value_t = 90.0)]
     pub timeout_s: f64,
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority).
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
     /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`).
     #[arg(long)]
     pub quality_window_ms: Option<u32>,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
+    /// Binaries, configuration, robot thread.
+    #[command(flatten)]
+    pub rig: RigArgs,
 }
 
 /// Runs `lbr-hil soak`.
@@ -89,7 +83,7 @@ pub fn run(a: Args) -> ExitCode {
             Err(e) => return usage(&format!("--motions: {e}")),
         }
     };
-    let paths = match RigPaths::locate(a.bin_dir, a.config_dir) {
+    let paths = match a.rig.paths() {
         Ok(p) => p,
         Err(e) => return usage(&e),
     };
@@ -107,7 +101,7 @@ pub fn run(a: Args) -> ExitCode {
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
-        robot_priority: (a.robot_priority > 0).then_some(a.robot_priority),
+        robot_priority: a.rig.robot_priority(),
         quality_window_ms: a.quality_window_ms,
     };
     let stop = stop_flag();

@@ -554,6 +554,8 @@ struct Trial {
     record: RunRecord,
     scene_clock: Option<SceneClock>,
     last_state: Option<u32>,
+    /// The planner's last status message shown in the progress.
+    last_message: String,
     /// Approach target at the last counted replan.
     last_target: Option<[f64; 3]>,
     /// Target step in m that counts as a replan.
@@ -676,6 +678,7 @@ pub fn run_trial_with(
         },
         scene_clock: None,
         last_state: None,
+        last_message: String::new(),
         last_target: None,
         retarget_m: cfgs.retarget_m,
         last_segment: 0,
@@ -1347,8 +1350,14 @@ fn on_status(
             }
         }
     }
+    if trial.last_state == Some(st.state) && message != trial.last_message {
+        // Within a state: what the planner says it does (a re-query, a miss, hovering).
+        trial.last_message.clone_from(&message);
+        trial.event(progress, "planner", message.clone());
+    }
     if trial.last_state != Some(st.state) {
         trial.last_state = Some(st.state);
+        trial.last_message.clone_from(&message);
         let p = st.target_position;
         trial.event(
             progress,
