@@ -1406,7 +1406,12 @@ impl Task {
         let min = self.cfg.moving_target_min_horizon_s.min(max);
         let [lo, hi] = self.cfg.moving_target_accel_band_mps2;
         let f = ((self.unexplained_accel - lo) / (hi - lo)).clamp(0.0, 1.0);
-        max - f * (max - min)
+        // Exactly `max` at f = 0 and `min` at f = 1.
+        if f >= 1.0 {
+            min
+        } else {
+            max - f * (max - min)
+        }
     }
 
     /// Extra lead in s the adaptation has reached (diagnostics).

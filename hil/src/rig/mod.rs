@@ -1351,9 +1351,12 @@ fn on_status(
         }
     }
     if trial.last_state == Some(st.state) && message != trial.last_message {
-        // Within a state: what the planner says it does (a re-query, a miss, hovering).
+        // Within a state: what the planner says it does (a re-query, a miss, hovering); the
+        // bare state name of the periodic status is not news.
         trial.last_message.clone_from(&message);
-        trial.event(progress, "planner", message.clone());
+        if message != state_name(st.state) {
+            trial.event(progress, "planner", message.clone());
+        }
     }
     if trial.last_state != Some(st.state) {
         trial.last_state = Some(st.state);
