@@ -2,9 +2,9 @@
 //! that times out and woke up late waits the grace for the robot's datagram; one that woke up on
 //! time reports the timeout; a robot silent through the grace is still a timeout.
 //!
-//! The "late" is forced by the threshold (0 = every timeout counts as late, 1 h = none does), so
-//! nothing here depends on how this machine schedules; the sender's delay sits well inside the
-//! grace and well past the timeout.
+//! The "late" is forced by the threshold (0 = every timeout counts as late, even one the kernel
+//! ends a little before its deadline; 1 h = none does), so nothing here depends on how this
+//! machine schedules; the sender's delay sits well inside the grace and well past the timeout.
 #![cfg(feature = "std")]
 
 use lbrgrasp_controller::host::socket::{FriSocket, Received, LATE_WAKE, LATE_WAKE_GRACE};
@@ -12,6 +12,9 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 const TIMEOUT: Duration = Duration::from_millis(20);
+/// A socket timeout may end a little before its nominal time (timer slack): waits are checked
+/// against their nominal time less this.
+const EARLY: Duration = Duration::from_millis(5);
 
 /// A robot socket and a controller socket bound to it on loopback.
 fn pair() -> (UdpSocket, FriSocket) {
@@ -47,13 +50,13 @@ fn a_late_wake_up_waits_the_grace_for_the_robot() {
     let r = ctrl.recv(&mut buf).unwrap();
     sender.join().unwrap();
     assert!(matches!(r, Received::Datagram(16, _)), "{r:?}");
-    assert!(t.elapsed() >= TIMEOUT);
+    assert!(t.elapsed() + EARLY >= TIMEOUT);
     assert_eq!(ctrl.late_wakeups(), 1);
     // The next receive has the normal timeout again: nothing comes, a timeout (with the grace
     // once more, as every timeout counts as late here).
     let t = Instant::now();
     assert_eq!(ctrl.recv(&mut buf).unwrap(), Received::Timeout);
-    assert!(t.elapsed() >= TIMEOUT + Duration::from_millis(500));
+    assert!(t.elapsed() + EARLY >= TIMEOUT + Duration::from_millis(500));
     assert_eq!(ctrl.late_wakeups(), 2);
 }
 
@@ -82,7 +85,10 @@ fn a_robot_silent_through_the_grace_is_a_timeout() {
     let t = Instant::now();
     assert_eq!(ctrl.recv(&mut buf).unwrap(), Received::Timeout);
     let waited = t.elapsed();
-    assert!(waited >= TIMEOUT + Duration::from_millis(30), "{waited:?}");
+    assert!(
+        waited + EARLY >= TIMEOUT + Duration::from_millis(30),
+        "{waited:?}"
+    );
     assert_eq!(ctrl.late_wakeups(), 1);
     // No grace at all: a plain timeout.
     ctrl.set_late_wake(Duration::ZERO, Duration::ZERO);

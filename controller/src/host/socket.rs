@@ -4,7 +4,7 @@
 //! allocate.
 //!
 //! **Late wake-ups.** A receive that times out is normally the robot falling silent (the
-//! stale-input fault). But if this thread wakes up more than [`LATE_WAKE`] after its deadline, it
+//! stale-input fault). But if this thread wakes up [`LATE_WAKE`] or more after its deadline, it
 //! was not running (a virtual machine paused, or a host that is not real-time): the robot may have
 //! sent on time and lost the race to the timer when both resumed. Then the receive waits
 //! [`LATE_WAKE_GRACE`] more for a datagram before reporting the timeout, and counts it
@@ -91,7 +91,7 @@ impl FriSocket {
         match self.recv_until(buf, deadline, self.timeout)? {
             Received::Timeout if !self.grace.is_zero() => {
                 let woke = Instant::now();
-                if woke.saturating_duration_since(deadline) <= self.late_wake {
+                if woke.saturating_duration_since(deadline) < self.late_wake {
                     return Ok(Received::Timeout);
                 }
                 self.late_wakeups += 1;
