@@ -954,7 +954,11 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
     let port_b = std::rc::Rc::clone(&port);
     let mut k = 0u64;
     let mut next = 0.0;
-    let mut pending: Option<(usize, u64, f64)> = None; // (kind index, rejections before, t)
+    // (kind index, rejections before, t, injected segment id, re-sent)
+    let mut pending: Option<(usize, u64, f64, u64, bool)> = None;
+    // Injected segment ids the controller showed as pending or active (accepted).
+    let mut accepted: Vec<u64> = Vec::new();
+    let mut resent = 0u32;
     let mut results: BTreeMap<String, String> = BTreeMap::new();
     let mut ok = 0;
     let mut last_rej = (0u64, 0u32);
@@ -966,8 +970,13 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
             if b.injected {
                 flags_seen |= s.supervisor_flags;
             }
+            if let Some((_, _, _, id, _)) = pending {
+                if s.pending_segment_id == id || s.active_segment_id == id {
+                    accepted.push(id);
+                }
+            }
         }
-        if let Some((i, before, t)) = pending {
+        if let Some((i, before, t, id, was_resent)) = pending {
             let (name, code) = BAD_SEGMENTS[i];
             if last_rej.0 > before {
                 let got = last_rej.1;
@@ -979,9 +988,35 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                 }
                 pending = None;
             } else if ctx.t_s > t + 0.2 {
-                results.insert(format!("{name}#{k}"), "no rejection seen".into());
-                b.problem(format!("{name}: not rejected within 0.2 s"));
-                pending = None;
+                if accepted.contains(&id) {
+                    results.insert(format!("{name}#{k}"), "accepted".into());
+                    b.problem(format!("{name}: accepted by the controller"));
+                    pending = None;
+                } else if !was_resent {
+                    // Never seen: the controller's bridge keeps the latest segment of each 1 ms
+                    // poll, and a planner segment published in the same millisecond replaced
+                    // this one before the RT cycle took it. Sent once more.
+                    let (_, st) = b.state?;
+                    let seg = bad_segment(name, st.t_ns, st.q_d, k);
+                    let mut guard = port.borrow_mut();
+                    let sent = guard.as_mut().is_some_and(|p| {
+                        p.publisher.send_copy(SegmentMsg { segment: seg }).is_ok()
+                    });
+                    if sent {
+                        resent += 1;
+                        say(
+                            ctx,
+                            &format!("bad segment {k} ({name}) not seen, sent again"),
+                        );
+                        pending = Some((i, last_rej.0, ctx.t_s, seg.id, true));
+                    } else {
+                        return Some("bad segment could not be sent again".into());
+                    }
+                } else {
+                    results.insert(format!("{name}#{k}"), "no rejection seen".into());
+                    b.problem(format!("{name}: not rejected within 0.2 s (sent twice)"));
+                    pending = None;
+                }
             }
             return None;
         }
@@ -995,6 +1030,7 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                     format!("{flags_seen:#x}"),
                 );
                 b.fig("per_segment", json!(results));
+                b.fig("resent_not_seen", resent);
                 if flags_seen & (1 << 31) != 0 {
                     b.problem(format!(
                         "controller faulted during injection ({flags_seen:#x})"
@@ -1029,7 +1065,7 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
             say(ctx, &format!("bad segment {} ({})", k, BAD_SEGMENTS[i].0));
             rej_start.get_or_insert(last_rej.0);
             b.injected = true;
-            pending = Some((i, last_rej.0, ctx.t_s));
+            pending = Some((i, last_rej.0, ctx.t_s, seg.id, false));
         }
         next = ctx.t_s + 0.25;
         None
