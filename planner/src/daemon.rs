@@ -621,7 +621,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                     Some(p) => {
                         match self.task.start(&object, p, now) {
                             Err(e) => self.status(now, cmd.seq, FailureCode::Rejected, &e),
-                            Ok(()) => match VisionQuery::track(self.query_id + 1, &object) {
+                            Ok(()) => match self.next_track_query(&object, now) {
                                 Err(e) => self.status(
                                     now,
                                     cmd.seq,
@@ -629,9 +629,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                                     &e.to_string(),
                                 ),
                                 Ok(q) => {
-                                    self.query_id += 1;
                                     self.filter.reset();
-                                    self.query_sent = now;
                                     self.untracked_since = None;
                                     out.query = Some(q);
                                     self.status(
@@ -1083,6 +1081,19 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
 }
 
 impl<O: Optimizer, K: Kinematics> Core<O, K> {
+    /// A track query for `object` with the next query id, sent at `now` (the id and the time
+    /// advance only for a valid query).
+    fn next_track_query(
+        &mut self,
+        object: &str,
+        now: MonoNs,
+    ) -> Result<VisionQuery, msg::MsgError> {
+        let q = VisionQuery::track(self.query_id + 1, object)?;
+        self.query_id += 1;
+        self.query_sent = now;
+        Ok(q)
+    }
+
     /// Sends the task's phrase to `vision/query` again (new query id) once the object has been
     /// needed and untracked for `daemon.vision_requery_s`, counted from the later of the last
     /// query and the loss of the track.
@@ -1102,11 +1113,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             return;
         }
         let object = self.task.object().to_string();
-        let Ok(q) = VisionQuery::track(self.query_id + 1, &object) else {
+        let Ok(q) = self.next_track_query(&object, now) else {
             return;
         };
-        self.query_id += 1;
-        self.query_sent = now;
         self.counters.requeries += 1;
         out.query = Some(q);
         let note = format!(

@@ -37,7 +37,9 @@ pub struct FriSocket {
     robot: SocketAddr,
     foreign: u64,
     timeout: Duration,
-    shortened: bool,
+    /// The socket's read timeout as last set (`timeout`, a grace, or what was left of a wait
+    /// after a foreign datagram).
+    read_timeout: Duration,
     late_wake: Duration,
     grace: Duration,
     late_wakeups: u64,
@@ -54,7 +56,7 @@ impl FriSocket {
             robot,
             foreign: 0,
             timeout,
-            shortened: false,
+            read_timeout: timeout,
             late_wake: LATE_WAKE,
             grace: LATE_WAKE_GRACE,
             late_wakeups: 0,
@@ -109,10 +111,7 @@ impl FriSocket {
         deadline: Instant,
         wait: Duration,
     ) -> io::Result<Received> {
-        if self.shortened || wait != self.timeout {
-            self.sock.set_read_timeout(Some(wait))?;
-            self.shortened = wait != self.timeout;
-        }
+        self.set_read_timeout(wait)?;
         loop {
             match self.sock.recv_from(buf) {
                 Ok((n, src)) if self.is_robot(&src) => return Ok(Received::Datagram(n, src)),
@@ -122,8 +121,7 @@ impl FriSocket {
                     if left.is_zero() {
                         return Ok(Received::Timeout);
                     }
-                    self.sock.set_read_timeout(Some(left))?;
-                    self.shortened = true;
+                    self.set_read_timeout(left)?;
                 }
                 Err(e)
                     if matches!(
@@ -137,6 +135,15 @@ impl FriSocket {
                 Err(e) => return Err(e),
             }
         }
+    }
+
+    /// Sets the socket's read timeout (a syscall only when it changes).
+    fn set_read_timeout(&mut self, t: Duration) -> io::Result<()> {
+        if t != self.read_timeout {
+            self.sock.set_read_timeout(Some(t))?;
+            self.read_timeout = t;
+        }
+        Ok(())
     }
 
     /// Sends `data` to `to`.

@@ -949,15 +949,29 @@ fn bad_segment(kind: &str, t_ns: u64, q_d: [f64; 7], k: u64) -> Segment {
     }
 }
 
+/// A bad segment waiting for its rejection.
+#[derive(Clone, Copy)]
+struct Injected {
+    /// Index into [`BAD_SEGMENTS`].
+    kind: usize,
+    /// The controller's rejection count when it was sent.
+    rejections_before: u64,
+    /// Scene time in s when it was sent.
+    t_s: f64,
+    /// Its segment id.
+    id: u64,
+    /// Sent a second time (the first was never seen).
+    resent: bool,
+    /// The controller showed it as pending or active.
+    accepted: bool,
+}
+
 fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
     let port: std::rc::Rc<std::cell::RefCell<Option<SegmentPort>>> = Default::default();
     let port_b = std::rc::Rc::clone(&port);
     let mut k = 0u64;
     let mut next = 0.0;
-    // (kind index, rejections before, t, injected segment id, re-sent)
-    let mut pending: Option<(usize, u64, f64, u64, bool)> = None;
-    // Injected segment ids the controller showed as pending or active (accepted).
-    let mut accepted: Vec<u64> = Vec::new();
+    let mut pending: Option<Injected> = None;
     let mut resent = 0u32;
     let mut results: BTreeMap<String, String> = BTreeMap::new();
     let mut ok = 0;
@@ -970,15 +984,13 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
             if b.injected {
                 flags_seen |= s.supervisor_flags;
             }
-            if let Some((_, _, _, id, _)) = pending {
-                if s.pending_segment_id == id || s.active_segment_id == id {
-                    accepted.push(id);
-                }
+            if let Some(inj) = pending.as_mut() {
+                inj.accepted |= s.pending_segment_id == inj.id || s.active_segment_id == inj.id;
             }
         }
-        if let Some((i, before, t, id, was_resent)) = pending {
-            let (name, code) = BAD_SEGMENTS[i];
-            if last_rej.0 > before {
+        if let Some(inj) = pending {
+            let (name, code) = BAD_SEGMENTS[inj.kind];
+            if last_rej.0 > inj.rejections_before {
                 let got = last_rej.1;
                 results.insert(format!("{name}#{k}"), format!("rejected code {got}"));
                 if got == code {
@@ -987,12 +999,12 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                     b.problem(format!("{name}: reason code {got}, expected {code}"));
                 }
                 pending = None;
-            } else if ctx.t_s > t + 0.2 {
-                if accepted.contains(&id) {
+            } else if ctx.t_s > inj.t_s + 0.2 {
+                if inj.accepted {
                     results.insert(format!("{name}#{k}"), "accepted".into());
                     b.problem(format!("{name}: accepted by the controller"));
                     pending = None;
-                } else if !was_resent {
+                } else if !inj.resent {
                     // Never seen: the controller's bridge keeps the latest segment of each 1 ms
                     // poll, and a planner segment published in the same millisecond replaced
                     // this one before the RT cycle took it. Sent once more.
@@ -1008,7 +1020,12 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                             ctx,
                             &format!("bad segment {k} ({name}) not seen, sent again"),
                         );
-                        pending = Some((i, last_rej.0, ctx.t_s, seg.id, true));
+                        pending = Some(Injected {
+                            rejections_before: last_rej.0,
+                            t_s: ctx.t_s,
+                            resent: true,
+                            ..inj
+                        });
                     } else {
                         return Some("bad segment could not be sent again".into());
                     }
@@ -1065,7 +1082,14 @@ fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
             say(ctx, &format!("bad segment {} ({})", k, BAD_SEGMENTS[i].0));
             rej_start.get_or_insert(last_rej.0);
             b.injected = true;
-            pending = Some((i, last_rej.0, ctx.t_s, seg.id, false));
+            pending = Some(Injected {
+                kind: i,
+                rejections_before: last_rej.0,
+                t_s: ctx.t_s,
+                id: seg.id,
+                resent: false,
+                accepted: false,
+            });
         }
         next = ctx.t_s + 0.25;
         None

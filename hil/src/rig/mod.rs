@@ -1350,17 +1350,17 @@ fn on_status(
             }
         }
     }
-    if trial.last_state == Some(st.state) && message != trial.last_message {
-        // Within a state: what the planner says it does (a re-query, a miss, hovering); the
-        // bare state name of the periodic status is not news.
-        trial.last_message.clone_from(&message);
-        if message != state_name(st.state) {
-            trial.event(progress, "planner", message.clone());
-        }
+    // Within a state: what the planner says it does (a re-query, a miss, hovering); the bare
+    // state name of the periodic status is not news.
+    if trial.last_state == Some(st.state)
+        && message != trial.last_message
+        && message != state_name(st.state)
+    {
+        trial.event(progress, "planner", message.clone());
     }
+    trial.last_message.clone_from(&message);
     if trial.last_state != Some(st.state) {
         trial.last_state = Some(st.state);
-        trial.last_message.clone_from(&message);
         let p = st.target_position;
         trial.event(
             progress,
