@@ -455,7 +455,11 @@ fn main() {
             continue;
         }
         let s = seed.wrapping_add(i as u64);
-        let o = trial(&planner_toml, &scene_cfg, kind, motion, s, &tune);
+        let mut o = trial(&planner_toml, &scene_cfg, kind, motion, s, &tune);
+        if let Some(f) = VisionSim::new(scene_cfg.vision, s).detection_failure() {
+            o.why
+                .push_str(&format!(" (vision stand-in: {})", f.describe()));
+        }
         println!(
             "trial {i:2} seed {s:3} {:12} {:12} {} at {:5.1} s: {}",
             kind.phrase(),

@@ -9,7 +9,16 @@
 //! # Model (every figure in [`VisionConfig`])
 //! * [`VisionSim::query`] answers a known phrase of an object in the scene, and never an unknown
 //!   phrase. Once per trial (per `VisionSim`) a seeded draw decides whether the detector fails
-//!   for the whole trial (`detection_failure_probability`); then nothing is ever published.
+//!   for the whole trial (`detection_failure_probability`), and how ([`DetectionFailure`]):
+//!   * a **segmentation error** (share `segmentation_error_share`): OWLv2's box, and so the
+//!     binary mask FoundationPose starts from, covers the wrong region; the tracker then
+//!     follows the object with a pose that is off by `segmentation_offset_m` (uniform, in a
+//!     random horizontal direction of the object's frame) and `segmentation_yaw_rad` (uniform,
+//!     ±), for the whole trial. The planner replans towards it and the grasp misses unless the
+//!     offset happens to fall within the gripper's tolerance. This is the seed's failure: "eight
+//!     failures, primarily due to segmentation errors from OWLv2", while it "demonstrated the
+//!     capability to replan in all 50 trials";
+//!   * a **miss** (the rest): the detector never finds the object; nothing is ever published.
 //! * The first pose is published `first_detection_s` (uniform in the range) after the query.
 //!   From then on frames are captured every `1/rate_hz` (± `rate_jitter_s`) and each is
 //!   published `latency_s` (± `latency_jitter_s`) after its capture, in capture order.
@@ -83,9 +92,17 @@ pub struct VisionConfig {
     pub outlier_probability: f64,
     /// Size of an outlier's position jump in m, `[min, max]` (uniform).
     pub outlier_distance_m: [f64; 2],
-    /// Probability per trial that the detector never finds the object (seed: OWLv2 missed 4 of
-    /// 50, i.e. 0.08; the default is lower, see `config/scene.toml`).
+    /// Probability per trial that the detector fails on the object (seed: OWLv2 found it in 46
+    /// of 50, i.e. 0.08; the default is lower, see `config/scene.toml`).
     pub detection_failure_probability: f64,
+    /// Share of those failures that are segmentation errors (a wrong pose for the whole trial);
+    /// the rest are misses (no pose at all). Seed: "primarily due to segmentation errors".
+    pub segmentation_error_share: f64,
+    /// Size of a segmentation error's position offset in m, `[min, max]` (uniform), horizontal
+    /// in the object's frame.
+    pub segmentation_offset_m: [f64; 2],
+    /// Largest yaw offset in rad of a segmentation error (uniform in ±).
+    pub segmentation_yaw_rad: f64,
 }
 
 impl Default for VisionConfig {
@@ -109,6 +126,9 @@ impl Default for VisionConfig {
             outlier_probability: 0.005,
             outlier_distance_m: [0.05, 0.30],
             detection_failure_probability: 0.02,
+            segmentation_error_share: 1.0,
+            segmentation_offset_m: [0.03, 0.08],
+            segmentation_yaw_rad: 0.3,
         }
     }
 }
@@ -171,7 +191,17 @@ impl VisionConfig {
         check_probability(
             "vision.detection_failure_probability",
             self.detection_failure_probability,
-        )
+        )?;
+        check_probability(
+            "vision.segmentation_error_share",
+            self.segmentation_error_share,
+        )?;
+        check_range("vision.segmentation_offset_m", self.segmentation_offset_m)?;
+        check_non_negative(
+            "vision.segmentation_offset_m[0]",
+            self.segmentation_offset_m[0],
+        )?;
+        check_non_negative("vision.segmentation_yaw_rad", self.segmentation_yaw_rad)
     }
 }
 
@@ -192,8 +222,36 @@ pub enum QueryOutcome {
     UnknownPhrase,
     /// A known object, but not in the scene: no answer.
     NotInView,
-    /// The detector fails this trial (seeded): no answer.
+    /// The detector misses the object this trial (seeded): no answer.
     NotDetected,
+}
+
+/// How the detector fails in a trial (drawn once per [`VisionSim`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DetectionFailure {
+    /// The object is never found: no pose is published.
+    Missed,
+    /// The mask covers the wrong region: every pose is the true one moved by this offset.
+    SegmentationError {
+        /// Position offset in m, in the object's frame (horizontal).
+        offset_m: Vector3<f64>,
+        /// Yaw offset in rad about the object's z axis.
+        yaw_rad: f64,
+    },
+}
+
+impl DetectionFailure {
+    /// One line for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Missed => "detector missed the object".into(),
+            Self::SegmentationError { offset_m, yaw_rad } => format!(
+                "segmentation error, pose {:.0} mm and {:.2} rad off",
+                offset_m.norm() * 1e3,
+                yaw_rad
+            ),
+        }
+    }
 }
 
 /// One published 6D pose.
@@ -236,7 +294,7 @@ struct Track {
 pub struct VisionSim {
     cfg: VisionConfig,
     rng: ChaCha8Rng,
-    fails_this_trial: bool,
+    failure: Option<DetectionFailure>,
     track: Option<Track>,
     pending: VecDeque<PoseObservation>,
 }
@@ -274,19 +332,38 @@ impl VisionSim {
         // Its own ChaCha stream: the same trial seed drives the scene (stream 0) without the two
         // sharing random numbers.
         rng.set_stream(VISION_STREAM);
-        let fails_this_trial = rng.random::<f64>() < cfg.detection_failure_probability;
+        // One draw decides whether and how; the kind's figures are drawn only in a failing
+        // trial, so the other trials' streams do not depend on them.
+        let u = rng.random::<f64>();
+        let p = cfg.detection_failure_probability;
+        let failure = if u < p * cfg.segmentation_error_share {
+            let r = uniform(&mut rng, cfg.segmentation_offset_m);
+            let phi = rng.random_range(0.0..std::f64::consts::TAU);
+            let yaw = uniform(
+                &mut rng,
+                [-cfg.segmentation_yaw_rad, cfg.segmentation_yaw_rad],
+            );
+            Some(DetectionFailure::SegmentationError {
+                offset_m: Vector3::new(r * phi.cos(), r * phi.sin(), 0.0),
+                yaw_rad: yaw,
+            })
+        } else if u < p {
+            Some(DetectionFailure::Missed)
+        } else {
+            None
+        };
         Self {
             cfg,
             rng,
-            fails_this_trial,
+            failure,
             track: None,
             pending: VecDeque::new(),
         }
     }
 
-    /// Whether the detector fails in this trial (drawn from the seed).
-    pub fn fails_this_trial(&self) -> bool {
-        self.fails_this_trial
+    /// Whether and how the detector fails in this trial (drawn from the seed).
+    pub fn detection_failure(&self) -> Option<DetectionFailure> {
+        self.failure
     }
 
     /// Its configuration.
@@ -316,7 +393,7 @@ impl VisionSim {
         let Some(object) = scene.find(phrase) else {
             return QueryOutcome::NotInView;
         };
-        if self.fails_this_trial {
+        if self.failure == Some(DetectionFailure::Missed) {
             return QueryOutcome::NotDetected;
         }
         let delay = uniform(&mut self.rng, self.cfg.first_detection_s);
@@ -360,6 +437,12 @@ impl VisionSim {
         let cfg = self.cfg;
         let Some(track) = self.track.as_mut() else {
             return;
+        };
+        let wrong_region = match self.failure {
+            Some(DetectionFailure::SegmentationError { offset_m, yaw_rad }) => {
+                Isometry3::new(offset_m, Vector3::z() * yaw_rad)
+            }
+            _ => Isometry3::identity(),
         };
         let rng = &mut self.rng;
         let period = 1.0 / cfg.rate_hz;
@@ -407,6 +490,8 @@ impl VisionSim {
             } else {
                 (track.pos_err, track.rot_err)
             };
+            // What the tracker locked on to: the object itself, or the wrong region.
+            let seen = truth * wrong_region;
             let publish = (c + latency).max(track.last_publish_s);
             track.last_publish_s = publish;
             // Confidence falls with the error, as a render-and-compare score would.
@@ -417,8 +502,8 @@ impl VisionSim {
                 query_id: track.query_id,
                 capture_time_s: c,
                 publish_time_s: publish,
-                position_m: truth.translation.vector + dp,
-                orientation: UnitQuaternion::from_scaled_axis(dr) * truth.rotation,
+                position_m: seen.translation.vector + dp,
+                orientation: UnitQuaternion::from_scaled_axis(dr) * seen.rotation,
                 confidence: confidence as f32,
                 outlier,
                 truth,

@@ -323,6 +323,29 @@ fn config_errors_name_the_key() {
         Err(ConfigError::Invalid { key, .. }) => assert_eq!(key, "vision.outlier_probability"),
         other => panic!("expected Invalid, got {other:?}"),
     }
+    for (from, to, key) in [
+        (
+            "segmentation_error_share = 1.0",
+            "segmentation_error_share = -0.1",
+            "vision.segmentation_error_share",
+        ),
+        (
+            "segmentation_offset_m = [0.03, 0.08]",
+            "segmentation_offset_m = [0.08, 0.03]",
+            "vision.segmentation_offset_m",
+        ),
+        (
+            "segmentation_yaw_rad = 0.3",
+            "segmentation_yaw_rad = -0.3",
+            "vision.segmentation_yaw_rad",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        match SceneFileConfig::from_toml_str(&text.replace(from, to)) {
+            Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key),
+            other => panic!("expected Invalid for {key}, got {other:?}"),
+        }
+    }
     let missing = text.replace("rate_hz = 30.0", "");
     let e = SceneFileConfig::from_toml_str(&missing)
         .err()

@@ -1,8 +1,10 @@
 //! Vision stand-in: query handling, first-detection delay, rate, latency, error bounds,
-//! dropouts, outliers, per-trial detection failure, determinism.
+//! dropouts, outliers, per-trial detection failure (miss or segmentation error), determinism.
 
 use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
-use lbrgrasp_hil::vision::{PoseObservation, QueryOutcome, VisionConfig, VisionSim};
+use lbrgrasp_hil::vision::{
+    DetectionFailure, PoseObservation, QueryOutcome, VisionConfig, VisionSim,
+};
 
 /// Polls every millisecond from `t0` to `t1` and collects what is published.
 fn collect(v: &mut VisionSim, scene: &Scene, t0: f64, t1: f64) -> Vec<(f64, PoseObservation)> {
@@ -200,26 +202,80 @@ fn outliers_and_dropouts_happen_at_their_rates() {
 
 #[test]
 fn detection_fails_in_the_configured_share_of_trials() {
+    // Half of the failures misses, half segmentation errors.
     let cfg = VisionConfig {
         detection_failure_probability: 0.08,
+        segmentation_error_share: 0.5,
         ..VisionConfig::default()
     };
     let s = scene(MotionKind::Static, 1);
-    let mut failed = 0;
+    let (mut missed, mut wrong) = (0, 0);
     for seed in 0..2000 {
         let mut v = VisionSim::new(cfg, seed);
-        match v.query(0.0, "blue block", 1, &s) {
-            QueryOutcome::NotDetected => {
-                failed += 1;
-                assert!(v.fails_this_trial());
+        match (v.query(0.0, "blue block", 1, &s), v.detection_failure()) {
+            (QueryOutcome::NotDetected, Some(DetectionFailure::Missed)) => {
+                missed += 1;
                 assert_eq!(v.poll(5.0, &s), None);
             }
-            QueryOutcome::Tracking { .. } => assert!(!v.fails_this_trial()),
+            (QueryOutcome::Tracking { .. }, Some(DetectionFailure::SegmentationError { .. })) => {
+                wrong += 1;
+                assert!(v.poll(5.0, &s).is_some());
+            }
+            (QueryOutcome::Tracking { .. }, None) => {}
             other => panic!("{other:?}"),
         }
     }
-    let share = failed as f64 / 2000.0;
+    let share = (missed + wrong) as f64 / 2000.0;
     assert!((0.06..0.10).contains(&share), "failure share {share}");
+    assert!(
+        missed * 3 > wrong && wrong * 3 > missed,
+        "{missed} misses, {wrong} segmentation errors"
+    );
+    // By default every failure is a segmentation error (the seed's failure).
+    let all_wrong = VisionConfig {
+        detection_failure_probability: 0.08,
+        ..VisionConfig::default()
+    };
+    assert!((0..2000).all(|seed| !matches!(
+        VisionSim::new(all_wrong, seed).detection_failure(),
+        Some(DetectionFailure::Missed)
+    )));
+}
+
+#[test]
+fn a_segmentation_error_follows_the_moving_object_off_by_its_offset() {
+    let cfg = VisionConfig {
+        detection_failure_probability: 1.0,
+        ..VisionConfig::default()
+    };
+    let s = scene(MotionKind::Linear, 4);
+    for seed in 0..20 {
+        let mut v = VisionSim::new(cfg, seed);
+        let Some(DetectionFailure::SegmentationError { offset_m, yaw_rad }) = v.detection_failure()
+        else {
+            panic!("no segmentation error with probability 1");
+        };
+        let r = offset_m.norm();
+        assert!((0.03..=0.08).contains(&r), "offset {r}");
+        assert_eq!(offset_m.z, 0.0);
+        assert!(yaw_rad.abs() <= 0.3);
+        assert!(matches!(
+            v.query(0.0, "blue block", 1, &s),
+            QueryOutcome::Tracking { .. }
+        ));
+        let obs = collect(&mut v, &s, 0.0, 3.0);
+        assert!(obs.len() > 60, "{} poses", obs.len());
+        let first = obs[0].1.truth.translation.vector;
+        let last = obs[obs.len() - 1].1.truth.translation.vector;
+        assert!((last - first).norm() > 0.1, "the object moved");
+        for (_, o) in obs.iter().filter(|(_, o)| !o.outlier) {
+            // The reported pose is the wrong region's, which moves with the object.
+            let wrong = o.truth.translation.vector + o.truth.rotation * offset_m;
+            assert!((o.position_m - wrong).norm() <= 0.02 + 1e-9);
+            let off_truth = (o.position_m - o.truth.translation.vector).norm();
+            assert!(off_truth >= r - 0.02 - 1e-9, "{off_truth} from the object");
+        }
+    }
 }
 
 #[test]
@@ -287,7 +343,7 @@ fn scene_and_vision_share_a_seed_without_sharing_numbers() {
     let spec = ObjectKind::BlueBlock.spec();
     let mut speeds_of_failures = Vec::new();
     for seed in 0..400 {
-        if VisionSim::new(cfg, seed).fails_this_trial() {
+        if VisionSim::new(cfg, seed).detection_failure().is_some() {
             let m =
                 lbrgrasp_hil::scene::ObjectMotion::new(&scfg, spec, MotionKind::Linear, None, seed);
             speeds_of_failures.push(m.speed_mps());

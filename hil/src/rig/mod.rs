@@ -751,6 +751,7 @@ pub fn run_trial_with(
 
     let model = Model::iiwa14();
     let mut vision = None;
+    let mut injected = None;
     // The world loop shares the robot's state and recorder mutexes with the FIFO robot thread;
     // at normal priority it could be preempted while holding one and stall the robot for tens
     // of ms (priority inversion). So it runs FIFO too, just below the robot; the children are
@@ -771,12 +772,17 @@ pub fn run_trial_with(
             if world_fifo {
                 set_thread_fifo(None);
             }
-            let spawned = spawn_ipc(
-                &prefix,
-                VisionSim::new(scene_cfg.vision, spec.seed),
-                Arc::clone(&scene),
-                clock,
-            );
+            let sim = VisionSim::new(scene_cfg.vision, spec.seed);
+            injected = sim.detection_failure();
+            if let Some(f) = injected {
+                // Evaluation only: the planner learns nothing of it.
+                trial.event(
+                    progress,
+                    "vision",
+                    format!("seeded detection failure this trial: {}", f.describe()),
+                );
+            }
+            let spawned = spawn_ipc(&prefix, sim, Arc::clone(&scene), clock);
             if world_fifo {
                 set_thread_fifo(world_priority);
             }
@@ -883,6 +889,9 @@ pub fn run_trial_with(
         } else {
             None
         };
+    }
+    if let (Some(why), Some(f)) = (outcome.failure.as_mut(), injected) {
+        why.push_str(&format!(" (vision stand-in: {})", f.describe()));
     }
     trial.record.events.push(RunEvent {
         t_s: trial.t(),

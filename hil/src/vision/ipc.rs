@@ -99,7 +99,7 @@ pub struct VisionIpcStats {
     pub rejected_queries: u64,
     /// Track queries for phrases the detector does not know (no answer).
     pub unknown_phrases: u64,
-    /// Track queries for a known object the detector fails on in this trial (no answer).
+    /// Track queries for a known object the detector misses in this trial (no answer).
     pub not_detected: u64,
     /// Poses published.
     pub published: u64,
