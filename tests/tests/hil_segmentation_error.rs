@@ -1,0 +1,98 @@
+//! The vision stand-in's seeded segmentation error on the full rig (issue 7: closed-loop
+//! replanning in every moving trial, each failure with its reason): with
+//! `vision.detection_failure_probability = 1` every pose of the trial is the blue block's moved
+//! by 3–8 cm. The planner must still follow the moving object and replan, every grasp closes
+//! next to the block (the block's tolerances, 15 mm across the jaws and about 22 mm along them,
+//! are below the smallest offset), and the trial ends in a named failure: no safety stop, no
+//! session loss, the seeded failure in the reason. Runtime ≈ 15 s after the release build.
+
+use std::process::Command;
+
+use lbrgrasp_tests::{release_binaries, repo_root, target_dir};
+
+#[test]
+fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
+    let bin = release_binaries();
+    let dir = target_dir()
+        .join("hil-e2e")
+        .join(format!("segmentation-{}", std::process::id()));
+    let config = dir.join("config");
+    std::fs::create_dir_all(&config).expect("test folder");
+    for entry in std::fs::read_dir(repo_root().join("config")).expect("config folder") {
+        let path = entry.expect("config entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let name = path.file_name().expect("file name");
+            std::fs::copy(&path, config.join(name)).expect("copy config");
+        }
+    }
+    let scene = std::fs::read_to_string(config.join("scene.toml")).expect("scene.toml");
+    let from = "detection_failure_probability = 0.02";
+    assert!(scene.contains(from), "scene.toml has no `{from}`");
+    std::fs::write(
+        config.join("scene.toml"),
+        scene.replace(from, "detection_failure_probability = 1.0"),
+    )
+    .expect("write scene.toml");
+
+    let out = Command::new(bin.join("lbr-hil"))
+        .current_dir(repo_root())
+        .args([
+            "run",
+            "--object",
+            "blue block",
+            "--motion",
+            "linear",
+            "--seed",
+            "1",
+            "--timeout-s",
+            "40",
+            "--quality-window-ms",
+            "500",
+        ])
+        .arg("--out")
+        .arg(dir.join("run"))
+        .arg("--bin-dir")
+        .arg(&bin)
+        .arg("--config-dir")
+        .arg(&config)
+        .output()
+        .expect("lbr-hil runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let all = format!("stdout:\n{stdout}\nstderr:\n{stderr}");
+    assert_eq!(out.status.code(), Some(1), "exit code; {all}");
+    let result = stdout
+        .lines()
+        .find(|l| l.starts_with("RESULT "))
+        .unwrap_or_else(|| panic!("no RESULT line; {all}"));
+    let field = |key: &str| {
+        result
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix(key))
+            .unwrap_or_else(|| panic!("no {key} in {result}"))
+    };
+    assert_eq!(field("grasped="), "no", "{result}");
+    assert_eq!(field("safety_stops="), "0", "{result}");
+    assert_eq!(field("session_losses="), "0", "{result}");
+    let replans: u64 = field("replans=")
+        .parse()
+        .unwrap_or_else(|e| panic!("replans: {e}; {result}"));
+    assert!(
+        replans > 5,
+        "the planner must follow the moving (wrong) pose: {replans} replans; {all}"
+    );
+    // The planner gave up after its grasp attempts, and the rig names the seeded cause.
+    assert!(
+        result.contains("grasp failed") && result.contains("segmentation error"),
+        "failure reason: {result}"
+    );
+    assert!(
+        stdout.contains("seeded detection failure this trial: segmentation error"),
+        "the rig logs the seeded failure; {all}"
+    );
+    assert!(
+        stdout.matches("grasp missed").count() >= 2,
+        "every close misses the block; {all}"
+    );
+    assert!(dir.join("run").join("report.md").is_file());
+}
