@@ -5,8 +5,8 @@
 //! rig turns either into a trial failure with its reason, so `failure == null` covers both).
 //!
 //! The three trials are the campaign's trials 3–5: green block moved once mid-approach, plier
-//! at rest, scissors on the linear conveyor. (Trials 1–3, conveyor, turntable and hand, are the
-//! full campaign's: the hand-held random walk is not grasped reliably yet, see the README.)
+//! at rest, scissors on the linear conveyor. (Not trials 0–2, conveyor, turntable and hand: a
+//! hand-held grasp takes 5–75 s and one in 30 ran out of time in session 6, see the README.)
 //! Runtime ≈ 1 min after the release build.
 
 use std::process::Command;
