@@ -457,8 +457,7 @@ fn main() {
         let s = seed.wrapping_add(i as u64);
         let mut o = trial(&planner_toml, &scene_cfg, kind, motion, s, &tune);
         if let Some(f) = VisionSim::new(scene_cfg.vision, s).detection_failure() {
-            o.why
-                .push_str(&format!(" (vision stand-in: {})", f.describe()));
+            o.why.push_str(&format!(" (vision stand-in: {f})"));
         }
         println!(
             "trial {i:2} seed {s:3} {:12} {:12} {} at {:5.1} s: {}",

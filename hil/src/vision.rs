@@ -240,12 +240,14 @@ pub enum DetectionFailure {
     },
 }
 
-impl DetectionFailure {
-    /// One line for reports.
-    pub fn describe(&self) -> String {
+/// One line for reports: "detector missed the object", "segmentation error, pose 67 mm and
+/// 0.14 rad off".
+impl std::fmt::Display for DetectionFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Missed => "detector missed the object".into(),
-            Self::SegmentationError { offset_m, yaw_rad } => format!(
+            Self::Missed => f.write_str("detector missed the object"),
+            Self::SegmentationError { offset_m, yaw_rad } => write!(
+                f,
                 "segmentation error, pose {:.0} mm and {:.2} rad off",
                 offset_m.norm() * 1e3,
                 yaw_rad

@@ -257,6 +257,14 @@ fn a_segmentation_error_follows_the_moving_object_off_by_its_offset() {
         };
         let r = offset_m.norm();
         assert!((0.03..=0.08).contains(&r), "offset {r}");
+        let text = v
+            .detection_failure()
+            .map(|f| f.to_string())
+            .unwrap_or_default();
+        assert!(
+            text.starts_with("segmentation error, pose ") && text.ends_with(" rad off"),
+            "{text}"
+        );
         assert_eq!(offset_m.z, 0.0);
         assert!(yaw_rad.abs() <= 0.3);
         assert!(matches!(

@@ -779,7 +779,7 @@ pub fn run_trial_with(
                 trial.event(
                     progress,
                     "vision",
-                    format!("seeded detection failure this trial: {}", f.describe()),
+                    format!("seeded detection failure this trial: {f}"),
                 );
             }
             let spawned = spawn_ipc(&prefix, sim, Arc::clone(&scene), clock);
@@ -891,7 +891,7 @@ pub fn run_trial_with(
         };
     }
     if let (Some(why), Some(f)) = (outcome.failure.as_mut(), injected) {
-        why.push_str(&format!(" (vision stand-in: {})", f.describe()));
+        why.push_str(&format!(" (vision stand-in: {f})"));
     }
     trial.record.events.push(RunEvent {
         t_s: trial.t(),
