@@ -100,6 +100,8 @@ fn trial(
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let opt = MpcOptimizer::new(params).expect("optimiser");
     let mut core = Core::new(cfg, opt, kin).expect("core");
+    // A solve takes no simulated time: the run depends on its seed alone.
+    core.set_simulated_time();
     let mut scene = Scene::single(&scene_cfg.scene, kind, motion, None, seed);
     let mut vision = VisionSim::new(scene_cfg.vision, seed);
     let mut gripper = Gripper::new(scene_cfg.gripper);

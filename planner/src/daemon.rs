@@ -421,6 +421,9 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     fresh_pose: bool,
     /// When the current tick started (wall clock, for the lateness check).
     tick_started: std::time::Instant,
+    /// Whether the wall time spent in a tick counts in the lateness check (see
+    /// [`Core::set_simulated_time`]).
+    wall_time_counts: bool,
     goal_capture: u64,
     segment_capture: u64,
     counters: Counters,
@@ -491,6 +494,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             untracked_since: None,
             fresh_pose: false,
             tick_started: std::time::Instant::now(),
+            wall_time_counts: true,
             goal_capture: 0,
             segment_capture: 0,
             counters: Counters::default(),
@@ -500,6 +504,14 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Counters.
     pub fn counters(&self) -> Counters {
         self.counters
+    }
+
+    /// For a caller that drives `now` in simulated time in which a solve takes none (the
+    /// offline trials): the lateness check then ignores the wall time spent in a tick, so a
+    /// run depends only on its inputs, not on how fast the host solves. The daemon never calls
+    /// it; there a segment that would arrive after its t0 must be dropped.
+    pub fn set_simulated_time(&mut self) {
+        self.wall_time_counts = false;
     }
 
     /// The configuration it runs with.
@@ -848,7 +860,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         // A segment that would reach the controller after (or too close to) its t0 is rejected
         // there; never publish one. `lead / 2` leaves room for the IPC hop.
         // `now` plus the wall time spent since: the same clock in the daemon and in tests.
-        let spent = u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        let spent = if self.wall_time_counts {
+            u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX)
+        } else {
+            0
+        };
         let late = self
             .robot_now(MonoNs(now.0.saturating_add(spent)))
             .is_some_and(|t| t0.0 < t.0 + lead / 2);

@@ -396,6 +396,50 @@ fn failed_solves_back_off_before_the_task_fails() {
     ));
 }
 
+/// The lateness check counts the wall time a solve takes: a plan finished after its t0 (less
+/// the IPC margin) is never published. Under simulated time (`Core::set_simulated_time`, the
+/// offline trials, where `now` is not the wall clock) the same slow solve is published, so such
+/// a run depends on its inputs alone.
+#[test]
+fn a_slow_solve_is_late_unless_time_is_simulated() {
+    for simulated in [false, true] {
+        let sleep = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let mut opt = TestOptimizer::new();
+        opt.step_sleep_ms = sleep.clone();
+        let mut r = Rig::new();
+        r.core = Core::new(cfg(), opt, FakeKin).unwrap();
+        if simulated {
+            r.core.set_simulated_time();
+        }
+        r.command(1, "grasp the plier", 0);
+        let pose = |r: &mut Rig, t: u64| {
+            if t % (33 * MS) == 0 {
+                r.pose(t, 0.5, 0.1);
+            }
+        };
+        run_until(&mut r, 0, 300 * MS, 5 * MS, pose);
+        assert!(!r.seen.is_empty(), "plans before the slow solves");
+        let (published, before) = (r.seen.len(), r.core.counters());
+        // Every solve now takes 0.25 s of wall time, longer than any segment's lead (at most
+        // one h = 0.1 s ahead of the controller clock).
+        sleep.store(250, std::sync::atomic::Ordering::Relaxed);
+        run_until(&mut r, 300 * MS, 400 * MS, 5 * MS, pose);
+        let after = r.core.counters();
+        let late = (after.solve_failures + after.late_dropped)
+            - (before.solve_failures + before.late_dropped);
+        if simulated {
+            assert_eq!(late, 0, "simulated time: no solve is late");
+            assert!(
+                r.seen.len() > published,
+                "simulated time: slow plans published"
+            );
+        } else {
+            assert!(late > 0, "wall time: slow solves counted late");
+            assert_eq!(r.seen.len(), published, "wall time: no late plan published");
+        }
+    }
+}
+
 /// A latched supervisor fault in controller/state fails the task at once with the flags in
 /// the reason (the controller holds, damped), instead of waiting for a motion that never comes.
 #[test]

@@ -18,6 +18,8 @@ pub struct TestOptimizer {
     goal: JointVector,
     /// Steps still to fail (shared by every snapshot, so a restore does not undo it).
     pub fail_next: std::sync::Arc<std::sync::atomic::AtomicU32>,
+    /// Wall time in ms each step sleeps (a slow solve), shared like `fail_next`.
+    pub step_sleep_ms: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl TestOptimizer {
@@ -28,6 +30,7 @@ impl TestOptimizer {
             next_t0: 0,
             goal: JointVector::from(Q0),
             fail_next: Default::default(),
+            step_sleep_ms: Default::default(),
         }
     }
 }
@@ -78,6 +81,9 @@ impl Optimizer for TestOptimizer {
             return Err("injected failure (MaxTime)".into());
         }
         let t = std::time::Instant::now();
+        std::thread::sleep(std::time::Duration::from_millis(
+            self.step_sleep_ms.load(Ordering::Relaxed),
+        ));
         let x0 = self.plan.eval(self.next_t0);
         let p = 3.0_f64;
         let mut jerks = vec![x0.jerk];
