@@ -4,8 +4,10 @@
 //!
 //! A development tool for the task's strategy, not the acceptance test: no UDP, no IPC, no
 //! dynamics, no controller lag, and a solve takes no simulated time, so it is optimistic where
-//! the rig is not. It runs the campaign's trial list (trial `i` has seed `seed + i`, the same
-//! object, motion and seed as `lbr-hil campaign`) several times faster than real time.
+//! the rig is not. The core runs in simulated time (`Core::set_simulated_time`, no solver time
+//! limit), so a trial's result depends on its seed alone, not on the host's load. It runs the
+//! campaign's trial list (trial `i` has seed `seed + i`, the same object, motion and seed as
+//! `lbr-hil campaign`) several times faster than real time.
 //!
 //! `cargo run --release -p lbrgrasp-hil --example offline -- [--trials N] [--seed S]
 //!  [--motion M] [--first K] [--planner-config FILE] [--no-gripper-state] [--verbose|--trace]`
@@ -87,6 +89,9 @@ fn trial(
     let (verbose, trace, feedback) = (tune.verbose, tune.trace, tune.feedback);
     let cfg = planner_config(planner_toml, scene_cfg, kind);
     let mut params = cfg.mpc_params();
+    // Simulated time has no solve budget: Clarabel's wall-clock limit would make a loaded host
+    // change the result (MaxTime). With it lifted, a trial depends on its seed alone.
+    params.solver.time_limit_s = 10.0;
     if let Some(v) = tune.sigma {
         params.sigma = v;
     }
