@@ -98,31 +98,48 @@ fn one_static_trial_soak_is_healthy_and_counted() {
     let _ = std::fs::remove_dir_all(&out_dir);
     let bin_s = bin.display().to_string();
     let cfg = repo_root().join("config").display().to_string();
-    let out = soak(
-        &[
-            "--minutes",
-            "0.01",
-            "--max-trials",
-            "1",
-            "--motions",
-            "static",
-            "--seed",
-            "3",
-            "--json",
-            "--timeout-s",
-            "90",
-            "--quality-window-ms",
-            "500",
-            "--bin-dir",
-            &bin_s,
-            "--config-dir",
-            &cfg,
-        ],
-        Some(&out_dir),
-    );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("soak JSON does not parse ({e}); stderr:\n{stderr}"));
+    let run = || {
+        let _ = std::fs::remove_dir_all(&out_dir);
+        let out = soak(
+            &[
+                "--minutes",
+                "0.01",
+                "--max-trials",
+                "1",
+                "--motions",
+                "static",
+                "--seed",
+                "3",
+                "--json",
+                "--timeout-s",
+                "90",
+                "--quality-window-ms",
+                "500",
+                "--bin-dir",
+                &bin_s,
+                "--config-dir",
+                &cfg,
+            ],
+            Some(&out_dir),
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("soak JSON does not parse ({e}); stderr:\n{stderr}"));
+        (out, stderr, json)
+    };
+    let (mut out, mut stderr, mut json) = run();
+    // A VM whose hypervisor takes the CPUs away for long enough starves every thread, the mock
+    // robot's and the controller's alike, and the mock's quality check then ends commanding, as
+    // a real robot would. Seen once in `make test` on a fresh machine (520 ms of steal in the
+    // 23 s trial). Such a loss says nothing about the rig: run once more, only then, and
+    // require a healthy second run. A loss without steal fails at once.
+    let steal_ms = json["per_trial"][0]["host_steal_ms"].as_u64().unwrap_or(0);
+    if json["session_losses"] == 1 && json["safety_stops"] == 0 && steal_ms >= 200 {
+        eprintln!(
+            "session lost with {steal_ms} ms of hypervisor steal in the trial; running once more:\n{stderr}"
+        );
+        (out, stderr, json) = run();
+    }
     assert_eq!(json["trials"], 1, "one trial; stderr:\n{stderr}");
     assert_eq!(json["safety_stops"], 0, "stderr:\n{stderr}");
     assert_eq!(json["session_losses"], 0, "stderr:\n{stderr}");

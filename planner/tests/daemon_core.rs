@@ -413,7 +413,7 @@ fn a_slow_solve_is_late_unless_time_is_simulated() {
         }
         r.command(1, "grasp the plier", 0);
         let pose = |r: &mut Rig, t: u64| {
-            if t % (33 * MS) == 0 {
+            if t.is_multiple_of(33 * MS) {
                 r.pose(t, 0.5, 0.1);
             }
         };
