@@ -82,6 +82,7 @@ pub fn trial_name(i: usize, object: ObjectKind, motion: MotionKind) -> String {
 /// overriding a success the record alone would show.
 pub fn summarise(r: &TrialResult) -> TrialSummary {
     let mut s = r.record.trial_summary();
+    s.host_steal_ms = r.host_steal_ms;
     if s.failure.is_none() && !r.succeeded() {
         s.failure = Some(if r.safety_stop {
             "safety stop of the robot".into()
@@ -135,7 +136,7 @@ pub fn run_campaign(
                 let s = summarise(&r);
                 progress(&format!(
                     "trial {}/{}: {} grasped={} placed={} time_to_grasp={} replans={} \
-                     wall={:.1}s{}",
+                     wall={:.1}s host_steal={}{}",
                     n + 1,
                     spec.trials,
                     if s.succeeded() { "OK  " } else { "FAIL" },
@@ -144,6 +145,7 @@ pub fn run_campaign(
                     s.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
                     s.replans,
                     r.wall_s,
+                    r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
                     s.failure
                         .as_deref()
                         .map_or(String::new(), |f| format!(" failure: {f}"))

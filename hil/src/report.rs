@@ -241,6 +241,7 @@ impl RunRecord {
             grasp_attempts: self.outcome.grasp_attempts,
             max_tracking_error_rad: self.max_tracking_error_rad(),
             failure: self.outcome.failure.clone(),
+            host_steal_ms: None,
         }
     }
 }
@@ -268,6 +269,11 @@ pub struct TrialSummary {
     pub max_tracking_error_rad: f64,
     /// Why it failed (`null` on success).
     pub failure: Option<String>,
+    /// Hypervisor steal during the trial in ms (the rig's measurement of its host, absent where
+    /// /proc/stat is not readable and in older reports): explains session losses and
+    /// stale-input faults of a stalled VM.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_steal_ms: Option<u64>,
 }
 
 impl TrialSummary {

@@ -224,6 +224,7 @@ fn campaign_json_has_issue_7s_shape() {
         grasp_attempts: 2,
         max_tracking_error_rad: 0.0125,
         failure: Some("grasp missed: relative speed 0.09 m/s".into()),
+        host_steal_ms: Some(30),
     };
     let c = CampaignSummary::from_trials(vec![ok.clone(), failed.clone(), ok.clone(), ok]);
     assert_eq!(c.success_rate, 0.75);
@@ -239,7 +240,7 @@ fn campaign_json_has_issue_7s_shape() {
     assert!(json.contains(
         "{\"object\":\"scale\",\"motion\":\"random_walk\",\"grasped\":false,\"placed\":false,\
          \"time_to_grasp_s\":null,\"replans\":3,\"grasp_attempts\":2,\"max_tracking_error_rad\":0.0125,\
-         \"failure\":\"grasp missed: relative speed 0.09 m/s\"}"
+         \"failure\":\"grasp missed: relative speed 0.09 m/s\",\"host_steal_ms\":30}"
     ));
     assert!(json.ends_with("],\"success_rate\":0.75}"), "{json}");
     let back: CampaignSummary = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));

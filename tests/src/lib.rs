@@ -64,3 +64,56 @@ pub fn release_binaries() -> PathBuf {
     }
     bin
 }
+
+/// Hypervisor steal in one trial (ms) from which a session loss, a start-up that never reached
+/// COMMANDING_ACTIVE or a stale-input fault is put down to the host. On this kind of VM the
+/// rig measured 390–3780 ms of steal in single 20 s trials that lost their session; healthy
+/// trials see tens of ms.
+pub const HOST_STALL_STEAL_MS: u64 = 200;
+
+/// Whether a trial's `failure` is one a starved VM produces (the FRI session lost, a start-up
+/// timeout, or the controller's stale-input fault, code 106 in the supervisor word
+/// `0x806a….`) and the rig measured at least [`HOST_STALL_STEAL_MS`] of hypervisor steal in
+/// it. Every thread stalls together then, the mock robot's and the controller's alike, and
+/// the robot's quality check ends commanding as a real robot would: the trial tested the host,
+/// not the software. Tests run such a trial once more; any other failure, or the same failure
+/// without steal, fails the test.
+pub fn lost_to_host_stall(failure: &str, host_steal_ms: Option<u64>) -> bool {
+    let stall_kind = failure.contains("session lost")
+        || failure.contains("start-up timeout")
+        || failure.contains("0x806a");
+    stall_kind && host_steal_ms.is_some_and(|ms| ms >= HOST_STALL_STEAL_MS)
+}
+
+/// How often an end-to-end test runs a trial that was lost to a host stall
+/// ([`lost_to_host_stall`]) before it gives up.
+pub const HOST_STALL_ATTEMPTS: usize = 3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_stall_failures_with_steal_count_as_host_stalls() {
+        let lost = "FRI session lost: MonitoringWait (Some(Quality))";
+        assert!(lost_to_host_stall(lost, Some(390)));
+        assert!(!lost_to_host_stall(lost, Some(40)));
+        assert!(!lost_to_host_stall(lost, None));
+        assert!(lost_to_host_stall(
+            "start-up timeout after 20 s: session MonitoringReady",
+            Some(3780)
+        ));
+        assert!(lost_to_host_stall(
+            "controller fault (supervisor flags 0x806a0040): it holds, damped",
+            Some(520)
+        ));
+        assert!(!lost_to_host_stall(
+            "controller fault (supervisor flags 0x80680010): it holds, damped",
+            Some(520)
+        ));
+        assert!(!lost_to_host_stall(
+            "grasp failed: 5 attempts closed on nothing",
+            Some(5000)
+        ));
+    }
+}

@@ -11,43 +11,78 @@
 
 use std::process::Command;
 
-use lbrgrasp_tests::{release_binaries, repo_root, target_dir};
+use lbrgrasp_tests::{
+    lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
+};
 
 #[test]
 fn short_campaign_grasps_and_places_every_object() {
     let bin = release_binaries();
-    let out_dir = target_dir()
-        .join("hil-e2e")
-        .join(format!("campaign-{}", std::process::id()));
-    let out = Command::new(bin.join("lbr-hil"))
-        .current_dir(repo_root())
-        .args([
-            "campaign",
-            "--first",
-            "3",
-            "--trials",
-            "3",
-            "--seed",
-            "1",
-            "--json",
-            "--timeout-s",
-            "60",
-        ])
-        // A 500 ms quality window: a shared CI host stalls for tens of ms now and then, which
-        // would end commanding with the 100 ms default and test the host, not the software.
-        .args(["--quality-window-ms", "500"])
-        .arg("--out")
-        .arg(&out_dir)
-        .arg("--bin-dir")
-        .arg(&bin)
-        .arg("--config-dir")
-        .arg(repo_root().join("config"))
-        .output()
-        .expect("lbr-hil runs");
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let run = |attempt: usize| {
+        let out_dir = target_dir()
+            .join("hil-e2e")
+            .join(format!("campaign-{}-{attempt}", std::process::id()));
+        let out = Command::new(bin.join("lbr-hil"))
+            .current_dir(repo_root())
+            .args([
+                "campaign",
+                "--first",
+                "3",
+                "--trials",
+                "3",
+                "--seed",
+                "1",
+                "--json",
+                "--timeout-s",
+                "60",
+            ])
+            // A 500 ms quality window: a shared CI host stalls for tens of ms now and then,
+            // which would end commanding with the 100 ms default and test the host, not the
+            // software.
+            .args(["--quality-window-ms", "500"])
+            .arg("--out")
+            .arg(&out_dir)
+            .arg("--bin-dir")
+            .arg(&bin)
+            .arg("--config-dir")
+            .arg(repo_root().join("config"))
+            .output()
+            .expect("lbr-hil runs");
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("campaign JSON does not parse ({e}); stderr:\n{stderr}"));
+        (out_dir, out, stderr, json)
+    };
+    // Failed trials that a starved VM explains (session loss, start-up timeout, stale-input
+    // fault, each with measured hypervisor steal): the campaign runs again, at most
+    // HOST_STALL_ATTEMPTS times; any other failure fails at once.
+    let stalled = |json: &serde_json::Value| {
+        let failed: Vec<_> = json["trials"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter(|t| !t["failure"].is_null())
+            .collect();
+        !failed.is_empty()
+            && failed.iter().all(|t| {
+                lost_to_host_stall(
+                    t["failure"].as_str().unwrap_or_default(),
+                    t["host_steal_ms"].as_u64(),
+                )
+            })
+    };
+    let (mut out_dir, mut out, mut stderr, mut json) = run(1);
+    for attempt in 2..=HOST_STALL_ATTEMPTS {
+        if !stalled(&json) {
+            break;
+        }
+        eprintln!(
+            "trials lost to host stalls (attempt {}); running the campaign again:\n{stderr}",
+            attempt - 1
+        );
+        (out_dir, out, stderr, json) = run(attempt);
+    }
     assert!(out.status.success(), "lbr-hil campaign failed:\n{stderr}");
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("campaign JSON does not parse ({e}); stderr:\n{stderr}"));
     let trials = json["trials"].as_array().expect("trials array");
     assert_eq!(trials.len(), 3, "three trials; stderr:\n{stderr}");
     for t in trials {

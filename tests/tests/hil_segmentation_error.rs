@@ -8,7 +8,9 @@
 
 use std::process::Command;
 
-use lbrgrasp_tests::{release_binaries, repo_root, target_dir};
+use lbrgrasp_tests::{
+    lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
+};
 
 #[test]
 fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
@@ -34,37 +36,62 @@ fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
     )
     .expect("write scene.toml");
 
-    let out = Command::new(bin.join("lbr-hil"))
-        .current_dir(repo_root())
-        .args([
-            "run",
-            "--object",
-            "blue block",
-            "--motion",
-            "linear",
-            "--seed",
-            "1",
-            "--timeout-s",
-            "40",
-            "--quality-window-ms",
-            "500",
-        ])
-        .arg("--out")
-        .arg(dir.join("run"))
-        .arg("--bin-dir")
-        .arg(&bin)
-        .arg("--config-dir")
-        .arg(&config)
-        .output()
-        .expect("lbr-hil runs");
+    let run = || {
+        Command::new(bin.join("lbr-hil"))
+            .current_dir(repo_root())
+            .args([
+                "run",
+                "--object",
+                "blue block",
+                "--motion",
+                "linear",
+                "--seed",
+                "1",
+                "--timeout-s",
+                "40",
+                "--quality-window-ms",
+                "500",
+            ])
+            .arg("--out")
+            .arg(dir.join("run"))
+            .arg("--bin-dir")
+            .arg(&bin)
+            .arg("--config-dir")
+            .arg(&config)
+            .output()
+            .expect("lbr-hil runs")
+    };
+    let result_line = |stdout: &str| {
+        stdout
+            .lines()
+            .find(|l| l.starts_with("RESULT "))
+            .map(str::to_owned)
+    };
+    // A session lost to a starved VM (hypervisor steal in the trial, see
+    // `lbrgrasp_tests::lost_to_host_stall`) runs the trial again, at most HOST_STALL_ATTEMPTS
+    // times; a loss without steal fails below.
+    let mut out = run();
+    for _ in 1..HOST_STALL_ATTEMPTS {
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        let Some(line) = result_line(&stdout) else {
+            break;
+        };
+        let steal = line
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("host_steal="))
+            .and_then(|v| v.trim_end_matches("ms").parse().ok());
+        let lost = !line.contains("session_losses=0");
+        if !(lost && lost_to_host_stall("FRI session lost", steal)) {
+            break;
+        }
+        eprintln!("session lost to a host stall, running again: {line}");
+        out = run();
+    }
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let all = format!("stdout:\n{stdout}\nstderr:\n{stderr}");
     assert_eq!(out.status.code(), Some(1), "exit code; {all}");
-    let result = stdout
-        .lines()
-        .find(|l| l.starts_with("RESULT "))
-        .unwrap_or_else(|| panic!("no RESULT line; {all}"));
+    let result = result_line(&stdout).unwrap_or_else(|| panic!("no RESULT line; {all}"));
     let field = |key: &str| {
         result
             .split_whitespace()

@@ -127,7 +127,7 @@ pub fn run(a: Args) -> ExitCode {
             println!(
                 "RESULT grasped={} placed={} time_to_grasp={} replans={} \
                  max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
-                 session_losses={} wall={:.1}s report={}{}",
+                 session_losses={} wall={:.1}s host_steal={} report={}{}",
                 yes(o.grasped),
                 yes(o.placed),
                 o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
@@ -137,6 +137,7 @@ pub fn run(a: Args) -> ExitCode {
                 r.robot.safety_stops,
                 r.session_losses,
                 r.wall_s,
+                r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
                 spec.out_dir.join("report.md").display(),
                 o.failure
                     .as_deref()

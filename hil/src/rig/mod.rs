@@ -181,6 +181,10 @@ pub struct TrialResult {
     pub controller_rejections: u64,
     /// Wall time of the trial in s, set-up and report included.
     pub wall_s: f64,
+    /// CPU time the hypervisor took from this machine during the trial (steal summed over
+    /// CPUs, /proc/stat), in ms; `None` where not readable. Hundreds of ms go with stalls of
+    /// the real-time threads that no priority prevents (and with FRI session losses).
+    pub host_steal_ms: Option<u64>,
     /// Commanded torques as the mock robot received them (only with
     /// [`RigSetup::record_torque`]; all zero otherwise).
     pub torque: TorqueFigures,
@@ -614,6 +618,7 @@ pub fn run_trial_with(
     hook: &mut dyn TrialHook,
 ) -> Result<TrialResult, String> {
     let wall = Instant::now();
+    let steal_at_start = crate::soak::host_steal_ms();
     let controller_bin = paths.binary("lbr-controller")?;
     let planner_bin = paths.binary("lbr-planner")?;
     let scene_cfg =
@@ -916,6 +921,9 @@ pub fn run_trial_with(
         controller_cycle_max_ns: trial.controller_cycle_max_ns,
         controller_rejections: trial.controller_rejections,
         wall_s: wall.elapsed().as_secs_f64(),
+        host_steal_ms: steal_at_start
+            .zip(crate::soak::host_steal_ms())
+            .map(|(a, b)| b.saturating_sub(a)),
         torque: trial.torque.figures,
     })
 }
