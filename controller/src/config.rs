@@ -6,6 +6,10 @@ use crate::Joints;
 use lbrgrasp_shared::traj::{SegmentLimits, SpliceTolerance};
 use lbrgrasp_shared::Model;
 
+/// Default contact limits on the robot's external-torque estimate, N·m per joint (see
+/// `config/controller.toml`, `[supervisor] external_torque_limit`).
+pub const EXTERNAL_TORQUE_LIMIT: Joints = [30.0, 30.0, 20.0, 20.0, 10.0, 10.0, 10.0];
+
 /// Everything the cycle needs besides the model.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerConfig {
@@ -89,6 +93,8 @@ impl ControllerConfig {
                 velocity_limit: model.velocity_limits().into(),
                 tracking_error_max: 0.05,
                 stale_timeout_ns: 20_000_000,
+                external_torque_limit: EXTERNAL_TORQUE_LIMIT,
+                external_torque_debounce_s: 0.005,
             },
             segment_limits: SegmentLimits::iiwa14(),
             splice: SpliceTolerance::default(),
@@ -126,6 +132,18 @@ impl ControllerConfig {
             return Err(ConfigError {
                 field: "supervisor.position_margin_deg",
                 reason: "must be finite and >= 0",
+            });
+        }
+        positive(
+            "supervisor.external_torque_limit",
+            &s.external_torque_limit,
+        )?;
+        if !(s.external_torque_debounce_s.is_finite()
+            && (0.0..=1.0).contains(&s.external_torque_debounce_s))
+        {
+            return Err(ConfigError {
+                field: "supervisor.external_torque_debounce_ms",
+                reason: "must be in [0, 1000] ms",
             });
         }
         if s.stale_timeout_ns == 0 {

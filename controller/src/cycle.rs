@@ -82,6 +82,8 @@ pub struct Controller {
     last_command_torque: Joints,
     /// Joint position sent in the last commanding reply, rad (slew-limit origin).
     last_command_position: Joints,
+    /// Largest `|τ_ext|` per joint seen in COMMANDING_ACTIVE while no fault was latched, N·m.
+    max_external_torque: Joints,
     state: ControllerState,
 }
 
@@ -108,6 +110,7 @@ impl Controller {
             last_reference: Reference::default(),
             last_command_torque: [0.0; 7],
             last_command_position: [0.0; 7],
+            max_external_torque: [0.0; 7],
             state: ControllerState::default(),
         }
     }
@@ -222,7 +225,14 @@ impl Controller {
             let mut r = self.refs.reference(now);
             let healthy = self.supervisor.fault().is_none();
             let tracking = healthy && !self.stopping;
-            let found = self.supervisor.check_state(&self.q, &qd, &r.q, tracking);
+            let mut found = self.supervisor.check_state(&self.q, &qd, &r.q, tracking);
+            if let (true, Some(ext)) = (healthy, &m.external_torque) {
+                for (mx, t) in self.max_external_torque.iter_mut().zip(ext.iter()) {
+                    *mx = mx.max(t.abs());
+                }
+                let contact = self.supervisor.check_external(ext, dt_s);
+                found = found.or(contact);
+            }
             // Re-anchor the hold only when the fault is new; a persisting violation must not
             // drag the hold pose along with the arm.
             if found.is_some() && healthy {
@@ -380,6 +390,12 @@ impl Controller {
     /// Duplicated or reordered monitoring messages (dropped, not answered).
     pub fn out_of_order_inputs(&self) -> u64 {
         self.out_of_order_inputs
+    }
+
+    /// Largest `|τ_ext|` per joint (the robot's external-torque estimate) seen while commanding
+    /// without a latched fault, N·m: the margin to `supervisor.external_torque_limit`.
+    pub fn max_external_torque(&self) -> &Joints {
+        &self.max_external_torque
     }
 
     /// Robot clock jumps seen.

@@ -2,8 +2,16 @@
 //!
 //! Checked every commanding cycle, in this order: non-finite input or torque, measured position
 //! within the joint limits minus a margin, estimated velocity within the limits, tracking error
-//! `|q − q_d|` within its bound, and the commanded torque against the per-joint datasheet limits
-//! (fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m). The session leaving
+//! `|q − q_d|` within its bound, the robot's external-torque estimate (FRI
+//! `monitorData.externalTorque`, measured minus model torque) against per-joint contact limits
+//! held for a debounce time, and the commanded torque against the per-joint datasheet limits
+//! (fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m).
+//!
+//! The contact check is what stops the arm pushing on a person or an obstacle: the tracking
+//! bound alone lets computed torque at ω = 25 rad/s push with about `M_22 ω² · 0.05 rad` ≈
+//! 100 N·m on A2 before it trips. Unmodelled payloads (a grasped tool the robot's load data
+//! does not include) also show in the estimate, so the limits must sit above the heaviest
+//! object's weight torque; the shipped ones were set from the campaign's largest estimate. The session leaving
 //! COMMANDING_ACTIVE and stale FRI input are reported by the cycle. A **fault** latches: the
 //! controller switches to a damped hold (reference = the measured pose at the fault, zero
 //! velocity and acceleration; the law then gives `u = −K_v q̇ − K_d (q − q_hold)`), drops any
@@ -33,6 +41,11 @@ pub struct SupervisorConfig {
     pub tracking_error_max: f64,
     /// No datagram for this long while commanding is a fault, in ns.
     pub stale_timeout_ns: u64,
+    /// Largest allowed `|τ_ext|` per joint in N·m (the robot's external-torque estimate).
+    pub external_torque_limit: Joints,
+    /// How long `|τ_ext|` must stay above its limit on one joint before the fault, in s (0 =
+    /// the first cycle over it).
+    pub external_torque_debounce_s: f64,
 }
 
 /// Bits of `supervisor_flags` in `controller/state`.
@@ -56,6 +69,9 @@ pub mod flags {
     pub const SESSION_LEFT: u32 = 1 << 7;
     /// A stop was requested (SIGINT/SIGTERM): damped hold, not a fault.
     pub const STOPPING: u32 = 1 << 8;
+    /// The external-torque estimate stayed over its limit for the debounce time: contact or
+    /// collision (fault).
+    pub const EXTERNAL_TORQUE: u32 = 1 << 9;
     /// Set while any fault is latched.
     pub const FAULTED: u32 = 1 << 31;
 }
@@ -89,6 +105,12 @@ pub enum Fault {
     StaleInput,
     /// The session left COMMANDING_ACTIVE (code 107).
     SessionLeft,
+    /// The external-torque estimate of `joint` over its limit for the debounce time: a
+    /// contact or collision (code 108).
+    ExternalTorque {
+        /// Joint index.
+        joint: u8,
+    },
 }
 
 impl Fault {
@@ -102,6 +124,7 @@ impl Fault {
             Self::NonFinite => 105,
             Self::StaleInput => 106,
             Self::SessionLeft => 107,
+            Self::ExternalTorque { .. } => 108,
         }
     }
 
@@ -115,6 +138,7 @@ impl Fault {
             Self::NonFinite => flags::NON_FINITE,
             Self::StaleInput => flags::STALE_INPUT,
             Self::SessionLeft => flags::SESSION_LEFT,
+            Self::ExternalTorque { .. } => flags::EXTERNAL_TORQUE,
         }
     }
 }
@@ -130,6 +154,8 @@ pub struct Supervisor {
     fault: Option<Fault>,
     flags: u32,
     last_tau: Option<Joints>,
+    /// Time each joint's `|τ_ext|` has been over its limit without a break, s.
+    external_over_s: Joints,
 }
 
 impl Supervisor {
@@ -140,6 +166,7 @@ impl Supervisor {
             fault: None,
             flags: 0,
             last_tau: None,
+            external_over_s: [0.0; 7],
         }
     }
 
@@ -153,6 +180,7 @@ impl Supervisor {
         self.fault = None;
         self.flags = 0;
         self.last_tau = None;
+        self.external_over_s = [0.0; 7];
     }
 
     /// Latches `f` if no fault is latched yet (the first reason is kept); always sets its flag.
@@ -235,6 +263,41 @@ impl Supervisor {
             }
         }
         None
+    }
+
+    /// Contact check for one cycle of `dt_s` s on the robot's external-torque estimate
+    /// `tau_ext` (N·m): a joint over its limit accumulates time, a joint at or under it starts
+    /// again from zero; the first joint over its limit for `external_torque_debounce_s` latches
+    /// [`Fault::ExternalTorque`]. Non-finite values count as over the limit. Returns the fault
+    /// found this cycle, if any.
+    pub fn check_external(&mut self, tau_ext: &Joints, dt_s: f64) -> Option<Fault> {
+        let dt = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            1e-3
+        };
+        let debounce = self.cfg.external_torque_debounce_s;
+        let mut found = None;
+        for (i, ((t, lim), over)) in tau_ext
+            .iter()
+            .zip(self.cfg.external_torque_limit.iter())
+            .zip(self.external_over_s.iter_mut())
+            .enumerate()
+        {
+            if t.is_nan() || t.abs() > *lim {
+                // The first cycle over the limit counts as one cycle's worth of contact.
+                *over += dt;
+                if *over >= debounce - 1e-9 && found.is_none() {
+                    found = Some(Fault::ExternalTorque { joint: joint(i) });
+                }
+            } else {
+                *over = 0.0;
+            }
+        }
+        if let Some(f) = found {
+            self.trip(f);
+        }
+        found
     }
 
     /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → zero and

@@ -127,6 +127,8 @@ fn hundred_thousand_cycles_allocate_nothing() {
                 }),
                 ipo_position: (k >= 10).then_some(q),
                 client_command_mode: Some(ClientCommandMode::Torque),
+                // The contact check runs on every cycle (under its limits: no fault).
+                external_torque: Some([1.0, -2.0, 0.5, 3.0, -0.2, 0.1, 0.05]),
                 ..Monitoring::default()
             };
             let len = encode_monitoring(&m, &mut rx[..]).unwrap_or(0);

@@ -189,6 +189,90 @@ fn tracking_error_latches_104() {
 }
 
 #[test]
+fn contact_latches_108_after_the_debounce_and_holds() {
+    let (mut robot, mut ctrl) = active_pair();
+    let s = good(&ctrl, 1);
+    cycle(&mut robot, &mut ctrl, Some(&s));
+    // 35 N·m on A2 (limit 30, debounce 5 ms at 1 ms per cycle): four cycles are not enough.
+    robot.external = Some([0.0, -35.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    for _ in 0..4 {
+        cycle(&mut robot, &mut ctrl, None);
+        assert_eq!(ctrl.fault(), None, "debounced");
+    }
+    cycle(&mut robot, &mut ctrl, None);
+    assert_eq!(ctrl.fault(), Some(Fault::ExternalTorque { joint: 1 }));
+    assert_eq!(fault_code(&ctrl), 108);
+    assert_ne!(ctrl.state().supervisor_flags & flags::EXTERNAL_TORQUE, 0);
+    assert_ne!(ctrl.state().supervisor_flags & flags::FAULTED, 0);
+    assert_eq!(ctrl.state().active_segment_id, 0, "segment dropped: hold");
+    let c = cycle(&mut robot, &mut ctrl, None).unwrap();
+    assert!(c.joint_torque.is_some(), "still answers with a damped hold");
+    assert_eq!(ctrl.reference().qd, [0.0; 7]);
+    let s = good(&ctrl, 2);
+    assert_eq!(offer(&mut robot, &mut ctrl, &s), 100, "no new segment after a contact");
+    assert_eq!(ctrl.max_external_torque()[1], 35.0);
+    // The next COMMANDING_WAIT re-arms it.
+    robot.external = None;
+    to_active(&mut robot, &mut ctrl);
+    cycle(&mut robot, &mut ctrl, None);
+    assert_eq!(ctrl.fault(), None);
+}
+
+#[test]
+fn spikes_shorter_than_the_debounce_and_loads_under_the_limit_do_not_trip() {
+    let (mut robot, mut ctrl) = active_pair();
+    // Four cycles over, one under, for 0.5 s: the count starts again after every dip.
+    for k in 0..500 {
+        let t = if k % 5 == 4 { 5.0 } else { 50.0 };
+        robot.external = Some([0.0, 0.0, 0.0, t, 0.0, 0.0, 0.0]);
+        cycle(&mut robot, &mut ctrl, None);
+    }
+    assert_eq!(ctrl.fault(), None);
+    // A carried load's weight just under every limit, for 0.5 s.
+    robot.external = Some([29.9, -29.9, 19.9, -19.9, 9.9, -9.9, 9.9]);
+    for _ in 0..500 {
+        cycle(&mut robot, &mut ctrl, None);
+    }
+    assert_eq!(ctrl.fault(), None);
+    assert_eq!(
+        *ctrl.max_external_torque(),
+        [29.9, 29.9, 19.9, 50.0, 9.9, 9.9, 9.9]
+    );
+    // A robot that sends no estimate is not checked (nothing to check).
+    robot.external = None;
+    for _ in 0..20 {
+        cycle(&mut robot, &mut ctrl, None);
+    }
+    assert_eq!(ctrl.fault(), None);
+}
+
+#[test]
+fn a_wrist_contact_trips_its_own_joint_and_the_debounce_is_configurable() {
+    let model = Model::iiwa14();
+    let mut cfg = ControllerConfig::iiwa14(&model);
+    cfg.supervisor.external_torque_debounce_s = 0.0;
+    cfg.validate().unwrap();
+    let mut ctrl = Controller::new(&cfg, &model);
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    cycle(&mut robot, &mut ctrl, None);
+    robot.external = Some([0.0, 0.0, 0.0, 0.0, 0.0, 10.5, 0.0]);
+    cycle(&mut robot, &mut ctrl, None);
+    assert_eq!(ctrl.fault(), Some(Fault::ExternalTorque { joint: 5 }));
+    cfg.supervisor.external_torque_debounce_s = 2.0;
+    assert_eq!(
+        cfg.validate().map_err(|e| e.field),
+        Err("supervisor.external_torque_debounce_ms")
+    );
+    cfg.supervisor.external_torque_debounce_s = 0.005;
+    cfg.supervisor.external_torque_limit[6] = 0.0;
+    assert_eq!(
+        cfg.validate().map_err(|e| e.field),
+        Err("supervisor.external_torque_limit")
+    );
+}
+
+#[test]
 fn stop_request_brings_the_arm_to_rest() {
     let (mut robot, mut ctrl) = active_pair();
     let s = good(&ctrl, 1);

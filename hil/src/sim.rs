@@ -21,8 +21,14 @@
 //! - `measured` = `τ_motor + τ_f` (what the joint torque sensors between gear and link see), N·m;
 //! - `external` = `measured − (M q̈ + C q̇ + g)` of the belief model, N·m: zero with a perfect
 //!   belief model and no contact, the payload's weight with an unmodelled payload.
+//!
+//! Contact: [`Sim::contact_force`] (N, base frame) pushes on the flange origin, i.e. adds
+//! `τ_c = J_v(q)ᵀ F` to the right-hand side (`J_v` the linear rows of the flange Jacobian). The
+//! joint torque sensors sit between gear and link, so they do not see it directly; `external`
+//! then shows `−τ_c` (KUKA's sign: measured minus model), as on the robot.
 
-use lbrgrasp_shared::dynamics::{gravity, mass_matrix, rnea};
+use lbrgrasp_shared::dynamics::{gravity, jacobian, mass_matrix, rnea};
+use nalgebra::Vector3;
 use lbrgrasp_shared::{JointVector, Model};
 
 /// Joint friction of the simulated arm, per joint.
@@ -98,6 +104,8 @@ pub struct Sim {
     pub time_ns: u64,
     /// Largest integration step, in s (≤ 1e-3 gives ≥ 1 kHz; default 1e-3).
     pub max_dt: f64,
+    /// A force pushing on the flange origin, in N in the base frame (zero: no contact).
+    pub contact_force: Vector3<f64>,
 }
 
 impl Sim {
@@ -117,6 +125,7 @@ impl Sim {
             qdd: JointVector::zeros(),
             time_ns: 0,
             max_dt: 1e-3,
+            contact_force: Vector3::zeros(),
         }
     }
 
@@ -170,7 +179,7 @@ impl Sim {
             let (tau_f, slope) = self.friction_and_slope(&v);
             let tau_motor = self.motor_torque(&q, &v, u);
             let bias = rnea(&self.true_model, &q, &v, &JointVector::zeros());
-            let force = tau_motor + tau_f - bias;
+            let force = tau_motor + tau_f - bias + self.contact_torque(&q);
             let mut a = m_true;
             for i in 0..7 {
                 a[(i, i)] += h * (u.damping[i] - slope[i]) + h * h * u.stiffness[i];
@@ -197,6 +206,15 @@ impl Sim {
         }
         self.time_ns += period_ns;
         torques
+    }
+
+    /// `τ_c = J_v(q)ᵀ F` of [`Sim::contact_force`] at `q`, N·m (zero without contact).
+    pub fn contact_torque(&self, q: &JointVector) -> JointVector {
+        if self.contact_force == Vector3::zeros() {
+            return JointVector::zeros();
+        }
+        let j = jacobian(&self.true_model, q);
+        j.fixed_rows::<3>(0).transpose() * self.contact_force
     }
 
     /// Stop the arm where it is (brakes after a safety stop): q̇ = q̈ = 0.
@@ -267,6 +285,34 @@ mod tests {
             s.step(1_000_000, &free(q0(), JointVector::zeros()));
         }
         assert!((s.q - q0()).norm() > 1e-3, "arm did not sag");
+    }
+
+    #[test]
+    fn a_push_on_the_flange_shows_as_minus_jt_f_and_moves_the_arm() {
+        let m = Model::iiwa14();
+        let mut s = Sim::new(m, m, Friction::none(), q0());
+        let f = Vector3::new(-40.0, 10.0, 0.0);
+        s.contact_force = f;
+        let expected = -(jacobian(&m, &q0()).fixed_rows::<3>(0).transpose() * f);
+        let t = s.step(1_000_000, &free(q0(), JointVector::zeros()));
+        assert!(
+            (t.external - expected).norm() < 1e-6 * expected.norm(),
+            "external {} vs −Jᵀ F {}",
+            t.external,
+            expected
+        );
+        let p0 = lbrgrasp_shared::dynamics::flange_pose(&m, &q0()).translation.vector;
+        for _ in 0..100 {
+            s.step(1_000_000, &free(q0(), JointVector::zeros()));
+        }
+        let p1 = lbrgrasp_shared::dynamics::flange_pose(&m, &s.q).translation.vector;
+        assert!(
+            (p1 - p0).dot(&f) > 0.0,
+            "the flange must give way along the push: moved {}",
+            p1 - p0
+        );
+        s.contact_force = Vector3::zeros();
+        assert_eq!(s.contact_torque(&s.q), JointVector::zeros());
     }
 
     #[test]

@@ -99,6 +99,10 @@ pub struct Supervisor {
     pub tracking_error_max: Option<f64>,
     /// Stale-input timeout in ms.
     pub stale_timeout_ms: Option<f64>,
+    /// Contact limits on the external-torque estimate in N·m.
+    pub external_torque_limit: Option<Joints>,
+    /// How long an external torque must stay over its limit, in ms.
+    pub external_torque_debounce_ms: Option<f64>,
 }
 
 /// `[segments]`.
@@ -198,6 +202,12 @@ impl File {
         }
         if let Some(v) = s.stale_timeout_ms {
             c.supervisor.stale_timeout_ns = ms_to_ns("supervisor.stale_timeout_ms", v)?;
+        }
+        if let Some(v) = s.external_torque_limit {
+            c.supervisor.external_torque_limit = v;
+        }
+        if let Some(v) = s.external_torque_debounce_ms {
+            c.supervisor.external_torque_debounce_s = v * 1e-3;
         }
         let g = &self.segments;
         if let Some(v) = g.qdd_max {
@@ -312,6 +322,16 @@ mod shipped_file {
         assert_eq!(
             s.controller.supervisor.stale_timeout_ns,
             d.supervisor.stale_timeout_ns
+        );
+        assert_eq!(
+            s.controller.supervisor.external_torque_limit,
+            d.supervisor.external_torque_limit
+        );
+        assert!(
+            (s.controller.supervisor.external_torque_debounce_s
+                - d.supervisor.external_torque_debounce_s)
+                .abs()
+                < 1e-15
         );
         assert_eq!(s.controller.max_clock_step_ns, d.max_clock_step_ns);
         assert_eq!(s.prefix, "lbrgrasp");

@@ -152,6 +152,9 @@ pub struct Summary {
     pub segments_in: u64,
     /// State samples published.
     pub states_out: u64,
+    /// Largest |τ_ext| per joint while commanding without a fault, N·m
+    /// ([`Controller::max_external_torque`](crate::cycle::Controller::max_external_torque)).
+    pub max_external_torque: [f64; 7],
 }
 
 impl Summary {
@@ -161,7 +164,7 @@ impl Summary {
         let mut out = format!(
             "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} non_finite_dropped={} \
              out_of_order_dropped={} timeouts={} late_wakeups={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
-             supervisor_flags={:#x} stopped_at_rest={}\n",
+             supervisor_flags={:#x} stopped_at_rest={} max_external_torque_nm={}\n",
             self.rt,
             self.received,
             self.sent,
@@ -178,11 +181,18 @@ impl Summary {
             s.rejections,
             s.last_rejection,
             s.supervisor_flags,
-            self.stopped_at_rest
+            self.stopped_at_rest,
+            joints_text(&self.max_external_torque)
         );
         out.push_str(&self.latency.report("latency recv->send"));
         out
     }
+}
+
+/// `[a,b,…]` with one decimal, no spaces (one whitespace-free summary field).
+fn joints_text(v: &[f64; 7]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.1}")).collect();
+    format!("[{}]", parts.join(","))
 }
 
 /// Runs the controller until SIGINT/SIGTERM (`stop` set) and the arm is at rest.
@@ -358,6 +368,7 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
                 stopped_at_rest: ctrl.is_at_rest(),
                 segments_in: 0,
                 states_out: 0,
+                max_external_torque: *ctrl.max_external_torque(),
             })
         })
         .map_err(|e| format!("spawn RT thread: {e}"))?;

@@ -28,6 +28,8 @@ pub struct SimRobot {
     pub mode: ClientCommandMode,
     pub receive_multiplier: u32,
     pub tau: [f64; 7],
+    /// `monitorData.externalTorque` to report (N·m); `None` leaves the field out.
+    pub external: Option<[f64; 7]>,
 }
 
 impl SimRobot {
@@ -45,6 +47,7 @@ impl SimRobot {
             mode: ClientCommandMode::Torque,
             receive_multiplier: 1,
             tau: [0.0; 7],
+            external: None,
         }
     }
 
@@ -67,6 +70,7 @@ impl SimRobot {
             }),
             ipo_position: commanding.then_some(self.ipo),
             client_command_mode: Some(self.mode),
+            external_torque: self.external,
             ..Monitoring::default()
         }
     }

@@ -126,6 +126,9 @@ pub enum Request {
         /// COM in the flange frame, m.
         com: [f64; 3],
     },
+    /// A force pushing on the flange origin (a person, an obstacle), in N in the base frame;
+    /// zero ends the contact. It shows in `externalTorque` as on the robot.
+    SetContactForce([f64; 3]),
     /// Replace the fault settings.
     SetFaults(crate::fault::FaultConfig),
     /// Release a safety stop: the arm holds where it stopped.
@@ -357,6 +360,9 @@ impl RobotCore {
             }
             Request::SetPayload { mass_kg, com } => {
                 self.sim.true_model = with_payload(&self.base_model, *mass_kg, *com);
+            }
+            Request::SetContactForce(f) => {
+                self.sim.contact_force = nalgebra::Vector3::from(*f);
             }
             Request::SetFaults(_) => {}
             Request::ClearSafetyStop => {

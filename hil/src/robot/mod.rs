@@ -185,6 +185,11 @@ impl MockRobotHandle {
         self.request(Request::SetPayload { mass_kg, com });
     }
 
+    /// Push on the flange with `force_n` (N, base frame) until called again with zeros.
+    pub fn set_contact_force(&self, force_n: [f64; 3]) {
+        self.request(Request::SetContactForce(force_n));
+    }
+
     /// Replace the link faults.
     pub fn set_faults(&self, f: crate::fault::FaultConfig) {
         self.request(Request::SetFaults(f));
