@@ -134,10 +134,7 @@ impl ControllerConfig {
                 reason: "must be finite and >= 0",
             });
         }
-        positive(
-            "supervisor.external_torque_limit",
-            &s.external_torque_limit,
-        )?;
+        positive("supervisor.external_torque_limit", &s.external_torque_limit)?;
         if !(s.external_torque_debounce_s.is_finite()
             && (0.0..=1.0).contains(&s.external_torque_debounce_s))
         {

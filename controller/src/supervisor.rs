@@ -11,7 +11,15 @@
 //! bound alone lets computed torque at ω = 25 rad/s push with about `M_22 ω² · 0.05 rad` ≈
 //! 100 N·m on A2 before it trips. Unmodelled payloads (a grasped tool the robot's load data
 //! does not include) also show in the estimate, so the limits must sit above the heaviest
-//! object's weight torque; the shipped ones were set from the campaign's largest estimate. The session leaving
+//! object's weight torque; the shipped ones were set from the campaign's largest estimate.
+//!
+//! The reaction to a contact (fault 108) is the same damped hold as for every other fault, at
+//! the pose where the contact was detected. A compliant reaction (re-anchoring the hold at the
+//! measured pose while the estimate stays over its limit: pure damping) was tried in the HIL
+//! rig and dropped: a push that lasts drives the light A3 past its velocity limit within
+//! 0.1 s (the robot's own safety stop), and an estimate that is wrong for good (a tool without
+//! load data) would let the arm sink under that tool's weight. The stiff hold keeps the arm
+//! where it was and yields only `τ_ext / (M ω²)` to a push. The session leaving
 //! COMMANDING_ACTIVE and stale FRI input are reported by the cycle. A **fault** latches: the
 //! controller switches to a damped hold (reference = the measured pose at the fault, zero
 //! velocity and acceleration; the law then gives `u = −K_v q̇ − K_d (q − q_hold)`), drops any

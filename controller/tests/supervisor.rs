@@ -209,7 +209,11 @@ fn contact_latches_108_after_the_debounce_and_holds() {
     assert!(c.joint_torque.is_some(), "still answers with a damped hold");
     assert_eq!(ctrl.reference().qd, [0.0; 7]);
     let s = good(&ctrl, 2);
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 100, "no new segment after a contact");
+    assert_eq!(
+        offer(&mut robot, &mut ctrl, &s),
+        100,
+        "no new segment after a contact"
+    );
     assert_eq!(ctrl.max_external_torque()[1], 35.0);
     // The next COMMANDING_WAIT re-arms it.
     robot.external = None;

@@ -83,6 +83,7 @@ pub fn trial_name(i: usize, object: ObjectKind, motion: MotionKind) -> String {
 pub fn summarise(r: &TrialResult) -> TrialSummary {
     let mut s = r.record.trial_summary();
     s.host_steal_ms = r.host_steal_ms;
+    s.max_external_torque_nm = r.max_external_torque_nm;
     if s.failure.is_none() && !r.succeeded() {
         s.failure = Some(if r.safety_stop {
             "safety stop of the robot".into()

@@ -242,6 +242,7 @@ impl RunRecord {
             max_tracking_error_rad: self.max_tracking_error_rad(),
             failure: self.outcome.failure.clone(),
             host_steal_ms: None,
+            max_external_torque_nm: None,
         }
     }
 }
@@ -274,6 +275,10 @@ pub struct TrialSummary {
     /// stale-input faults of a stalled VM.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host_steal_ms: Option<u64>,
+    /// The controller's largest |τ_ext| per joint in the trial, N·m (its contact check's
+    /// margin; absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_external_torque_nm: Option<[f64; 7]>,
 }
 
 impl TrialSummary {

@@ -28,8 +28,8 @@
 //! then shows `−τ_c` (KUKA's sign: measured minus model), as on the robot.
 
 use lbrgrasp_shared::dynamics::{gravity, jacobian, mass_matrix, rnea};
-use nalgebra::Vector3;
 use lbrgrasp_shared::{JointVector, Model};
+use nalgebra::Vector3;
 
 /// Joint friction of the simulated arm, per joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -301,11 +301,15 @@ mod tests {
             t.external,
             expected
         );
-        let p0 = lbrgrasp_shared::dynamics::flange_pose(&m, &q0()).translation.vector;
+        let p0 = lbrgrasp_shared::dynamics::flange_pose(&m, &q0())
+            .translation
+            .vector;
         for _ in 0..100 {
             s.step(1_000_000, &free(q0(), JointVector::zeros()));
         }
-        let p1 = lbrgrasp_shared::dynamics::flange_pose(&m, &s.q).translation.vector;
+        let p1 = lbrgrasp_shared::dynamics::flange_pose(&m, &s.q)
+            .translation
+            .vector;
         assert!(
             (p1 - p0).dot(&f) > 0.0,
             "the flange must give way along the push: moved {}",

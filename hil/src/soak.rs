@@ -193,7 +193,7 @@ pub fn write_trial_config(
 }
 
 /// Figures of the controller's exit summary (`lbr-controller summary:` on its stderr).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct ControllerExit {
     /// Datagrams that failed to decode.
     pub decode_errors: u64,
@@ -215,6 +215,9 @@ pub struct ControllerExit {
     /// Longest receive → send time of one cycle of its RT thread, in µs (0 if not reported). A
     /// value of tens of ms is the host holding the SCHED_FIFO thread off in mid-cycle.
     pub cycle_max_us: u64,
+    /// Largest |τ_ext| per joint while commanding without a fault, N·m (the contact check's
+    /// margin; absent from controllers before fault 108).
+    pub max_external_torque_nm: Option<[f64; 7]>,
 }
 
 impl ControllerExit {
@@ -255,7 +258,20 @@ pub fn parse_controller_exit(text: &str) -> Option<ControllerExit> {
             .and_then(|l| l.split_whitespace().find_map(|w| w.strip_prefix("max=")))
             .and_then(|v| v.trim_end_matches("us").parse::<f64>().ok())
             .map_or(0, |us| us.round() as u64),
+        max_external_torque_nm: field("max_external_torque_nm").and_then(parse_joints),
     })
+}
+
+/// `[a,b,c,d,e,f,g]` → seven numbers.
+fn parse_joints(v: &str) -> Option<[f64; 7]> {
+    let inner = v.strip_prefix('[')?.strip_suffix(']')?;
+    let mut out = [0.0; 7];
+    let mut n = 0;
+    for part in inner.split(',') {
+        *out.get_mut(n)? = part.trim().parse().ok()?;
+        n += 1;
+    }
+    (n == 7).then_some(out)
 }
 
 /// A crash of a rig child as the rig's exit events tell it (`<name>_exit` events); `None` when
@@ -794,7 +810,8 @@ mod tests {
         let text = "lbr-controller: up\nlbr-controller summary: rt ok\n  received=1000 sent=998 \
                     foreign_dropped=3 decode_errors=17 out_of_order_dropped=4 timeouts=2 segments_in=40 states_out=200 \
                     cycles=1000 active_segment=40 rejections=5 last_rejection=11 \
-                    supervisor_flags=0x0 stopped_at_rest=true\nlatency recv->send: n=62579 \
+                    supervisor_flags=0x0 stopped_at_rest=true \
+                    max_external_torque_nm=[1.5,12.0,0.3,4.2,0.0,1.1,0.1]\nlatency recv->send: n=62579 \
                     p50=25us p90=29us p99=51us p99.9=77us max=100176.5us\n";
         let c = parse_controller_exit(text).expect("summary");
         assert_eq!(
@@ -809,8 +826,12 @@ mod tests {
                 supervisor_flags: 0,
                 stopped_at_rest: true,
                 cycle_max_us: 100_177,
+                max_external_torque_nm: Some([1.5, 12.0, 0.3, 4.2, 0.0, 1.1, 0.1]),
             }
         );
+        assert_eq!(parse_joints("[1,2,3,4,5,6]"), None);
+        assert_eq!(parse_joints("[1,2,3,4,5,6,7,8]"), None);
+        assert_eq!(parse_joints("[1,2,x,4,5,6,7]"), None);
         assert_eq!(
             parse_controller_exit("lbr-controller: IPC thread panicked"),
             None
@@ -906,6 +927,7 @@ mod tests {
                 supervisor_flags: 0x4,
                 stopped_at_rest: true,
                 cycle_max_us: 30,
+                max_external_torque_nm: None,
             }),
             segments_rejected: 4,
             supervisor_during_run: stop.then(|| "fault flags 0x4".to_string()),

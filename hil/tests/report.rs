@@ -225,6 +225,7 @@ fn campaign_json_has_issue_7s_shape() {
         max_tracking_error_rad: 0.0125,
         failure: Some("grasp missed: relative speed 0.09 m/s".into()),
         host_steal_ms: Some(30),
+        max_external_torque_nm: None,
     };
     let c = CampaignSummary::from_trials(vec![ok.clone(), failed.clone(), ok.clone(), ok]);
     assert_eq!(c.success_rate, 0.75);

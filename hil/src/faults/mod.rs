@@ -509,6 +509,7 @@ pub fn judge(
     fig.insert("planner_exit".into(), json!(exit_detail(r, "planner")));
     fig.insert("report_written".into(), json!(r.report.is_some()));
     fig.insert("wall_s".into(), json!(round(r.wall_s, 1)));
+    fig.insert("host_steal_ms".into(), json!(r.host_steal_ms));
     figures.remove("item");
     for (k, v) in &base.figures {
         figures.insert(k.clone(), v.clone());

@@ -185,6 +185,10 @@ pub struct TrialResult {
     /// CPUs, /proc/stat), in ms; `None` where not readable. Hundreds of ms go with stalls of
     /// the real-time threads that no priority prevents (and with FRI session losses).
     pub host_steal_ms: Option<u64>,
+    /// The controller's largest |τ_ext| per joint while commanding without a fault (its exit
+    /// summary), N·m: how close the trial came to the contact limits. `None` if the controller
+    /// did not end with a summary.
+    pub max_external_torque_nm: Option<[f64; 7]>,
     /// Commanded torques as the mock robot received them (only with
     /// [`RigSetup::record_torque`]; all zero otherwise).
     pub torque: TorqueFigures,
@@ -921,6 +925,10 @@ pub fn run_trial_with(
         controller_cycle_max_ns: trial.controller_cycle_max_ns,
         controller_rejections: trial.controller_rejections,
         wall_s: wall.elapsed().as_secs_f64(),
+        max_external_torque_nm: std::fs::read_to_string(controller.stderr_path())
+            .ok()
+            .and_then(|t| crate::soak::parse_controller_exit(&t))
+            .and_then(|c| c.max_external_torque_nm),
         host_steal_ms: steal_at_start
             .zip(crate::soak::host_steal_ms())
             .map(|(a, b)| b.saturating_sub(a)),
