@@ -138,11 +138,12 @@ pub(super) fn all() -> Vec<Scenario> {
         Scenario {
             name: "contact",
             item: 11,
-            expected: "an upward push on the flange mid-approach, rising to 60 N in 0.3 s and back \
-                       within 1 s (the arm coming down on a hand): the controller's contact check latches \
-                       fault 108 before the push reaches 55 N, the arm holds, damped, and moves on into the push \
-                       by less than 1 cm after the fault; no safety stop, no session loss; the \
-                       task ends with the fault",
+            expected: "an upward push on the flange mid-approach, rising to 60 N in 0.3 s and \
+                       back within 1 s (the arm coming down on a hand): the controller's contact \
+                       check latches fault 108 before the push reaches 55 N; the arm holds, \
+                       damped, moves on into the push by less than 1 cm after the fault and \
+                       yields less than 5 cm to it; no safety stop, no session loss; the task \
+                       ends with the fault",
             run: contact,
         },
         Scenario {
@@ -1331,7 +1332,7 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
     let mut into_before_fault: f64 = 0.0;
     let mut into_after_fault: f64 = 0.0;
     let mut along_at_fault: Option<f64> = None;
-    let mut force_at_fault = 0.0;
+    let mut force_at_fault: Option<f64> = None;
     let mut hook = Hook::new(120.0, move |b: &mut Base, ctx| {
         let s = ctx.robot_state;
         match phase {
@@ -1370,9 +1371,6 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                     .clamp(0.0, 1.0);
                 let f = push * ramp;
                 ctx.robot.set_contact_force([f.x, f.y, f.z]);
-                if fault_after.is_none() {
-                    force_at_fault = ramp * CONTACT_FORCE_N;
-                }
                 // Along the push: negative = the arm moving on into whatever pushes.
                 let along = (flange(&s.q) - p0).dot(&dir);
                 match fault_after {
@@ -1385,6 +1383,9 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                 }
                 if fault_after.is_none() && b.controller_fault.is_some() {
                     fault_after = Some(ctx.t_s - t_push);
+                    // The push when the rig saw the fault (it reads controller states as they
+                    // come, every 5 ms): an upper bound of the push at the fault.
+                    force_at_fault = Some(ramp * CONTACT_FORCE_N);
                 }
                 if ctx.t_s >= t_push + CONTACT_S {
                     ctx.robot.set_contact_force([0.0; 3]);
@@ -1402,7 +1403,7 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                 );
                 b.fig("travel_into_push_after_fault_m", round(into_after_fault, 4));
                 b.fig("give_way_after_fault_m", round(give_way, 4));
-                b.fig("force_at_fault_n", round(force_at_fault, 1));
+                b.fig("force_at_fault_n", force_at_fault.map(|f| round(f, 1)));
                 b.fig(
                     "max_external_torque_nm_at_rest",
                     json!(s.external_torque.map(|x| round(x.abs(), 1))),
@@ -1412,23 +1413,33 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                 }
                 // 30 N·m on A2 at the flange's ~0.7 m reach is ~43 N; the 5 ms debounce and the
                 // rig's view of the controller state (5 ms) add a few N of the 200 N/s ramp.
-                if fault_after.is_none() || force_at_fault > CONTACT_DETECT_N {
+                if force_at_fault.is_none_or(|f| f > CONTACT_DETECT_N) {
                     b.problem(format!(
                         "no contact fault by {CONTACT_DETECT_N} N of push (fault after \
-                         {fault_after:?} s at {force_at_fault:.1} N)"
+                         {fault_after:?} s at {force_at_fault:?} N)"
+                    ));
+                }
+                // Once the fault latched, the damped hold must not drive the flange on into
+                // the push (braking from the approach speed aside: a few mm), and it must
+                // hold: yield no more than 5 cm to the 60 N.
+                if into_after_fault > 0.01 {
+                    b.problem(format!(
+                        "the flange moved on {into_after_fault:.3} m into the push after the \
+                         fault (bound 0.01 m)"
                     ));
                 }
                 if give_way > 0.05 {
                     b.problem(format!(
-                        "the flange gave way {give_way:.3} m (bound 0.05 m)"
+                        "the flange gave way {give_way:.3} m to the push (bound 0.05 m)"
                     ));
                 }
                 b.notes.push(format!(
                     "{CONTACT_FORCE_N:.0} N push at {t_push:.2} s for {CONTACT_S:.1} s: fault {} \
-                     after {} (push at {force_at_fault:.0} N); the flange moved {:.1} mm into \
+                     after {} (push at {} N); the flange moved {:.1} mm into \
                      the push before the fault, {:.1} mm after it, then gave way {:.1} mm",
                     code.map_or("none".into(), |c| c.to_string()),
                     fault_after.map_or("-".into(), |t| format!("{:.0} ms", t * 1e3)),
+                    force_at_fault.map_or("-".into(), |f| format!("{f:.0}")),
                     into_before_fault * 1e3,
                     into_after_fault * 1e3,
                     give_way * 1e3
