@@ -1,10 +1,11 @@
 //! The vision stand-in's seeded segmentation error on the full rig (issue 7: closed-loop
 //! replanning in every moving trial, each failure with its reason): with
 //! `vision.detection_failure_probability = 1` every pose of the trial is the blue block's moved
-//! by 3–8 cm. The planner must still follow the moving object and replan, every grasp closes
-//! next to the block (the block's tolerances, 15 mm across the jaws and about 22 mm along them,
-//! are below the smallest offset), and the trial ends in a named failure: no safety stop, no
-//! session loss, the seeded failure in the reason. Runtime ≈ 15 s after the release build.
+//! by 3–8 cm and turned by up to 0.6 rad (twice the shipped `segmentation_yaw_rad`, see below).
+//! The planner must still follow the moving object and replan, every grasp closes next to the
+//! block or turned against it (beyond the 0.2 rad yaw tolerance), and the trial ends in a named
+//! failure: no safety stop, no session loss, the seeded failure in the reason. Runtime ≈ 15 s
+//! after the release build.
 
 use std::process::Command;
 
@@ -30,9 +31,18 @@ fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
     let scene = std::fs::read_to_string(config.join("scene.toml")).expect("scene.toml");
     let from = "detection_failure_probability = 0.02";
     assert!(scene.contains(from), "scene.toml has no `{from}`");
+    // Twice the shipped yaw offset (±0.6 rad; seed 1 draws about −0.48): the position offset
+    // of seed 1 (33 mm) alone can lie along the jaws and within the block's tolerances (seen
+    // once: the fourth close grasped at 29 mm), but no close is within the 0.2 rad yaw
+    // tolerance of a pose 0.48 rad off. (A larger position offset instead moved the pre-grasp
+    // out of reach: "unreachable", not the misses this test is about.)
+    let yaw = "segmentation_yaw_rad = 0.3";
+    assert!(scene.contains(yaw), "scene.toml has no `{yaw}`");
     std::fs::write(
         config.join("scene.toml"),
-        scene.replace(from, "detection_failure_probability = 1.0"),
+        scene
+            .replace(from, "detection_failure_probability = 1.0")
+            .replace(yaw, "segmentation_yaw_rad = 0.6"),
     )
     .expect("write scene.toml");
 
