@@ -83,8 +83,9 @@ fn config_errors_are_refused_naming_the_key() {
     assert_eq!(s["name"], "config-errors");
     let cases = s["per_case"].as_object().expect("per_case");
     assert!(cases.len() >= 10, "{s}");
-    // Known gap (the planner's config loader, reported in an early session's notes; closed since): a negative
-    // `task.retarget_position_m` is accepted. Every other case must be refused naming its key.
+    // Once a known gap of the planner's config loader (a negative `task.retarget_position_m`
+    // was accepted; closed since, see `gap_closed` below). Every other case must be refused
+    // naming its key.
     const KNOWN_GAP: &str = "planner_negative_value";
     for (name, c) in cases.iter().filter(|(n, _)| n.as_str() != KNOWN_GAP) {
         assert!(
