@@ -651,13 +651,11 @@ pub fn run_soak(
             quality_window_ms: spec.quality_window_ms,
         };
         let mut sub = |line: &str| progress(&format!("  {line}"));
-        let steal_before = host_steal_ms();
         let r = rig::run_trial(&trial_paths, &t, stop, &mut sub)
             .map_err(|e| format!("soak trial {}: {e}", i + 1))?;
         let mut st = soak_trial(i, &name, faults, &r, &out_dir);
-        st.host_steal_ms = steal_before
-            .zip(host_steal_ms())
-            .map(|(a, b)| b.saturating_sub(a));
+        // The rig measured it over the trial.
+        st.host_steal_ms = r.host_steal_ms;
         progress(&format!(
             "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
              crash={} datagrams_rejected={} segments_rejected={} supervisor={} \

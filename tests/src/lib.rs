@@ -65,6 +65,21 @@ pub fn release_binaries() -> PathBuf {
     bin
 }
 
+/// Copies the shipped `config/*.toml` into `<dir>/config` (created) and returns that folder, for
+/// a test that runs the rig with one setting changed.
+pub fn config_copy(dir: &Path) -> PathBuf {
+    let config = dir.join("config");
+    std::fs::create_dir_all(&config).expect("test config folder");
+    for entry in std::fs::read_dir(repo_root().join("config")).expect("config folder") {
+        let path = entry.expect("config entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let name = path.file_name().expect("file name");
+            std::fs::copy(&path, config.join(name)).expect("copy config");
+        }
+    }
+    config
+}
+
 /// Hypervisor steal in one trial (ms) from which a session loss, a start-up that never reached
 /// COMMANDING_ACTIVE or a stale-input fault is put down to the host. On this kind of VM the
 /// rig measured 390–3780 ms of steal in single 20 s trials that lost their session; healthy

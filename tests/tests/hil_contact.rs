@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::Command;
 
 use lbrgrasp_tests::{
-    lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
+    config_copy, lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
 };
 
 fn contact(bin: &Path, config: &Path, out: &Path) -> (serde_json::Value, String) {
@@ -61,14 +61,7 @@ fn a_push_on_the_flange_latches_the_contact_fault_and_the_arm_holds() {
     assert_eq!(s["grasped"], false, "the task ends with the fault");
 
     // The same push with the check off: nothing stops the arm.
-    let config = dir.join("config-off");
-    std::fs::create_dir_all(&config).expect("test folder");
-    for entry in std::fs::read_dir(repo_root().join("config")).expect("config folder") {
-        let path = entry.expect("config entry").path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            std::fs::copy(&path, config.join(path.file_name().expect("name"))).expect("copy");
-        }
-    }
+    let config = config_copy(&dir.join("off-config"));
     let ctl = std::fs::read_to_string(config.join("controller.toml")).expect("controller.toml");
     let key = "external_torque_limit = [30.0, 30.0, 20.0, 20.0, 10.0, 10.0, 10.0]";
     assert!(ctl.contains(key), "controller.toml has no `{key}`");

@@ -10,7 +10,7 @@
 use std::process::Command;
 
 use lbrgrasp_tests::{
-    lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
+    config_copy, lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
 };
 
 #[test]
@@ -19,15 +19,7 @@ fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
     let dir = target_dir()
         .join("hil-e2e")
         .join(format!("segmentation-{}", std::process::id()));
-    let config = dir.join("config");
-    std::fs::create_dir_all(&config).expect("test folder");
-    for entry in std::fs::read_dir(repo_root().join("config")).expect("config folder") {
-        let path = entry.expect("config entry").path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            let name = path.file_name().expect("file name");
-            std::fs::copy(&path, config.join(name)).expect("copy config");
-        }
-    }
+    let config = config_copy(&dir);
     let scene = std::fs::read_to_string(config.join("scene.toml")).expect("scene.toml");
     let from = "detection_failure_probability = 0.02";
     assert!(scene.contains(from), "scene.toml has no `{from}`");

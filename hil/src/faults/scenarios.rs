@@ -1327,7 +1327,6 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
     let mut p0 = nalgebra::Vector3::zeros();
     let mut give_way: f64 = 0.0;
     let mut fault_after: Option<f64> = None;
-    let mut push = nalgebra::Vector3::zeros();
     let mut push_dir = nalgebra::Vector3::zeros();
     let mut into_before_fault: f64 = 0.0;
     let mut into_after_fault: f64 = 0.0;
@@ -1344,7 +1343,6 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                     * JointVector::from(s.qd);
                 let dir = nalgebra::Vector3::z();
                 let f = dir * CONTACT_FORCE_N;
-                push = f;
                 push_dir = dir;
                 b.injected = true;
                 t_push = ctx.t_s;
@@ -1369,7 +1367,7 @@ fn contact(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
                 let ramp = (since / CONTACT_RAMP_S)
                     .min((CONTACT_S - since) / CONTACT_RAMP_S)
                     .clamp(0.0, 1.0);
-                let f = push * ramp;
+                let f = dir * (CONTACT_FORCE_N * ramp);
                 ctx.robot.set_contact_force([f.x, f.y, f.z]);
                 // Along the push: negative = the arm moving on into whatever pushes.
                 let along = (flange(&s.q) - p0).dot(&dir);
