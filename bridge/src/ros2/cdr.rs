@@ -385,8 +385,8 @@ impl<'a> CdrReader<'a> {
     /// [`DecodeError::Truncated`], [`DecodeError::StringTooLong`], [`DecodeError::MissingNul`],
     /// [`DecodeError::InteriorNul`], [`DecodeError::BadUtf8`].
     pub fn string(&mut self) -> Result<String, DecodeError> {
-        let offset = self.pos;
         let len = self.u32()?;
+        let offset = self.pos - 4;
         if len == 0 {
             return Ok(String::new());
         }
@@ -422,8 +422,8 @@ impl<'a> CdrReader<'a> {
     /// [`DecodeError::Truncated`], [`DecodeError::SequenceTooLong`],
     /// [`DecodeError::SequenceExceedsPayload`].
     pub fn seq_len(&mut self, min_element_size: usize) -> Result<usize, DecodeError> {
-        let offset = self.pos;
         let len = self.u32()?;
+        let offset = self.pos - 4;
         if len > self.limits.max_sequence_len {
             return Err(DecodeError::SequenceTooLong {
                 offset,
