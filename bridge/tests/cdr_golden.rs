@@ -62,6 +62,12 @@ fn stamp() -> Time {
     Time { sec: 1, nanosec: 2 }
 }
 
+/// A header with stamp (1 s, 2 ns) and an empty frame id: sec, nanosec, length 1, NUL
+/// (13 bytes; what follows decides the padding).
+fn empty_header_bytes(g: Golden) -> Golden {
+    g.i32(1).u32(2).u32(1).raw(&[0])
+}
+
 #[test]
 fn time() {
     // 0: sec, 4: nanosec.
@@ -108,11 +114,7 @@ fn joint_state() {
     // 16: name count 1, 20: length 3, 24: "A1\0", 27: pad to 28,
     // 28: position count 1, 32: 1.0 (already 8-aligned), 40: velocity count 0,
     // 44: effort count 1, 48: -2.5, ends at 56.
-    let g = Golden::new()
-        .i32(1)
-        .u32(2)
-        .u32(1)
-        .raw(&[0])
+    let g = empty_header_bytes(Golden::new())
         .pad(3)
         .check(16)
         .u32(1)
@@ -250,6 +252,11 @@ fn object_hypothesis() {
     assert_golden(&msg, g);
 }
 
+/// The bounding box of these goldens: centre [`pose_bytes`], size (0.1, 0.2, 0.3); 80 bytes.
+fn bbox_bytes(g: Golden) -> Golden {
+    pose_bytes(g).f64(0.1).f64(0.2).f64(0.3)
+}
+
 fn zeros_f64(g: Golden, n: usize) -> Golden {
     (0..n).fold(g, |g, _| g.f64(0.0))
 }
@@ -276,11 +283,7 @@ fn object_hypothesis_with_pose() {
 #[test]
 fn bounding_box_3d() {
     // 0: centre pose, 56: size, ends at 80.
-    let g = pose_bytes(Golden::new())
-        .f64(0.1)
-        .f64(0.2)
-        .f64(0.3)
-        .check(80);
+    let g = bbox_bytes(Golden::new()).check(80);
     let msg = BoundingBox3D {
         center: pose(),
         size: Vector3 {
@@ -325,11 +328,7 @@ fn detection_3d() {
     // 0: sec, 4: nanosec, 8: frame_id length 1, 12: NUL, 13: pad to 16, 16: results count 1,
     // 20: class_id length 2, 24: "x\0", 26: pad to 32, 32: score, 40: pose, 96: covariance,
     // 384: bbox centre, 440: bbox size, 464: id length 3, 468: "t1\0", ends at 471.
-    let g = Golden::new()
-        .i32(1)
-        .u32(2)
-        .u32(1)
-        .raw(&[0])
+    let g = empty_header_bytes(Golden::new())
         .pad(3)
         .u32(1)
         .u32(2)
@@ -338,14 +337,7 @@ fn detection_3d() {
         .check(32)
         .f64(0.5);
     let g = zeros_f64(pose_bytes(g).check(96), 36).check(384);
-    let g = pose_bytes(g)
-        .f64(0.1)
-        .f64(0.2)
-        .f64(0.3)
-        .check(464)
-        .u32(3)
-        .raw(b"t1\0")
-        .check(471);
+    let g = bbox_bytes(g).check(464).u32(3).raw(b"t1\0").check(471);
     assert_golden(&detection(), g);
 }
 
@@ -360,22 +352,9 @@ fn detection_3d_array() {
         .u32(4)
         .raw(b"cam\0")
         .u32(1)
-        .check(20)
-        .i32(1)
-        .u32(2)
-        .u32(1)
-        .raw(&[0])
-        .pad(3)
-        .u32(0)
-        .check(40);
-    let g = pose_bytes(g)
-        .f64(0.1)
-        .f64(0.2)
-        .f64(0.3)
-        .check(120)
-        .u32(1)
-        .raw(&[0])
-        .check(125);
+        .check(20);
+    let g = empty_header_bytes(g).pad(3).u32(0).check(40);
+    let g = bbox_bytes(g).check(120).u32(1).raw(&[0]).check(125);
     let mut det = detection();
     det.results.clear();
     det.id.clear();

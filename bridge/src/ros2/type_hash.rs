@@ -142,6 +142,35 @@ pub struct Field {
     pub ty: FieldType,
 }
 
+impl Field {
+    /// `ValueType name`
+    #[must_use]
+    pub const fn single(name: &'static str, value: ValueType) -> Self {
+        Self {
+            name,
+            ty: FieldType::Single(value),
+        }
+    }
+
+    /// `ValueType[] name`
+    #[must_use]
+    pub const fn sequence(name: &'static str, value: ValueType) -> Self {
+        Self {
+            name,
+            ty: FieldType::Sequence(value),
+        }
+    }
+
+    /// `ValueType[len] name`
+    #[must_use]
+    pub const fn array(name: &'static str, value: ValueType, len: u64) -> Self {
+        Self {
+            name,
+            ty: FieldType::Array(value, len),
+        }
+    }
+}
+
 /// A message type's own field list (its "individual type description").
 #[derive(Debug)]
 pub struct TypeDescription {

@@ -1,7 +1,7 @@
 //! `builtin_interfaces/msg`.
 
 use crate::ros2::cdr::{CdrReader, CdrWriter, DecodeError};
-use crate::ros2::type_hash::{Field, FieldType, TypeDescription, ValueType};
+use crate::ros2::type_hash::{Field, TypeDescription, ValueType};
 
 use super::Message;
 
@@ -18,14 +18,8 @@ pub struct Time {
 pub static TIME: TypeDescription = TypeDescription {
     type_name: "builtin_interfaces/msg/Time",
     fields: &[
-        Field {
-            name: "sec",
-            ty: FieldType::Single(ValueType::Int32),
-        },
-        Field {
-            name: "nanosec",
-            ty: FieldType::Single(ValueType::Uint32),
-        },
+        Field::single("sec", ValueType::Int32),
+        Field::single("nanosec", ValueType::Uint32),
     ],
 };
 

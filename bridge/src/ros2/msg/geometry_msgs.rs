@@ -1,7 +1,7 @@
 //! `geometry_msgs/msg`.
 
 use crate::ros2::cdr::{CdrReader, CdrWriter, DecodeError};
-use crate::ros2::type_hash::{Field, FieldType, TypeDescription, ValueType};
+use crate::ros2::type_hash::{Field, TypeDescription, ValueType};
 
 use super::std_msgs::{Header, HEADER};
 use super::Message;
@@ -21,10 +21,7 @@ macro_rules! float64_message {
         #[doc = concat!("Type description of [`", stringify!($name), "`].")]
         pub static $desc: TypeDescription = TypeDescription {
             type_name: $type_name,
-            fields: &[$(Field {
-                name: stringify!($field),
-                ty: FieldType::Single(ValueType::Float64),
-            }),+],
+            fields: &[$(Field::single(stringify!($field), ValueType::Float64)),+],
         };
 
         impl Message for $name {
@@ -100,14 +97,8 @@ pub struct Pose {
 pub static POSE: TypeDescription = TypeDescription {
     type_name: "geometry_msgs/msg/Pose",
     fields: &[
-        Field {
-            name: "position",
-            ty: FieldType::Single(ValueType::Nested(&POINT)),
-        },
-        Field {
-            name: "orientation",
-            ty: FieldType::Single(ValueType::Nested(&QUATERNION)),
-        },
+        Field::single("position", ValueType::Nested(&POINT)),
+        Field::single("orientation", ValueType::Nested(&QUATERNION)),
     ],
 };
 
@@ -141,14 +132,8 @@ pub struct PoseStamped {
 pub static POSE_STAMPED: TypeDescription = TypeDescription {
     type_name: "geometry_msgs/msg/PoseStamped",
     fields: &[
-        Field {
-            name: "header",
-            ty: FieldType::Single(ValueType::Nested(&HEADER)),
-        },
-        Field {
-            name: "pose",
-            ty: FieldType::Single(ValueType::Nested(&POSE)),
-        },
+        Field::single("header", ValueType::Nested(&HEADER)),
+        Field::single("pose", ValueType::Nested(&POSE)),
     ],
 };
 
@@ -192,14 +177,8 @@ impl Default for PoseWithCovariance {
 pub static POSE_WITH_COVARIANCE: TypeDescription = TypeDescription {
     type_name: "geometry_msgs/msg/PoseWithCovariance",
     fields: &[
-        Field {
-            name: "pose",
-            ty: FieldType::Single(ValueType::Nested(&POSE)),
-        },
-        Field {
-            name: "covariance",
-            ty: FieldType::Array(ValueType::Float64, 36),
-        },
+        Field::single("pose", ValueType::Nested(&POSE)),
+        Field::array("covariance", ValueType::Float64, 36),
     ],
 };
 

@@ -1,7 +1,7 @@
 //! `sensor_msgs/msg`.
 
 use crate::ros2::cdr::{CdrReader, CdrWriter, DecodeError};
-use crate::ros2::type_hash::{Field, FieldType, TypeDescription, ValueType};
+use crate::ros2::type_hash::{Field, TypeDescription, ValueType};
 
 use super::std_msgs::{Header, HEADER};
 use super::Message;
@@ -26,26 +26,11 @@ pub struct JointState {
 pub static JOINT_STATE: TypeDescription = TypeDescription {
     type_name: "sensor_msgs/msg/JointState",
     fields: &[
-        Field {
-            name: "header",
-            ty: FieldType::Single(ValueType::Nested(&HEADER)),
-        },
-        Field {
-            name: "name",
-            ty: FieldType::Sequence(ValueType::String),
-        },
-        Field {
-            name: "position",
-            ty: FieldType::Sequence(ValueType::Float64),
-        },
-        Field {
-            name: "velocity",
-            ty: FieldType::Sequence(ValueType::Float64),
-        },
-        Field {
-            name: "effort",
-            ty: FieldType::Sequence(ValueType::Float64),
-        },
+        Field::single("header", ValueType::Nested(&HEADER)),
+        Field::sequence("name", ValueType::String),
+        Field::sequence("position", ValueType::Float64),
+        Field::sequence("velocity", ValueType::Float64),
+        Field::sequence("effort", ValueType::Float64),
     ],
 };
 

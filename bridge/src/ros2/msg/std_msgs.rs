@@ -1,7 +1,7 @@
 //! `std_msgs/msg`.
 
 use crate::ros2::cdr::{CdrReader, CdrWriter, DecodeError};
-use crate::ros2::type_hash::{Field, FieldType, TypeDescription, ValueType};
+use crate::ros2::type_hash::{Field, TypeDescription, ValueType};
 
 use super::builtin_interfaces::{Time, TIME};
 use super::Message;
@@ -19,14 +19,8 @@ pub struct Header {
 pub static HEADER: TypeDescription = TypeDescription {
     type_name: "std_msgs/msg/Header",
     fields: &[
-        Field {
-            name: "stamp",
-            ty: FieldType::Single(ValueType::Nested(&TIME)),
-        },
-        Field {
-            name: "frame_id",
-            ty: FieldType::Single(ValueType::String),
-        },
+        Field::single("stamp", ValueType::Nested(&TIME)),
+        Field::single("frame_id", ValueType::String),
     ],
 };
 
@@ -57,10 +51,7 @@ pub struct StringMsg {
 /// Type description of [`StringMsg`].
 pub static STRING: TypeDescription = TypeDescription {
     type_name: "std_msgs/msg/String",
-    fields: &[Field {
-        name: "data",
-        ty: FieldType::Single(ValueType::String),
-    }],
+    fields: &[Field::single("data", ValueType::String)],
 };
 
 impl Message for StringMsg {

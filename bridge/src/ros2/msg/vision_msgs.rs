@@ -2,7 +2,7 @@
 //! pipelines publish for detected objects.
 
 use crate::ros2::cdr::{CdrReader, CdrWriter, DecodeError};
-use crate::ros2::type_hash::{Field, FieldType, TypeDescription, ValueType};
+use crate::ros2::type_hash::{Field, TypeDescription, ValueType};
 
 use super::geometry_msgs::{
     Pose, PoseWithCovariance, Vector3, POSE, POSE_WITH_COVARIANCE, VECTOR3,
@@ -23,14 +23,8 @@ pub struct ObjectHypothesis {
 pub static OBJECT_HYPOTHESIS: TypeDescription = TypeDescription {
     type_name: "vision_msgs/msg/ObjectHypothesis",
     fields: &[
-        Field {
-            name: "class_id",
-            ty: FieldType::Single(ValueType::String),
-        },
-        Field {
-            name: "score",
-            ty: FieldType::Single(ValueType::Float64),
-        },
+        Field::single("class_id", ValueType::String),
+        Field::single("score", ValueType::Float64),
     ],
 };
 
@@ -64,14 +58,8 @@ pub struct ObjectHypothesisWithPose {
 pub static OBJECT_HYPOTHESIS_WITH_POSE: TypeDescription = TypeDescription {
     type_name: "vision_msgs/msg/ObjectHypothesisWithPose",
     fields: &[
-        Field {
-            name: "hypothesis",
-            ty: FieldType::Single(ValueType::Nested(&OBJECT_HYPOTHESIS)),
-        },
-        Field {
-            name: "pose",
-            ty: FieldType::Single(ValueType::Nested(&POSE_WITH_COVARIANCE)),
-        },
+        Field::single("hypothesis", ValueType::Nested(&OBJECT_HYPOTHESIS)),
+        Field::single("pose", ValueType::Nested(&POSE_WITH_COVARIANCE)),
     ],
 };
 
@@ -105,14 +93,8 @@ pub struct BoundingBox3D {
 pub static BOUNDING_BOX_3D: TypeDescription = TypeDescription {
     type_name: "vision_msgs/msg/BoundingBox3D",
     fields: &[
-        Field {
-            name: "center",
-            ty: FieldType::Single(ValueType::Nested(&POSE)),
-        },
-        Field {
-            name: "size",
-            ty: FieldType::Single(ValueType::Nested(&VECTOR3)),
-        },
+        Field::single("center", ValueType::Nested(&POSE)),
+        Field::single("size", ValueType::Nested(&VECTOR3)),
     ],
 };
 
@@ -150,22 +132,10 @@ pub struct Detection3D {
 pub static DETECTION_3D: TypeDescription = TypeDescription {
     type_name: "vision_msgs/msg/Detection3D",
     fields: &[
-        Field {
-            name: "header",
-            ty: FieldType::Single(ValueType::Nested(&HEADER)),
-        },
-        Field {
-            name: "results",
-            ty: FieldType::Sequence(ValueType::Nested(&OBJECT_HYPOTHESIS_WITH_POSE)),
-        },
-        Field {
-            name: "bbox",
-            ty: FieldType::Single(ValueType::Nested(&BOUNDING_BOX_3D)),
-        },
-        Field {
-            name: "id",
-            ty: FieldType::Single(ValueType::String),
-        },
+        Field::single("header", ValueType::Nested(&HEADER)),
+        Field::sequence("results", ValueType::Nested(&OBJECT_HYPOTHESIS_WITH_POSE)),
+        Field::single("bbox", ValueType::Nested(&BOUNDING_BOX_3D)),
+        Field::single("id", ValueType::String),
     ],
 };
 
@@ -203,14 +173,8 @@ pub struct Detection3DArray {
 pub static DETECTION_3D_ARRAY: TypeDescription = TypeDescription {
     type_name: "vision_msgs/msg/Detection3DArray",
     fields: &[
-        Field {
-            name: "header",
-            ty: FieldType::Single(ValueType::Nested(&HEADER)),
-        },
-        Field {
-            name: "detections",
-            ty: FieldType::Sequence(ValueType::Nested(&DETECTION_3D)),
-        },
+        Field::single("header", ValueType::Nested(&HEADER)),
+        Field::sequence("detections", ValueType::Nested(&DETECTION_3D)),
     ],
 };
 
