@@ -1,6 +1,7 @@
 //! The ROS 2 message types the bridge sends and receives, with their CDR encoding and their
-//! type descriptions (field lists as in the Jazzy `.msg` files: `builtin_interfaces` and
-//! `std_msgs` from rcl_interfaces / common_interfaces, `vision_msgs` 4.x).
+//! type descriptions (field lists as in the Jazzy `.msg` files: `builtin_interfaces` from
+//! rcl_interfaces; `std_msgs`, `sensor_msgs` and `geometry_msgs` from common_interfaces;
+//! `vision_msgs` 4.x).
 //!
 //! Every type implements [`Message`]: [`encode`] gives the full payload (encapsulation header
 //! first) and [`decode`] reads one back under [`Limits`], refusing trailing garbage.
