@@ -1,4 +1,3 @@
-#![allow(clippy::too_many_lines)] // each golden reads best as one offset-by-offset listing
 //! Golden CDR bytes for every message type, derived by hand.
 //!
 //! Each expected buffer is spelled out field by field with its offset counted from the first
