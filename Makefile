@@ -33,8 +33,9 @@ demo: setup
 	$(TARGET_DIR)/release/lbr-hil run --object "orange drill" --motion linear --seed 1 \
 		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release --config-dir config
 
-# The seed's 10 objects x 5 motions on the rig; issue 7's JSON in target/hil/campaign.json and,
-# with the per-trial reports, in target/hil/campaign-50/.
+# The seed's 10 objects x 5 motions on the rig. The campaign JSON (one object per trial, and the
+# success rate) goes to target/hil/campaign.json; the per-trial reports and the summary table
+# (campaign.md) to target/hil/campaign-50/.
 campaign: setup
 	$(CARGO) build --release $(RIG_BINS)
 	@mkdir -p target/hil
@@ -43,7 +44,7 @@ campaign: setup
 		--config-dir config > target/hil/campaign.json
 	@cat target/hil/campaign-50/campaign.md
 
-# Issue 8's fault scenarios on the full rig (real controller + planner processes, real UDP and
+# The fault scenarios on the full rig (real controller + planner processes, real UDP and
 # iceoryx2): per scenario survived/detail/figures in target/hil/faults.json, report folders in
 # target/hil/faults/. Exit status 1 if any scenario did not survive. FAULTS_ONLY="a b" runs some.
 FAULTS_ONLY ?=
@@ -80,7 +81,7 @@ bench: setup
 fuzz: setup
 	bash fuzz/run.sh
 
-# Issue 8's soak: grasp after grasp on the full rig (objects x motions as in the campaign) with
+# Soak: grasp after grasp on the full rig (objects x motions as in the campaign) with
 # faults drawn per trial (FRI loss 0-2 % each way, jitter <= 0.5 ms, vision outliers and dropout
 # bursts) for SOAK_MINUTES (default 30). Counts in target/hil/soak.json and
 # target/hil/soak-<SOAK_MINUTES>min/soak.txt; fails on any safety stop, FRI session loss or
