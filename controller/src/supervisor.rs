@@ -56,33 +56,8 @@ pub struct SupervisorConfig {
     pub external_torque_debounce_s: f64,
 }
 
-/// Bits of `supervisor_flags` in `controller/state`.
-pub mod flags {
-    /// A torque exceeded its limit (fault).
-    pub const TORQUE_LIMIT: u32 = 1 << 0;
-    /// The torque rate was clipped (warning).
-    pub const TORQUE_RATE: u32 = 1 << 1;
-    /// A position left the limits minus margin (fault).
-    pub const POSITION_MARGIN: u32 = 1 << 2;
-    /// A velocity exceeded its limit (fault).
-    pub const VELOCITY_LIMIT: u32 = 1 << 3;
-    /// Tracking error above the bound (fault).
-    pub const TRACKING_ERROR: u32 = 1 << 4;
-    /// NaN/Inf in a measurement, the reference or the torque (fault).
-    pub const NON_FINITE: u32 = 1 << 5;
-    /// No FRI input within the stale timeout, or a commanding message without measured
-    /// positions (fault).
-    pub const STALE_INPUT: u32 = 1 << 6;
-    /// The session left COMMANDING_ACTIVE (fault).
-    pub const SESSION_LEFT: u32 = 1 << 7;
-    /// A stop was requested (SIGINT/SIGTERM): damped hold, not a fault.
-    pub const STOPPING: u32 = 1 << 8;
-    /// The external-torque estimate stayed over its limit for the debounce time: contact or
-    /// collision (fault).
-    pub const EXTERNAL_TORQUE: u32 = 1 << 9;
-    /// Set while any fault is latched.
-    pub const FAULTED: u32 = 1 << 31;
-}
+/// Bits of `supervisor_flags` in `controller/state` (defined in `shared::msg`).
+pub use lbrgrasp_shared::msg::supervisor_flags as flags;
 
 /// A latched fault. Codes 101..=108, distinct from segment rejection codes (1..=13).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -3,28 +3,10 @@
 //! The robot is the clock. [`RobotClock`] advances with `monitorData.timestamp` of each FRI
 //! message (fri-protocol.md §2.4, §3 "Timestamps"); when the stamp is absent, goes backwards, or
 //! jumps by more than the configured bound, it advances by one `sendPeriod` instead and counts a
-//! jump. [`RobotTime`] is its own type so it cannot be mixed with host monotonic time.
+//! jump. [`RobotTime`] (from `shared::time`) is its own type so it cannot be mixed with host
+//! monotonic time.
 
-/// A point on the controller clock, in ns (starts at the robot's first time stamp, Unix epoch).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct RobotTime(u64);
-
-impl RobotTime {
-    /// From ns of the controller clock.
-    pub const fn from_nanos(ns: u64) -> Self {
-        Self(ns)
-    }
-
-    /// In ns of the controller clock.
-    pub const fn as_nanos(self) -> u64 {
-        self.0
-    }
-
-    /// `self − earlier` in s (0 if `earlier` is later).
-    pub fn seconds_since(self, earlier: RobotTime) -> f64 {
-        self.0.saturating_sub(earlier.0) as f64 * 1e-9
-    }
-}
+pub use lbrgrasp_shared::time::RobotTime;
 
 /// Fallback period when the robot does not send `sendPeriod`, in ns (1 ms).
 const DEFAULT_PERIOD_NS: u64 = 1_000_000;
@@ -56,7 +38,7 @@ impl RobotClock {
         };
         if !self.started {
             self.started = true;
-            self.now = RobotTime(stamp_ns.unwrap_or(0));
+            self.now = RobotTime::from_nanos(stamp_ns.unwrap_or(0));
         } else {
             let step = match (stamp_ns, self.last_stamp_ns) {
                 (Some(s), Some(l)) if s > l && s - l <= max_step_ns => s - l,
@@ -66,7 +48,7 @@ impl RobotClock {
                 }
                 _ => period,
             };
-            self.now = RobotTime(self.now.0.saturating_add(step));
+            self.now = self.now.saturating_add_nanos(step);
         }
         if stamp_ns.is_some() {
             self.last_stamp_ns = stamp_ns;

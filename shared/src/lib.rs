@@ -1,7 +1,12 @@
 //! lbrgrasp-shared: the pieces every process agrees on.
 //!
-//! `#![no_std]`, no `alloc`. The `std` feature adds the URDF loader; the `ipc` feature adds
-//! iceoryx2 `ZeroCopySend` for the IPC payloads.
+//! `#![no_std]`, no `alloc`: the robot model ([`model`]) and its dynamics, trajectory segments
+//! ([`traj`]), the FRI codec ([`fri`]), the IPC payloads ([`msg`]), the reasons for segment
+//! rejections and faults ([`reason`]), the two clocks ([`time`]) and a lock-free slot
+//! ([`slot`]). The `std` feature adds the URDF loader ([`urdf`]) with the embedded default
+//! model, the host clock reading and the controller's exit summary ([`summary`]); the `ipc`
+//! feature adds iceoryx2 `ZeroCopySend` for the IPC payloads and the node and service set-up
+//! ([`ipc`]).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![cfg_attr(
     not(test),
@@ -15,9 +20,15 @@
 
 pub mod dynamics;
 pub mod fri;
+#[cfg(feature = "ipc")]
+pub mod ipc;
 pub mod model;
 pub mod msg;
+pub mod reason;
 pub mod slot;
+#[cfg(feature = "std")]
+pub mod summary;
+pub mod time;
 pub mod traj;
 #[cfg(feature = "std")]
 pub mod urdf;

@@ -249,6 +249,39 @@ impl Model {
     }
 }
 
+/// The shipped URDF of the iiwa 14 (`models/iiwa14.urdf` of the repository), embedded in every
+/// binary so it works from any working directory.
+#[cfg(feature = "std")]
+pub const DEFAULT_URDF: &str = include_str!("../../models/iiwa14.urdf");
+
+/// Where [`DEFAULT_URDF`] comes from, for help texts.
+#[cfg(feature = "std")]
+pub const DEFAULT_URDF_SOURCE: &str = "models/iiwa14.urdf, embedded in the binary";
+
+/// The robot model from the embedded URDF (chain `lbr_link_0` → `lbr_link_ee`).
+#[cfg(feature = "std")]
+pub fn load_default() -> Result<Model, crate::urdf::UrdfError> {
+    crate::urdf::load_str(
+        DEFAULT_URDF,
+        crate::urdf::DEFAULT_BASE_LINK,
+        crate::urdf::DEFAULT_TIP_LINK,
+    )
+}
+
+/// The robot model from the URDF file `path` when one is given (it wins), else from the
+/// embedded default; chain `base_link` → `tip_link` either way.
+#[cfg(feature = "std")]
+pub fn load(
+    path: Option<&std::path::Path>,
+    base_link: &str,
+    tip_link: &str,
+) -> Result<Model, crate::urdf::UrdfError> {
+    match path {
+        Some(p) => crate::urdf::load_file(p, base_link, tip_link),
+        None => crate::urdf::load_str(DEFAULT_URDF, base_link, tip_link),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -287,5 +320,31 @@ mod tests {
         assert!((back.links[6].com - m.links[6].com).norm() < 1e-12);
         assert_eq!(m.with_payload(f64::NAN, c, i), m);
         assert_eq!(m.with_payload(-5.0, c, i), m);
+    }
+
+    #[cfg(feature = "std")]
+    #[test]
+    fn embedded_urdf_is_the_shipped_file() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf");
+        let from_file = crate::urdf::load_file(
+            file,
+            crate::urdf::DEFAULT_BASE_LINK,
+            crate::urdf::DEFAULT_TIP_LINK,
+        )
+        .unwrap();
+        assert_eq!(load_default().unwrap(), from_file);
+        let given = load(
+            Some(std::path::Path::new(file)),
+            crate::urdf::DEFAULT_BASE_LINK,
+            crate::urdf::DEFAULT_TIP_LINK,
+        )
+        .unwrap();
+        assert_eq!(given, from_file);
+        assert!(load(
+            Some(std::path::Path::new("no/such.urdf")),
+            crate::urdf::DEFAULT_BASE_LINK,
+            crate::urdf::DEFAULT_TIP_LINK
+        )
+        .is_err());
     }
 }

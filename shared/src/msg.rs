@@ -12,6 +12,7 @@
 //! (capacity `N - 1` bytes) so C and Python peers can read them as C strings.
 
 use crate::model::DOF;
+use crate::reason::Reason;
 use crate::traj::Segment;
 #[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
@@ -562,6 +563,125 @@ impl ControllerState {
         finite("tau", &self.tau)?;
         Ok(())
     }
+
+    /// True while the supervisor has a fault latched ([`supervisor_flags::FAULTED`]).
+    pub const fn is_faulted(&self) -> bool {
+        supervisor_flags::is_faulted(self.supervisor_flags)
+    }
+
+    /// True while the controller stops on request ([`supervisor_flags::STOPPING`]).
+    pub const fn is_stopping(&self) -> bool {
+        self.has_flag(supervisor_flags::STOPPING)
+    }
+
+    /// True if any bit of `flag` (a [`supervisor_flags`] constant) is set.
+    pub const fn has_flag(&self, flag: u32) -> bool {
+        self.supervisor_flags & flag != 0
+    }
+
+    /// Wire code of the latched fault (bits 16..24 of `supervisor_flags`), `None` when healthy.
+    pub const fn fault_code(&self) -> Option<u16> {
+        supervisor_flags::fault_code(self.supervisor_flags)
+    }
+
+    /// The latched fault, `None` when healthy (or for a code this build does not know).
+    pub fn fault_reason(&self) -> Option<Reason> {
+        supervisor_flags::fault_reason(self.supervisor_flags)
+    }
+
+    /// The reason of the last segment rejection, `None` if there was none (code 0).
+    pub fn last_rejection_reason(&self) -> Option<Reason> {
+        Reason::from_wire(self.last_rejection)
+    }
+}
+
+/// Bits of `supervisor_flags` in `controller/state` (and of the exit summary's
+/// `supervisor_flags`): fault and warning bits 0..10, the latched fault's [`Reason`] code in
+/// bits 16..24, and [`FAULTED`] while a fault is latched. Encode with [`word`], decode with
+/// [`is_faulted`], [`fault_code`], [`fault_reason`] and [`names`].
+pub mod supervisor_flags {
+    use crate::reason::Reason;
+
+    /// A torque exceeded its limit (fault).
+    pub const TORQUE_LIMIT: u32 = 1 << 0;
+    /// The torque rate was clipped (warning).
+    pub const TORQUE_RATE: u32 = 1 << 1;
+    /// A position left the limits minus margin (fault).
+    pub const POSITION_MARGIN: u32 = 1 << 2;
+    /// A velocity exceeded its limit (fault).
+    pub const VELOCITY_LIMIT: u32 = 1 << 3;
+    /// Tracking error above the bound (fault).
+    pub const TRACKING_ERROR: u32 = 1 << 4;
+    /// NaN/Inf in a measurement, the reference or the torque (fault).
+    pub const NON_FINITE: u32 = 1 << 5;
+    /// No FRI input within the stale timeout, or a commanding message without measured
+    /// positions (fault).
+    pub const STALE_INPUT: u32 = 1 << 6;
+    /// The session left COMMANDING_ACTIVE (fault).
+    pub const SESSION_LEFT: u32 = 1 << 7;
+    /// A stop was requested (SIGINT/SIGTERM): damped hold, not a fault.
+    pub const STOPPING: u32 = 1 << 8;
+    /// The external-torque estimate stayed over its limit for the debounce time: contact or
+    /// collision (fault).
+    pub const EXTERNAL_TORQUE: u32 = 1 << 9;
+    /// Set while any fault is latched.
+    pub const FAULTED: u32 = 1 << 31;
+    /// Position of the latched fault's code in the word.
+    pub const FAULT_CODE_SHIFT: u32 = 16;
+    /// Mask of the latched fault's code in the word (8 bits).
+    pub const FAULT_CODE_MASK: u32 = 0xFF << FAULT_CODE_SHIFT;
+
+    /// Every flag bit with its name in plain words, in bit order.
+    pub const NAMES: [(u32, &str); 11] = [
+        (TORQUE_LIMIT, "torque limit"),
+        (TORQUE_RATE, "torque rate clipped"),
+        (POSITION_MARGIN, "position margin"),
+        (VELOCITY_LIMIT, "velocity limit"),
+        (TRACKING_ERROR, "tracking error"),
+        (NON_FINITE, "non-finite value"),
+        (STALE_INPUT, "stale input"),
+        (SESSION_LEFT, "session left commanding"),
+        (STOPPING, "stopping"),
+        (EXTERNAL_TORQUE, "external torque"),
+        (FAULTED, "faulted"),
+    ];
+
+    /// The published word: the flag bits `flags` (any code bits in it are dropped) with the
+    /// code of `fault` in bits 16..24 (0 = none).
+    pub const fn word(flags: u32, fault: Option<Reason>) -> u32 {
+        let code = match fault {
+            Some(r) => r.code() as u32,
+            None => 0,
+        };
+        (flags & !FAULT_CODE_MASK) | ((code << FAULT_CODE_SHIFT) & FAULT_CODE_MASK)
+    }
+
+    /// True while a fault is latched.
+    pub const fn is_faulted(word: u32) -> bool {
+        word & FAULTED != 0
+    }
+
+    /// Code of the latched fault, `None` when no fault is latched.
+    pub const fn fault_code(word: u32) -> Option<u16> {
+        if is_faulted(word) {
+            Some(((word & FAULT_CODE_MASK) >> FAULT_CODE_SHIFT) as u16)
+        } else {
+            None
+        }
+    }
+
+    /// The latched fault, `None` when healthy or for an unknown code.
+    pub fn fault_reason(word: u32) -> Option<Reason> {
+        fault_code(word).and_then(Reason::from_code)
+    }
+
+    /// Names of the flag bits set in `word`, in bit order.
+    pub fn names(word: u32) -> impl Iterator<Item = &'static str> {
+        NAMES
+            .into_iter()
+            .filter(move |(bit, _)| word & bit != 0)
+            .map(|(_, name)| name)
+    }
 }
 
 /// `gripper/command`: open or close the gripper.
@@ -764,3 +884,44 @@ pub const SERVICE_GRIPPER_COMMAND: ServiceSpec = ServiceSpec {
     max_subscribers: 4,
     safe_overflow: true,
 };
+
+#[cfg(test)]
+mod tests {
+    use super::supervisor_flags::{self as flags, word};
+    use super::*;
+
+    #[test]
+    fn supervisor_word_round_trips_the_fault() {
+        let w = word(
+            flags::TRACKING_ERROR | flags::FAULTED,
+            Some(Reason::TrackingError),
+        );
+        assert_eq!(w, (1 << 31) | (1 << 4) | (104 << 16));
+        let s = ControllerState {
+            supervisor_flags: w,
+            last_rejection: 11,
+            ..ControllerState::default()
+        };
+        assert!(s.is_faulted() && !s.is_stopping());
+        assert!(s.has_flag(flags::TRACKING_ERROR));
+        assert_eq!(s.fault_code(), Some(104));
+        assert_eq!(s.fault_reason(), Some(Reason::TrackingError));
+        assert_eq!(s.last_rejection_reason(), Some(Reason::SegmentLate));
+        let names: Vec<&str> = flags::names(w).collect();
+        assert_eq!(names, ["tracking error", "faulted"]);
+        // Code bits in the flags are replaced, not or-ed.
+        assert_eq!(word(flags::FAULT_CODE_MASK, None), 0);
+    }
+
+    #[test]
+    fn a_healthy_state_has_no_fault() {
+        let s = ControllerState {
+            supervisor_flags: flags::STOPPING | flags::TORQUE_RATE,
+            ..ControllerState::default()
+        };
+        assert!(!s.is_faulted() && s.is_stopping());
+        assert_eq!(s.fault_code(), None);
+        assert_eq!(s.fault_reason(), None);
+        assert_eq!(s.last_rejection_reason(), None);
+    }
+}

@@ -17,6 +17,7 @@
 //! `#[repr(C)]`, fixed size and pointer-free so it can cross iceoryx2 as-is.
 
 use crate::model::DOF;
+use crate::reason::Reason;
 
 /// Capacity in samples of one segment (N_max = 20 needs 21; headroom for finer steps).
 pub const SEGMENT_CAPACITY: usize = 32;
@@ -72,8 +73,8 @@ impl Default for Segment {
     }
 }
 
-/// Why a segment was refused. Each variant has a stable reason code ([`SegmentError::code`]) that
-/// is reported in `controller/state`.
+/// Why a segment was refused. Each variant maps to a wire-stable [`Reason`]
+/// ([`SegmentError::reason`]) that is reported in `controller/state`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SegmentError {
     /// `id == 0` (code 1).
@@ -126,23 +127,34 @@ pub enum SegmentError {
 }
 
 impl SegmentError {
-    /// Stable reason code (1..=13) for reporting.
-    pub const fn code(&self) -> u16 {
+    /// The wire-stable reason of this rejection.
+    pub const fn reason(&self) -> Reason {
         match self {
-            Self::ZeroId => 1,
-            Self::BadCount => 2,
-            Self::BadStep => 3,
-            Self::NonFinite { .. } => 4,
-            Self::PositionLimit { .. } => 5,
-            Self::VelocityLimit { .. } => 6,
-            Self::AccelerationLimit { .. } => 7,
-            Self::NotAtRest => 8,
-            Self::Inconsistent { .. } => 9,
-            Self::OutOfOrder => 10,
-            Self::Late => 11,
-            Self::Discontinuous => 12,
-            Self::Reserved => 13,
+            Self::ZeroId => Reason::SegmentZeroId,
+            Self::BadCount => Reason::SegmentBadCount,
+            Self::BadStep => Reason::SegmentBadStep,
+            Self::NonFinite { .. } => Reason::SegmentNonFinite,
+            Self::PositionLimit { .. } => Reason::SegmentPositionLimit,
+            Self::VelocityLimit { .. } => Reason::SegmentVelocityLimit,
+            Self::AccelerationLimit { .. } => Reason::SegmentAccelerationLimit,
+            Self::NotAtRest => Reason::SegmentNotAtRest,
+            Self::Inconsistent { .. } => Reason::SegmentInconsistent,
+            Self::OutOfOrder => Reason::SegmentOutOfOrder,
+            Self::Late => Reason::SegmentLate,
+            Self::Discontinuous => Reason::SegmentDiscontinuous,
+            Self::Reserved => Reason::SegmentReserved,
         }
+    }
+
+    /// Stable reason code (1..=13) for reporting: `self.reason().code()`.
+    pub const fn code(&self) -> u16 {
+        self.reason().code()
+    }
+}
+
+impl From<SegmentError> for Reason {
+    fn from(e: SegmentError) -> Reason {
+        e.reason()
     }
 }
 
