@@ -53,6 +53,9 @@ impl core::fmt::Display for ConfigError {
     }
 }
 
+#[cfg(feature = "std")]
+impl std::error::Error for ConfigError {}
+
 fn positive(field: &'static str, xs: &[f64]) -> Result<(), ConfigError> {
     if xs.iter().all(|x| x.is_finite() && *x > 0.0) {
         Ok(())

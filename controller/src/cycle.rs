@@ -24,7 +24,8 @@ use crate::Joints;
 use lbrgrasp_shared::fri::{
     decode_monitoring, encode_command, ClientCommandMode, FriError, Monitoring, SessionState,
 };
-use lbrgrasp_shared::msg::ControllerState;
+use lbrgrasp_shared::msg::{supervisor_flags, ControllerState};
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::{Reference, Segment};
 use lbrgrasp_shared::Model;
 
@@ -49,13 +50,23 @@ pub enum CycleError {
 pub const REORDER_WINDOW: u32 = 1000;
 
 impl CycleError {
-    /// Reason code: the FRI codec's code (+1000 for encode errors).
+    /// The wire-stable reason of a dropped datagram; `None` for codec errors (they carry the
+    /// FRI codec's own code, see [`code`](Self::code)).
+    pub const fn reason(&self) -> Option<Reason> {
+        match self {
+            Self::Decode(_) | Self::Encode(_) => None,
+            Self::NonFinite => Some(Reason::NonFiniteDatagram),
+            Self::OutOfOrder => Some(Reason::OutOfOrderDatagram),
+        }
+    }
+
+    /// Numeric code: the FRI codec's code (+1000 for encode errors), else the [`Reason`] code.
     pub fn code(&self) -> u16 {
         match self {
             Self::Decode(e) => e.code(),
             Self::Encode(e) => e.code().saturating_add(1000),
-            Self::NonFinite => 2000,
-            Self::OutOfOrder => 2001,
+            Self::NonFinite => Reason::NonFiniteDatagram.code(),
+            Self::OutOfOrder => Reason::OutOfOrderDatagram.code(),
         }
     }
 }
@@ -159,6 +170,37 @@ impl Controller {
         segment: Option<&Segment>,
         tx: &mut [u8],
     ) -> Result<Option<usize>, CycleError> {
+        let (now, dt_s) = self.advance_clock(m);
+        let prev = self.client.observe(m.session_state);
+        let new = m.session_state;
+        let (measured, qd, ipo) = self.measure(m, now);
+        self.follow_session(prev, new, now, &ipo);
+        if let Some(seg) = segment {
+            self.offer(seg, new, now);
+        }
+        let sp = if new == SessionState::CommandingActive {
+            self.command(m, now, dt_s, measured.is_some(), &qd)
+        } else {
+            self.last_reference = Reference {
+                q: ipo,
+                ..Reference::default()
+            };
+            Setpoint {
+                position: ipo,
+                torque: [0.0; 7],
+            }
+        };
+        self.last_command_torque = sp.torque;
+        // In COMMANDING_WAIT the reply mirrors the ipo position: the origin of the first
+        // COMMANDING_ACTIVE step.
+        self.last_command_position = sp.position;
+        let reply = self.reply(m, &sp, tx)?;
+        self.fill_state(m, now, &qd);
+        Ok(reply)
+    }
+
+    /// Advances the robot clock for `m`; returns the time and the cycle length in s.
+    fn advance_clock(&mut self, m: &Monitoring) -> (RobotTime, f64) {
         let now = self.clock.update(
             m.timestamp.map(|t| t.as_nanos()),
             m.send_period_ms,
@@ -166,9 +208,12 @@ impl Controller {
         );
         let dt_s = self.last_t.map_or(1e-3, |t| now.seconds_since(t));
         self.last_t = Some(now);
-        let prev = self.client.observe(m.session_state);
-        let new = m.session_state;
+        (now, dt_s)
+    }
 
+    /// Takes the measured pose (if present and finite) and updates the velocity estimate;
+    /// returns the measurement, the velocity estimate and the ipo position (or its stand-in).
+    fn measure(&mut self, m: &Monitoring, now: RobotTime) -> (Option<Joints>, Joints, Joints) {
         let measured = m
             .measured_position
             .filter(|q| q.iter().all(|x| x.is_finite()));
@@ -180,7 +225,18 @@ impl Controller {
             None => self.velocity.get(),
         };
         let ipo = m.ipo_position.or(measured).unwrap_or(self.q);
+        (measured, qd, ipo)
+    }
 
+    /// Session transitions: entering commanding re-arms, COMMANDING_WAIT holds at the ipo
+    /// position, leaving COMMANDING_ACTIVE latches [`Fault::SessionLeft`].
+    fn follow_session(
+        &mut self,
+        prev: SessionState,
+        new: SessionState,
+        now: RobotTime,
+        ipo: &Joints,
+    ) {
         let commanding = matches!(
             new,
             SessionState::CommandingWait | SessionState::CommandingActive
@@ -197,92 +253,103 @@ impl Controller {
         }
         if new == SessionState::CommandingWait {
             // Hold where commanding begins: the robot's interpolator position, exactly.
-            self.refs.hold_at(now, &ipo);
+            self.refs.hold_at(now, ipo);
             self.supervisor.reset_rate([0.0; 7]);
         }
         if prev == SessionState::CommandingActive && new != prev {
             self.supervisor.trip(Fault::SessionLeft);
             self.refs.hold_at(now, &self.q);
         }
+    }
 
-        if let Some(seg) = segment {
-            // Only in COMMANDING_ACTIVE: during WAIT the hold follows the ipo position every
-            // cycle, so a segment spliced onto it could be invalidated before it starts.
-            let accepting = new == SessionState::CommandingActive
-                && self.supervisor.fault().is_none()
-                && !self.stopping;
-            let _ = self.refs.offer(seg, now, accepting);
+    /// Offers a newly arrived segment (a rejection is counted by the reference manager).
+    fn offer(&mut self, seg: &Segment, new: SessionState, now: RobotTime) {
+        // Only in COMMANDING_ACTIVE: during WAIT the hold follows the ipo position every
+        // cycle, so a segment spliced onto it could be invalidated before it starts.
+        let accepting = new == SessionState::CommandingActive
+            && self.supervisor.fault().is_none()
+            && !self.stopping;
+        let _ = self.refs.offer(seg, now, accepting);
+    }
+
+    /// COMMANDING_ACTIVE: reference, supervisor checks, computed torque and the slew-limited
+    /// joint position.
+    fn command(
+        &mut self,
+        m: &Monitoring,
+        now: RobotTime,
+        dt_s: f64,
+        measured: bool,
+        qd: &Joints,
+    ) -> Setpoint {
+        if !measured {
+            self.trip_and_hold(Fault::StaleInput, now);
         }
-
-        let mut sp = Setpoint {
-            position: ipo,
-            torque: [0.0; 7],
-        };
-        if new == SessionState::CommandingActive {
-            if measured.is_none() {
-                self.trip_and_hold(Fault::StaleInput, now);
-            }
-            let mut r = self.refs.reference(now);
-            let healthy = self.supervisor.fault().is_none();
-            let tracking = healthy && !self.stopping;
-            let mut found = self.supervisor.check_state(&self.q, &qd, &r.q, tracking);
-            if let (true, Some(ext)) = (healthy, &m.external_torque) {
-                for (mx, t) in self.max_external_torque.iter_mut().zip(ext.iter()) {
-                    *mx = mx.max(t.abs());
-                }
-                let contact = self.supervisor.check_external(ext, dt_s);
-                found = found.or(contact);
-            }
-            // Re-anchor the hold only when the fault is new; a persisting violation must not
-            // drag the hold pose along with the arm.
-            if found.is_some() && healthy {
+        let mut r = self.supervise(m, now, dt_s, qd);
+        let mut torque = [0.0; 7];
+        if m.client_command_mode == Some(ClientCommandMode::Torque) {
+            let mut tau = self.law.torque(&self.q, qd, &r);
+            if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
                 self.refs.hold_at(now, &self.q);
                 r = self.refs.reference(now);
+                tau = self.law.torque(&self.q, qd, &r);
+                let _ = self.supervisor.filter_torque(&mut tau, dt_s);
             }
-            let torque_mode = m.client_command_mode == Some(ClientCommandMode::Torque);
-            if torque_mode {
-                let mut tau = self.law.torque(&self.q, &qd, &r);
-                if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
-                    self.refs.hold_at(now, &self.q);
-                    r = self.refs.reference(now);
-                    tau = self.law.torque(&self.q, &qd, &r);
-                    let _ = self.supervisor.filter_torque(&mut tau, dt_s);
-                }
-                sp.torque = tau;
-            }
-            // The joint position goes to the robot, which checks every step against its
-            // velocity limits and ends commanding on a jump (fri-protocol.md §8 mock 4;
-            // lbr_fri_ros2's CommandGuard). A re-anchored hold (a fault, a stop) moves the
-            // reference to the measured pose at once; the position sent follows it at no more
-            // than v_max per send period, the torque law still uses the hold itself.
-            let step_s = f64::from(m.send_period_ms.max(1)) * 1e-3;
-            sp.position = slew(
-                &self.last_command_position,
-                &r.q,
-                &self.cfg.supervisor.velocity_limit,
-                step_s,
-            );
-            self.last_reference = r;
-        } else {
-            self.last_reference = Reference {
-                q: ipo,
-                ..Reference::default()
-            };
+            torque = tau;
         }
-        self.last_command_torque = sp.torque;
-        // In COMMANDING_WAIT the reply mirrors the ipo position: the origin of the first
-        // COMMANDING_ACTIVE step.
-        self.last_command_position = sp.position;
+        // The joint position goes to the robot, which checks every step against its
+        // velocity limits and ends commanding on a jump (fri-protocol.md §8 mock 4;
+        // lbr_fri_ros2's CommandGuard). A re-anchored hold (a fault, a stop) moves the
+        // reference to the measured pose at once; the position sent follows it at no more
+        // than v_max per send period, the torque law still uses the hold itself.
+        let step_s = f64::from(m.send_period_ms.max(1)) * 1e-3;
+        let position = slew(
+            &self.last_command_position,
+            &r.q,
+            &self.cfg.supervisor.velocity_limit,
+            step_s,
+        );
+        self.last_reference = r;
+        Setpoint { position, torque }
+    }
 
-        let mut reply = None;
-        if new != SessionState::Idle && self.client.due(m.receive_multiplier) {
-            if let Some(c) = self.client.command(m, &sp) {
+    /// The reference at `now` after the state and contact checks (re-anchored at the measured
+    /// pose when they latch a new fault).
+    fn supervise(&mut self, m: &Monitoring, now: RobotTime, dt_s: f64, qd: &Joints) -> Reference {
+        let mut r = self.refs.reference(now);
+        let healthy = self.supervisor.fault().is_none();
+        let tracking = healthy && !self.stopping;
+        let mut found = self.supervisor.check_state(&self.q, qd, &r.q, tracking);
+        if let (true, Some(ext)) = (healthy, &m.external_torque) {
+            for (mx, t) in self.max_external_torque.iter_mut().zip(ext.iter()) {
+                *mx = mx.max(t.abs());
+            }
+            let contact = self.supervisor.check_external(ext, dt_s);
+            found = found.or(contact);
+        }
+        // Re-anchor the hold only when the fault is new; a persisting violation must not
+        // drag the hold pose along with the arm.
+        if found.is_some() && healthy {
+            self.refs.hold_at(now, &self.q);
+            r = self.refs.reference(now);
+        }
+        r
+    }
+
+    /// Encodes the reply when one is due (not in IDLE, every `receiveMultiplier`-th message).
+    fn reply(
+        &mut self,
+        m: &Monitoring,
+        sp: &Setpoint,
+        tx: &mut [u8],
+    ) -> Result<Option<usize>, CycleError> {
+        if m.session_state != SessionState::Idle && self.client.due(m.receive_multiplier) {
+            if let Some(c) = self.client.command(m, sp) {
                 let n = encode_command(&c, tx).map_err(CycleError::Encode)?;
-                reply = Some(n);
+                return Ok(Some(n));
             }
         }
-        self.fill_state(m, now, &qd);
-        Ok(reply)
+        Ok(None)
     }
 
     fn trip_and_hold(&mut self, f: Fault, now: RobotTime) {
@@ -305,16 +372,16 @@ impl Controller {
         s.active_segment_id = self.refs.active_id();
         s.pending_segment_id = self.refs.pending_id();
         s.rejections = self.refs.rejections();
-        s.last_rejection = u32::from(self.refs.last_rejection());
+        s.last_rejection = u32::from(self.refs.last_rejection().map_or(0, Reason::code));
         s.supervisor_flags = word;
         s.cycles += 1;
     }
 
     /// `supervisor_flags` as published: the [`flags`] bits, with the latched fault's reason code
-    /// in bits 16..24 (0 = none).
+    /// in bits 16..24 (0 = none); see [`supervisor_flags::word`].
     pub fn supervisor_word(&self) -> u32 {
-        let code = self.supervisor.fault().map_or(0, |f| u32::from(f.code()));
-        (self.supervisor.flags() & !(0xFF << 16)) | ((code & 0xFF) << 16)
+        let fault = self.supervisor.fault().map(|f| f.reason());
+        supervisor_flags::word(self.supervisor.flags(), fault)
     }
 
     /// Called by the RT loop when no datagram arrived for `supervisor.stale_timeout_ns`: latches

@@ -1,7 +1,7 @@
 //! `lbr-controller`: argument parsing and wiring only; the logic lives in the library
 //! (`lbrgrasp_controller::host` for the host side, the no_std core for the cycle).
 use clap::Parser;
-use lbrgrasp_controller::host::config::File;
+use lbrgrasp_controller::host::config::{File, DEFAULT_CONFIG_SOURCE};
 use lbrgrasp_controller::host::rt::RtMode;
 use lbrgrasp_controller::host::run::{run, Options};
 use lbrgrasp_shared::Model;
@@ -11,8 +11,14 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 /// Hard-real-time FRI computed-torque controller for the KUKA LBR iiwa 14 R820.
+///
+/// Answers the robot's FRI messages with computed torque along the trajectory segments the
+/// planner publishes, and publishes its state. Runs from any directory: the robot model is
+/// built in (the iiwa 14 R820 kinematics, inertials and datasheet limits) and the default
+/// configuration is embedded. On SIGINT/SIGTERM it holds the arm, waits for rest and prints
+/// its exit summary as one JSON line on stderr.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(version, after_help = DEFAULTS_HELP)]
 struct Args {
     /// The robot controller's address (KONI), e.g. 192.170.10.2:30200; replies go to the sender
     /// of the last datagram; datagrams from any other address are dropped and counted.
@@ -33,9 +39,10 @@ struct Args {
     /// CPU core to pin the RT thread to.
     #[arg(long)]
     cpu: Option<usize>,
-    /// Configuration file (TOML).
-    #[arg(long, default_value = "config/controller.toml")]
-    config: PathBuf,
+    /// Configuration file (TOML); replaces the embedded default configuration
+    /// (config/controller.toml of the repository, built into the binary).
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// iceoryx2 service prefix (overrides `ipc.prefix` of the config file).
     #[arg(long)]
     ipc_prefix: Option<String>,
@@ -55,10 +62,13 @@ fn main() {
     }
 }
 
-fn real_main(args: &Args) -> Result<i32, String> {
-    let text = std::fs::read_to_string(&args.config)
-        .map_err(|e| format!("read {}: {e}", args.config.display()))?;
-    let file = File::parse(&text)?;
+/// Where the defaults come from, shown after the options in `--help`.
+const DEFAULTS_HELP: &str = "Defaults: the configuration is config/controller.toml, embedded in \
+the binary (--config replaces it); the robot model is the built-in iiwa 14 R820; the iceoryx2 \
+service prefix is the configuration's ipc.prefix (--ipc-prefix overrides it).";
+
+fn real_main(args: &Args) -> Result<i32, Box<dyn std::error::Error>> {
+    let file = File::load(args.config.as_deref())?;
     let mut settings = file.resolve(&Model::iiwa14())?;
     if let Some(p) = &args.ipc_prefix {
         settings.prefix = p.clone();
@@ -66,7 +76,7 @@ fn real_main(args: &Args) -> Result<i32, String> {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("signal: {e}"))?;
+        signal_hook::flag::register(sig, stop.clone())?;
     }
     let opts = Options {
         robot: args.robot,
@@ -76,8 +86,12 @@ fn real_main(args: &Args) -> Result<i32, String> {
         cpu: args.cpu,
         no_ipc: args.no_ipc,
     };
+    let source = args.config.as_ref().map_or_else(
+        || DEFAULT_CONFIG_SOURCE.to_string(),
+        |p| p.display().to_string(),
+    );
     eprintln!(
-        "lbr-controller: listening on {} for robot {} (prefix {})",
+        "lbr-controller: listening on {} for robot {} (prefix {}, configuration {source})",
         opts.bind, opts.robot, settings.prefix
     );
     let summary = run(&opts, &settings, stop)?;

@@ -8,20 +8,53 @@
 //! active at its `t0`: if it starts no later than the first pending one, onto the active segment
 //! (it then replaces both pending ones); otherwise onto the first pending one (it then becomes,
 //! or replaces, the second). A segment starting after the second pending one is refused with
-//! [`REJECT_QUEUE_FULL`]. So a planner that publishes plan n+1 before plan n has started still
+//! [`Rejection::QueueFull`]. So a planner that publishes plan n+1 before plan n has started still
 //! gets a continuous chain. With no segment the reference is a hold: the pose where commanding
 //! began, or the last segment's final pose (a segment evaluates to its last sample at
-//! rest after its end). Rejections are counted with the last reason code, never applied.
+//! rest after its end). Rejections are counted with the last [`Reason`], never applied.
 
 use crate::time::RobotTime;
 use crate::Joints;
-use lbrgrasp_shared::traj::{Reference, Segment, SegmentLimits, SpliceTolerance};
+use lbrgrasp_shared::reason::Reason;
+use lbrgrasp_shared::traj::{Reference, Segment, SegmentError, SegmentLimits, SpliceTolerance};
 
-/// Rejection code when the controller does not accept segments: not in COMMANDING_ACTIVE, in a
-/// fault hold, or stopping (not a `SegmentError`).
-pub const REJECT_NOT_ACCEPTING: u16 = 100;
-/// Rejection code for a segment starting after the second pending segment.
-pub const REJECT_QUEUE_FULL: u16 = 99;
+/// Why [`ReferenceManager::offer`] refused a segment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rejection {
+    /// The segment itself is invalid, out of order, late or does not continue the reference.
+    Segment(SegmentError),
+    /// It starts after the second pending segment ([`Reason::QueueFull`]).
+    QueueFull,
+    /// The controller does not accept segments: not in COMMANDING_ACTIVE, in a fault hold, or
+    /// stopping ([`Reason::NotAccepting`]).
+    NotAccepting,
+}
+
+impl Rejection {
+    /// The wire-stable reason.
+    pub const fn reason(&self) -> Reason {
+        match self {
+            Self::Segment(e) => e.reason(),
+            Self::QueueFull => Reason::QueueFull,
+            Self::NotAccepting => Reason::NotAccepting,
+        }
+    }
+}
+
+impl From<SegmentError> for Rejection {
+    fn from(e: SegmentError) -> Self {
+        Self::Segment(e)
+    }
+}
+
+impl core::fmt::Display for Rejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Segment(e) => write!(f, "{}: {e:?}", e.reason()),
+            other => write!(f, "{}", other.reason()),
+        }
+    }
+}
 
 /// Where an accepted segment goes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,7 +71,7 @@ pub struct ReferenceManager {
     next: Option<Segment>,
     last_id: u64,
     rejections: u64,
-    last_rejection: u16,
+    last_rejection: Option<Reason>,
     limits: SegmentLimits,
     splice: SpliceTolerance,
 }
@@ -52,7 +85,7 @@ impl ReferenceManager {
             next: None,
             last_id: 0,
             rejections: 0,
-            last_rejection: 0,
+            last_rejection: None,
             limits,
             splice,
         }
@@ -67,13 +100,17 @@ impl ReferenceManager {
     }
 
     /// Offers a segment at time `now`; `accepting = false` rejects it with
-    /// [`REJECT_NOT_ACCEPTING`]. Returns the reason code on rejection. Bounded cost (validation
-    /// ≈ a few µs for a full segment).
-    pub fn offer(&mut self, seg: &Segment, now: RobotTime, accepting: bool) -> Result<(), u16> {
+    /// [`Rejection::NotAccepting`]. Bounded cost (validation ≈ a few µs for a full segment).
+    pub fn offer(
+        &mut self,
+        seg: &Segment,
+        now: RobotTime,
+        accepting: bool,
+    ) -> Result<(), Rejection> {
         let r = if accepting {
             self.check(seg, now)
         } else {
-            Err(REJECT_NOT_ACCEPTING)
+            Err(Rejection::NotAccepting)
         };
         match r {
             Ok(place) => {
@@ -87,28 +124,27 @@ impl ReferenceManager {
                 }
                 Ok(())
             }
-            Err(code) => {
+            Err(why) => {
                 self.rejections += 1;
-                self.last_rejection = code;
-                Err(code)
+                self.last_rejection = Some(why.reason());
+                Err(why)
             }
         }
     }
 
-    fn check(&self, seg: &Segment, now: RobotTime) -> Result<Place, u16> {
-        seg.validate(&self.limits).map_err(|e| e.code())?;
-        seg.check_timing(self.last_id, now.as_nanos())
-            .map_err(|e| e.code())?;
+    fn check(&self, seg: &Segment, now: RobotTime) -> Result<Place, Rejection> {
+        seg.validate(&self.limits)?;
+        seg.check_timing(self.last_id, now.as_nanos())?;
         // The segment that will be active at `seg.t0`, and where the new one goes.
         let (base, place) = match (&self.pending, &self.next) {
             (Some(p), _) if seg.t0_ns <= p.t0_ns => (&self.active, Place::Pending),
             (Some(p), None) => (p, Place::Next),
             (Some(p), Some(n)) if seg.t0_ns <= n.t0_ns => (p, Place::Next),
-            (Some(_), Some(_)) => return Err(REJECT_QUEUE_FULL),
+            (Some(_), Some(_)) => return Err(Rejection::QueueFull),
             (None, _) => (&self.active, Place::Pending),
         };
         let at = base.eval(seg.t0_ns);
-        seg.check_splice(&at, &self.splice).map_err(|e| e.code())?;
+        seg.check_splice(&at, &self.splice)?;
         Ok(place)
     }
 
@@ -139,8 +175,8 @@ impl ReferenceManager {
         self.rejections
     }
 
-    /// Reason code of the last rejection (0 = none yet).
-    pub fn last_rejection(&self) -> u16 {
+    /// Reason of the last rejection (`None` = none yet).
+    pub fn last_rejection(&self) -> Option<Reason> {
         self.last_rejection
     }
 

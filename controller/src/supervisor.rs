@@ -1,4 +1,4 @@
-//! Safety supervisor (DESIGN.md "Controller details", issue 4 "Supervisor").
+//! Safety supervisor (DESIGN.md "Controller details").
 //!
 //! Checked every commanding cycle, in this order: non-finite input or torque, measured position
 //! within the joint limits minus a margin, estimated velocity within the limits, tracking error
@@ -13,13 +13,13 @@
 //! does not include) also show in the estimate, so the limits must sit above the heaviest
 //! object's weight torque; the shipped ones were set from the campaign's largest estimate.
 //!
-//! The reaction to a contact (fault 108) is the same damped hold as for every other fault, at
-//! the pose where the contact was detected. A compliant reaction (re-anchoring the hold at the
-//! measured pose while the estimate stays over its limit: pure damping) was tried in the HIL
-//! rig and dropped: a push that lasts drives the light A3 past its velocity limit within
-//! 0.1 s (the robot's own safety stop), and an estimate that is wrong for good (a tool without
-//! load data) would let the arm sink under that tool's weight. The stiff hold keeps the arm
-//! where it was and yields only `τ_ext / (M ω²)` to a push. The session leaving
+//! The reaction to a contact ([`Fault::ExternalTorque`]) is the same damped hold as for every
+//! other fault, at the pose where the contact was detected. The hold is stiff on purpose: it
+//! keeps the arm where it was and yields only `τ_ext / (M ω²)` to a push. A compliant hold
+//! (pure damping while the estimate stays over its limit) would let a lasting push drive the
+//! light A3 past its velocity limit within 0.1 s (the robot's own safety stop), and an
+//! estimate that is wrong for good (a tool without load data) would let the arm sink under
+//! that tool's weight. The session leaving
 //! COMMANDING_ACTIVE and stale FRI input are reported by the cycle. A **fault** latches: the
 //! controller switches to a damped hold (reference = the measured pose at the fault, zero
 //! velocity and acceleration; the law then gives `u = −K_v q̇ − K_d (q − q_hold)`), drops any
@@ -29,6 +29,7 @@
 //! allocates.
 
 use crate::Joints;
+use lbrgrasp_shared::reason::Reason;
 
 /// Supervisor limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,7 +60,7 @@ pub struct SupervisorConfig {
 /// Bits of `supervisor_flags` in `controller/state` (defined in `shared::msg`).
 pub use lbrgrasp_shared::msg::supervisor_flags as flags;
 
-/// A latched fault. Codes 101..=108, distinct from segment rejection codes (1..=13).
+/// A latched fault; its [`Reason`] codes are 101..=108, distinct from segment rejections.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fault {
     /// Torque over its limit on `joint` (code 101).
@@ -97,18 +98,23 @@ pub enum Fault {
 }
 
 impl Fault {
-    /// Stable reason code.
-    pub const fn code(&self) -> u16 {
+    /// The wire-stable reason of this fault.
+    pub const fn reason(&self) -> Reason {
         match self {
-            Self::TorqueLimit { .. } => 101,
-            Self::PositionMargin { .. } => 102,
-            Self::VelocityLimit { .. } => 103,
-            Self::TrackingError { .. } => 104,
-            Self::NonFinite => 105,
-            Self::StaleInput => 106,
-            Self::SessionLeft => 107,
-            Self::ExternalTorque { .. } => 108,
+            Self::TorqueLimit { .. } => Reason::TorqueLimit,
+            Self::PositionMargin { .. } => Reason::PositionMargin,
+            Self::VelocityLimit { .. } => Reason::VelocityLimit,
+            Self::TrackingError { .. } => Reason::TrackingError,
+            Self::NonFinite => Reason::NonFinite,
+            Self::StaleInput => Reason::StaleInput,
+            Self::SessionLeft => Reason::SessionLeft,
+            Self::ExternalTorque { .. } => Reason::ExternalTorque,
         }
+    }
+
+    /// Stable reason code (101..=108): `self.reason().code()`.
+    pub const fn code(&self) -> u16 {
+        self.reason().code()
     }
 
     /// The `supervisor_flags` bit of this fault.

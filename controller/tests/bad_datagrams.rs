@@ -1,4 +1,4 @@
-//! Issue 8 scenario 5: datagrams that decode but carry NaN/Inf are dropped and counted before
+//! Datagrams that decode but carry NaN/Inf are dropped and counted before
 //! they reach the cycle — no reply, no fault, no change of the reference — and control goes on
 //! with the next good message.
 mod common;
@@ -6,6 +6,7 @@ mod common;
 use common::*;
 use lbrgrasp_controller::CycleError;
 use lbrgrasp_shared::fri::{encode_monitoring, SessionState, MAX_DATAGRAM_LEN};
+use lbrgrasp_shared::reason::Reason;
 
 #[test]
 fn non_finite_monitoring_is_dropped_counted_and_control_continues() {
@@ -48,7 +49,10 @@ fn non_finite_monitoring_is_dropped_counted_and_control_continues() {
         let n = encode_monitoring(&m, &mut rx).expect("NaN encodes: the codec does not judge");
         let r = ctrl.on_datagram(&rx[..n], None, &mut tx);
         assert_eq!(r, Err(CycleError::NonFinite), "{field} = {value}");
-        assert_eq!(r.err().map(|e| e.code()), Some(2000));
+        assert_eq!(
+            r.err().map(|e| e.code()),
+            Some(Reason::NonFiniteDatagram.code())
+        );
         bad += 1;
         assert_eq!(ctrl.non_finite_inputs(), bad);
         assert_eq!(
@@ -122,7 +126,7 @@ fn commanded_position_is_slew_limited_when_the_hold_jumps() {
     // measured pose the same way): the slew limit holds for both.
 }
 
-/// Link reordering and duplication (issue 8 scenario 3, jitter): a monitoring message older
+/// Link reordering and duplication (link jitter): a monitoring message older
 /// than the last one handled, or the same one again, is dropped and counted — handling it would
 /// step the measured pose back in time (a velocity spike) — while a robot that restarts its
 /// counter is followed.
@@ -146,7 +150,10 @@ fn reordered_and_duplicated_monitoring_is_dropped() {
         ctrl.on_datagram(&old[..n_k], None, &mut tx),
         Err(CycleError::OutOfOrder)
     );
-    assert_eq!(CycleError::OutOfOrder.code(), 2001);
+    assert_eq!(
+        CycleError::OutOfOrder.code(),
+        Reason::OutOfOrderDatagram.code()
+    );
     assert_eq!(
         ctrl.state().qd,
         qd_before,

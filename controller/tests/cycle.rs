@@ -4,6 +4,7 @@ mod common;
 use common::*;
 use lbrgrasp_controller::supervisor::flags;
 use lbrgrasp_shared::fri::{ClientCommandMode, SessionState, MAX_DATAGRAM_LEN};
+use lbrgrasp_shared::reason::Reason;
 
 #[test]
 fn client_rules_per_session_state() {
@@ -183,10 +184,13 @@ fn chained_pending_segments_splice_onto_each_other() {
         ctrl.state().last_rejection
     );
     assert_eq!(ctrl.state().pending_segment_id, 1);
-    // A third one beyond the second pending segment is refused (code 99), the chain untouched.
+    // A third one beyond the second pending segment is refused (queue full), the chain untouched.
     let c = rest_to_rest(3, t0 + 5 * h, a.samples[5].q, 30.0, h);
     cycle(&mut robot, &mut ctrl, Some(&c));
-    assert_eq!(ctrl.state().last_rejection, 99);
+    assert_eq!(
+        ctrl.state().last_rejection_reason(),
+        Some(Reason::QueueFull)
+    );
     let mut seen = Vec::new();
     for _ in 0..700 {
         cycle(&mut robot, &mut ctrl, None);

@@ -9,6 +9,7 @@ use lbrgrasp_shared::fri::SessionState;
 use lbrgrasp_shared::msg::{
     ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
 };
+use lbrgrasp_shared::summary::ExitSummary;
 use lbrgrasp_shared::traj::{Sample, Segment};
 use std::io::Read;
 use std::net::UdpSocket;
@@ -260,28 +261,18 @@ fn controller_binary_against_mock_robot() {
         .unwrap();
     println!("{err}");
     assert!(status.success(), "exit status {status}");
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("latency recv->send"))
-        .expect("latency line");
-    let p99: u64 = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("p99="))
-        .and_then(|v| v.trim_end_matches("us").parse().ok())
-        .expect("p99");
+    let summary = ExitSummary::parse(&err).expect("exit summary");
+    let p99: u64 = summary.latency.p99_ns / 1000;
     // The 100 µs figure is for the release build (`cargo test --release`); an unoptimised debug
     // build (plain `cargo test --workspace`) is held to 1 ms, one FRI period.
     let bound = if cfg!(debug_assertions) { 1000 } else { 100 };
     assert!(p99 < bound, "recv→send p99 {p99} µs (bound {bound} µs)");
+    assert!(summary.segments_in == 2, "bridge received both segments");
     assert!(
-        err.contains("segments_in=2"),
-        "bridge received both segments"
-    );
-    assert!(
-        err.contains("foreign_dropped=5"),
+        summary.foreign_dropped == 5,
         "foreign datagrams dropped and counted"
     );
-    assert!(err.contains("stopped_at_rest=true"));
+    assert!(summary.stopped_at_rest);
     let after = robot.state();
     let v = after.qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     println!("robot speed after the stop: {v:.2e} rad/s");

@@ -6,6 +6,7 @@ use common::*;
 use lbrgrasp_shared::fri::{
     ClientCommandMode, ConnectionQuality, Monitoring, SessionState, Timestamp, MAX_DATAGRAM_LEN,
 };
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::{Sample, Segment, SEGMENT_CAPACITY};
 use proptest::prelude::*;
 
@@ -122,8 +123,15 @@ proptest! {
             let t0 = (ctrl.now().as_nanos() as i64 + l * PERIOD_NS as i64) as u64;
             let s = rest_to_rest(*id, t0, Q0, 30.0, 100_000_000);
             cycle(&mut robot, &mut ctrl, Some(&s));
-            let code = ctrl.state().last_rejection;
-            prop_assert!([0, 10, 11, 12, 99].contains(&code), "code {code}");
+            let code = ctrl.state().last_rejection_reason();
+            let documented = [
+                None,
+                Some(Reason::SegmentOutOfOrder),
+                Some(Reason::SegmentLate),
+                Some(Reason::SegmentDiscontinuous),
+                Some(Reason::QueueFull),
+            ];
+            prop_assert!(documented.contains(&code), "code {code:?}");
         }
     }
 }

@@ -10,6 +10,7 @@ use common::*;
 use lbrgrasp_controller::supervisor::{flags, Fault};
 use lbrgrasp_controller::{Controller, ControllerConfig};
 use lbrgrasp_shared::fri::SessionState;
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::Segment;
 use lbrgrasp_shared::Model;
 
@@ -21,16 +22,16 @@ fn active_pair() -> (SimRobot, Controller) {
     (robot, ctrl)
 }
 
-fn fault_code(ctrl: &Controller) -> u32 {
-    (ctrl.state().supervisor_flags >> 16) & 0xFF
+fn fault_code(ctrl: &Controller) -> Option<Reason> {
+    ctrl.state().fault_reason()
 }
 
-fn offer(robot: &mut SimRobot, ctrl: &mut Controller, seg: &Segment) -> u32 {
+fn offer(robot: &mut SimRobot, ctrl: &mut Controller, seg: &Segment) -> Option<Reason> {
     let before = ctrl.state().rejections;
     cycle(robot, ctrl, Some(seg));
     assert_eq!(ctrl.state().rejections, before + 1, "rejected");
     assert_eq!(ctrl.state().pending_segment_id, 0, "not pending");
-    ctrl.state().last_rejection
+    ctrl.state().last_rejection_reason()
 }
 
 fn good(ctrl: &Controller, id: u64) -> Segment {
@@ -48,7 +49,10 @@ fn nan_segment_is_rejected_with_code_4() {
     let (mut robot, mut ctrl) = active_pair();
     let mut s = good(&ctrl, 1);
     s.samples[3].q[2] = f64::NAN;
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 4);
+    assert_eq!(
+        offer(&mut robot, &mut ctrl, &s),
+        Some(Reason::SegmentNonFinite)
+    );
     assert_eq!(ctrl.fault(), None, "a bad segment is not a fault");
 }
 
@@ -59,7 +63,10 @@ fn segment_outside_limits_is_rejected_with_code_5_or_6() {
     for x in s.samples.iter_mut() {
         x.q[1] = 2.5; // beyond ±120°
     }
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 5);
+    assert_eq!(
+        offer(&mut robot, &mut ctrl, &s),
+        Some(Reason::SegmentPositionLimit)
+    );
     let s = rest_to_rest(
         2,
         ctrl.now().as_nanos() + 20 * PERIOD_NS,
@@ -69,8 +76,9 @@ fn segment_outside_limits_is_rejected_with_code_5_or_6() {
     );
     let code = offer(&mut robot, &mut ctrl, &s);
     assert!(
-        code == 6 || code == 7,
-        "velocity/acceleration limit, got {code}"
+        code == Some(Reason::SegmentVelocityLimit)
+            || code == Some(Reason::SegmentAccelerationLimit),
+        "velocity/acceleration limit, got {code:?}"
     );
 }
 
@@ -78,7 +86,7 @@ fn segment_outside_limits_is_rejected_with_code_5_or_6() {
 fn late_segment_is_rejected_with_code_11() {
     let (mut robot, mut ctrl) = active_pair();
     let s = rest_to_rest(1, ctrl.now().as_nanos() - PERIOD_NS, Q0, 30.0, 100_000_000);
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 11);
+    assert_eq!(offer(&mut robot, &mut ctrl, &s), Some(Reason::SegmentLate));
 }
 
 #[test]
@@ -95,21 +103,28 @@ fn disagreeing_and_out_of_order_segments_are_rejected() {
     );
     assert_eq!(
         offer(&mut robot, &mut ctrl, &s),
-        12,
+        Some(Reason::SegmentDiscontinuous),
         "discontinuous at the splice"
     );
     let s = good(&ctrl, 5);
     cycle(&mut robot, &mut ctrl, Some(&s));
     assert_eq!(ctrl.state().pending_segment_id, 5);
     let s = good(&ctrl, 5);
-    assert_eq!(offer_keeping_pending(&mut robot, &mut ctrl, &s), 10);
+    assert_eq!(
+        offer_keeping_pending(&mut robot, &mut ctrl, &s),
+        Some(Reason::SegmentOutOfOrder)
+    );
 }
 
-fn offer_keeping_pending(robot: &mut SimRobot, ctrl: &mut Controller, seg: &Segment) -> u32 {
+fn offer_keeping_pending(
+    robot: &mut SimRobot,
+    ctrl: &mut Controller,
+    seg: &Segment,
+) -> Option<Reason> {
     let before = ctrl.state().rejections;
     cycle(robot, ctrl, Some(seg));
     assert_eq!(ctrl.state().rejections, before + 1);
-    ctrl.state().last_rejection
+    ctrl.state().last_rejection_reason()
 }
 
 #[test]
@@ -119,11 +134,11 @@ fn session_drop_latches_fault_107_and_rearms_on_wait() {
     let c = cycle(&mut robot, &mut ctrl, None).unwrap();
     assert_eq!(c.joint_position, None, "monitoring again: header only");
     assert_eq!(ctrl.fault(), Some(Fault::SessionLeft));
-    assert_eq!(fault_code(&ctrl), 107);
+    assert_eq!(fault_code(&ctrl), Some(Reason::SessionLeft));
     assert_ne!(ctrl.state().supervisor_flags & flags::SESSION_LEFT, 0);
     // Segments are refused while faulted.
     let s = good(&ctrl, 1);
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 100);
+    assert_eq!(offer(&mut robot, &mut ctrl, &s), Some(Reason::NotAccepting));
     // A new overlay re-arms.
     robot.state = SessionState::CommandingWait;
     cycle(&mut robot, &mut ctrl, None);
@@ -136,7 +151,7 @@ fn stale_input_latches_fault_106_and_holds() {
     let (mut robot, mut ctrl) = active_pair();
     ctrl.on_receive_timeout();
     assert_eq!(ctrl.fault(), Some(Fault::StaleInput));
-    assert_eq!(fault_code(&ctrl), 106);
+    assert_eq!(fault_code(&ctrl), Some(Reason::StaleInput));
     let c = cycle(&mut robot, &mut ctrl, None).unwrap();
     assert!(c.joint_torque.is_some(), "still answers with a damped hold");
     assert_eq!(ctrl.reference().qd, [0.0; 7]);
@@ -165,7 +180,7 @@ fn torque_limit_hit_clips_latches_101_and_holds() {
         }
     }
     assert!(matches!(ctrl.fault(), Some(Fault::TorqueLimit { .. })));
-    assert_eq!(fault_code(&ctrl), 101);
+    assert_eq!(fault_code(&ctrl), Some(Reason::TorqueLimit));
     assert!(
         max_tau <= 0.5 + 1e-12,
         "torque clipped to the limit ({max_tau})"
@@ -201,7 +216,7 @@ fn contact_latches_108_after_the_debounce_and_holds() {
     }
     cycle(&mut robot, &mut ctrl, None);
     assert_eq!(ctrl.fault(), Some(Fault::ExternalTorque { joint: 1 }));
-    assert_eq!(fault_code(&ctrl), 108);
+    assert_eq!(fault_code(&ctrl), Some(Reason::ExternalTorque));
     assert_ne!(ctrl.state().supervisor_flags & flags::EXTERNAL_TORQUE, 0);
     assert_ne!(ctrl.state().supervisor_flags & flags::FAULTED, 0);
     assert_eq!(ctrl.state().active_segment_id, 0, "segment dropped: hold");
@@ -211,7 +226,7 @@ fn contact_latches_108_after_the_debounce_and_holds() {
     let s = good(&ctrl, 2);
     assert_eq!(
         offer(&mut robot, &mut ctrl, &s),
-        100,
+        Some(Reason::NotAccepting),
         "no new segment after a contact"
     );
     assert_eq!(ctrl.max_external_torque()[1], 35.0);
@@ -303,5 +318,5 @@ fn segments_outside_commanding_active_are_refused_with_100() {
     robot.state = SessionState::CommandingWait;
     cycle(&mut robot, &mut ctrl, None);
     let s = good(&ctrl, 1);
-    assert_eq!(offer(&mut robot, &mut ctrl, &s), 100);
+    assert_eq!(offer(&mut robot, &mut ctrl, &s), Some(Reason::NotAccepting));
 }

@@ -1,4 +1,4 @@
-//! FRI codec costs (criterion). Target (issue 3): decode + encode of the full 7-joint monitoring
+//! FRI codec costs (criterion). Target: decode + encode of the full 7-joint monitoring
 //! message ≤ 2 µs median with the release/bench profile (fat LTO, codegen-units = 1).
 //!
 //! Run: `cargo bench -p lbrgrasp-shared --bench fri`.

@@ -115,31 +115,7 @@ pub fn load_str(text: &str, base_link: &str, tip_link: &str) -> Result<Model, Ur
             return Err(UrdfError::LinkNotFound(name.to_owned()));
         }
     }
-    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
-    for j in &robot.joints {
-        if parent_joint.insert(j.child.link.as_str(), j).is_some() {
-            return Err(UrdfError::NotSerialChain(format!(
-                "link `{}` has more than one parent joint",
-                j.child.link
-            )));
-        }
-    }
-    // Walk up from the tip; a chain can't be longer than the number of joints (cycle guard).
-    let mut chain = Vec::new();
-    let mut cur = tip_link;
-    while cur != base_link {
-        let j = parent_joint.get(cur).ok_or_else(|| {
-            UrdfError::NotSerialChain(format!(
-                "`{tip_link}` is not below `{base_link}` (link `{cur}` has no parent joint)"
-            ))
-        })?;
-        if chain.len() >= robot.joints.len() {
-            return Err(UrdfError::NotSerialChain("the joints form a cycle".into()));
-        }
-        chain.push(*j);
-        cur = j.parent.link.as_str();
-    }
-    chain.reverse();
+    let chain = serial_chain(&robot, base_link, tip_link)?;
 
     let mut joints = Vec::with_capacity(DOF);
     let mut bodies: Vec<Link> = Vec::with_capacity(DOF);
@@ -192,6 +168,41 @@ pub fn load_str(text: &str, base_link: &str, tip_link: &str) -> Result<Model, Ur
         flange: acc,
         gravity: Vector3::new(0.0, 0.0, -STANDARD_GRAVITY),
     })
+}
+
+/// The joints from `base_link` down to `tip_link`, base first; every link must have at most one
+/// parent joint.
+fn serial_chain<'a>(
+    robot: &'a urdf_rs::Robot,
+    base_link: &str,
+    tip_link: &str,
+) -> Result<Vec<&'a urdf_rs::Joint>, UrdfError> {
+    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    for j in &robot.joints {
+        if parent_joint.insert(j.child.link.as_str(), j).is_some() {
+            return Err(UrdfError::NotSerialChain(format!(
+                "link `{}` has more than one parent joint",
+                j.child.link
+            )));
+        }
+    }
+    // Walk up from the tip; a chain can't be longer than the number of joints (cycle guard).
+    let mut chain = Vec::new();
+    let mut cur = tip_link;
+    while cur != base_link {
+        let j = parent_joint.get(cur).ok_or_else(|| {
+            UrdfError::NotSerialChain(format!(
+                "`{tip_link}` is not below `{base_link}` (link `{cur}` has no parent joint)"
+            ))
+        })?;
+        if chain.len() >= robot.joints.len() {
+            return Err(UrdfError::NotSerialChain("the joints form a cycle".into()));
+        }
+        chain.push(*j);
+        cur = j.parent.link.as_str();
+    }
+    chain.reverse();
+    Ok(chain)
 }
 
 fn finite(values: &[f64], what: &str) -> Result<(), UrdfError> {

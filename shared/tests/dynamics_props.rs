@@ -1,4 +1,4 @@
-//! Property tests of the dynamics identities (issue 2, "Must show"): random q within the joint
+//! Property tests of the dynamics identities: random q within the joint
 //! limits, random q̇ up to 1.5× the velocity limits, random q̈ up to ±10 rad/s².
 
 use lbrgrasp_shared::dynamics::{

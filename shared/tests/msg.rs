@@ -1,5 +1,7 @@
 //! IPC payloads: fixed-size strings, validation of outside input, and the byte layout that Python
 //! `ctypes` peers mirror (examples/vision_node.py pins the same offsets).
+// One validation test per payload reads best as a single list of cases.
+#![allow(clippy::too_many_lines)]
 
 use core::mem::{align_of, offset_of, size_of};
 use lbrgrasp_shared::msg::*;

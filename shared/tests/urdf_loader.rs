@@ -1,5 +1,5 @@
 //! URDF loader: `models/iiwa14.urdf` gives exactly the built-in model, fixed joints fold in, and
-//! every failure case of issue 2 returns its typed error on a small URDF string.
+//! every failure case of the loader returns its typed error on a small URDF string.
 
 use lbrgrasp_shared::dynamics::{flange_pose, gravity, mass_matrix};
 use lbrgrasp_shared::urdf::{load_file, load_str, UrdfError, DEFAULT_BASE_LINK, DEFAULT_TIP_LINK};

@@ -1,11 +1,48 @@
 //! `config/controller.toml`: every field optional (defaults = [`ControllerConfig::iiwa14`]),
 //! unknown keys rejected with a message naming the key, values validated once at start-up.
 //! Units are in the key names where they differ from SI (`_deg`, `_ms`).
+//!
+//! The shipped file is embedded in the binary ([`DEFAULT_CONFIG`]); a file given on the command
+//! line replaces it ([`File::load`]).
 
-use crate::config::ControllerConfig;
+use crate::config::{ConfigError, ControllerConfig};
 use crate::Joints;
 use lbrgrasp_shared::Model;
 use serde::Deserialize;
+use std::path::Path;
+
+/// The shipped `config/controller.toml`, embedded.
+pub const DEFAULT_CONFIG: &str = include_str!("../../../config/controller.toml");
+
+/// Where [`DEFAULT_CONFIG`] comes from, for help texts.
+pub const DEFAULT_CONFIG_SOURCE: &str = "config/controller.toml, embedded in the binary";
+
+/// Why the configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    /// The file could not be read.
+    #[error("read {path}: {source}")]
+    Read {
+        /// The path given.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, a wrong type or an unknown key (the message names it).
+    #[error("controller config: {0}")]
+    Parse(#[from] toml::de::Error),
+    /// A value outside its range.
+    #[error("config field `{field}`: {rule}")]
+    Field {
+        /// The key, e.g. `stop.timeout_s`.
+        field: &'static str,
+        /// What it must be.
+        rule: &'static str,
+    },
+    /// The resolved cycle configuration is invalid.
+    #[error(transparent)]
+    Invalid(#[from] ConfigError),
+}
 
 /// The whole file.
 #[derive(Debug, Default, Deserialize)]
@@ -146,23 +183,72 @@ pub struct Settings {
     pub state_period_ms: f64,
 }
 
-fn ms_to_ns(field: &str, ms: f64) -> Result<u64, String> {
+fn ms_to_ns(field: &'static str, ms: f64) -> Result<u64, SettingsError> {
     if ms.is_finite() && ms > 0.0 && ms < 1e6 {
         Ok((ms * 1e6).round() as u64)
     } else {
-        Err(format!("config field `{field}`: must be in (0, 1e6) ms"))
+        Err(SettingsError::Field {
+            field,
+            rule: "must be in (0, 1e6) ms",
+        })
     }
 }
 
 impl File {
     /// Parses TOML text. Unknown keys and wrong types are errors naming the key.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| format!("controller config: {e}"))
+    pub fn parse(text: &str) -> Result<Self, SettingsError> {
+        Ok(toml::from_str(text)?)
+    }
+
+    /// The file at `path` when one is given, else the embedded [`DEFAULT_CONFIG`].
+    pub fn load(path: Option<&Path>) -> Result<Self, SettingsError> {
+        match path {
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|source| SettingsError::Read {
+                    path: p.display().to_string(),
+                    source,
+                })?;
+                Self::parse(&text)
+            }
+            None => Self::parse(DEFAULT_CONFIG),
+        }
     }
 
     /// Applies the file over the iiwa 14 defaults and validates the result.
-    pub fn resolve(&self, model: &Model) -> Result<Settings, String> {
+    pub fn resolve(&self, model: &Model) -> Result<Settings, SettingsError> {
         let mut c = ControllerConfig::iiwa14(model);
+        self.apply_law(&mut c)?;
+        self.apply_supervisor(&mut c)?;
+        self.apply_segments(&mut c);
+        c.validate()?;
+        let stop_timeout_s = self.stop.timeout_s.unwrap_or(5.0);
+        if !(stop_timeout_s.is_finite() && stop_timeout_s > 0.0) {
+            return Err(SettingsError::Field {
+                field: "stop.timeout_s",
+                rule: "must be finite and > 0",
+            });
+        }
+        let state_period_ms = self.ipc.state_period_ms.unwrap_or(5.0);
+        if !(state_period_ms.is_finite() && state_period_ms > 0.0 && state_period_ms <= 10.0) {
+            return Err(SettingsError::Field {
+                field: "ipc.state_period_ms",
+                rule: "must be in (0, 10] (≥ 100 Hz)",
+            });
+        }
+        Ok(Settings {
+            controller: c,
+            stop_timeout_s,
+            prefix: self
+                .ipc
+                .prefix
+                .clone()
+                .unwrap_or_else(|| lbrgrasp_shared::msg::DEFAULT_PREFIX.to_string()),
+            state_period_ms,
+        })
+    }
+
+    /// `[gains]`, `[dynamics]`, `[velocity]`, `[clock]` and `[stop]` over `c`.
+    fn apply_law(&self, c: &mut ControllerConfig) -> Result<(), SettingsError> {
         if let Some(v) = self.gains.omega {
             c.omega = v;
         }
@@ -184,6 +270,11 @@ impl File {
         if let Some(v) = self.stop.rest_velocity {
             c.rest_velocity = v;
         }
+        Ok(())
+    }
+
+    /// `[supervisor]` over `c`.
+    fn apply_supervisor(&self, c: &mut ControllerConfig) -> Result<(), SettingsError> {
         let s = &self.supervisor;
         if let Some(v) = s.torque_limit {
             c.supervisor.torque_limit = v;
@@ -209,6 +300,11 @@ impl File {
         if let Some(v) = s.external_torque_debounce_ms {
             c.supervisor.external_torque_debounce_s = v * 1e-3;
         }
+        Ok(())
+    }
+
+    /// `[segments]` over `c`.
+    fn apply_segments(&self, c: &mut ControllerConfig) {
         let g = &self.segments;
         if let Some(v) = g.qdd_max {
             c.segment_limits.qdd_max = v;
@@ -228,25 +324,6 @@ impl File {
         if let Some(v) = g.splice_tol_qdd {
             c.splice.qdd = v;
         }
-        c.validate().map_err(|e| e.to_string())?;
-        let stop_timeout_s = self.stop.timeout_s.unwrap_or(5.0);
-        if !(stop_timeout_s.is_finite() && stop_timeout_s > 0.0) {
-            return Err("config field `stop.timeout_s`: must be finite and > 0".into());
-        }
-        let state_period_ms = self.ipc.state_period_ms.unwrap_or(5.0);
-        if !(state_period_ms.is_finite() && state_period_ms > 0.0 && state_period_ms <= 10.0) {
-            return Err("config field `ipc.state_period_ms`: must be in (0, 10] (≥ 100 Hz)".into());
-        }
-        Ok(Settings {
-            controller: c,
-            stop_timeout_s,
-            prefix: self
-                .ipc
-                .prefix
-                .clone()
-                .unwrap_or_else(|| lbrgrasp_shared::msg::DEFAULT_PREFIX.to_string()),
-            state_period_ms,
-        })
     }
 }
 
@@ -263,9 +340,11 @@ mod tests {
 
     #[test]
     fn unknown_key_is_named() {
-        let e = File::parse("[gains]\nomegaa = [1.0,1.0,1.0,1.0,1.0,1.0,1.0]\n").unwrap_err();
+        let e = File::parse("[gains]\nomegaa = [1.0,1.0,1.0,1.0,1.0,1.0,1.0]\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("omegaa"), "{e}");
-        let e = File::parse("[gainz]\n").unwrap_err();
+        let e = File::parse("[gainz]\n").unwrap_err().to_string();
         assert!(e.contains("gainz"), "{e}");
     }
 
@@ -274,10 +353,14 @@ mod tests {
         let m = Model::iiwa14();
         let f =
             File::parse("[gains]\nomega = [25.0, 25.0, -1.0, 25.0, 25.0, 25.0, 25.0]\n").unwrap();
-        let e = f.resolve(&m).unwrap_err();
+        let e = f.resolve(&m).unwrap_err().to_string();
         assert!(e.contains("gains.omega"), "{e}");
         let f = File::parse("[gains]\nzeta = 0.0\n").unwrap();
-        assert!(f.resolve(&m).unwrap_err().contains("gains.zeta"));
+        assert!(f
+            .resolve(&m)
+            .unwrap_err()
+            .to_string()
+            .contains("gains.zeta"));
     }
 }
 
@@ -289,9 +372,8 @@ mod shipped_file {
     /// documentation in it cannot drift from the code).
     #[test]
     fn shipped_config_is_the_defaults() {
-        let text = include_str!("../../../config/controller.toml");
         let m = Model::iiwa14();
-        let s = File::parse(text).unwrap().resolve(&m).unwrap();
+        let s = File::load(None).unwrap().resolve(&m).unwrap();
         let d = ControllerConfig::iiwa14(&m);
         assert_eq!(s.controller.omega, d.omega);
         assert_eq!(

@@ -5,9 +5,9 @@
 //! priority, are spawned before the RT thread, and own their iceoryx2 node and ports (ipc ports
 //! are single-threaded). The RT thread never touches iceoryx2.
 
-use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{self as shm, open_service, IpcError};
 use lbrgrasp_shared::msg::{
-    ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
+    ControllerState, SegmentMsg, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
 };
 use lbrgrasp_shared::slot::Writer;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -28,32 +28,18 @@ pub struct IpcCounters {
     pub states_dropped: AtomicU64,
 }
 
-type Svc = ipc::Service;
-
-fn open<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<Svc>,
-    prefix: &str,
-    spec: &ServiceSpec,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, String> {
-    let name = format!("{prefix}/{}", spec.name);
-    let sn = ServiceName::new(&name).map_err(|e| format!("service name {name}: {e:?}"))?;
-    node.service_builder(&sn)
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .map_err(|e| format!("service {name}: {e:?}"))
-}
-
-fn node(name: &str) -> Result<Node<Svc>, String> {
-    let n = NodeName::new(name).map_err(|e| format!("node name: {e:?}"))?;
-    NodeBuilder::new()
-        .name(&n)
-        .create::<Svc>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))
+/// Why an IPC thread stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcThreadError {
+    /// Node, service or port set-up failed.
+    #[error(transparent)]
+    Setup(#[from] IpcError),
+    /// Receiving a segment failed.
+    #[error("segment receive: {0:?}")]
+    Receive(iceoryx2::port::ReceiveError),
+    /// Publishing a state sample failed.
+    #[error("state publish: {0:?}")]
+    Send(iceoryx2::port::SendError),
 }
 
 /// Bridge thread body: `controller/segment` → slot, polling every 1 ms until `stop`. `ready` is
@@ -64,13 +50,10 @@ pub fn run_bridge(
     stop: Arc<AtomicBool>,
     ready: Arc<AtomicBool>,
     counters: Arc<IpcCounters>,
-) -> Result<(), String> {
-    let node = node("lbr-controller-bridge")?;
-    let svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT)?;
-    let sub = svc
-        .subscriber_builder()
-        .create()
-        .map_err(|e| format!("segment subscriber: {e:?}"))?;
+) -> Result<(), IpcThreadError> {
+    let node = shm::node(Some("lbr-controller-bridge"))?;
+    let svc = open_service::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT)?;
+    let sub = svc.subscriber()?;
     ready.store(true, Ordering::Release);
     while !stop.load(Ordering::Acquire) {
         loop {
@@ -82,7 +65,7 @@ pub fn run_bridge(
                     counters.segments_in.fetch_add(1, Ordering::Relaxed);
                 }
                 Ok(None) => break,
-                Err(e) => return Err(format!("segment receive: {e:?}")),
+                Err(e) => return Err(IpcThreadError::Receive(e)),
             }
         }
         std::thread::sleep(Duration::from_millis(1));
@@ -99,13 +82,10 @@ pub fn run_publisher(
     stop: Arc<AtomicBool>,
     ready: Arc<AtomicBool>,
     counters: Arc<IpcCounters>,
-) -> Result<(), String> {
-    let node = node("lbr-controller-state")?;
-    let svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE)?;
-    let publisher = svc
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("state publisher: {e:?}"))?;
+) -> Result<(), IpcThreadError> {
+    let node = shm::node(Some("lbr-controller-state"))?;
+    let svc = open_service::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE)?;
+    let publisher = svc.publisher()?;
     ready.store(true, Ordering::Release);
     loop {
         let finished = stop.load(Ordering::Acquire);
@@ -114,9 +94,7 @@ pub fn run_publisher(
             newest = Some(s);
         }
         if let Some(s) = newest {
-            publisher
-                .send_copy(s)
-                .map_err(|e| format!("state publish: {e:?}"))?;
+            publisher.send_copy(s).map_err(IpcThreadError::Send)?;
             counters.states_out.fetch_add(1, Ordering::Relaxed);
         }
         if finished {

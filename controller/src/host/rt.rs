@@ -20,15 +20,34 @@ pub enum RtMode {
 }
 
 impl std::str::FromStr for RtMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = RtError;
+    fn from_str(s: &str) -> Result<Self, RtError> {
         match s {
             "require" => Ok(Self::Require),
             "try" => Ok(Self::Try),
             "off" => Ok(Self::Off),
-            _ => Err(format!("--rt must be require|try|off, not {s:?}")),
+            _ => Err(RtError::Mode(s.to_string())),
         }
     }
+}
+
+/// Why the real-time set-up refused to go on.
+#[derive(Debug, thiserror::Error)]
+pub enum RtError {
+    /// `--rt` is not one of the modes.
+    #[error("--rt must be require|try|off, not {0:?}")]
+    Mode(String),
+    /// `--priority` outside 1..=98.
+    #[error("--priority must be in 1..=98 (below 99), not {0}")]
+    Priority(i32),
+    /// A step failed under `--rt require`.
+    #[error("--rt require: {step} failed: {source}")]
+    Required {
+        /// The step, e.g. "SCHED_FIFO priority 80".
+        step: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
 }
 
 /// What was achieved.
@@ -61,19 +80,18 @@ impl fmt::Display for RtReport {
     }
 }
 
-fn errno_text() -> String {
-    std::io::Error::last_os_error().to_string()
-}
-
 fn outcome(
     mode: RtMode,
     report: &mut RtReport,
     what: &str,
-    ok: Result<(), String>,
-) -> Result<bool, String> {
+    ok: std::io::Result<()>,
+) -> Result<bool, RtError> {
     match ok {
         Ok(()) => Ok(true),
-        Err(e) if mode == RtMode::Require => Err(format!("--rt require: {what} failed: {e}")),
+        Err(source) if mode == RtMode::Require => Err(RtError::Required {
+            step: what.to_string(),
+            source,
+        }),
         Err(e) => {
             report.warnings.push(format!("{what}: {e}"));
             Ok(false)
@@ -83,13 +101,17 @@ fn outcome(
 
 /// Locks all current and future pages (process-wide). Call once, early, before the RT thread
 /// starts.
-pub fn lock_memory(mode: RtMode, report: &mut RtReport) -> Result<(), String> {
+pub fn lock_memory(mode: RtMode, report: &mut RtReport) -> Result<(), RtError> {
     if mode == RtMode::Off {
         return Ok(());
     }
     // SAFETY: mlockall has no memory-safety preconditions; it only changes paging behaviour.
     let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-    let r = if rc == 0 { Ok(()) } else { Err(errno_text()) };
+    let r = if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    };
     report.memory_locked = outcome(mode, report, "mlockall(MCL_CURRENT|MCL_FUTURE)", r)?;
     Ok(())
 }
@@ -102,14 +124,12 @@ pub fn make_current_thread_rt(
     priority: i32,
     cpu: Option<usize>,
     report: &mut RtReport,
-) -> Result<(), String> {
+) -> Result<(), RtError> {
     if mode == RtMode::Off {
         return Ok(());
     }
     if !(1..=98).contains(&priority) {
-        return Err(format!(
-            "--priority must be in 1..=98 (below 99), not {priority}"
-        ));
+        return Err(RtError::Priority(priority));
     }
     if let Some(c) = cpu {
         let r = pin(c);
@@ -126,7 +146,7 @@ pub fn make_current_thread_rt(
     let r = if rc == 0 {
         Ok(())
     } else {
-        Err(std::io::Error::from_raw_os_error(rc).to_string())
+        Err(std::io::Error::from_raw_os_error(rc))
     };
     if outcome(mode, report, &format!("SCHED_FIFO priority {priority}"), r)? {
         report.fifo_priority = Some(priority);
@@ -135,9 +155,12 @@ pub fn make_current_thread_rt(
     Ok(())
 }
 
-fn pin(cpu: usize) -> Result<(), String> {
+fn pin(cpu: usize) -> std::io::Result<()> {
     if cpu >= libc::CPU_SETSIZE as usize {
-        return Err(format!("CPU {cpu} out of range"));
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("CPU {cpu} out of range"),
+        ));
     }
     // SAFETY: cpu_set_t is plain data; zeroed is the empty set. CPU_SET writes inside the set
     // (cpu < CPU_SETSIZE checked above). pthread_setaffinity_np reads `size_of::<cpu_set_t>()`
@@ -154,7 +177,7 @@ fn pin(cpu: usize) -> Result<(), String> {
     if rc == 0 {
         Ok(())
     } else {
-        Err(std::io::Error::from_raw_os_error(rc).to_string())
+        Err(std::io::Error::from_raw_os_error(rc))
     }
 }
 
@@ -173,15 +196,4 @@ fn prefault_stack() {
         }
     }
     std::hint::black_box(&buf);
-}
-
-/// Host CLOCK_MONOTONIC in ns (for `controller/state`); never allocates.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid out-parameter; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64).saturating_mul(1_000_000_000) + ts.tv_nsec as u64
 }

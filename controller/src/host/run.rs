@@ -5,13 +5,15 @@
 //! the recv → send latency histogram, is returned to `main` for printing.
 
 use super::config::Settings;
-use super::ipc::{self, IpcCounters, STATE_RING};
-use super::rt::{self, RtMode, RtReport};
+use super::ipc::{self, IpcCounters, IpcThreadError, STATE_RING};
+use super::rt::{self, RtError, RtMode, RtReport};
 use super::socket::{FriSocket, Received};
-use crate::{Controller, CycleError};
+use crate::{Controller, ControllerConfig, CycleError};
 use lbrgrasp_shared::fri::MAX_DATAGRAM_LEN;
 use lbrgrasp_shared::msg::{ControllerState, SegmentMsg};
-use lbrgrasp_shared::slot::Slot;
+use lbrgrasp_shared::slot::{Reader, Slot, Writer};
+use lbrgrasp_shared::summary::{ExitSummary, Latency};
+use lbrgrasp_shared::time::MonoNs;
 use lbrgrasp_shared::Model;
 use std::fmt::Write as _;
 use std::net::SocketAddr;
@@ -158,224 +160,205 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Multi-line text for stderr.
-    pub fn report(&self) -> String {
+    /// The typed exit summary (printed as one JSON line by [`report`](Self::report)).
+    pub fn exit_summary(&self) -> ExitSummary {
         let s = &self.last_state;
-        let mut out = format!(
-            "lbr-controller summary: {}\n  received={} sent={} foreign_dropped={} decode_errors={} non_finite_dropped={} \
-             out_of_order_dropped={} timeouts={} late_wakeups={} segments_in={} states_out={} cycles={} active_segment={} rejections={} last_rejection={} \
-             supervisor_flags={:#x} stopped_at_rest={} max_external_torque_nm={}\n",
-            self.rt,
-            self.received,
-            self.sent,
-            self.foreign,
-            self.decode_errors,
-            self.non_finite,
-            self.out_of_order,
-            self.timeouts,
-            self.late_wakeups,
-            self.segments_in,
-            self.states_out,
-            s.cycles,
-            s.active_segment_id,
-            s.rejections,
-            s.last_rejection,
-            s.supervisor_flags,
-            self.stopped_at_rest,
-            joints_text(&self.max_external_torque)
-        );
-        out.push_str(&self.latency.report("latency recv->send"));
+        ExitSummary {
+            rt: self.rt.to_string(),
+            received: self.received,
+            sent: self.sent,
+            foreign_dropped: self.foreign,
+            decode_errors: self.decode_errors,
+            non_finite_dropped: self.non_finite,
+            out_of_order_dropped: self.out_of_order,
+            timeouts: self.timeouts,
+            late_wakeups: self.late_wakeups,
+            segments_in: self.segments_in,
+            states_out: self.states_out,
+            cycles: s.cycles,
+            active_segment: s.active_segment_id,
+            rejections: s.rejections,
+            last_rejection: s.last_rejection,
+            supervisor_flags: s.supervisor_flags,
+            stopped_at_rest: self.stopped_at_rest,
+            max_external_torque_nm: self.max_external_torque,
+            latency: Latency {
+                count: self.latency.count(),
+                p50_ns: self.latency.quantile_ns(0.5),
+                p90_ns: self.latency.quantile_ns(0.9),
+                p99_ns: self.latency.quantile_ns(0.99),
+                p999_ns: self.latency.quantile_ns(0.999),
+                max_ns: self.latency.max_ns(),
+            },
+        }
+    }
+
+    /// Text for stderr: the latency histogram for people, then the exit summary line
+    /// ([`ExitSummary::to_line`]) last.
+    pub fn report(&self) -> String {
+        let mut out = self.latency.report("latency recv->send");
+        out.push_str(&self.exit_summary().to_line());
+        out.push('\n');
         out
     }
 }
 
-/// `[a,b,…]` with one decimal, no spaces (one whitespace-free summary field).
-fn joints_text(v: &[f64; 7]) -> String {
-    let parts: Vec<String> = v.iter().map(|x| format!("{x:.1}")).collect();
-    format!("[{}]", parts.join(","))
+/// Why the controller could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The real-time set-up was refused (`--rt require`, a bad priority).
+    #[error(transparent)]
+    Rt(#[from] RtError),
+    /// The FRI socket could not be bound.
+    #[error("bind {addr}: {source}")]
+    Bind {
+        /// The local address.
+        addr: SocketAddr,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A thread could not be started.
+    #[error("spawn {thread}: {source}")]
+    Spawn {
+        /// Which thread.
+        thread: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// An IPC thread failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcThreadError),
+    /// The IPC threads did not get ready within 10 s.
+    #[error("IPC threads did not start")]
+    IpcNotReady,
+    /// Receiving from the FRI socket failed.
+    #[error("receive: {0}")]
+    Receive(std::io::Error),
+    /// The RT thread panicked.
+    #[error("RT thread panicked")]
+    RtPanicked,
 }
 
+type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
+type StateConsumer = heapless::spsc::Consumer<'static, ControllerState>;
+type Helpers = Vec<std::thread::JoinHandle<Result<(), IpcThreadError>>>;
+
 /// Runs the controller until SIGINT/SIGTERM (`stop` set) and the arm is at rest.
-pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result<Summary, String> {
-    let model = Model::iiwa14();
+pub fn run(
+    opts: &Options,
+    settings: &Settings,
+    stop: Arc<AtomicBool>,
+) -> Result<Summary, RunError> {
     let mut report = RtReport::default();
     rt::lock_memory(opts.rt, &mut report)?;
-
-    let cfg = settings.controller;
-    let stale = Duration::from_nanos(cfg.supervisor.stale_timeout_ns);
-    let mut sock = FriSocket::bind(opts.bind, opts.robot, stale)
-        .map_err(|e| format!("bind {}: {e}", opts.bind))?;
+    let stale = Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns);
+    let sock = FriSocket::bind(opts.bind, opts.robot, stale).map_err(|source| RunError::Bind {
+        addr: opts.bind,
+        source,
+    })?;
 
     // Lock-free plumbing, allocated once and leaked: it must outlive every thread.
     let slot: &'static mut Slot<SegmentMsg> = Box::leak(Box::new(Slot::new(SegmentMsg::default())));
-    let (writer, mut reader) = slot.split();
+    let (writer, reader) = slot.split();
     let ring: &'static mut heapless::spsc::Queue<ControllerState, STATE_RING> =
         Box::leak(Box::new(heapless::spsc::Queue::new()));
-    let (mut producer, consumer) = ring.split();
+    let (producer, consumer) = ring.split();
     let counters = Arc::new(IpcCounters::default());
     let helpers_stop = Arc::new(AtomicBool::new(false));
 
     // Helper threads first, at normal priority.
-    let mut helpers = Vec::new();
-    if !opts.no_ipc {
-        let bridge_ready = Arc::new(AtomicBool::new(false));
-        let pub_ready = Arc::new(AtomicBool::new(false));
-        {
-            let (p, s, r, c) = (
-                settings.prefix.clone(),
-                helpers_stop.clone(),
-                bridge_ready.clone(),
-                counters.clone(),
-            );
-            helpers.push(
-                std::thread::Builder::new()
-                    .name("ipc-bridge".into())
-                    .spawn(move || ipc::run_bridge(p, writer, s, r, c))
-                    .map_err(|e| format!("spawn bridge: {e}"))?,
-            );
-        }
-        {
-            let (p, s, r, c) = (
-                settings.prefix.clone(),
-                helpers_stop.clone(),
-                pub_ready.clone(),
-                counters.clone(),
-            );
-            let period = Duration::from_secs_f64(settings.state_period_ms * 1e-3);
-            helpers.push(
-                std::thread::Builder::new()
-                    .name("state-pub".into())
-                    .spawn(move || ipc::run_publisher(p, consumer, period, s, r, c))
-                    .map_err(|e| format!("spawn publisher: {e}"))?,
-            );
-        }
-        let t = Instant::now();
-        while !(bridge_ready.load(Ordering::Acquire) && pub_ready.load(Ordering::Acquire)) {
-            if helpers.iter().any(|h| h.is_finished()) || t.elapsed() > Duration::from_secs(10) {
-                helpers_stop.store(true, Ordering::Release);
-                for h in helpers {
-                    if let Ok(Err(e)) = h.join() {
-                        return Err(e);
-                    }
-                }
-                return Err("IPC threads did not start".into());
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    } else {
+    let helpers = if opts.no_ipc {
         // No IPC: nothing writes the slot or reads the ring (the RT loop then holds only).
         let _ = (writer, consumer);
-    }
+        Vec::new()
+    } else {
+        start_helpers(settings, writer, consumer, &helpers_stop, &counters)?
+    };
+    let rt_loop = RtLoop {
+        opts: opts.clone(),
+        cfg: settings.controller,
+        stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
+        sock,
+        reader,
+        producer,
+        report,
+        stop,
+        counters: counters.clone(),
+    };
+    let result = spawn_rt(rt_loop)?
+        .join()
+        .map_err(|_| RunError::RtPanicked)?;
+    stop_helpers(helpers, &helpers_stop);
+    let mut summary = result?;
+    summary.segments_in = counters.segments_in.load(Ordering::Relaxed);
+    summary.states_out = counters.states_out.load(Ordering::Relaxed);
+    Ok(summary)
+}
 
-    const RT_STACK_BYTES: usize = 8 * 1024 * 1024;
-    let stop_timeout = Duration::from_secs_f64(settings.stop_timeout_s);
-    let opts_rt = opts.clone();
-    let rt_counters = counters.clone();
-    let rt_thread = std::thread::Builder::new()
-        .name("fri-rt".into())
-        // Unoptimised builds keep copies of the segment slot (~22 KB each) on the stack in the
-        // cycle: 512 KB overflowed there. 8 MiB is plenty for both; mlockall locks it, the
-        // first 256 KB are pre-faulted explicitly.
-        .stack_size(RT_STACK_BYTES)
-        .spawn(move || -> Result<Summary, String> {
-            rt::make_current_thread_rt(opts_rt.rt, opts_rt.priority, opts_rt.cpu, &mut report)?;
-            let mut ctrl = Box::new(Controller::new(&cfg, &model));
-            let mut rx = [0u8; MAX_DATAGRAM_LEN];
-            let mut tx = [0u8; MAX_DATAGRAM_LEN];
-            let mut hist = Box::new(Histogram::default());
-            let (mut received, mut sent, mut timeouts) = (0u64, 0u64, 0u64);
-            let mut stop_since: Option<Instant> = None;
-            let mut dropped_states = 0u64;
-            let mut missed = 0u64;
-            // The segment of the slot not yet offered to the cycle (≈ 7 KB, on this stack).
-            let mut held: Option<SegmentMsg> = None;
-            loop {
-                if stop.load(Ordering::Relaxed) && stop_since.is_none() {
-                    ctrl.request_stop();
-                    stop_since = Some(Instant::now());
-                }
-                if let Some(t) = stop_since {
-                    if ctrl.is_at_rest() || t.elapsed() > stop_timeout {
-                        break;
-                    }
-                }
-                let (n, src) = match sock.recv(&mut rx) {
-                    Ok(Received::Datagram(n, src)) => (n, src),
-                    Ok(Received::Timeout) => {
-                        timeouts += 1;
-                        ctrl.on_receive_timeout();
-                        continue;
-                    }
-                    Err(e) => return Err(format!("receive: {e}")),
-                };
-                let t_rx = Instant::now();
-                received += 1;
-                // A segment taken from the slot is offered with the next datagram that the
-                // cycle accepts: a datagram dropped before the cycle (undecodable, NaN) must not
-                // swallow it, or the planner's next segment no longer splices onto anything.
-                if held.is_none() {
-                    held = reader.take().copied();
-                }
-                let reply = ctrl.on_datagram(
-                    rx.get(..n).unwrap_or(&[]),
-                    held.as_ref().map(|m| &m.segment),
-                    &mut tx,
-                );
-                if !matches!(
-                    reply,
-                    Err(CycleError::Decode(_) | CycleError::NonFinite | CycleError::OutOfOrder)
-                ) {
-                    held = None;
-                }
-                if let Ok(Some(len)) = reply {
-                    if sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
-                        sent += 1;
-                    }
-                    let ns = t_rx.elapsed().as_nanos() as u64;
-                    hist.record(ns);
-                    if ns > 1_000_000 {
-                        missed += 1;
-                    }
-                }
-                let mut s = *ctrl.state();
-                s.monotonic_ns = rt::monotonic_ns();
-                s.cycle_p50_ns = if received % 1000 == 0 || s.cycle_p50_ns == 0 {
-                    hist.quantile_ns(0.5)
-                } else {
-                    s.cycle_p50_ns
-                };
-                s.cycle_max_ns = hist.max_ns();
-                s.missed_cycles = missed;
-                if producer.enqueue(s).is_err() {
-                    dropped_states += 1;
+/// Spawns the bridge and the state publisher and waits until both have their ports.
+fn start_helpers(
+    settings: &Settings,
+    writer: Writer<'static, SegmentMsg>,
+    consumer: StateConsumer,
+    helpers_stop: &Arc<AtomicBool>,
+    counters: &Arc<IpcCounters>,
+) -> Result<Helpers, RunError> {
+    let bridge_ready = Arc::new(AtomicBool::new(false));
+    let pub_ready = Arc::new(AtomicBool::new(false));
+    let mut helpers = Vec::new();
+    {
+        let (p, s, r, c) = (
+            settings.prefix.clone(),
+            helpers_stop.clone(),
+            bridge_ready.clone(),
+            counters.clone(),
+        );
+        helpers.push(
+            std::thread::Builder::new()
+                .name("ipc-bridge".into())
+                .spawn(move || ipc::run_bridge(p, writer, s, r, c))
+                .map_err(|source| RunError::Spawn {
+                    thread: "bridge",
+                    source,
+                })?,
+        );
+    }
+    {
+        let (p, s, r, c) = (
+            settings.prefix.clone(),
+            helpers_stop.clone(),
+            pub_ready.clone(),
+            counters.clone(),
+        );
+        let period = Duration::from_secs_f64(settings.state_period_ms * 1e-3);
+        helpers.push(
+            std::thread::Builder::new()
+                .name("state-pub".into())
+                .spawn(move || ipc::run_publisher(p, consumer, period, s, r, c))
+                .map_err(|source| RunError::Spawn {
+                    thread: "publisher",
+                    source,
+                })?,
+        );
+    }
+    let t = Instant::now();
+    while !(bridge_ready.load(Ordering::Acquire) && pub_ready.load(Ordering::Acquire)) {
+        if helpers.iter().any(|h| h.is_finished()) || t.elapsed() > Duration::from_secs(10) {
+            helpers_stop.store(true, Ordering::Release);
+            for h in helpers {
+                if let Ok(Err(e)) = h.join() {
+                    return Err(e.into());
                 }
             }
-            rt_counters
-                .states_dropped
-                .store(dropped_states, Ordering::Relaxed);
-            Ok(Summary {
-                rt: report,
-                latency: *hist,
-                received,
-                sent,
-                foreign: sock.foreign(),
-                decode_errors: ctrl.decode_errors(),
-                non_finite: ctrl.non_finite_inputs(),
-                out_of_order: ctrl.out_of_order_inputs(),
-                timeouts,
-                late_wakeups: sock.late_wakeups(),
-                last_state: *ctrl.state(),
-                stopped_at_rest: ctrl.is_at_rest(),
-                segments_in: 0,
-                states_out: 0,
-                max_external_torque: *ctrl.max_external_torque(),
-            })
-        })
-        .map_err(|e| format!("spawn RT thread: {e}"))?;
+            return Err(RunError::IpcNotReady);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(helpers)
+}
 
-    let result = rt_thread
-        .join()
-        .map_err(|_| "RT thread panicked".to_string())?;
+/// Stops the helper threads and reports how they ended.
+fn stop_helpers(helpers: Helpers, helpers_stop: &AtomicBool) {
     helpers_stop.store(true, Ordering::Release);
     for h in helpers {
         match h.join() {
@@ -384,8 +367,169 @@ pub fn run(opts: &Options, settings: &Settings, stop: Arc<AtomicBool>) -> Result
             Err(_) => eprintln!("lbr-controller: IPC thread panicked"),
         }
     }
-    let mut summary = result?;
-    summary.segments_in = counters.segments_in.load(Ordering::Relaxed);
-    summary.states_out = counters.states_out.load(Ordering::Relaxed);
-    Ok(summary)
+}
+
+/// Stack of the RT thread. Unoptimised builds keep copies of the segment slot (~22 KB each) on
+/// the stack in the cycle: 512 KB overflowed there. 8 MiB is plenty for both; mlockall locks
+/// it, the first 256 KB are pre-faulted explicitly.
+const RT_STACK_BYTES: usize = 8 * 1024 * 1024;
+
+fn spawn_rt(
+    rt_loop: RtLoop,
+) -> Result<std::thread::JoinHandle<Result<Summary, RunError>>, RunError> {
+    std::thread::Builder::new()
+        .name("fri-rt".into())
+        .stack_size(RT_STACK_BYTES)
+        .spawn(move || rt_loop.run())
+        .map_err(|source| RunError::Spawn {
+            thread: "RT thread",
+            source,
+        })
+}
+
+/// Everything the RT thread owns.
+struct RtLoop {
+    opts: Options,
+    cfg: ControllerConfig,
+    stop_timeout: Duration,
+    sock: FriSocket,
+    reader: Reader<'static, SegmentMsg>,
+    producer: StateProducer,
+    report: RtReport,
+    stop: Arc<AtomicBool>,
+    counters: Arc<IpcCounters>,
+}
+
+/// What the RT loop keeps between datagrams.
+struct LoopState {
+    tx: [u8; MAX_DATAGRAM_LEN],
+    hist: Box<Histogram>,
+    /// The segment of the slot not yet offered to the cycle (≈ 7 KB, on the RT stack).
+    held: Option<SegmentMsg>,
+    received: u64,
+    sent: u64,
+    timeouts: u64,
+    dropped_states: u64,
+    missed: u64,
+}
+
+impl RtLoop {
+    /// The RT thread body: RT set-up, then receive → cycle → send until stopped and at rest.
+    fn run(mut self) -> Result<Summary, RunError> {
+        rt::make_current_thread_rt(
+            self.opts.rt,
+            self.opts.priority,
+            self.opts.cpu,
+            &mut self.report,
+        )?;
+        let model = Model::iiwa14();
+        let mut ctrl = Box::new(Controller::new(&self.cfg, &model));
+        let mut rx = [0u8; MAX_DATAGRAM_LEN];
+        let mut n = LoopState {
+            tx: [0u8; MAX_DATAGRAM_LEN],
+            hist: Box::new(Histogram::default()),
+            held: None,
+            received: 0,
+            sent: 0,
+            timeouts: 0,
+            dropped_states: 0,
+            missed: 0,
+        };
+        let mut stop_since: Option<Instant> = None;
+        loop {
+            if self.stop.load(Ordering::Relaxed) && stop_since.is_none() {
+                ctrl.request_stop();
+                stop_since = Some(Instant::now());
+            }
+            if let Some(t) = stop_since {
+                if ctrl.is_at_rest() || t.elapsed() > self.stop_timeout {
+                    break;
+                }
+            }
+            let (len, src) = match self.sock.recv(&mut rx) {
+                Ok(Received::Datagram(len, src)) => (len, src),
+                Ok(Received::Timeout) => {
+                    n.timeouts += 1;
+                    ctrl.on_receive_timeout();
+                    continue;
+                }
+                Err(e) => return Err(RunError::Receive(e)),
+            };
+            let t_rx = Instant::now();
+            n.received += 1;
+            self.handle(&mut ctrl, &mut n, rx.get(..len).unwrap_or(&[]), src, t_rx);
+        }
+        self.counters
+            .states_dropped
+            .store(n.dropped_states, Ordering::Relaxed);
+        Ok(self.summary(&ctrl, &n))
+    }
+
+    /// One received datagram: offer the held segment, run the cycle, send the reply, publish
+    /// the state sample.
+    fn handle(
+        &mut self,
+        ctrl: &mut Controller,
+        n: &mut LoopState,
+        datagram: &[u8],
+        src: SocketAddr,
+        t_rx: Instant,
+    ) {
+        let LoopState { tx, held, .. } = n;
+        // A segment taken from the slot is offered with the next datagram that the cycle
+        // accepts: a datagram dropped before the cycle (undecodable, NaN) must not swallow it,
+        // or the planner's next segment no longer splices onto anything.
+        if held.is_none() {
+            *held = self.reader.take().copied();
+        }
+        let reply = ctrl.on_datagram(datagram, held.as_ref().map(|m| &m.segment), tx);
+        if !matches!(
+            reply,
+            Err(CycleError::Decode(_) | CycleError::NonFinite | CycleError::OutOfOrder)
+        ) {
+            *held = None;
+        }
+        if let Ok(Some(len)) = reply {
+            if self.sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
+                n.sent += 1;
+            }
+            let ns = t_rx.elapsed().as_nanos() as u64;
+            n.hist.record(ns);
+            if ns > 1_000_000 {
+                n.missed += 1;
+            }
+        }
+        let mut s = *ctrl.state();
+        s.monotonic_ns = MonoNs::now().as_nanos();
+        s.cycle_p50_ns = if n.received.is_multiple_of(1000) || s.cycle_p50_ns == 0 {
+            n.hist.quantile_ns(0.5)
+        } else {
+            s.cycle_p50_ns
+        };
+        s.cycle_max_ns = n.hist.max_ns();
+        s.missed_cycles = n.missed;
+        if self.producer.enqueue(s).is_err() {
+            n.dropped_states += 1;
+        }
+    }
+
+    fn summary(&self, ctrl: &Controller, n: &LoopState) -> Summary {
+        Summary {
+            rt: self.report.clone(),
+            latency: (*n.hist).clone(),
+            received: n.received,
+            sent: n.sent,
+            foreign: self.sock.foreign(),
+            decode_errors: ctrl.decode_errors(),
+            non_finite: ctrl.non_finite_inputs(),
+            out_of_order: ctrl.out_of_order_inputs(),
+            timeouts: n.timeouts,
+            late_wakeups: self.sock.late_wakeups(),
+            last_state: *ctrl.state(),
+            stopped_at_rest: ctrl.is_at_rest(),
+            segments_in: 0,
+            states_out: 0,
+            max_external_torque: *ctrl.max_external_torque(),
+        }
+    }
 }

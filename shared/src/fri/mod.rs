@@ -613,82 +613,97 @@ fn monitoring_from_pb(msg: &pb::FRIMonitoringMessage) -> Result<Monitoring, FriE
         receive_multiplier: ci.receiveMultiplier().copied().unwrap_or(0),
         ..Monitoring::default()
     };
-
     if let Some(ri) = msg.robotInfo() {
-        if let Some(&n) = ri.numberOfJoints() {
-            if n != JOINTS as i32 {
-                return Err(FriError::WrongJointCount {
-                    field: "robotInfo.numberOfJoints",
-                    got: usize::try_from(n).unwrap_or(0),
-                });
-            }
-            m.number_of_joints = Some(n);
-        }
-        m.safety_state = ri
-            .safetyState()
-            .map(|s| SafetyState::from_wire(s.0))
-            .transpose()?;
-        m.operation_mode = ri
-            .operationMode()
-            .map(|s| OperationMode::from_wire(s.0))
-            .transpose()?;
-        m.control_mode = ri
-            .controlMode()
-            .map(|s| ControlMode::from_wire(s.0))
-            .transpose()?;
-        // Repeated: absent on the wire == empty.
-        if !ri.driveState.is_empty() {
-            if ri.driveState.len() != JOINTS {
-                return Err(FriError::WrongJointCount {
-                    field: "robotInfo.driveState",
-                    got: ri.driveState.len(),
-                });
-            }
-            let mut ds = [DriveState::Off; JOINTS];
-            for (d, w) in ds.iter_mut().zip(ri.driveState.iter()) {
-                *d = DriveState::from_wire(w.0)?;
-            }
-            m.drive_state = Some(ds);
-        }
+        robot_info_from_pb(ri, &mut m)?;
     }
-
     if let Some(md) = msg.monitorData() {
-        m.measured_position = opt_joints(
-            md.measuredJointPosition(),
-            "monitorData.measuredJointPosition",
-        )?;
-        m.measured_torque = opt_joints(md.measuredTorque(), "monitorData.measuredTorque")?;
-        m.commanded_position = opt_joints(
-            md.commandedJointPosition(),
-            "monitorData.commandedJointPosition",
-        )?;
-        m.commanded_torque = opt_joints(md.commandedTorque(), "monitorData.commandedTorque")?;
-        m.external_torque = opt_joints(md.externalTorque(), "monitorData.externalTorque")?;
-        if let Some(ts) = md.timestamp() {
-            m.timestamp = Some(Timestamp {
-                sec: *ts
-                    .sec()
-                    .ok_or(FriError::MissingField("monitorData.timestamp.sec"))?,
-                nanosec: *ts
-                    .nanosec()
-                    .ok_or(FriError::MissingField("monitorData.timestamp.nanosec"))?,
-            });
-        }
+        monitor_data_from_pb(md, &mut m)?;
     }
-
     if let Some(ipo) = msg.ipoData() {
-        m.ipo_position = opt_joints(ipo.jointPosition(), "ipoData.jointPosition")?;
-        m.client_command_mode = ipo
-            .clientCommandMode()
-            .map(|s| ClientCommandMode::from_wire(s.0))
-            .transpose()?;
-        m.overlay_type = ipo
-            .overlayType()
-            .map(|s| OverlayType::from_wire(s.0))
-            .transpose()?;
-        m.tracking_performance = ipo.trackingPerformance().copied();
+        ipo_data_from_pb(ipo, &mut m)?;
     }
     Ok(m)
+}
+
+/// `robotInfo` into `m`.
+fn robot_info_from_pb(ri: &pb::RobotInfo, m: &mut Monitoring) -> Result<(), FriError> {
+    if let Some(&n) = ri.numberOfJoints() {
+        if n != JOINTS as i32 {
+            return Err(FriError::WrongJointCount {
+                field: "robotInfo.numberOfJoints",
+                got: usize::try_from(n).unwrap_or(0),
+            });
+        }
+        m.number_of_joints = Some(n);
+    }
+    m.safety_state = ri
+        .safetyState()
+        .map(|s| SafetyState::from_wire(s.0))
+        .transpose()?;
+    m.operation_mode = ri
+        .operationMode()
+        .map(|s| OperationMode::from_wire(s.0))
+        .transpose()?;
+    m.control_mode = ri
+        .controlMode()
+        .map(|s| ControlMode::from_wire(s.0))
+        .transpose()?;
+    // Repeated: absent on the wire == empty.
+    if !ri.driveState.is_empty() {
+        if ri.driveState.len() != JOINTS {
+            return Err(FriError::WrongJointCount {
+                field: "robotInfo.driveState",
+                got: ri.driveState.len(),
+            });
+        }
+        let mut ds = [DriveState::Off; JOINTS];
+        for (d, w) in ds.iter_mut().zip(ri.driveState.iter()) {
+            *d = DriveState::from_wire(w.0)?;
+        }
+        m.drive_state = Some(ds);
+    }
+    Ok(())
+}
+
+/// `monitorData` into `m`.
+fn monitor_data_from_pb(md: &pb::MessageMonitorData, m: &mut Monitoring) -> Result<(), FriError> {
+    m.measured_position = opt_joints(
+        md.measuredJointPosition(),
+        "monitorData.measuredJointPosition",
+    )?;
+    m.measured_torque = opt_joints(md.measuredTorque(), "monitorData.measuredTorque")?;
+    m.commanded_position = opt_joints(
+        md.commandedJointPosition(),
+        "monitorData.commandedJointPosition",
+    )?;
+    m.commanded_torque = opt_joints(md.commandedTorque(), "monitorData.commandedTorque")?;
+    m.external_torque = opt_joints(md.externalTorque(), "monitorData.externalTorque")?;
+    if let Some(ts) = md.timestamp() {
+        m.timestamp = Some(Timestamp {
+            sec: *ts
+                .sec()
+                .ok_or(FriError::MissingField("monitorData.timestamp.sec"))?,
+            nanosec: *ts
+                .nanosec()
+                .ok_or(FriError::MissingField("monitorData.timestamp.nanosec"))?,
+        });
+    }
+    Ok(())
+}
+
+/// `ipoData` into `m`.
+fn ipo_data_from_pb(ipo: &pb::MessageIpoData, m: &mut Monitoring) -> Result<(), FriError> {
+    m.ipo_position = opt_joints(ipo.jointPosition(), "ipoData.jointPosition")?;
+    m.client_command_mode = ipo
+        .clientCommandMode()
+        .map(|s| ClientCommandMode::from_wire(s.0))
+        .transpose()?;
+    m.overlay_type = ipo
+        .overlayType()
+        .map(|s| OverlayType::from_wire(s.0))
+        .transpose()?;
+    m.tracking_performance = ipo.trackingPerformance().copied();
+    Ok(())
 }
 
 fn monitoring_to_pb(m: &Monitoring) -> pb::FRIMonitoringMessage {
@@ -698,66 +713,12 @@ fn monitoring_to_pb(m: &Monitoring) -> pb::FRIMonitoringMessage {
         m.sequence_counter,
         m.reflected_sequence_counter,
     ));
-
-    let robot_info_present = m.number_of_joints.is_some()
-        || m.safety_state.is_some()
-        || m.drive_state.is_some()
-        || m.operation_mode.is_some()
-        || m.control_mode.is_some();
-    if robot_info_present {
-        let mut ri = pb::RobotInfo::default();
-        if let Some(n) = m.number_of_joints {
-            ri.set_numberOfJoints(n);
-        }
-        if let Some(s) = m.safety_state {
-            ri.set_safetyState(pb::SafetyState(s.to_wire()));
-        }
-        if let Some(ds) = m.drive_state {
-            for d in ds {
-                // Capacity 7 == JOINTS: cannot fail.
-                let _ = ri.driveState.push(pb::DriveState(d.to_wire()));
-            }
-        }
-        if let Some(s) = m.operation_mode {
-            ri.set_operationMode(pb::OperationMode(s.to_wire()));
-        }
-        if let Some(s) = m.control_mode {
-            ri.set_controlMode(pb::ControlMode(s.to_wire()));
-        }
+    if let Some(ri) = robot_info_to_pb(m) {
         msg.set_robotInfo(ri);
     }
-
-    let monitor_present = m.measured_position.is_some()
-        || m.measured_torque.is_some()
-        || m.commanded_position.is_some()
-        || m.commanded_torque.is_some()
-        || m.external_torque.is_some()
-        || m.timestamp.is_some();
-    if monitor_present {
-        let mut md = pb::MessageMonitorData::default();
-        if let Some(a) = &m.measured_position {
-            md.set_measuredJointPosition(joints_to_pb(a));
-        }
-        if let Some(a) = &m.measured_torque {
-            md.set_measuredTorque(joints_to_pb(a));
-        }
-        if let Some(a) = &m.commanded_position {
-            md.set_commandedJointPosition(joints_to_pb(a));
-        }
-        if let Some(a) = &m.commanded_torque {
-            md.set_commandedTorque(joints_to_pb(a));
-        }
-        if let Some(a) = &m.external_torque {
-            md.set_externalTorque(joints_to_pb(a));
-        }
-        if let Some(ts) = m.timestamp {
-            let mut t = pb::TimeStamp::default();
-            t.set_sec(ts.sec).set_nanosec(ts.nanosec);
-            md.set_timestamp(t);
-        }
+    if let Some(md) = monitor_data_to_pb(m) {
         msg.set_monitorData(md);
     }
-
     let mut ci = pb::ConnectionInfo::default();
     ci.set_sessionState(pb::FRISessionState(m.session_state.to_wire()))
         .set_quality(pb::FRIConnectionQuality(m.quality.to_wire()));
@@ -768,28 +729,99 @@ fn monitoring_to_pb(m: &Monitoring) -> pb::FRIMonitoringMessage {
         ci.set_receiveMultiplier(m.receive_multiplier);
     }
     msg.set_connectionInfo(ci);
+    if let Some(ipo) = ipo_data_to_pb(m) {
+        msg.set_ipoData(ipo);
+    }
+    msg
+}
 
+fn robot_info_to_pb(m: &Monitoring) -> Option<pb::RobotInfo> {
+    let robot_info_present = m.number_of_joints.is_some()
+        || m.safety_state.is_some()
+        || m.drive_state.is_some()
+        || m.operation_mode.is_some()
+        || m.control_mode.is_some();
+    if !robot_info_present {
+        return None;
+    }
+    let mut ri = pb::RobotInfo::default();
+    if let Some(n) = m.number_of_joints {
+        ri.set_numberOfJoints(n);
+    }
+    if let Some(s) = m.safety_state {
+        ri.set_safetyState(pb::SafetyState(s.to_wire()));
+    }
+    if let Some(ds) = m.drive_state {
+        for d in ds {
+            // Capacity 7 == JOINTS: cannot fail.
+            let _ = ri.driveState.push(pb::DriveState(d.to_wire()));
+        }
+    }
+    if let Some(s) = m.operation_mode {
+        ri.set_operationMode(pb::OperationMode(s.to_wire()));
+    }
+    if let Some(s) = m.control_mode {
+        ri.set_controlMode(pb::ControlMode(s.to_wire()));
+    }
+    Some(ri)
+}
+
+fn monitor_data_to_pb(m: &Monitoring) -> Option<pb::MessageMonitorData> {
+    let monitor_present = m.measured_position.is_some()
+        || m.measured_torque.is_some()
+        || m.commanded_position.is_some()
+        || m.commanded_torque.is_some()
+        || m.external_torque.is_some()
+        || m.timestamp.is_some();
+    if !monitor_present {
+        return None;
+    }
+    let mut md = pb::MessageMonitorData::default();
+    if let Some(a) = &m.measured_position {
+        md.set_measuredJointPosition(joints_to_pb(a));
+    }
+    if let Some(a) = &m.measured_torque {
+        md.set_measuredTorque(joints_to_pb(a));
+    }
+    if let Some(a) = &m.commanded_position {
+        md.set_commandedJointPosition(joints_to_pb(a));
+    }
+    if let Some(a) = &m.commanded_torque {
+        md.set_commandedTorque(joints_to_pb(a));
+    }
+    if let Some(a) = &m.external_torque {
+        md.set_externalTorque(joints_to_pb(a));
+    }
+    if let Some(ts) = m.timestamp {
+        let mut t = pb::TimeStamp::default();
+        t.set_sec(ts.sec).set_nanosec(ts.nanosec);
+        md.set_timestamp(t);
+    }
+    Some(md)
+}
+
+fn ipo_data_to_pb(m: &Monitoring) -> Option<pb::MessageIpoData> {
     let ipo_present = m.ipo_position.is_some()
         || m.client_command_mode.is_some()
         || m.overlay_type.is_some()
         || m.tracking_performance.is_some();
-    if ipo_present {
-        let mut ipo = pb::MessageIpoData::default();
-        if let Some(a) = &m.ipo_position {
-            ipo.set_jointPosition(joints_to_pb(a));
-        }
-        if let Some(c) = m.client_command_mode {
-            ipo.set_clientCommandMode(pb::ClientCommandMode(c.to_wire()));
-        }
-        if let Some(o) = m.overlay_type {
-            ipo.set_overlayType(pb::OverlayType(o.to_wire()));
-        }
-        if let Some(t) = m.tracking_performance {
-            ipo.set_trackingPerformance(t);
-        }
-        msg.set_ipoData(ipo);
+    if !ipo_present {
+        return None;
     }
-    msg
+    let mut ipo = pb::MessageIpoData::default();
+    if let Some(a) = &m.ipo_position {
+        ipo.set_jointPosition(joints_to_pb(a));
+    }
+    if let Some(c) = m.client_command_mode {
+        ipo.set_clientCommandMode(pb::ClientCommandMode(c.to_wire()));
+    }
+    if let Some(o) = m.overlay_type {
+        ipo.set_overlayType(pb::OverlayType(o.to_wire()));
+    }
+    if let Some(t) = m.tracking_performance {
+        ipo.set_trackingPerformance(t);
+    }
+    Some(ipo)
 }
 
 /// Encode `m` as one FRI 1.x monitoring datagram into `out`; returns the length in bytes.
