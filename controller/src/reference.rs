@@ -185,3 +185,179 @@ impl ReferenceManager {
         &self.active
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+    const Q: Joints = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7];
+
+    fn manager() -> ReferenceManager {
+        let mut m = ReferenceManager::new(SegmentLimits::iiwa14(), SpliceTolerance::default());
+        m.hold_at(RobotTime::from_nanos(0), &Q);
+        m
+    }
+
+    fn at(ms: u64) -> RobotTime {
+        RobotTime::from_nanos(ms * MS)
+    }
+
+    /// A valid rest segment at `Q` starting at `t0_ms`.
+    fn seg(id: u64, t0_ms: u64) -> Segment {
+        Segment::hold(id, t0_ms * MS, Q)
+    }
+
+    fn rejected(m: &mut ReferenceManager, s: &Segment, now: RobotTime, why: Rejection) {
+        let before = m.rejections();
+        assert_eq!(m.offer(s, now, true), Err(why));
+        assert_eq!(m.rejections(), before + 1);
+        assert_eq!(m.last_rejection(), Some(why.reason()));
+    }
+
+    #[test]
+    fn a_new_manager_holds_and_has_no_rejection() {
+        let mut m = manager();
+        assert_eq!((m.active_id(), m.pending_id(), m.rejections()), (0, 0, 0));
+        assert_eq!(m.last_rejection(), None);
+        assert_eq!(m.reference(at(5)).q, Q);
+    }
+
+    #[test]
+    fn not_accepting_rejects_without_looking() {
+        let mut m = manager();
+        assert_eq!(
+            m.offer(&seg(1, 10), at(0), false),
+            Err(Rejection::NotAccepting)
+        );
+        assert_eq!(m.last_rejection(), Some(Reason::NotAccepting));
+        assert_eq!((m.rejections(), m.pending_id()), (1, 0));
+        // The refused id does not count as seen: the same segment is accepted later.
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+    }
+
+    #[test]
+    fn invalid_late_and_out_of_order_segments_are_refused() {
+        let mut m = manager();
+        rejected(&mut m, &seg(0, 10), at(0), SegmentError::ZeroId.into());
+        let mut bad = seg(1, 10);
+        bad.samples[1].q[3] = f64::NAN;
+        rejected(
+            &mut m,
+            &bad,
+            at(0),
+            SegmentError::NonFinite { sample: 1 }.into(),
+        );
+        rejected(&mut m, &seg(1, 10), at(11), SegmentError::Late.into());
+        assert_eq!(m.offer(&seg(5, 10), at(0), true), Ok(()));
+        rejected(&mut m, &seg(5, 20), at(0), SegmentError::OutOfOrder.into());
+        rejected(&mut m, &seg(4, 20), at(0), SegmentError::OutOfOrder.into());
+        assert_eq!(m.pending_id(), 5, "rejections are never applied");
+    }
+
+    #[test]
+    fn a_segment_that_does_not_continue_the_reference_is_refused() {
+        let mut m = manager();
+        let mut q = Q;
+        q[2] += 0.1;
+        let s = Segment::hold(1, 10 * MS, q);
+        rejected(&mut m, &s, at(0), SegmentError::Discontinuous.into());
+        assert_eq!(m.rejections(), 1);
+    }
+
+    #[test]
+    fn the_first_segment_is_pending_until_its_start() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!((m.active_id(), m.pending_id()), (0, 1));
+        m.reference(at(9));
+        assert_eq!(m.active_id(), 0, "not before t0");
+        m.reference(at(10));
+        assert_eq!((m.active_id(), m.pending_id()), (1, 0));
+    }
+
+    #[test]
+    fn a_later_segment_queues_behind_the_pending_one() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 20), at(0), true), Ok(()));
+        assert_eq!(m.pending_id(), 1);
+        m.reference(at(15));
+        assert_eq!((m.active_id(), m.pending_id()), (1, 2));
+        m.reference(at(20));
+        assert_eq!((m.active_id(), m.pending_id()), (2, 0));
+    }
+
+    #[test]
+    fn both_waiting_segments_swap_in_within_one_cycle() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 20), at(0), true), Ok(()));
+        m.reference(at(30));
+        assert_eq!((m.active_id(), m.pending_id()), (2, 0));
+    }
+
+    #[test]
+    fn a_segment_no_later_than_the_pending_one_replaces_both() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 20), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(3, 10), at(0), true), Ok(()));
+        assert_eq!(m.pending_id(), 3);
+        m.reference(at(25));
+        assert_eq!(
+            (m.active_id(), m.pending_id()),
+            (3, 0),
+            "the queued one is gone"
+        );
+    }
+
+    #[test]
+    fn a_segment_between_the_two_waiting_ones_replaces_the_second() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 30), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(3, 20), at(0), true), Ok(()));
+        m.reference(at(10));
+        assert_eq!((m.active_id(), m.pending_id()), (1, 3));
+        m.reference(at(40));
+        assert_eq!(m.active_id(), 3);
+    }
+
+    #[test]
+    fn a_segment_after_the_second_waiting_one_is_refused() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 20), at(0), true), Ok(()));
+        rejected(&mut m, &seg(3, 21), at(0), Rejection::QueueFull);
+        m.reference(at(30));
+        assert_eq!(m.active_id(), 2, "the chain is untouched");
+    }
+
+    #[test]
+    fn hold_drops_the_waiting_segments_but_keeps_the_id_order() {
+        let mut m = manager();
+        assert_eq!(m.offer(&seg(1, 10), at(0), true), Ok(()));
+        assert_eq!(m.offer(&seg(2, 20), at(0), true), Ok(()));
+        let mut q = Q;
+        q[0] = 0.0;
+        m.hold_at(at(5), &q);
+        assert_eq!((m.active_id(), m.pending_id()), (0, 0));
+        assert_eq!(m.reference(at(30)).q, q);
+        rejected(
+            &mut m,
+            &Segment::hold(2, 40 * MS, q),
+            at(5),
+            SegmentError::OutOfOrder.into(),
+        );
+        assert_eq!(m.offer(&Segment::hold(3, 40 * MS, q), at(5), true), Ok(()));
+    }
+
+    #[test]
+    fn rejections_display_their_reason() {
+        let s = format!("{}", Rejection::QueueFull);
+        assert!(s.contains("code 99"), "{s}");
+        let s = format!("{}", Rejection::Segment(SegmentError::Late));
+        assert!(s.contains("code 11") && s.contains("Late"), "{s}");
+    }
+}

@@ -337,3 +337,202 @@ impl Supervisor {
         self.last_tau = Some(tau);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMIT: Joints = [10.0, 10.0, 5.0, 5.0, 2.0, 1.0, 1.0];
+
+    fn cfg() -> SupervisorConfig {
+        SupervisorConfig {
+            torque_limit: LIMIT,
+            torque_rate_limit: [1000.0; 7],
+            q_min: [-1.0; 7],
+            q_max: [1.0; 7],
+            position_margin: 0.1,
+            velocity_limit: [2.0; 7],
+            tracking_error_max: 0.05,
+            stale_timeout_ns: 20_000_000,
+            external_torque_limit: [30.0; 7],
+            external_torque_debounce_s: 0.005,
+        }
+    }
+
+    fn with_joint(v: f64, j: usize) -> Joints {
+        let mut x = [0.0; 7];
+        x[j] = v;
+        x
+    }
+
+    #[test]
+    fn trip_keeps_the_first_fault_and_every_flag() {
+        let mut s = Supervisor::new(cfg());
+        assert!(s.trip(Fault::StaleInput));
+        assert!(!s.trip(Fault::TorqueLimit { joint: 2 }));
+        assert_eq!(s.fault(), Some(Fault::StaleInput));
+        assert_eq!(
+            s.flags(),
+            flags::STALE_INPUT | flags::TORQUE_LIMIT | flags::FAULTED
+        );
+        assert_eq!(s.fault().map(|f| f.reason()), Some(Reason::StaleInput));
+    }
+
+    #[test]
+    fn a_flag_is_not_a_fault_and_rearm_clears_everything() {
+        let mut s = Supervisor::new(cfg());
+        s.set_flag(flags::STOPPING);
+        assert_eq!((s.fault(), s.flags()), (None, flags::STOPPING));
+        s.trip(Fault::SessionLeft);
+        s.rearm();
+        assert_eq!((s.fault(), s.flags()), (None, 0));
+    }
+
+    #[test]
+    fn state_checks_in_order() {
+        let mut s = Supervisor::new(cfg());
+        let z = [0.0; 7];
+        assert_eq!(s.check_state(&z, &z, &z, true), None);
+        assert_eq!(s.flags(), 0);
+        // Position first: inside the limits but within the margin, on both sides.
+        let f = s.check_state(&with_joint(0.95, 3), &with_joint(5.0, 0), &z, true);
+        assert_eq!(f, Some(Fault::PositionMargin { joint: 3 }));
+        let mut s = Supervisor::new(cfg());
+        let f = s.check_state(&with_joint(-0.95, 1), &z, &z, true);
+        assert_eq!(f, Some(Fault::PositionMargin { joint: 1 }));
+        // Then velocity, then tracking.
+        let mut s = Supervisor::new(cfg());
+        let f = s.check_state(&with_joint(0.1, 6), &with_joint(-2.5, 4), &z, true);
+        assert_eq!(f, Some(Fault::VelocityLimit { joint: 4 }));
+        let mut s = Supervisor::new(cfg());
+        let f = s.check_state(&with_joint(0.1, 6), &z, &z, true);
+        assert_eq!(f, Some(Fault::TrackingError { joint: 6 }));
+        assert_eq!(s.fault(), f, "latched");
+    }
+
+    #[test]
+    fn tracking_is_not_checked_while_holding() {
+        let mut s = Supervisor::new(cfg());
+        let z = [0.0; 7];
+        assert_eq!(s.check_state(&with_joint(0.5, 2), &z, &z, false), None);
+    }
+
+    #[test]
+    fn non_finite_state_is_a_fault() {
+        let z = [0.0; 7];
+        for (q, qd, r) in [
+            (with_joint(f64::NAN, 0), z, z),
+            (z, with_joint(f64::INFINITY, 1), z),
+            (z, z, with_joint(f64::NEG_INFINITY, 2)),
+        ] {
+            let mut s = Supervisor::new(cfg());
+            assert_eq!(s.check_state(&q, &qd, &r, true), Some(Fault::NonFinite));
+            assert_ne!(s.flags() & flags::NON_FINITE, 0);
+        }
+    }
+
+    #[test]
+    fn contact_is_debounced_and_a_break_restarts_the_count() {
+        let mut s = Supervisor::new(cfg());
+        let over = with_joint(-35.0, 1);
+        for _ in 0..4 {
+            assert_eq!(s.check_external(&over, 1e-3), None);
+        }
+        // One cycle under the limit starts again from zero.
+        assert_eq!(s.check_external(&with_joint(29.0, 1), 1e-3), None);
+        for _ in 0..4 {
+            assert_eq!(s.check_external(&over, 1e-3), None);
+        }
+        assert_eq!(
+            s.check_external(&over, 1e-3),
+            Some(Fault::ExternalTorque { joint: 1 })
+        );
+        assert_eq!(s.fault(), Some(Fault::ExternalTorque { joint: 1 }));
+    }
+
+    #[test]
+    fn contact_counts_nan_as_over_and_a_bad_dt_as_one_millisecond() {
+        let mut s = Supervisor::new(cfg());
+        let nan = with_joint(f64::NAN, 5);
+        for _ in 0..4 {
+            assert_eq!(s.check_external(&nan, f64::NAN), None);
+        }
+        assert_eq!(
+            s.check_external(&nan, -1.0),
+            Some(Fault::ExternalTorque { joint: 5 })
+        );
+        let mut c = cfg();
+        c.external_torque_debounce_s = 0.0;
+        let mut s = Supervisor::new(c);
+        assert!(s.check_external(&with_joint(31.0, 0), 1e-3).is_some());
+    }
+
+    #[test]
+    fn torque_over_its_limit_is_clipped_and_latched() {
+        let mut s = Supervisor::new(cfg());
+        let mut tau = with_joint(-7.0, 3);
+        assert_eq!(
+            s.filter_torque(&mut tau, 1e-3),
+            Some(Fault::TorqueLimit { joint: 3 })
+        );
+        assert_eq!(tau, with_joint(-5.0, 3));
+        // Already latched: clipped again, no new fault.
+        let mut tau = with_joint(-7.0, 3);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None);
+        assert_eq!(tau, with_joint(-5.0, 3));
+    }
+
+    #[test]
+    fn non_finite_torque_becomes_zero() {
+        let mut s = Supervisor::new(cfg());
+        let mut tau = with_joint(f64::NAN, 0);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), Some(Fault::NonFinite));
+        assert_eq!(tau, [0.0; 7]);
+        let mut tau = with_joint(f64::INFINITY, 0);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None, "already latched");
+        assert_eq!(tau, [0.0; 7]);
+    }
+
+    #[test]
+    fn torque_rate_is_clipped_as_a_warning() {
+        let mut s = Supervisor::new(cfg());
+        s.reset_rate([0.0; 7]);
+        // 1000 N·m/s over 1 ms: at most 1 N·m per cycle.
+        let mut tau = with_joint(4.0, 2);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None);
+        assert!((tau[2] - 1.0).abs() < 1e-12);
+        assert_eq!((s.fault(), s.flags()), (None, flags::TORQUE_RATE));
+        // The next step starts from the clipped value; a bad dt counts as 1 ms.
+        let mut tau = with_joint(4.0, 2);
+        s.filter_torque(&mut tau, 0.0);
+        assert!((tau[2] - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn without_a_last_torque_there_is_no_rate_clip() {
+        let mut s = Supervisor::new(cfg());
+        let mut tau = with_joint(4.0, 2);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None);
+        assert_eq!(tau, with_joint(4.0, 2));
+        assert_eq!(s.flags(), 0);
+    }
+
+    #[test]
+    fn every_fault_has_its_flag_and_code() {
+        let all = [
+            (Fault::TorqueLimit { joint: 0 }, flags::TORQUE_LIMIT),
+            (Fault::PositionMargin { joint: 0 }, flags::POSITION_MARGIN),
+            (Fault::VelocityLimit { joint: 0 }, flags::VELOCITY_LIMIT),
+            (Fault::TrackingError { joint: 0 }, flags::TRACKING_ERROR),
+            (Fault::NonFinite, flags::NON_FINITE),
+            (Fault::StaleInput, flags::STALE_INPUT),
+            (Fault::SessionLeft, flags::SESSION_LEFT),
+            (Fault::ExternalTorque { joint: 0 }, flags::EXTERNAL_TORQUE),
+        ];
+        for (i, (f, bit)) in all.iter().enumerate() {
+            assert_eq!(f.flag(), *bit);
+            assert!(f.reason().is_fault());
+            assert_eq!(usize::from(f.code()), 101 + i);
+        }
+    }
+}
