@@ -119,10 +119,8 @@ mod tests {
     use super::*;
     use lbrgrasp_shared::dynamics::{coriolis, gravity, mass_matrix};
 
-    #[test]
-    fn equals_m_u_plus_c_qd_plus_optional_g() {
-        let m = Model::iiwa14();
-        let gains = Gains::from_omega(&[20.0; 7], 1.0);
+    /// A pose, velocity and reference near it, away from any symmetry.
+    fn state_and_reference() -> (Joints, Joints, Reference) {
         let q = [0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2];
         let qd = [0.1, -0.2, 0.3, -0.1, 0.2, 0.05, -0.3];
         let r = Reference {
@@ -131,6 +129,14 @@ mod tests {
             qdd: [1.0, -1.0, 0.5, 0.0, 0.2, 0.1, -0.3],
             jerk: [0.0; 7],
         };
+        (q, qd, r)
+    }
+
+    #[test]
+    fn equals_m_u_plus_c_qd_plus_optional_g() {
+        let m = Model::iiwa14();
+        let gains = Gains::from_omega(&[20.0; 7], 1.0);
+        let (q, qd, r) = state_and_reference();
         for add_g in [false, true] {
             let law = ComputedTorque::new(&m, gains, add_g);
             let u = JointVector::from(law.acceleration(&q, &qd, &r));
@@ -152,14 +158,7 @@ mod tests {
         let base = ComputedTorque::new(&m, gains, false);
         let i_fb = [0.0, 0.0, 0.0, 0.0, 0.001, 0.002, 0.003];
         let law = base.with_feedback_inertia(i_fb);
-        let q = [0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2];
-        let qd = [0.1, -0.2, 0.3, -0.1, 0.2, 0.05, -0.3];
-        let r = Reference {
-            q: [0.31, -0.49, 0.69, 1.01, -0.41, 0.79, -0.19],
-            qd: [0.0, 0.1, 0.0, 0.2, 0.0, 0.0, 0.1],
-            qdd: [1.0, -1.0, 0.5, 0.0, 0.2, 0.1, -0.3],
-            jerk: [0.0; 7],
-        };
+        let (q, qd, r) = state_and_reference();
         let u = base.acceleration(&q, &qd, &r);
         let (t0, t1) = (base.torque(&q, &qd, &r), law.torque(&q, &qd, &r));
         for j in 0..7 {

@@ -6,6 +6,7 @@
 use iceoryx2::prelude::*;
 use lbrgrasp_hil::robot::{MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::fri::SessionState;
+use lbrgrasp_shared::ipc::{self as shm, open_service, OpenService, Payload, Svc};
 use lbrgrasp_shared::msg::{
     ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
 };
@@ -15,8 +16,6 @@ use std::io::Read;
 use std::net::UdpSocket;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-type Svc = ipc::Service;
 
 fn free_udp_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0")
@@ -35,21 +34,8 @@ impl Drop for Ctl {
     }
 }
 
-fn open<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<Svc>,
-    prefix: &str,
-    spec: &ServiceSpec,
-) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()> {
-    let name = format!("{prefix}/{}", spec.name);
-    node.service_builder(&ServiceName::new(&name).unwrap())
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .unwrap()
+fn open<T: Payload>(node: &Node<Svc>, prefix: &str, spec: &ServiceSpec) -> OpenService<T> {
+    open_service::<T>(node, prefix, spec).unwrap()
 }
 
 /// Receives state samples for `d`, returning all of them.
@@ -129,11 +115,11 @@ fn controller_binary_against_mock_robot() {
     );
     let q_start = s.q;
 
-    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let node = shm::node(None).unwrap();
     let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
-    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let state_sub = state_svc.subscriber().unwrap();
     let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
-    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+    let seg_pub = seg_svc.publisher().unwrap();
 
     // 2. Hold with no segment: 1.5 s.
     let mut hold = collect(&state_sub, Duration::from_millis(1500));
@@ -293,11 +279,11 @@ fn position_mode_sends_the_reference() {
         "never reached COMMANDING_ACTIVE: {:?} {:?}",
         s.session, s.last_abort
     );
-    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let node = shm::node(None).unwrap();
     let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
-    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let state_sub = state_svc.subscriber().unwrap();
     let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
-    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+    let seg_pub = seg_svc.publisher().unwrap();
     let last = *collect(&state_sub, Duration::from_millis(200))
         .last()
         .unwrap();
