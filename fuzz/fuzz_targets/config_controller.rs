@@ -20,9 +20,9 @@ fn model() -> &'static Model {
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     match File::parse(&text) {
-        Err(e) => assert!(!e.is_empty()),
+        Err(e) => assert!(!e.to_string().is_empty()),
         Ok(f) => match f.resolve(model()) {
-            Err(e) => assert!(!e.is_empty()),
+            Err(e) => assert!(!e.to_string().is_empty()),
             Ok(s) => {
                 assert!(s.stop_timeout_s.is_finite() && s.stop_timeout_s > 0.0);
                 assert!(s.state_period_ms > 0.0 && s.state_period_ms <= 10.0);
