@@ -3,6 +3,8 @@
 //! reaches COMMANDING_ACTIVE, the arm holds its pose with no segment, tracks a published segment,
 //! and the binary's recv → send latency histogram (printed at SIGTERM) has p99 < 100 µs under
 //! `--rt try`. One scenario per test process step, in order, because they share the binary run.
+// The binary run is one scenario whose steps depend on each other: it reads best top to bottom.
+#![allow(clippy::too_many_lines)]
 use iceoryx2::prelude::*;
 use lbrgrasp_hil::robot::{MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::fri::SessionState;
