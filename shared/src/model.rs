@@ -1,8 +1,7 @@
 //! Robot model of the KUKA LBR iiwa 14 R820: a fixed-size serial chain of [`DOF`] revolute joints.
 //!
-//! Follows `docs/iiwa14-model.md` of the shared folder: kinematics and CAD inertials of the
-//! lbr-stack description (§1a), datasheet torque/velocity/position limits (§1c), and the paper's
-//! planning acceleration limit of 5 rad/s² on every joint.
+//! Kinematics and CAD inertials of the lbr-stack description, the datasheet torque, velocity and
+//! position limits, and the paper's planning acceleration limit of 5 rad/s² on every joint.
 //!
 //! Frame convention (URDF): joint `i` sits at `joints[i].origin` in the frame of link `i`
 //! (link 0 is the fixed base); at angle `q_i` the frame of link `i + 1` is
@@ -12,7 +11,8 @@
 //!
 //! Guarantees: everything here is `Copy`, fixed-size, `no_std` and allocation-free.
 //! [`Model::iiwa14`] holds the same numbers as `models/iiwa14.urdf` (a test loads the file and
-//! compares).
+//! compares). With `std`, that file is embedded (`DEFAULT_URDF`) and `load` builds the model
+//! from a given URDF file or, without one, from the embedded text.
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
@@ -131,8 +131,8 @@ fn iiwa_link(mass: f64, com: [f64; 3], i: [f64; 6]) -> Link {
 }
 
 impl Model {
-    /// The built-in KUKA LBR iiwa 14 R820: lbr-stack kinematics and CAD inertials
-    /// (iiwa14-model.md §1a), datasheet limits (§1c), gravity `(0, 0, −9.81)` m/s².
+    /// The built-in KUKA LBR iiwa 14 R820: lbr-stack kinematics and CAD inertials, datasheet
+    /// limits, gravity `(0, 0, −9.81)` m/s².
     /// Base frame = `lbr_link_0`, flange = `lbr_link_ee` (1.306 m above the base at `q = 0`).
     pub fn iiwa14() -> Model {
         const Z: [f64; 3] = [0.0, 0.0, 1.0];
