@@ -1,0 +1,246 @@
+//! The daemon's configuration: the whole `config/planner.toml` (daemon timing, filter, task,
+//! TCP, places), its defaults and its validation.
+
+use crate::filter::{FilterConfig, PoseFilter};
+use crate::ipc::Prefix;
+use crate::task::{Place, TaskConfig};
+use lbrgrasp_shared::msg::{self};
+use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// Daemon timing and supervision (config section `[daemon]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// Replanning period in s; must equal the optimiser's h (default 0.1 s as in the seed).
+    pub replan_period_s: f64,
+    /// A segment must be published at least this long (s) before its t0; closer means late.
+    pub publish_lead_s: f64,
+    /// Period of the unsolicited `planner/status` in s.
+    pub status_period_s: f64,
+    /// The task fails (ControllerLost) after this long (s) without `controller/state`.
+    pub controller_timeout_s: f64,
+    /// Joint distance (rad, max over joints) of the reference to the goal that counts as arrived.
+    pub at_goal_tol_rad: f64,
+    /// Reference joint speed (rad/s, max over joints) below which the robot counts as at rest.
+    pub at_rest_tol_rad_s: f64,
+    /// Consecutive optimiser failures after which the task fails (a failed solve is retried
+    /// half a period later, so 3 span about 0.1 s at the default period).
+    pub max_solve_failures: u32,
+    /// Idle sleep of the loop in s (poll interval of the subscribers).
+    pub poll_s: f64,
+    /// Distance in rad that IK solutions and plans keep from every joint limit. Must exceed
+    /// the controller's `supervisor.position_margin_deg` (2° = 0.035 rad), where it faults.
+    #[serde(default = "default_joint_limit_margin_rad")]
+    pub joint_limit_margin_rad: f64,
+    /// Lowest height in m (base frame) of the TCP point in every plan: the table top plus a
+    /// clearance (MP-TrajOpt's linearised table plane, `mpc::Table`).
+    #[serde(default = "default_table_tcp_z_min_m")]
+    pub table_tcp_z_min_m: f64,
+    /// The table rows are added to a plan whose TCP comes within this distance in m of
+    /// `table_tcp_z_min_m` (coupled solve; farther away the plane cannot be active).
+    #[serde(default = "default_table_activation_margin_m")]
+    pub table_activation_margin_m: f64,
+    /// While the object is needed (Searching, Approach) and no pose has been accepted for this
+    /// long in s, since the query or since the track was lost, the phrase is sent to
+    /// `vision/query` again (a new query id). Recovers a detector that missed the object in
+    /// one view (the seed's OWLv2 found it in 46 of 50 trials), a tracker that lost it (the
+    /// seed cannot re-identify the object then), a query sent before the vision node was up, and
+    /// a vision node that restarted. Must exceed the detector's grounding time (OWLv2:
+    /// 0.2–0.6 s): a re-query restarts it. 0 = off (one query per task).
+    #[serde(default = "default_vision_requery_s")]
+    pub vision_requery_s: f64,
+}
+
+fn default_vision_requery_s() -> f64 {
+    2.0
+}
+
+fn default_table_tcp_z_min_m() -> f64 {
+    0.003
+}
+fn default_table_activation_margin_m() -> f64 {
+    0.02
+}
+
+fn default_joint_limit_margin_rad() -> f64 {
+    0.05
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            replan_period_s: 0.1,
+            publish_lead_s: 0.01,
+            status_period_s: 0.2,
+            controller_timeout_s: 0.5,
+            at_goal_tol_rad: 2e-3,
+            at_rest_tol_rad_s: 0.01,
+            max_solve_failures: 3,
+            poll_s: 0.0005,
+            joint_limit_margin_rad: default_joint_limit_margin_rad(),
+            table_tcp_z_min_m: default_table_tcp_z_min_m(),
+            table_activation_margin_m: default_table_activation_margin_m(),
+            vision_requery_s: default_vision_requery_s(),
+        }
+    }
+}
+
+/// TCP in the flange frame (config section `[tcp]`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TcpConfig {
+    /// TCP position in the flange frame in m.
+    pub position: [f64; 3],
+    /// TCP rotation about the flange z axis in rad.
+    pub yaw: f64,
+}
+
+impl Default for TcpConfig {
+    fn default() -> Self {
+        Self {
+            position: [0.0, 0.0, 0.15],
+            yaw: 0.0,
+        }
+    }
+}
+
+/// The whole `config/planner.toml`.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Service prefix (overridden by `--prefix`).
+    #[serde(default = "default_prefix")]
+    pub prefix: String,
+    /// Timing.
+    #[serde(default)]
+    pub daemon: DaemonConfig,
+    /// Pose filter.
+    #[serde(default)]
+    pub filter: FilterConfig,
+    /// Task.
+    #[serde(default)]
+    pub task: TaskConfig,
+    /// TCP.
+    #[serde(default)]
+    pub tcp: TcpConfig,
+    /// Name of the place used when the command names none.
+    pub default_place: String,
+    /// Named places ("box", "tray", …).
+    pub places: BTreeMap<String, Place>,
+}
+
+fn default_prefix() -> String {
+    msg::DEFAULT_PREFIX.to_string()
+}
+
+/// Invalid configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// File unreadable.
+    #[error("cannot read {path}: {why}")]
+    Read {
+        /// Path.
+        path: String,
+        /// OS reason.
+        why: String,
+    },
+    /// TOML invalid or fields wrong.
+    #[error("config: {0}")]
+    Parse(String),
+    /// A value is out of range.
+    #[error("config: {0}")]
+    Invalid(String),
+}
+
+impl PlannerConfig {
+    /// The MP-TrajOpt parameters the daemon runs with: the paper's on the iiwa 14 limits, with
+    /// this config's period, joint-limit margin and table plane.
+    pub fn mpc_params(&self) -> crate::mpc::Params {
+        let mut p = crate::mpc::Params::iiwa14();
+        p.h_s = self.daemon.replan_period_s;
+        p.q_margin = self.daemon.joint_limit_margin_rad;
+        p.table = Some(crate::mpc::Table {
+            z_min: self.daemon.table_tcp_z_min_m,
+            tcp_offset: Vector3::from(self.tcp.position),
+            activation_margin: self.daemon.table_activation_margin_m,
+            slack_weight: 1e4,
+        });
+        p
+    }
+
+    /// Parses and validates TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: PlannerConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Reads and validates a file.
+    pub fn load(path: &str) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+            path: path.to_string(),
+            why: e.to_string(),
+        })?;
+        Self::from_toml(&text)
+    }
+
+    pub(super) fn validate(&self) -> Result<(), ConfigError> {
+        let d = &self.daemon;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid(format!("{name} must be positive")))
+            }
+        };
+        pos("daemon.replan_period_s", d.replan_period_s)?;
+        pos("daemon.publish_lead_s", d.publish_lead_s)?;
+        pos("daemon.status_period_s", d.status_period_s)?;
+        pos("daemon.controller_timeout_s", d.controller_timeout_s)?;
+        pos("daemon.at_goal_tol_rad", d.at_goal_tol_rad)?;
+        pos("daemon.at_rest_tol_rad_s", d.at_rest_tol_rad_s)?;
+        pos("daemon.poll_s", d.poll_s)?;
+        pos("daemon.joint_limit_margin_rad", d.joint_limit_margin_rad)?;
+        pos(
+            "daemon.table_activation_margin_m",
+            d.table_activation_margin_m,
+        )?;
+        if !(d.vision_requery_s.is_finite() && d.vision_requery_s >= 0.0) {
+            return Err(ConfigError::Invalid(
+                "daemon.vision_requery_s must be finite and >= 0 (0 = off)".into(),
+            ));
+        }
+        if !d.table_tcp_z_min_m.is_finite() {
+            return Err(ConfigError::Invalid(
+                "daemon.table_tcp_z_min_m must be finite".into(),
+            ));
+        }
+        if d.joint_limit_margin_rad > 0.5 {
+            return Err(ConfigError::Invalid(
+                "daemon.joint_limit_margin_rad must be at most 0.5 rad".into(),
+            ));
+        }
+        if d.publish_lead_s >= d.replan_period_s {
+            return Err(ConfigError::Invalid(
+                "daemon.publish_lead_s must be below replan_period_s".into(),
+            ));
+        }
+        PoseFilter::new(self.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        self.task.validate().map_err(ConfigError::Invalid)?;
+        if !self.places.contains_key(&self.default_place) {
+            return Err(ConfigError::Invalid(format!(
+                "default_place \"{}\" is not in [places]",
+                self.default_place
+            )));
+        }
+        for (name, p) in &self.places {
+            if !(p.position.iter().all(|v| v.is_finite()) && p.yaw.is_finite()) {
+                return Err(ConfigError::Invalid(format!("place \"{name}\" not finite")));
+            }
+        }
+        Prefix::new(&self.prefix).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,316 @@
+//! The planning cycle: one tick supervises the controller and the task, and plans, re-solves
+//! or re-bases the next segment on the controller's clock.
+
+use super::{gripper_msg, Core, Outbox, Pending};
+use crate::daemon::{Optimizer, RobotNs};
+use crate::filter::MonoNs;
+use crate::task::{FailReason, GripperFeedback, Kinematics, TaskInput};
+use lbrgrasp_shared::model::JointVector;
+use lbrgrasp_shared::msg::FailureCode;
+
+impl<O: Optimizer, K: Kinematics> Core<O, K> {
+    /// Plans and publishes: a re-solve of the pending t0 from its base when a segment is pending,
+    /// else the next segment of the chain (re-based if late).
+    pub(super) fn plan(
+        &mut self,
+        goal: crate::task::MotionGoal,
+        t_ctrl: RobotNs,
+        lead: u64,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) {
+        let started_at = self.tick_started;
+        let previous = self.pending.take();
+        let resolving = previous.is_some();
+        let mut prev_state = None;
+        let (base, base_version) = match previous {
+            Some(p) => {
+                // Only reached with a base (see `tick`): rewind to before the pending plan.
+                if let Some(b) = &p.base {
+                    self.opt.restore(b);
+                }
+                self.opt_version = p.base_version;
+                prev_state = Some((p.t0, p.after, p.planned_version));
+                (p.base, p.base_version)
+            }
+            None => {
+                let next = self.opt.next_t0();
+                if next.0 < t_ctrl.0 + lead {
+                    let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
+                    let t0 = RobotNs(next.0 + k * h);
+                    let rebased = if self.opt.plan_end() <= next {
+                        // The plan has ended at rest: any later start is continuous with it.
+                        let q = self.opt.next_q();
+                        self.opt_version = 0;
+                        self.opt.reset(&q, t0)
+                    } else {
+                        self.opt.rebase(t0)
+                    };
+                    if let Err(e) = rebased {
+                        self.fail_task(
+                            FailReason::PlannerError(format!("late and cannot re-base: {e}")),
+                            now,
+                            out,
+                        );
+                        return;
+                    }
+                    self.counters.rebased += 1;
+                }
+                (self.opt.snapshot(), self.opt_version)
+            }
+        };
+        if goal.version != self.opt_version {
+            // A moving goal's reference time on the controller clock (no clock yet: still).
+            let motion = goal
+                .motion
+                .and_then(|m| self.robot_now(m.stamp).map(|t| m.to_target_motion(t.0)));
+            if let Err(e) =
+                self.opt
+                    .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())
+            {
+                self.fail_task(FailReason::Unreachable(e), now, out);
+                return;
+            }
+            self.opt_version = goal.version;
+        }
+        let t0 = self.opt.next_t0();
+        let result = self.opt.step();
+        // A segment that would reach the controller after (or too close to) its t0 is rejected
+        // there; never publish one. `lead / 2` leaves room for the IPC hop.
+        // `now` plus the wall time spent since: the same clock in the daemon and in tests.
+        let spent = if self.wall_time_counts {
+            u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX)
+        } else {
+            0
+        };
+        let late = self
+            .robot_now(MonoNs(now.0.saturating_add(spent)))
+            .is_some_and(|t| t0.0 < t.0 + lead / 2);
+        let result = match result {
+            Ok(_) if late => Err(format!("plan for t0 = {} ns finished too late", t0.0)),
+            r => r,
+        };
+        if late && resolving {
+            // Dropped re-solve: the published pending plan stays; continue after it.
+            self.counters.late_dropped += 1;
+            if let Some((t0_prev, after, planned)) = prev_state {
+                if let Some(a) = &after {
+                    self.opt.restore(a);
+                    self.opt_version = planned;
+                }
+                self.pending = Some(Pending {
+                    t0: t0_prev,
+                    base,
+                    base_version,
+                    // Marked as planned for the current goal so the next tick does not retry a
+                    // re-solve that cannot make it; the next advance plans to the new goal.
+                    planned_version: goal.version,
+                    after,
+                });
+            }
+            return;
+        }
+        match result {
+            Ok(s) => {
+                self.solve_failures = 0;
+                let mut seg = s.segment;
+                seg.id = self.next_id;
+                seg.t0_ns = t0.0;
+                self.next_id += 1;
+                self.segment_id = seg.id;
+                // The pose behind this segment's goal, if one is waiting to be served.
+                self.segment_capture = std::mem::take(&mut self.goal_capture);
+                self.last_solve_s = s.solve_time_s;
+                self.horizon = (
+                    u32::try_from(s.n).unwrap_or(u32::MAX),
+                    u32::try_from(s.n_s.unwrap_or(0)).unwrap_or(u32::MAX),
+                );
+                self.counters.segments += 1;
+                if resolving {
+                    self.counters.resolves += 1;
+                }
+                out.segment = Some(seg);
+                self.pending = Some(Pending {
+                    t0,
+                    base,
+                    base_version,
+                    planned_version: goal.version,
+                    after: self.opt.snapshot(),
+                });
+                // A status per segment carries the latency stamp.
+                let st = self.status(now, 0, FailureCode::None, "");
+                out.status.push(st);
+                self.last_status = now;
+            }
+            Err(e) if late => {
+                // Unpublished advance: rewind so the chain continues from what the controller
+                // runs; an optimiser that cannot rewind has lost the chain.
+                self.counters.late_dropped += 1;
+                match &base {
+                    Some(b) => {
+                        self.opt.restore(b);
+                        self.opt_version = base_version;
+                    }
+                    None => self.fail_task(FailReason::PlannerError(e), now, out),
+                }
+            }
+            Err(e) => {
+                self.counters.solve_failures += 1;
+                self.retry_after = Some(MonoNs(now.0.saturating_add(h / 2)));
+                // At rest at the goal the kept plan already holds there: a failed step there
+                // changes nothing (it is counted, not fatal).
+                if !self.at_goal() {
+                    self.solve_failures += 1;
+                }
+                if let Some((t0_prev, after, planned)) = prev_state {
+                    // The published pending plan stays valid: go back to the state after it,
+                    // so the chain continues from what the controller will run.
+                    if let Some(a) = &after {
+                        self.opt.restore(a);
+                        self.opt_version = planned;
+                    }
+                    self.pending = Some(Pending {
+                        t0: t0_prev,
+                        base,
+                        base_version,
+                        planned_version: planned,
+                        after,
+                    });
+                }
+                if self.solve_failures >= self.cfg.daemon.max_solve_failures {
+                    self.fail_task(FailReason::PlannerError(e), now, out);
+                }
+            }
+        }
+    }
+
+    /// One loop iteration at host time `now`: task, planning, periodic status.
+    pub fn tick(&mut self, now: MonoNs, out: &mut Outbox) {
+        // Wall time spent in this tick counts against the deadline (IK, solves).
+        self.tick_started = std::time::Instant::now();
+        let Some(t_ctrl) = self.robot_now(now) else {
+            return;
+        };
+        let lead = (self.cfg.daemon.publish_lead_s * 1e9) as u64;
+        let h = self.opt.h_ns().max(1);
+        if now.secs_since(self.ctrl_rx) > self.cfg.daemon.controller_timeout_s {
+            if !self.task.state().is_terminal() {
+                let q = self.hold_q();
+                self.task.fail(FailReason::ControllerLost, &q, now);
+                out.status.push(self.status(now, 0, FailureCode::None, ""));
+            }
+            // Nothing can be planned on a clock we no longer see.
+            self.started = false;
+            self.pending = None;
+            return;
+        }
+        if self.resync {
+            self.resync = false;
+            if !self.task.state().is_terminal() {
+                self.fail_task(
+                    FailReason::PlannerError("controller rejected a segment".into()),
+                    now,
+                    out,
+                );
+            }
+            // Re-start the chain from the controller's reference (the active segment runs to
+            // its end at rest; the new chain starts after it).
+            self.started = false;
+        }
+        if !self.started {
+            let Some(c) = self.ctrl else { return };
+            if c.qd_d
+                .iter()
+                .any(|v| v.abs() > self.cfg.daemon.at_rest_tol_rad_s)
+            {
+                // A chain can only start from rest: wait until the active segment has ended.
+                return;
+            }
+            let q = JointVector::from(c.q_d);
+            // First plan one full period (at least the lead) ahead.
+            let t0 = RobotNs(t_ctrl.0 + lead + h);
+            match self.opt.reset(&q, t0) {
+                Ok(()) => {
+                    self.started = true;
+                    self.opt_version = 0;
+                    self.pending = None;
+                }
+                Err(e) => {
+                    self.task.fail(FailReason::PlannerError(e), &q, now);
+                    return;
+                }
+            }
+        }
+
+        // Task.
+        let est = if self.filter.is_tracking(now) {
+            self.filter.estimate_at(now)
+        } else {
+            None
+        };
+        self.requery_if_untracked(est.is_some(), now, out);
+        let input = TaskInput {
+            now,
+            object: est.as_ref(),
+            fresh: self.fresh_pose,
+            q: self.opt.next_q(),
+            at_goal: self.at_goal(),
+            q_ref: self
+                .ctrl
+                .map(|c| JointVector::from(c.q_d))
+                .unwrap_or_else(|| self.opt.next_q()),
+            qd_ref: self
+                .ctrl
+                .map(|c| JointVector::from(c.qd_d))
+                .unwrap_or_else(JointVector::zeros),
+            // Only a report on our latest command says anything about it.
+            gripper: self
+                .gripper_state
+                .filter(|g| g.command_seq == self.gripper_seq && self.gripper_seq != 0)
+                .and_then(|g| GripperFeedback::from_status(g.status)),
+        };
+        let step = self.task.step(&mut self.kin, &input);
+        if let Some(a) = step.gripper {
+            self.gripper_seq += 1;
+            out.gripper = Some(gripper_msg(self.gripper_seq, a));
+        }
+        if step.goal_changed {
+            // Attributed to a pose only if that pose arrived since the last tick; a re-target
+            // from the prediction alone (the object keeps moving between frames) has none.
+            // The oldest such pose not yet served is kept, so a wait is never hidden.
+            if self.fresh_pose && self.goal_capture == 0 {
+                self.goal_capture = self.last_pose_capture;
+            }
+        }
+        self.fresh_pose = false;
+        if step.state_changed {
+            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        }
+
+        // Planning.
+        if let Some(goal) = self.task.goal().copied() {
+            // The pending segment became active: the next one can be planned.
+            if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
+                self.pending = None;
+            }
+            let backing_off = self.retry_after.is_some_and(|t| now < t);
+            let plan_now = match &self.pending {
+                None => !backing_off,
+                Some(p) => {
+                    !backing_off
+                        && goal.version != p.planned_version
+                        && p.base.is_some()
+                        && p.t0.0 > t_ctrl.0 + lead
+                }
+            };
+            if plan_now {
+                self.plan(goal, t_ctrl, lead, h, now, out);
+            }
+        }
+        if now.secs_since(self.last_status) >= self.cfg.daemon.status_period_s {
+            self.last_status = now;
+            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        }
+    }
+}
