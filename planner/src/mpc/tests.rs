@@ -1,6 +1,8 @@
 use super::*;
 use clarabel::solver::IPSolver;
+use correct::{rollout, rollout_end};
 use problem::Assembled;
+use solve::{first_reached, rest_is_optimal};
 
 #[test]
 fn terminal_correction_restores_rest() {

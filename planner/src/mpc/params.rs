@@ -1,0 +1,143 @@
+//! The planner's parameters (mp-trajopt.md §1.4 defaults) and their validation.
+
+use super::*;
+
+/// The table plane as an obstacle: the TCP point must stay at least `z_min` above the base plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Table {
+    /// Minimum height in m (base frame) of the TCP point (table top plus clearance).
+    pub z_min: f64,
+    /// TCP point in the flange frame, m.
+    pub tcp_offset: Vector3<f64>,
+    /// The coupled problem is used when the linearisation trajectory comes within this distance
+    /// (m) of `z_min`.
+    pub activation_margin: f64,
+    /// Penalty on the slack, per m (exact-penalty weight, large).
+    pub slack_weight: f64,
+}
+
+/// Parameters of the planner (mp-trajopt.md §1.4 defaults). Validated by [`Planner::new`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params {
+    /// Sampling time h in s (rounded to whole ns).
+    pub h_s: f64,
+    /// Maximum horizon N_max in samples (2..=SEGMENT_CAPACITY).
+    pub n_max: usize,
+    /// Aggressiveness σ of the weights.
+    pub sigma: f64,
+    /// Distance floor d_min of the weights in rad.
+    pub d_min: f64,
+    /// Smoothing γ of the smooth-L1 cost in rad.
+    pub gamma: f64,
+    /// Half-width ε of the tolerance boxes in rad.
+    pub epsilon: f64,
+    /// Minimum horizon the first time the goal is reachable (paper: 5).
+    pub n_goal_min: usize,
+    /// Lower position limits in rad.
+    pub q_lower: JointVector,
+    /// Upper position limits in rad.
+    pub q_upper: JointVector,
+    /// Velocity limits (symmetric) in rad/s.
+    pub qd_max: JointVector,
+    /// Acceleration limits (symmetric) in rad/s².
+    pub qdd_max: JointVector,
+    /// Fraction of the velocity/acceleration limits the optimiser may use at the samples; the
+    /// rest is headroom for the motion between samples, which the controller also checks.
+    pub limit_scale: f64,
+    /// Position-limit margin in rad, for the same reason.
+    pub q_margin: f64,
+    /// Optional table plane.
+    pub table: Option<Table>,
+    /// Clarabel settings.
+    pub solver: SolverSettings,
+    /// Threads for the per-joint solves (1 or 2 on the target machine).
+    pub threads: usize,
+}
+
+impl Params {
+    /// The paper's parameters on the iiwa 14 datasheet limits, q̈ ≤ 5 rad/s², no table.
+    pub fn iiwa14() -> Params {
+        let m = Model::iiwa14();
+        Params {
+            h_s: 0.1,
+            n_max: 20,
+            sigma: 20.0,
+            d_min: 0.01,
+            gamma: 0.1,
+            epsilon: 5e-4,
+            n_goal_min: 5,
+            q_lower: m.position_lower(),
+            q_upper: m.position_upper(),
+            qd_max: m.velocity_limits(),
+            qdd_max: m.acceleration_limits(),
+            limit_scale: 0.98,
+            q_margin: 1e-3,
+            table: None,
+            solver: SolverSettings::default(),
+            threads: 2,
+        }
+    }
+
+    pub(super) fn validate(&self) -> Result<(), MpcError> {
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !(pos(self.h_s) && self.h_s < 10.0) {
+            return Err(MpcError::Params("h_s must be in (0, 10) s"));
+        }
+        if !(2..=SEGMENT_CAPACITY).contains(&self.n_max) {
+            return Err(MpcError::Params("n_max must be in 2..=SEGMENT_CAPACITY"));
+        }
+        if !(pos(self.sigma) && pos(self.d_min) && pos(self.gamma) && pos(self.epsilon)) {
+            return Err(MpcError::Params(
+                "sigma, d_min, gamma, epsilon must be positive",
+            ));
+        }
+        if !(self.n_goal_min >= 2 && self.n_goal_min <= self.n_max) {
+            return Err(MpcError::Params("n_goal_min must be in 2..=n_max"));
+        }
+        if !((self.limit_scale > 0.0 && self.limit_scale <= 1.0) && self.q_margin >= 0.0) {
+            return Err(MpcError::Params("limit_scale in (0, 1], q_margin ≥ 0"));
+        }
+        let ok = self
+            .q_lower
+            .iter()
+            .zip(self.q_upper.iter())
+            .all(|(l, u)| l.is_finite() && u.is_finite() && l + 2.0 * self.q_margin < *u)
+            && self
+                .qd_max
+                .iter()
+                .chain(self.qdd_max.iter())
+                .all(|v| pos(*v));
+        if !ok {
+            return Err(MpcError::Params(
+                "joint limits must be finite, ordered and positive",
+            ));
+        }
+        if let Some(t) = &self.table {
+            if !(t.z_min.is_finite()
+                && t.tcp_offset.iter().all(|v| v.is_finite())
+                && t.activation_margin >= 0.0
+                && pos(t.slack_weight))
+            {
+                return Err(MpcError::Params(
+                    "table parameters must be finite, slack weight positive",
+                ));
+            }
+        }
+        if !(1..=8).contains(&self.threads) {
+            return Err(MpcError::Params("threads must be in 1..=8"));
+        }
+        if !(self.solver.max_iter > 0
+            && pos(self.solver.time_limit_s)
+            && pos(self.solver.tol_gap)
+            && pos(self.solver.tol_feas))
+        {
+            return Err(MpcError::Params("solver settings must be positive"));
+        }
+        Ok(())
+    }
+
+    pub(super) fn h_ns(&self) -> u64 {
+        // Validated to (0, 10) s, so the product fits in u64.
+        (self.h_s * 1e9).round() as u64
+    }
+}

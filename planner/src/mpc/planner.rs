@@ -1,0 +1,320 @@
+//! The planner's interface: construction, reset, targets, re-basing and one receding-horizon
+//! step; its state for snapshots.
+
+use super::*;
+
+impl Planner {
+    /// Validates `params` and builds every solver structure (all horizons 2..=N_max, per joint,
+    /// and the coupled one if a table is configured). Allocation happens here, not per step.
+    pub fn new(params: Params) -> Result<Planner, MpcError> {
+        params.validate()?;
+        let h_ns = params.h_ns();
+        let h = h_ns as f64 / 1e9;
+        let mut joint_solvers = Vec::new();
+        let mut coupled = Vec::new();
+        for n in 2..=params.n_max {
+            let s = Structure {
+                n,
+                joints: 1,
+                table: false,
+            };
+            let data = assemble(s, &[dummy_joint(n)], None, h, params.gamma);
+            let row = (0..DOF)
+                .map(|_| StructuredSolver::new(s, &data, &params.solver))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(MpcError::Setup)?;
+            joint_solvers.push(row);
+            if params.table.is_some() {
+                let s = Structure {
+                    n,
+                    joints: DOF,
+                    table: true,
+                };
+                let joints: Vec<_> = (0..DOF).map(|_| dummy_joint(n)).collect();
+                let data = assemble(s, &joints, Some(&dummy_table(n)), h, params.gamma);
+                coupled.push(
+                    StructuredSolver::new(s, &data, &params.solver).map_err(MpcError::Setup)?,
+                );
+            }
+        }
+        let q0 = JointVector::zeros();
+        let mut planner = Planner {
+            params,
+            h_ns,
+            joints: JointPool::new(joint_solvers, params.threads).map_err(MpcError::Setup)?,
+            coupled,
+            plan: Plan {
+                segment: Segment::hold(1, 0, [0.0; DOF]),
+                waypoint_index: None,
+                goal_box: false,
+            },
+            next_t0_ns: 0,
+            next_id: 1,
+            horizon: None,
+        };
+        planner.reset(&q0, 0)?;
+        Ok(planner)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Forgets plan and targets: the robot is at rest at `q` (rad); the next plan starts at
+    /// controller time `t0_ns` (ns).
+    pub fn reset(&mut self, q: &JointVector, t0_ns: u64) -> Result<(), MpcError> {
+        self.check_config(q)?;
+        let rest = rest_sample(q);
+        let seg = Segment::from_samples(
+            self.take_id(),
+            t0_ns.saturating_sub(self.h_ns),
+            self.h_ns,
+            &[rest, rest],
+        )
+        .map_err(MpcError::Segment)?;
+        self.plan = Plan {
+            segment: seg,
+            waypoint_index: None,
+            goal_box: false,
+        };
+        self.next_t0_ns = t0_ns;
+        self.horizon = None;
+        Ok(())
+    }
+
+    pub(super) fn take_id(&mut self) -> u64 {
+        let id = self.next_id;
+        self.next_id = self.next_id.saturating_add(1);
+        id
+    }
+
+    pub(super) fn check_config(&self, q: &JointVector) -> Result<(), MpcError> {
+        if !q.iter().all(|v| v.is_finite()) {
+            return Err(MpcError::NonFinite);
+        }
+        let m = self.params.q_margin;
+        match q
+            .iter()
+            .zip(self.params.q_lower.iter().zip(self.params.q_upper.iter()))
+            .position(|(v, (lo, hi))| *v < lo + m || *v > hi - m)
+        {
+            Some(j) => Err(MpcError::OutsideLimits(j)),
+            None => Ok(()),
+        }
+    }
+
+    /// The current plan (the last successful one, or the rest plan after `reset`).
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// The current targets `(waypoint, goal)` in rad (the waypoint is `None` once passed), or
+    /// `None` before `set_targets`.
+    pub fn targets(&self) -> Option<(Option<JointVector>, JointVector)> {
+        self.horizon.map(|h| (h.waypoint, h.goal))
+    }
+
+    /// Controller time (ns) at which the next plan will start.
+    pub fn next_t0_ns(&self) -> u64 {
+        self.next_t0_ns
+    }
+
+    /// Index of the current plan's sample at the next plan's start (clamped to its last sample,
+    /// which is at rest).
+    pub(super) fn start_index(&self) -> usize {
+        let seg = &self.plan.segment;
+        let k = self.next_t0_ns.saturating_sub(seg.t0_ns) / self.h_ns.max(1);
+        usize::try_from(k)
+            .unwrap_or(usize::MAX)
+            .min(seg.used().len().saturating_sub(1))
+    }
+
+    /// Moves the next plan's start to the later controller time `t0_ns` (ns) on the current
+    /// plan's sample grid: the next plan then starts from the current plan's state at `t0_ns`
+    /// (what the controller runs then, at rest after the plan's end), so a late planner skips
+    /// steps instead of losing the chain. The reachability indices are in the current plan's
+    /// coordinates and stay valid; `step` shifts them by the new start index.
+    pub fn rebase(&mut self, t0_ns: u64) -> Result<(), MpcError> {
+        if t0_ns < self.next_t0_ns {
+            return Err(MpcError::Params("re-base start before the next start"));
+        }
+        if !(t0_ns - self.next_t0_ns).is_multiple_of(self.h_ns.max(1)) {
+            return Err(MpcError::Params("re-base start off the plan's sample grid"));
+        }
+        self.next_t0_ns = t0_ns;
+        Ok(())
+    }
+
+    /// The state the next plan starts from (the current plan at the next t0).
+    pub fn next_initial_state(&self) -> Sample {
+        self.plan
+            .samples()
+            .get(self.start_index())
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// New waypoint (optional) and goal (rad): resets N_s = N = N_max and the reachability, and
+    /// computes the weights from the state the next plan starts at (the paper's remark on
+    /// changing scenes).
+    pub fn set_targets(
+        &mut self,
+        waypoint: Option<&JointVector>,
+        goal: &JointVector,
+    ) -> Result<(), MpcError> {
+        if let Some(w) = waypoint {
+            self.check_config(w)?;
+        }
+        self.check_config(goal)?;
+        let x0 = self.next_initial_state();
+        let q_init = JointVector::from(x0.q);
+        let p = &self.params;
+        let w = |a: &JointVector, b: &JointVector| p.sigma / (a - b).norm().max(p.d_min);
+        let (w1, w2) = match waypoint {
+            Some(wp) => (w(wp, &q_init), w(goal, wp)),
+            None => (0.0, w(goal, &q_init)),
+        };
+        self.horizon = Some(Horizon {
+            waypoint: waypoint.copied(),
+            goal: *goal,
+            w1,
+            w2,
+            k_w: None,
+            k_g: None,
+            motion: None,
+        });
+        Ok(())
+    }
+
+    /// Makes the current targets move ([`TargetMotion`]) or stand still (`None`). Call after
+    /// [`Planner::set_targets`], which resets to still targets.
+    pub fn set_target_motion(&mut self, motion: Option<TargetMotion>) -> Result<(), MpcError> {
+        let hz = self.horizon.as_mut().ok_or(MpcError::NoTargets)?;
+        if let Some(m) = &motion {
+            if !m.validate() {
+                return Err(MpcError::Params(
+                    "target motion: dt_s > 0, len in 1..=MOTION_POINTS, finite tables",
+                ));
+            }
+            // Moving targets have no tolerance boxes and no shrinking horizon.
+            hz.k_w = None;
+            hz.k_g = None;
+        }
+        hz.motion = motion;
+        Ok(())
+    }
+
+    /// One MPC iteration: plan from the current plan's state at the next t0 towards the targets.
+    /// On success the new plan replaces the current one; on failure the current plan is kept (it
+    /// ends at rest) and the error says why. Either way the clock advances by h.
+    pub fn step(&mut self) -> Result<StepReport, MpcError> {
+        let mut hz = self.horizon.ok_or(MpcError::NoTargets)?;
+        let start = self.start_index();
+        let x0 = self.next_initial_state();
+        let t0 = self.next_t0_ns;
+        self.next_t0_ns = self.next_t0_ns.saturating_add(self.h_ns);
+        let guess: Vec<Sample> = self
+            .plan
+            .samples()
+            .get(start..)
+            .map(<[Sample]>::to_vec)
+            .unwrap_or_default();
+        let before = hz;
+        let (split, promoted) = self.split(&mut hz, t0, start, &guess);
+        let timer = Instant::now();
+        let mut result = self.solve_split(&hz, &split, &x0, &guess);
+        let mut retried = false;
+        let mut used_split = split;
+        if result.is_err() && (split.fresh_w || split.fresh_g) {
+            // A newly imposed tolerance box may be unreachable after all (the crossing test of
+            // Algorithm 2 is optimistic): solve again without the new boxes.
+            retried = true;
+            if split.fresh_w {
+                hz.k_w = None;
+            }
+            if split.fresh_g {
+                hz.k_g = None;
+            }
+            used_split = Split {
+                t0_ns: t0,
+                n: hz.k_g.map_or(self.params.n_max, |k| k + 1),
+                k_w: hz.k_w,
+                goal_box: hz.k_g.is_some(),
+                fresh_w: false,
+                fresh_g: false,
+            };
+            result = self.solve_split(&hz, &used_split, &x0, &guess);
+        }
+        let solve_time_s = timer.elapsed().as_secs_f64();
+        let (rows, outcome, iterations, coupled) = match result {
+            Ok(r) => r,
+            Err(e) => {
+                // Keep the previous plan and the previous bookkeeping shifted by the elapsed step.
+                self.horizon = Some(Horizon {
+                    k_w: before.k_w.and_then(|k| k.checked_sub(1)),
+                    k_g: before.k_g.map(|k| k.saturating_sub(1).max(1)),
+                    ..before
+                });
+                return Err(e);
+            }
+        };
+        let data: Vec<JointData> = (0..DOF)
+            .map(|j| self.joint_data(&hz, &used_split, &x0, j))
+            .collect();
+        let segment = self.integrate_plan(t0, &x0, &rows, &data)?;
+        let cost = data
+            .iter()
+            .enumerate()
+            .map(|(j, d)| plan_cost(d, &segment, j, self.params.gamma))
+            .sum();
+        self.plan = Plan {
+            segment,
+            waypoint_index: used_split.k_w,
+            goal_box: used_split.goal_box,
+        };
+        // From now on indices are in the new plan's coordinates.
+        self.horizon = Some(hz);
+        let p = &self.params;
+        let at_goal = hz.waypoint.is_none()
+            && x0
+                .q
+                .iter()
+                .zip(hz.goal.iter())
+                .all(|(q, g)| (q - g).abs() <= p.epsilon + AT_GOAL_SLACK)
+            && x0.qd.iter().chain(x0.qdd.iter()).all(|v| v.abs() < 1e-6);
+        Ok(StepReport {
+            outcome,
+            solve_time_s,
+            iterations,
+            n: used_split.n,
+            waypoint_index: used_split.k_w,
+            goal_box: used_split.goal_box,
+            coupled,
+            retried,
+            promoted,
+            at_goal,
+            cost,
+        })
+    }
+}
+
+impl Planner {
+    /// A copy of the state between steps.
+    pub fn state(&self) -> PlannerState {
+        PlannerState {
+            plan: self.plan.clone(),
+            next_t0_ns: self.next_t0_ns,
+            next_id: self.next_id,
+            horizon: self.horizon,
+        }
+    }
+
+    /// Restores a state taken with [`Planner::state`] (of a planner with the same parameters).
+    pub fn set_state(&mut self, s: &PlannerState) {
+        self.plan = s.plan.clone();
+        self.next_t0_ns = s.next_t0_ns;
+        self.next_id = s.next_id;
+        self.horizon = s.horizon;
+    }
+}
