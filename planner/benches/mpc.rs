@@ -1,4 +1,4 @@
-//! One MP-TrajOpt step at N = 20 (issue 5): criterion median, plus p50/p99 from a plain loop
+//! One MP-TrajOpt step at N = 20: criterion median, plus p50/p99 from a plain loop
 //! (criterion reports central estimates only), plus the levers of mp-trajopt.md §6.
 //!
 //! Cases: `first` = first step from rest (N = 20, no tolerance boxes); `mid` = a step in the
@@ -141,10 +141,7 @@ type Replay = (
     Result<lbrgrasp_planner::mpc::StepReport, lbrgrasp_planner::mpc::MpcError>,
 );
 
-fn motion(
-    params: Params,
-    (from, wp, goal): (JointVector, Option<JointVector>, JointVector),
-) -> Vec<Replay> {
+fn motion(params: Params, (from, wp, goal): Case) -> Vec<Replay> {
     let mut p = Planner::new(params).expect("planner");
     p.reset(&from, 0).expect("reset");
     p.set_targets(wp.as_ref(), &goal).expect("targets");
@@ -160,6 +157,9 @@ fn motion(
     out
 }
 
+/// A motion to replay: from, waypoint, goal (rad).
+type Case = (JointVector, Option<JointVector>, JointVector);
+
 /// Lever table (run with `MPC_LEVERS` set, see the module docs; `MPC_REPS` replays every step that
 /// many times, `MPC_DEVS` lists the steps that deviate): per variant, CPU per step (one thread),
 /// iterations, failures and the deviation of its plans from the tight reference plans.
@@ -171,6 +171,22 @@ fn levers() {
     tight.solver.tol_gap = 1e-10;
     tight.solver.tol_feas = 1e-10;
     tight.solver.refine_max_iter = 10;
+    let cases = lever_cases(&reference);
+    let sigma: f64 = std::env::var("MPC_SIGMA")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20.0);
+    tight.sigma = sigma;
+    reference.sigma = sigma;
+    let states: Vec<Replay> = cases.into_iter().flat_map(|c| motion(tight, c)).collect();
+    println!("motions: {} steps", states.len());
+    for (name, params) in lever_variants(reference) {
+        measure_lever(&name, params, &states);
+    }
+}
+
+/// The motion of [`targets`] plus `MPC_MOTIONS` random ones (every other with a waypoint).
+fn lever_cases(reference: &Params) -> Vec<Case> {
     let (from, wp, goal) = targets();
     let mut cases = vec![(from, Some(wp), goal)];
     let extra: usize = std::env::var("MPC_MOTIONS")
@@ -194,14 +210,11 @@ fn levers() {
         let (a, b, c) = (cfg(), cfg(), cfg());
         cases.push((a, (i % 2 == 0).then_some(b), c));
     }
-    let sigma: f64 = std::env::var("MPC_SIGMA")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20.0);
-    tight.sigma = sigma;
-    reference.sigma = sigma;
-    let states: Vec<Replay> = cases.into_iter().flat_map(|c| motion(tight, c)).collect();
-    println!("motions: {} steps", states.len());
+    cases
+}
+
+/// The defaults and every variant of `MPC_LEVERS`, named by their settings.
+fn lever_variants(reference: Params) -> Vec<(String, Params)> {
     let mut variants: Vec<(String, Params)> = vec![("default".into(), reference)];
     for spec in std::env::var("MPC_LEVERS").unwrap_or_default().split(';') {
         let mut v = reference;
@@ -227,80 +240,125 @@ fn levers() {
             variants.push((name, v));
         }
     }
-    for (name, params) in variants {
-        let mut p = Planner::new(params).expect("planner");
-        let mut cpu = Vec::new();
-        let mut wall = Vec::new();
-        let (mut dev, mut it_sum, mut it_max, mut failed) = (0.0f64, 0u64, 0u32, 0usize);
-        let reps: usize = std::env::var("MPC_REPS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(1);
-        let mut devs = Vec::new();
-        let mut cost_dev = 0.0f64;
-        let mut box_excess = f64::NEG_INFINITY;
-        for (s, plan, ref_rep) in states.iter().cycle().take(reps * states.len()) {
-            let ref_cost = ref_rep.as_ref().map_or(f64::NAN, |r| r.cost);
-            let dev_before = dev;
-            dev = 0.0;
-            p.set_state(s);
-            let wp = p.targets().and_then(|t| t.0);
-            let c0 = process_cpu_ms();
-            let t0 = Instant::now();
-            let r = p.step();
-            wall.push(t0.elapsed().as_secs_f64() * 1e3);
-            cpu.push(process_cpu_ms() - c0);
-            match r {
-                Ok(rep) => {
-                    let excess = (rep.cost - ref_cost) / ref_cost.abs().max(1e-9);
-                    if excess > 2e-7 && std::env::var_os("MPC_DEVS").is_some() {
-                        println!("  excess {excess:.1e}: {rep:?}\n   vs ref {ref_rep:?}");
-                    }
-                    cost_dev = cost_dev.max(excess);
-                    if let (Some(k), Some(w)) = (rep.waypoint_index, wp) {
-                        if let Some(smp) = p.plan().samples().get(k) {
-                            for (q, w) in smp.q.iter().zip(w.iter()) {
-                                box_excess = box_excess.max((q - w).abs() - params.epsilon);
-                            }
-                        }
-                    }
-                    it_sum += u64::from(rep.iterations);
-                    it_max = it_max.max(rep.iterations);
-                    for (a, b) in p.plan().samples().iter().zip(plan) {
-                        for j in 0..7 {
-                            dev = dev.max((a.q[j] - b.q[j]).abs());
-                        }
-                    }
-                    if p.plan().samples().len() != plan.len() {
-                        dev = f64::INFINITY;
-                    }
-                }
-                Err(_) => failed += 1,
-            }
-            devs.push(dev);
-            dev = dev.max(dev_before);
-        }
-        if std::env::var_os("MPC_DEVS").is_some() {
-            let top: Vec<String> = devs
-                .iter()
-                .take(states.len())
-                .enumerate()
-                .filter(|(_, d)| **d > 2e-5)
-                .map(|(i, d)| format!("{i}:{d:.1e}"))
-                .collect();
-            println!("  steps deviating > 2e-5 rad: {}", top.join(" "));
-        }
-        cpu.sort_by(f64::total_cmp);
-        wall.sort_by(f64::total_cmp);
-        let n = cpu.len();
-        println!(
-            "{name:40} cpu p50 {:.3} ms mean {:.3} ms, wall p50 {:.3}, iters mean {:.2} max {it_max}, max |dq| vs tight {dev:.2e} rad, cost excess {cost_dev:.1e}, waypoint box excess {box_excess:.1e} rad, {failed} failed",
-            cpu[n / 2],
-            cpu.iter().sum::<f64>() / n as f64,
-            wall[n / 2],
-            it_sum as f64 / n as f64
-        );
+    variants
+}
+
+/// What the replay of one variant measured.
+struct LeverStats {
+    cpu: Vec<f64>,
+    wall: Vec<f64>,
+    dev: f64,
+    it_sum: u64,
+    it_max: u32,
+    failed: usize,
+    devs: Vec<f64>,
+    cost_dev: f64,
+    box_excess: f64,
+}
+
+/// Replays every step of `states` (`MPC_REPS` times) under `params` and prints one table row.
+fn measure_lever(name: &str, params: Params, states: &[Replay]) {
+    let mut p = Planner::new(params).expect("planner");
+    let mut st = LeverStats {
+        cpu: Vec::new(),
+        wall: Vec::new(),
+        dev: 0.0,
+        it_sum: 0,
+        it_max: 0,
+        failed: 0,
+        devs: Vec::new(),
+        cost_dev: 0.0,
+        box_excess: f64::NEG_INFINITY,
+    };
+    let reps: usize = std::env::var("MPC_REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    for (s, plan, ref_rep) in states.iter().cycle().take(reps * states.len()) {
+        let dev_before = st.dev;
+        st.dev = 0.0;
+        replay_step(&mut p, &params, &mut st, s, plan, ref_rep);
+        st.devs.push(st.dev);
+        st.dev = st.dev.max(dev_before);
     }
+    print_lever(name, &mut st, states.len());
+}
+
+/// One replayed step: its CPU and wall time, iterations, and how far its plan and cost are from
+/// the tight reference's.
+fn replay_step(
+    p: &mut Planner,
+    params: &Params,
+    st: &mut LeverStats,
+    s: &PlannerState,
+    plan: &[lbrgrasp_shared::traj::Sample],
+    ref_rep: &Result<lbrgrasp_planner::mpc::StepReport, lbrgrasp_planner::mpc::MpcError>,
+) {
+    let ref_cost = ref_rep.as_ref().map_or(f64::NAN, |r| r.cost);
+    p.set_state(s);
+    let wp = p.targets().and_then(|t| t.0);
+    let c0 = process_cpu_ms();
+    let t0 = Instant::now();
+    let r = p.step();
+    st.wall.push(t0.elapsed().as_secs_f64() * 1e3);
+    st.cpu.push(process_cpu_ms() - c0);
+    let Ok(rep) = r else {
+        st.failed += 1;
+        return;
+    };
+    let excess = (rep.cost - ref_cost) / ref_cost.abs().max(1e-9);
+    if excess > 2e-7 && std::env::var_os("MPC_DEVS").is_some() {
+        println!("  excess {excess:.1e}: {rep:?}\n   vs ref {ref_rep:?}");
+    }
+    st.cost_dev = st.cost_dev.max(excess);
+    if let (Some(k), Some(w)) = (rep.waypoint_index, wp) {
+        if let Some(smp) = p.plan().samples().get(k) {
+            for (q, w) in smp.q.iter().zip(w.iter()) {
+                st.box_excess = st.box_excess.max((q - w).abs() - params.epsilon);
+            }
+        }
+    }
+    st.it_sum += u64::from(rep.iterations);
+    st.it_max = st.it_max.max(rep.iterations);
+    for (a, b) in p.plan().samples().iter().zip(plan) {
+        for j in 0..7 {
+            st.dev = st.dev.max((a.q[j] - b.q[j]).abs());
+        }
+    }
+    if p.plan().samples().len() != plan.len() {
+        st.dev = f64::INFINITY;
+    }
+}
+
+/// Prints a variant's row (and with `MPC_DEVS` the steps that deviate).
+fn print_lever(name: &str, st: &mut LeverStats, steps: usize) {
+    if std::env::var_os("MPC_DEVS").is_some() {
+        let top: Vec<String> = st
+            .devs
+            .iter()
+            .take(steps)
+            .enumerate()
+            .filter(|(_, d)| **d > 2e-5)
+            .map(|(i, d)| format!("{i}:{d:.1e}"))
+            .collect();
+        println!("  steps deviating > 2e-5 rad: {}", top.join(" "));
+    }
+    st.cpu.sort_by(f64::total_cmp);
+    st.wall.sort_by(f64::total_cmp);
+    let (cpu, wall) = (&st.cpu, &st.wall);
+    let n = cpu.len();
+    println!(
+        "{name:40} cpu p50 {:.3} ms mean {:.3} ms, wall p50 {:.3}, iters mean {:.2} max {}, max |dq| vs tight {:.2e} rad, cost excess {:.1e}, waypoint box excess {:.1e} rad, {} failed",
+        cpu[n / 2],
+        cpu.iter().sum::<f64>() / n as f64,
+        wall[n / 2],
+        st.it_sum as f64 / n as f64,
+        st.it_max,
+        st.dev,
+        st.cost_dev,
+        st.box_excess,
+        st.failed
+    );
 }
 
 criterion_group!(benches, bench);

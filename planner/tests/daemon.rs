@@ -70,6 +70,8 @@ struct Received {
 }
 
 /// Runs daemon + vision + controller stub for `secs`; returns what the stub saw.
+// The three nodes of one scenario and their checks read best in one place.
+#[allow(clippy::too_many_lines)]
 fn scenario<O: Optimizer + Send + 'static>(
     p: Prefix,
     cfg: PlannerConfig,

@@ -1,6 +1,6 @@
 //! `lbr-planner plan --from q --goal q [--waypoint q] [--until-goal] [--json]`: one MP-TrajOpt
 //! step, or with `--until-goal` the receding-horizon loop run offline under ideal tracking until
-//! the goal is reached or `--max-steps` (issue 5, item 4; `planner::mpc`).
+//! the goal is reached or `--max-steps` (`planner::mpc`).
 //!
 //! JSON (`--json`, one line): `{"reached":bool,"duration_s":…,"solve_ms":[per step],"dt":…,
 //! "q":[[7]…],"qd":[[7]…],"qdd":[[7]…]}` sampled every `dt` s (≤ 0.01) by exact evaluation of the
@@ -64,9 +64,29 @@ pub fn run(args: &Args) -> CliResult {
     }
     let mut params = Params::iiwa14();
     params.sigma = args.sigma;
-    let mut planner = Planner::new(params)?;
+    let preview = plan_motion(args, &params, &from, waypoint.as_ref(), &goal)?;
+    let t_end_ns = if args.until_goal && !preview.reached {
+        preview.segments.last().map_or(0, Segment::end_ns)
+    } else {
+        (preview.duration_s * 1e9).round() as u64
+    };
+    let samples = sample(&preview, t_end_ns, (args.dt * 1e9).round() as u64);
+    let (t_opt, t_opt_acc) = time_optimal(&params, &from, &goal, samples.jerk_max);
+    report(args, &preview, &samples, t_opt, t_opt_acc);
+    Ok(())
+}
+
+/// One step from rest at `from`, or with `--until-goal` the receding-horizon loop.
+fn plan_motion(
+    args: &Args,
+    params: &Params,
+    from: &JointVector,
+    waypoint: Option<&JointVector>,
+    goal: &JointVector,
+) -> Result<Preview, CliError> {
+    let mut planner = Planner::new(*params)?;
     planner
-        .reset(&from, 0)
+        .reset(from, 0)
         .map_err(|e| CliError(format!("--from: {e}")))?;
     let which = if waypoint.is_some() {
         "--waypoint/--goal"
@@ -74,55 +94,67 @@ pub fn run(args: &Args) -> CliResult {
         "--goal"
     };
     planner
-        .set_targets(waypoint.as_ref(), &goal)
+        .set_targets(waypoint, goal)
         .map_err(|e| CliError(format!("{which}: {e}")))?;
-    let preview = if args.until_goal {
-        planner.preview(args.max_steps)
-    } else {
-        let r = planner.step();
-        let seg = planner.plan().segment;
-        let r = r?;
-        let end = seg.used().last().copied().unwrap_or_default();
-        let in_box = end
-            .q
-            .iter()
-            .zip(goal.iter())
-            .all(|(a, b)| (a - b).abs() <= params.epsilon + 1e-6);
-        Preview {
-            reached: in_box && r.goal_box,
-            duration_s: seg.end_ns() as f64 / 1e9,
-            segments: vec![seg],
-            steps: vec![Ok(r)],
-        }
-    };
-    let solve_ms: Vec<f64> = preview
-        .steps
+    if args.until_goal {
+        return Ok(planner.preview(args.max_steps));
+    }
+    let r = planner.step();
+    let seg = planner.plan().segment;
+    let r = r?;
+    let end = seg.used().last().copied().unwrap_or_default();
+    let in_box = end
+        .q
         .iter()
-        .filter_map(|s| s.as_ref().ok())
-        .map(|r| r.solve_time_s * 1e3)
-        .collect();
-    let failures = preview.steps.iter().filter(|s| s.is_err()).count();
-    let t_end_ns = if args.until_goal && !preview.reached {
-        preview.segments.last().map_or(0, Segment::end_ns)
-    } else {
-        (preview.duration_s * 1e9).round() as u64
+        .zip(goal.iter())
+        .all(|(a, b)| (a - b).abs() <= params.epsilon + 1e-6);
+    Ok(Preview {
+        reached: in_box && r.goal_box,
+        duration_s: seg.end_ns() as f64 / 1e9,
+        segments: vec![seg],
+        steps: vec![Ok(r)],
+    })
+}
+
+/// The planned motion sampled every `dt_ns` up to `t_end_ns`, and the largest jerk it uses.
+struct Samples {
+    q: Vec<Vec<f64>>,
+    qd: Vec<Vec<f64>>,
+    qdd: Vec<Vec<f64>>,
+    jerk_max: f64,
+}
+
+fn sample(preview: &Preview, t_end_ns: u64, dt_ns: u64) -> Samples {
+    let mut s = Samples {
+        q: Vec::new(),
+        qd: Vec::new(),
+        qdd: Vec::new(),
+        jerk_max: 0.0,
     };
-    let dt_ns = (args.dt * 1e9).round() as u64;
-    let (mut qs, mut qds, mut qdds) = (Vec::new(), Vec::new(), Vec::new());
-    let mut jerk_max: f64 = 0.0;
     let mut t = 0u64;
     loop {
         if let Some(r) = preview.eval(t.min(t_end_ns)) {
-            qs.push(r.q.to_vec());
-            qds.push(r.qd.to_vec());
-            qdds.push(r.qdd.to_vec());
-            jerk_max = r.jerk.iter().fold(jerk_max, |m, v| m.max(v.abs()));
+            s.q.push(r.q.to_vec());
+            s.qd.push(r.qd.to_vec());
+            s.qdd.push(r.qdd.to_vec());
+            s.jerk_max = r.jerk.iter().fold(s.jerk_max, |m, v| m.max(v.abs()));
         }
         if t >= t_end_ns {
             break;
         }
         t += dt_ns;
     }
+    s
+}
+
+/// The synchronised time-optimal rest-to-rest durations in s from `from` to `goal` under the
+/// planner's scaled limits: with the jerk bounded by `jerk_max`, and with no jerk bound.
+fn time_optimal(
+    params: &Params,
+    from: &JointVector,
+    goal: &JointVector,
+    jerk_max: f64,
+) -> (f64, f64) {
     let v: Vec<f64> = params
         .qd_max
         .iter()
@@ -142,6 +174,19 @@ pub fn run(args: &Args) -> CliResult {
     );
     let t_opt_acc =
         profile::synchronised_duration(from.as_slice(), goal.as_slice(), &v, &a, f64::INFINITY);
+    (t_opt, t_opt_acc)
+}
+
+/// Prints the JSON line (`--json`) or the one-line summary.
+fn report(args: &Args, preview: &Preview, samples: &Samples, t_opt: f64, t_opt_acc: f64) {
+    let solve_ms: Vec<f64> = preview
+        .steps
+        .iter()
+        .filter_map(|s| s.as_ref().ok())
+        .map(|r| r.solve_time_s * 1e3)
+        .collect();
+    let failures = preview.steps.iter().filter(|s| s.is_err()).count();
+    let jerk_max = samples.jerk_max;
     if args.json {
         println!(
             "{}",
@@ -155,9 +200,9 @@ pub fn run(args: &Args) -> CliResult {
                 "time_optimal_s": t_opt,
                 "time_optimal_accel_only_s": t_opt_acc,
                 "jerk_max": jerk_max,
-                "q": qs,
-                "qd": qds,
-                "qdd": qdds,
+                "q": samples.q,
+                "qd": samples.qd,
+                "qdd": samples.qdd,
             })
         );
     } else {
@@ -176,5 +221,4 @@ pub fn run(args: &Args) -> CliResult {
             t_opt_acc
         );
     }
-    Ok(())
 }

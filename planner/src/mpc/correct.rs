@@ -48,6 +48,49 @@ pub(super) fn correct_plan(u: &mut [f64], x0: [f64; 3], h: f64, q_lo: &[f64], q_
     }
     // Rows: terminal q̈, terminal q̇, then violated position boxes (k, target change). Rows are
     // dropped from the last when too few jerks are free (N = 3: q̈ only, the rest by the solver).
+    let (end, boxes, nb) = box_violations(u, x0, h, q_lo, q_hi);
+    let [_, v, a] = end;
+    if v == 0.0 && a == 0.0 && nb == 0 {
+        return;
+    }
+    let m = 2 + nb;
+    let mut r = [0.0; ROWS];
+    r[0] = -a;
+    r[1] = -v;
+    for (ri, (_, fix)) in r.iter_mut().skip(2).zip(&boxes[..nb]) {
+        *ri = *fix;
+    }
+    let g = row_gradients(n, h, &boxes[..nb]);
+    let mut rows = m;
+    while rows > 0 {
+        if let Some(lambda) = solve_gram(&g, &r, rows) {
+            for (x, col) in u.iter_mut().skip(1).zip(&g) {
+                *x += col
+                    .iter()
+                    .zip(&lambda)
+                    .take(rows)
+                    .map(|(c, l)| c * l)
+                    .sum::<f64>();
+            }
+            return;
+        }
+        rows -= 1;
+    }
+}
+
+/// Most rows of the correction: terminal q̈ and q̇ and the position boxes.
+const ROWS: usize = 2 + MAX_BOX_ROWS;
+
+/// The roll-out of `u` from `x0`: its end state `(q, q̇, q̈)` and the samples `k` that left their
+/// box by at most `MAX_BOX_FIX_RAD`, with the change back onto the bound (none if more than
+/// `MAX_BOX_ROWS` did), and how many.
+fn box_violations(
+    u: &[f64],
+    x0: [f64; 3],
+    h: f64,
+    q_lo: &[f64],
+    q_hi: &[f64],
+) -> ([f64; 3], [(usize, f64); MAX_BOX_ROWS], usize) {
     let mut end = [0.0; 3];
     let mut boxes: [(usize, f64); MAX_BOX_ROWS] = [(0, 0.0); MAX_BOX_ROWS];
     let mut nb = 0;
@@ -79,21 +122,14 @@ pub(super) fn correct_plan(u: &mut [f64], x0: [f64; 3], h: f64, q_lo: &[f64], q_
     if too_many {
         nb = 0;
     }
-    let [_, v, a] = end;
-    if v == 0.0 && a == 0.0 && nb == 0 {
-        return;
-    }
-    const M: usize = 2 + MAX_BOX_ROWS;
-    let m = 2 + nb;
-    let mut r = [0.0; M];
-    r[0] = -a;
-    r[1] = -v;
-    for (ri, (_, fix)) in r.iter_mut().skip(2).zip(&boxes[..nb]) {
-        *ri = *fix;
-    }
-    // G[row][i]: effect of a unit change of free jerk u_{i+1} on each row quantity.
+    (end, boxes, nb)
+}
+
+/// `G[i][row]`: effect of a unit change of free jerk `u_{i+1}` (of `n`) on each row quantity:
+/// terminal q̈, terminal q̇, then the position at each of `boxes`' samples.
+fn row_gradients(n: usize, h: f64, boxes: &[(usize, f64)]) -> Vec<[f64; ROWS]> {
     let free = n - 2;
-    let mut g = vec![[0.0; M]; free];
+    let mut g = vec![[0.0; ROWS]; free];
     let mut unit = vec![0.0; n];
     for (i, col) in g.iter_mut().enumerate() {
         unit.iter_mut().for_each(|x| *x = 0.0);
@@ -105,28 +141,14 @@ pub(super) fn correct_plan(u: &mut [f64], x0: [f64; 3], h: f64, q_lo: &[f64], q_
                 col[0] = x[2];
                 col[1] = x[1];
             }
-            for (c, (bk, _)) in col.iter_mut().skip(2).zip(&boxes[..nb]) {
+            for (c, (bk, _)) in col.iter_mut().skip(2).zip(boxes) {
                 if *bk == k {
                     *c = x[0];
                 }
             }
         });
     }
-    let mut rows = m;
-    while rows > 0 {
-        if let Some(lambda) = solve_gram(&g, &r, rows) {
-            for (x, col) in u.iter_mut().skip(1).zip(&g) {
-                *x += col
-                    .iter()
-                    .zip(&lambda)
-                    .take(rows)
-                    .map(|(c, l)| c * l)
-                    .sum::<f64>();
-            }
-            return;
-        }
-        rows -= 1;
-    }
+    g
 }
 
 /// `λ` with `(G Gᵀ) λ = r` on the first `m` rows of `G` (columns of `g` are the free jerks), by

@@ -115,6 +115,9 @@ pub struct Planner {
 /// Per-joint rows `(q, q̇, q̈, u)` of a solution, its worst outcome and its iterations.
 type Solved = (Vec<Vec<[f64; 4]>>, Outcome, u32);
 
+/// A step's solution: [`Solved`] and whether the coupled (table) problem was solved.
+type Solution = (Vec<Vec<[f64; 4]>>, Outcome, u32, bool);
+
 /// Everything a [`Planner`] carries between steps except the solvers: the current plan, the
 /// clock, the id counter and the reachability bookkeeping. Restoring it replays a step exactly
 /// (benches, what-if previews).

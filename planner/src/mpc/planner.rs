@@ -223,29 +223,7 @@ impl Planner {
         let before = hz;
         let (split, promoted) = self.split(&mut hz, t0, start, &guess);
         let timer = Instant::now();
-        let mut result = self.solve_split(&hz, &split, &x0, &guess);
-        let mut retried = false;
-        let mut used_split = split;
-        if result.is_err() && (split.fresh_w || split.fresh_g) {
-            // A newly imposed tolerance box may be unreachable after all (the crossing test of
-            // Algorithm 2 is optimistic): solve again without the new boxes.
-            retried = true;
-            if split.fresh_w {
-                hz.k_w = None;
-            }
-            if split.fresh_g {
-                hz.k_g = None;
-            }
-            used_split = Split {
-                t0_ns: t0,
-                n: hz.k_g.map_or(self.params.n_max, |k| k + 1),
-                k_w: hz.k_w,
-                goal_box: hz.k_g.is_some(),
-                fresh_w: false,
-                fresh_g: false,
-            };
-            result = self.solve_split(&hz, &used_split, &x0, &guess);
-        }
+        let (result, retried, used_split) = self.solve_or_retry(&mut hz, split, t0, &x0, &guess);
         let solve_time_s = timer.elapsed().as_secs_f64();
         let (rows, outcome, iterations, coupled) = match result {
             Ok(r) => r,
@@ -275,14 +253,6 @@ impl Planner {
         };
         // From now on indices are in the new plan's coordinates.
         self.horizon = Some(hz);
-        let p = &self.params;
-        let at_goal = hz.waypoint.is_none()
-            && x0
-                .q
-                .iter()
-                .zip(hz.goal.iter())
-                .all(|(q, g)| (q - g).abs() <= p.epsilon + AT_GOAL_SLACK)
-            && x0.qd.iter().chain(x0.qdd.iter()).all(|v| v.abs() < 1e-6);
         Ok(StepReport {
             outcome,
             solve_time_s,
@@ -293,9 +263,56 @@ impl Planner {
             coupled,
             retried,
             promoted,
-            at_goal,
+            at_goal: self.at_goal(&hz, &x0),
             cost,
         })
+    }
+
+    /// Solves the step's split; if that fails with a newly imposed tolerance box, once more
+    /// without the new boxes. Returns the result, whether it retried, and the split it used.
+    fn solve_or_retry(
+        &mut self,
+        hz: &mut Horizon,
+        split: Split,
+        t0: u64,
+        x0: &Sample,
+        guess: &[Sample],
+    ) -> (Result<Solution, MpcError>, bool, Split) {
+        let result = self.solve_split(hz, &split, x0, guess);
+        if !(result.is_err() && (split.fresh_w || split.fresh_g)) {
+            return (result, false, split);
+        }
+        // A newly imposed tolerance box may be unreachable after all (the crossing test of
+        // Algorithm 2 is optimistic): solve again without the new boxes.
+        if split.fresh_w {
+            hz.k_w = None;
+        }
+        if split.fresh_g {
+            hz.k_g = None;
+        }
+        let used_split = Split {
+            t0_ns: t0,
+            n: hz.k_g.map_or(self.params.n_max, |k| k + 1),
+            k_w: hz.k_w,
+            goal_box: hz.k_g.is_some(),
+            fresh_w: false,
+            fresh_g: false,
+        };
+        let result = self.solve_split(hz, &used_split, x0, guess);
+        (result, true, used_split)
+    }
+
+    /// Whether the plan started at the goal, at rest: no waypoint left, every joint within its
+    /// goal box (plus the slack of the re-integration), no velocity or acceleration.
+    fn at_goal(&self, hz: &Horizon, x0: &Sample) -> bool {
+        let p = &self.params;
+        hz.waypoint.is_none()
+            && x0
+                .q
+                .iter()
+                .zip(hz.goal.iter())
+                .all(|(q, g)| (q - g).abs() <= p.epsilon + AT_GOAL_SLACK)
+            && x0.qd.iter().chain(x0.qdd.iter()).all(|v| v.abs() < 1e-6)
     }
 }
 

@@ -175,112 +175,143 @@ fn emit(
     sink: &mut Sink<'_>,
     q: &mut [f64],
 ) {
-    use Cone::{Nonneg, Soc, Zero};
-    let n = s.n;
-    let (h2, h3) = (h * h, h * h * h);
     for (j, d) in joints.iter().enumerate().take(s.joints) {
-        let x = |k: usize, f: usize| s.var(j, k, f);
-        // Initial condition x_{0|n} = x_{1|n−1}, u_{0|n} = u_{1|n−1}.
-        for (f, val) in [d.x0[0], d.x0[1], d.x0[2], d.u0].into_iter().enumerate() {
-            sink.row(Zero, &[(x(0, f), 1.0)], val);
-        }
-        // FOH dynamics, written as x_{k+1} − Φ x_k − Γ1 u_k − Γ2 u_{k+1} = 0.
-        for k in 0..n - 1 {
-            sink.row(
-                Zero,
-                &[
-                    (x(k + 1, 0), 1.0),
-                    (x(k, 0), -1.0),
-                    (x(k, 1), -h),
-                    (x(k, 2), -0.5 * h2),
-                    (x(k, 3), -h3 / 8.0),
-                    (x(k + 1, 3), -h3 / 24.0),
-                ],
-                0.0,
-            );
-            sink.row(
-                Zero,
-                &[
-                    (x(k + 1, 1), 1.0),
-                    (x(k, 1), -1.0),
-                    (x(k, 2), -h),
-                    (x(k, 3), -h2 / 3.0),
-                    (x(k + 1, 3), -h2 / 6.0),
-                ],
-                0.0,
-            );
-            sink.row(
-                Zero,
-                &[
-                    (x(k + 1, 2), 1.0),
-                    (x(k, 2), -1.0),
-                    (x(k, 3), -0.5 * h),
-                    (x(k + 1, 3), -0.5 * h),
-                ],
-                0.0,
-            );
-        }
-        // Terminal equilibrium x_{N−1} = Φ x_{N−1}, u_{N−1} = 0.
-        for f in 1..4 {
-            sink.row(Zero, &[(x(n - 1, f), 1.0)], 0.0);
-        }
-        // Velocity and acceleration at each interval's midpoint (FOH: q̇(h/2) = q̇_k + q̈_k h/2 +
-        // 5h²/48 u_k + h²/48 u_{k+1}, q̈(h/2) = q̈_k + 3h/8 u_k + h/8 u_{k+1}): aggressive jerks
-        // otherwise overshoot the bounds between samples, where the controller also checks.
-        for k in 0..n - 1 {
-            let vm = [
-                (x(k, 1), 1.0),
-                (x(k, 2), 0.5 * h),
-                (x(k, 3), 5.0 * h2 / 48.0),
-                (x(k + 1, 3), h2 / 48.0),
-            ];
-            let am = [
-                (x(k, 2), 1.0),
-                (x(k, 3), 0.375 * h),
-                (x(k + 1, 3), 0.125 * h),
-            ];
-            sink.row(Nonneg, &vm, d.v_max);
-            sink.row(Nonneg, &vm.map(|(c, v)| (c, -v)), d.v_max);
-            sink.row(Nonneg, &am, d.a_max);
-            sink.row(Nonneg, &am.map(|(c, v)| (c, -v)), d.a_max);
-        }
-        for k in 1..n {
-            let lo = d.q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY);
-            let hi = d.q_hi.get(k).copied().unwrap_or(f64::INFINITY);
-            sink.row(Nonneg, &[(x(k, 0), 1.0)], hi);
-            sink.row(Nonneg, &[(x(k, 0), -1.0)], -lo);
-            sink.row(Nonneg, &[(x(k, 1), 1.0)], d.v_max);
-            sink.row(Nonneg, &[(x(k, 1), -1.0)], d.v_max);
-            sink.row(Nonneg, &[(x(k, 2), 1.0)], d.a_max);
-            sink.row(Nonneg, &[(x(k, 2), -1.0)], d.a_max);
-            let target = d.target.get(k).copied().unwrap_or(0.0);
-            sink.row(Soc, &[(x(k, 4), -1.0)], 0.0);
-            sink.row(Soc, &[(x(k, 0), -1.0)], -target);
-            sink.row(Soc, &[], gamma);
-            if let Some(slot) = q.get_mut(x(k, 4)) {
-                *slot = d.weight.get(k).copied().unwrap_or(0.0);
-            }
-        }
+        emit_dynamics(s, j, d, h, sink);
+        emit_limits(s, j, d, h, gamma, sink, q);
     }
     if let (true, Some(t)) = (s.table, table) {
-        let mut row = [(0, 0.0); DOF + 1];
-        for k in 1..n {
-            let g = t.grad.get(k - 1).copied().unwrap_or([0.0; DOF]);
-            // −gᵀq_k − ς_k ≤ −rhs  ⇔  gᵀ q_k + ς_k ≥ rhs.
-            let mut len = 0;
-            for (j, (slot, gj)) in row.iter_mut().zip(g).take(s.joints).enumerate() {
-                *slot = (s.var(j, k, 0), -gj);
-                len = j + 1;
-            }
-            if let Some(slot) = row.get_mut(len) {
-                *slot = (s.slack(k), -1.0);
-            }
-            let used = row.get(..=len).unwrap_or(&[]);
-            sink.row(Nonneg, used, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
-            sink.row(Nonneg, &[(s.slack(k), -1.0)], 0.0);
-            if let Some(slot) = q.get_mut(s.slack(k)) {
-                *slot = t.slack_weight;
-            }
+        emit_table(s, t, sink, q);
+    }
+}
+
+/// Joint `j`'s equality rows: initial condition, FOH dynamics, terminal equilibrium.
+fn emit_dynamics(s: Structure, j: usize, d: &JointData, h: f64, sink: &mut Sink<'_>) {
+    use Cone::Zero;
+    let n = s.n;
+    let (h2, h3) = (h * h, h * h * h);
+    let x = |k: usize, f: usize| s.var(j, k, f);
+    // Initial condition x_{0|n} = x_{1|n−1}, u_{0|n} = u_{1|n−1}.
+    for (f, val) in [d.x0[0], d.x0[1], d.x0[2], d.u0].into_iter().enumerate() {
+        sink.row(Zero, &[(x(0, f), 1.0)], val);
+    }
+    // FOH dynamics, written as x_{k+1} − Φ x_k − Γ1 u_k − Γ2 u_{k+1} = 0.
+    for k in 0..n - 1 {
+        sink.row(
+            Zero,
+            &[
+                (x(k + 1, 0), 1.0),
+                (x(k, 0), -1.0),
+                (x(k, 1), -h),
+                (x(k, 2), -0.5 * h2),
+                (x(k, 3), -h3 / 8.0),
+                (x(k + 1, 3), -h3 / 24.0),
+            ],
+            0.0,
+        );
+        sink.row(
+            Zero,
+            &[
+                (x(k + 1, 1), 1.0),
+                (x(k, 1), -1.0),
+                (x(k, 2), -h),
+                (x(k, 3), -h2 / 3.0),
+                (x(k + 1, 3), -h2 / 6.0),
+            ],
+            0.0,
+        );
+        sink.row(
+            Zero,
+            &[
+                (x(k + 1, 2), 1.0),
+                (x(k, 2), -1.0),
+                (x(k, 3), -0.5 * h),
+                (x(k + 1, 3), -0.5 * h),
+            ],
+            0.0,
+        );
+    }
+    // Terminal equilibrium x_{N−1} = Φ x_{N−1}, u_{N−1} = 0.
+    for f in 1..4 {
+        sink.row(Zero, &[(x(n - 1, f), 1.0)], 0.0);
+    }
+}
+
+/// Joint `j`'s inequality rows (velocity and acceleration at the midpoints, position, velocity
+/// and acceleration boxes at the samples) and its smooth-L1 cone rows and cost.
+fn emit_limits(
+    s: Structure,
+    j: usize,
+    d: &JointData,
+    h: f64,
+    gamma: f64,
+    sink: &mut Sink<'_>,
+    q: &mut [f64],
+) {
+    use Cone::{Nonneg, Soc};
+    let n = s.n;
+    let h2 = h * h;
+    let x = |k: usize, f: usize| s.var(j, k, f);
+    // Velocity and acceleration at each interval's midpoint (FOH: q̇(h/2) = q̇_k + q̈_k h/2 +
+    // 5h²/48 u_k + h²/48 u_{k+1}, q̈(h/2) = q̈_k + 3h/8 u_k + h/8 u_{k+1}): aggressive jerks
+    // otherwise overshoot the bounds between samples, where the controller also checks.
+    for k in 0..n - 1 {
+        let vm = [
+            (x(k, 1), 1.0),
+            (x(k, 2), 0.5 * h),
+            (x(k, 3), 5.0 * h2 / 48.0),
+            (x(k + 1, 3), h2 / 48.0),
+        ];
+        let am = [
+            (x(k, 2), 1.0),
+            (x(k, 3), 0.375 * h),
+            (x(k + 1, 3), 0.125 * h),
+        ];
+        sink.row(Nonneg, &vm, d.v_max);
+        sink.row(Nonneg, &vm.map(|(c, v)| (c, -v)), d.v_max);
+        sink.row(Nonneg, &am, d.a_max);
+        sink.row(Nonneg, &am.map(|(c, v)| (c, -v)), d.a_max);
+    }
+    for k in 1..n {
+        let lo = d.q_lo.get(k).copied().unwrap_or(f64::NEG_INFINITY);
+        let hi = d.q_hi.get(k).copied().unwrap_or(f64::INFINITY);
+        sink.row(Nonneg, &[(x(k, 0), 1.0)], hi);
+        sink.row(Nonneg, &[(x(k, 0), -1.0)], -lo);
+        sink.row(Nonneg, &[(x(k, 1), 1.0)], d.v_max);
+        sink.row(Nonneg, &[(x(k, 1), -1.0)], d.v_max);
+        sink.row(Nonneg, &[(x(k, 2), 1.0)], d.a_max);
+        sink.row(Nonneg, &[(x(k, 2), -1.0)], d.a_max);
+        let target = d.target.get(k).copied().unwrap_or(0.0);
+        sink.row(Soc, &[(x(k, 4), -1.0)], 0.0);
+        sink.row(Soc, &[(x(k, 0), -1.0)], -target);
+        sink.row(Soc, &[], gamma);
+        if let Some(slot) = q.get_mut(x(k, 4)) {
+            *slot = d.weight.get(k).copied().unwrap_or(0.0);
+        }
+    }
+}
+
+/// The table rows: linearised TCP height plus slack above the plane, slack non-negative, and
+/// the slack's cost.
+fn emit_table(s: Structure, t: &TableData, sink: &mut Sink<'_>, q: &mut [f64]) {
+    use Cone::Nonneg;
+    let n = s.n;
+    let mut row = [(0, 0.0); DOF + 1];
+    for k in 1..n {
+        let g = t.grad.get(k - 1).copied().unwrap_or([0.0; DOF]);
+        // −gᵀq_k − ς_k ≤ −rhs  ⇔  gᵀ q_k + ς_k ≥ rhs.
+        let mut len = 0;
+        for (j, (slot, gj)) in row.iter_mut().zip(g).take(s.joints).enumerate() {
+            *slot = (s.var(j, k, 0), -gj);
+            len = j + 1;
+        }
+        if let Some(slot) = row.get_mut(len) {
+            *slot = (s.slack(k), -1.0);
+        }
+        let used = row.get(..=len).unwrap_or(&[]);
+        sink.row(Nonneg, used, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
+        sink.row(Nonneg, &[(s.slack(k), -1.0)], 0.0);
+        if let Some(slot) = q.get_mut(s.slack(k)) {
+            *slot = t.slack_weight;
         }
     }
 }

@@ -340,7 +340,7 @@ impl Planner {
         split: &Split,
         x0: &Sample,
         guess: &[Sample],
-    ) -> Result<(Vec<Vec<[f64; 4]>>, Outcome, u32, bool), MpcError> {
+    ) -> Result<Solution, MpcError> {
         let data: Vec<JointData> = (0..DOF)
             .map(|j| self.joint_data(hz, split, x0, j))
             .collect();

@@ -64,6 +64,8 @@ fn some_joint(n: usize, j: usize) -> JointData {
 /// Clarabel updated in place must give what a freshly built solver gives (Clarabel's own
 /// `tests/data_updating.rs` habit), for the per-joint and the coupled structure.
 #[test]
+// One scenario compared step by step: the per-joint and the coupled structure in one place.
+#[allow(clippy::too_many_lines)]
 fn warm_updated_solver_matches_a_fresh_one() {
     // No wall-clock limit here: a debug build on a loaded 2-core host can exceed the deployed 50 ms
     // and this test is about equality of the solutions, not speed (the benches measure speed).

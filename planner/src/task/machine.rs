@@ -299,63 +299,10 @@ impl Task {
         let in_state_s = now.secs_since(self.since);
         match self.state.clone() {
             TaskState::Idle | TaskState::Done | TaskState::Failed(_) => {}
-            TaskState::Searching => {
-                if let Some(obj) = input.object {
-                    if self.retarget(kin, obj, &input.q, &input.q_ref, &mut out, now) {
-                        self.enter(TaskState::Approach, now);
-                        out.state_changed = true;
-                    }
-                } else if in_state_s > self.cfg.search_timeout_s {
-                    self.fail_now(FailReason::NotFound, &mut out, now);
-                }
-            }
+            TaskState::Searching => self.step_searching(kin, input, in_state_s, &mut out),
             TaskState::Approach => match input.object {
-                Some(obj) => {
-                    let reacquired = self.lost_since.take().is_some();
-                    if input.fresh {
-                        self.adapt_lead(kin, obj, input);
-                        self.observe_motion(obj, now);
-                    }
-                    let may_close = self.may_close(input);
-                    if may_close && self.ready_to_close(kin, obj, input) {
-                        // Close before any re-target: the grasp goal follows in Grasp.
-                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
-                            out.goal_changed = true;
-                        }
-                        out.gripper = Some(GripperAction::Close {
-                            force_n: self.cfg.gripper_force_n,
-                        });
-                        self.attempts += 1;
-                        self.enter(TaskState::Grasp, now);
-                        out.state_changed = true;
-                    } else if reacquired || (input.fresh && self.moved(obj)) {
-                        self.retarget(kin, obj, &input.q, &input.q_ref, &mut out, now);
-                    } else if input.at_goal && may_close {
-                        self.note = "closing at rest at the grasp".into();
-                        out.gripper = Some(GripperAction::Close {
-                            force_n: self.cfg.gripper_force_n,
-                        });
-                        self.attempts += 1;
-                        self.enter(TaskState::Grasp, now);
-                        out.state_changed = true;
-                    }
-                }
-                None => match self.lost_since {
-                    None => {
-                        self.lost_since = Some(now);
-                        // Back up to the pre-grasp: the descent starts again on re-acquire.
-                        self.descending = false;
-                        if let Some(q_pre) = self.q_pre {
-                            // Hover at the last pre-grasp until the object is seen again.
-                            self.set_goal(None, q_pre);
-                            out.goal_changed = true;
-                        }
-                    }
-                    Some(t) if now.secs_since(t) > self.cfg.lost_timeout_s => {
-                        self.fail_now(FailReason::ObjectLost, &mut out, now);
-                    }
-                    Some(_) => {}
-                },
+                Some(obj) => self.step_approach_seen(kin, obj, input, &mut out),
+                None => self.step_approach_lost(now, &mut out),
             },
             TaskState::Grasp if input.gripper == Some(GripperFeedback::Empty) => {
                 self.missed(kin, input, &mut out, "the gripper closed on nothing");
@@ -363,27 +310,7 @@ impl Task {
             TaskState::Transport if input.gripper == Some(GripperFeedback::Empty) => {
                 self.missed(kin, input, &mut out, "the object was lost while carried");
             }
-            TaskState::Grasp => {
-                if in_state_s < self.cfg.grasp_wait_s {
-                    // Keep tracking a moving object while the jaws close.
-                    if let Some(obj) = input.object {
-                        if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
-                            out.goal_changed = true;
-                        }
-                    }
-                } else {
-                    let pre = self.cfg.pre_place_height_m;
-                    match self.place_goal(kin, &input.q, Some(pre), 0.0) {
-                        Ok((q_w, q_g)) => {
-                            self.set_goal(q_w, q_g);
-                            out.goal_changed = true;
-                            self.enter(TaskState::Transport, now);
-                            out.state_changed = true;
-                        }
-                        Err(e) => self.fail_now(FailReason::Unreachable(e), &mut out, now),
-                    }
-                }
-            }
+            TaskState::Grasp => self.step_grasp(kin, input, in_state_s, &mut out),
             TaskState::Transport => {
                 if input.at_goal {
                     out.gripper = Some(GripperAction::Open {
@@ -393,20 +320,7 @@ impl Task {
                     out.state_changed = true;
                 }
             }
-            TaskState::Release => {
-                if in_state_s >= self.cfg.release_wait_s {
-                    let h = self.cfg.retreat_height_m;
-                    match self.place_goal(kin, &input.q, None, h) {
-                        Ok((_, q_g)) => {
-                            self.set_goal(None, q_g);
-                            out.goal_changed = true;
-                            self.enter(TaskState::Retreat, now);
-                            out.state_changed = true;
-                        }
-                        Err(e) => self.fail_now(FailReason::Unreachable(e), &mut out, now),
-                    }
-                }
-            }
+            TaskState::Release => self.step_release(kin, input, in_state_s, &mut out),
             TaskState::Retreat => {
                 if input.at_goal {
                     self.enter(TaskState::Done, now);
@@ -415,5 +329,139 @@ impl Task {
             }
         }
         out
+    }
+
+    /// Searching: the first sighting of the object sets the Approach goal; none within
+    /// `search_timeout_s` fails.
+    fn step_searching(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        input: &TaskInput<'_>,
+        in_state_s: f64,
+        out: &mut TaskOutput,
+    ) {
+        let now = input.now;
+        if let Some(obj) = input.object {
+            if self.retarget(kin, obj, &input.q, &input.q_ref, out, now) {
+                self.enter(TaskState::Approach, now);
+                out.state_changed = true;
+            }
+        } else if in_state_s > self.cfg.search_timeout_s {
+            self.fail_now(FailReason::NotFound, out, now);
+        }
+    }
+
+    /// Approach with the object in sight: close when ready (moving object) or at rest at the
+    /// grasp, else re-target when it moved or was re-acquired.
+    fn step_approach_seen(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        obj: &PoseEstimate,
+        input: &TaskInput<'_>,
+        out: &mut TaskOutput,
+    ) {
+        let now = input.now;
+        let reacquired = self.lost_since.take().is_some();
+        if input.fresh {
+            self.adapt_lead(kin, obj, input);
+            self.observe_motion(obj, now);
+        }
+        let may_close = self.may_close(input);
+        if may_close && self.ready_to_close(kin, obj, input) {
+            // Close before any re-target: the grasp goal follows in Grasp.
+            if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
+                out.goal_changed = true;
+            }
+            self.close(out, now);
+        } else if reacquired || (input.fresh && self.moved(obj)) {
+            self.retarget(kin, obj, &input.q, &input.q_ref, out, now);
+        } else if input.at_goal && may_close {
+            self.note = "closing at rest at the grasp".into();
+            self.close(out, now);
+        }
+    }
+
+    /// Commands the gripper to close: one more grasp attempt, the task enters Grasp.
+    fn close(&mut self, out: &mut TaskOutput, now: MonoNs) {
+        out.gripper = Some(GripperAction::Close {
+            force_n: self.cfg.gripper_force_n,
+        });
+        self.attempts += 1;
+        self.enter(TaskState::Grasp, now);
+        out.state_changed = true;
+    }
+
+    /// Approach with the object out of sight: hover at the last pre-grasp, fail after
+    /// `lost_timeout_s`.
+    fn step_approach_lost(&mut self, now: MonoNs, out: &mut TaskOutput) {
+        match self.lost_since {
+            None => {
+                self.lost_since = Some(now);
+                // Back up to the pre-grasp: the descent starts again on re-acquire.
+                self.descending = false;
+                if let Some(q_pre) = self.q_pre {
+                    // Hover at the last pre-grasp until the object is seen again.
+                    self.set_goal(None, q_pre);
+                    out.goal_changed = true;
+                }
+            }
+            Some(t) if now.secs_since(t) > self.cfg.lost_timeout_s => {
+                self.fail_now(FailReason::ObjectLost, out, now);
+            }
+            Some(_) => {}
+        }
+    }
+
+    /// Grasp: track a moving object while the jaws close, then head for the place.
+    fn step_grasp(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        input: &TaskInput<'_>,
+        in_state_s: f64,
+        out: &mut TaskOutput,
+    ) {
+        let now = input.now;
+        if in_state_s < self.cfg.grasp_wait_s {
+            // Keep tracking a moving object while the jaws close.
+            if let Some(obj) = input.object {
+                if input.fresh && self.moved(obj) && self.track(kin, obj, &input.q, now) {
+                    out.goal_changed = true;
+                }
+            }
+        } else {
+            let pre = self.cfg.pre_place_height_m;
+            match self.place_goal(kin, &input.q, Some(pre), 0.0) {
+                Ok((q_w, q_g)) => {
+                    self.set_goal(q_w, q_g);
+                    out.goal_changed = true;
+                    self.enter(TaskState::Transport, now);
+                    out.state_changed = true;
+                }
+                Err(e) => self.fail_now(FailReason::Unreachable(e), out, now),
+            }
+        }
+    }
+
+    /// Release: once the gripper has had `release_wait_s` to open, retreat above the place.
+    fn step_release(
+        &mut self,
+        kin: &mut dyn Kinematics,
+        input: &TaskInput<'_>,
+        in_state_s: f64,
+        out: &mut TaskOutput,
+    ) {
+        let now = input.now;
+        if in_state_s >= self.cfg.release_wait_s {
+            let h = self.cfg.retreat_height_m;
+            match self.place_goal(kin, &input.q, None, h) {
+                Ok((_, q_g)) => {
+                    self.set_goal(None, q_g);
+                    out.goal_changed = true;
+                    self.enter(TaskState::Retreat, now);
+                    out.state_changed = true;
+                }
+                Err(e) => self.fail_now(FailReason::Unreachable(e), out, now),
+            }
+        }
     }
 }

@@ -2,16 +2,25 @@
 //! or re-bases the next segment on the controller's clock.
 
 use super::{gripper_msg, Core, Outbox, Pending};
-use crate::daemon::{Optimizer, RobotNs};
+use crate::daemon::{Optimizer, RobotNs, StepOut};
 use crate::filter::MonoNs;
 use crate::task::{FailReason, GripperFeedback, Kinematics, TaskInput};
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::msg::FailureCode;
 
+/// Where a plan starts: the optimiser state it is planned from (kept for later re-solves) and,
+/// for a re-solve, the pending segment it replaces.
+struct PlanStart<S> {
+    base: Option<S>,
+    base_version: u64,
+    /// The replaced pending segment: its t0, the optimiser state after it, its goal version.
+    replaced: Option<(RobotNs, Option<S>, u64)>,
+}
+
 impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Plans and publishes: a re-solve of the pending t0 from its base when a segment is pending,
     /// else the next segment of the chain (re-based if late).
-    pub(super) fn plan(
+    fn plan(
         &mut self,
         goal: crate::task::MotionGoal,
         t_ctrl: RobotNs,
@@ -20,46 +29,98 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         now: MonoNs,
         out: &mut Outbox,
     ) {
-        let started_at = self.tick_started;
-        let previous = self.pending.take();
-        let resolving = previous.is_some();
-        let mut prev_state = None;
-        let (base, base_version) = match previous {
-            Some(p) => {
-                // Only reached with a base (see `tick`): rewind to before the pending plan.
-                if let Some(b) = &p.base {
-                    self.opt.restore(b);
-                }
-                self.opt_version = p.base_version;
-                prev_state = Some((p.t0, p.after, p.planned_version));
-                (p.base, p.base_version)
-            }
-            None => {
-                let next = self.opt.next_t0();
-                if next.0 < t_ctrl.0 + lead {
-                    let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
-                    let t0 = RobotNs(next.0 + k * h);
-                    let rebased = if self.opt.plan_end() <= next {
-                        // The plan has ended at rest: any later start is continuous with it.
-                        let q = self.opt.next_q();
-                        self.opt_version = 0;
-                        self.opt.reset(&q, t0)
-                    } else {
-                        self.opt.rebase(t0)
-                    };
-                    if let Err(e) = rebased {
-                        self.fail_task(
-                            FailReason::PlannerError(format!("late and cannot re-base: {e}")),
-                            now,
-                            out,
-                        );
-                        return;
-                    }
-                    self.counters.rebased += 1;
-                }
-                (self.opt.snapshot(), self.opt_version)
-            }
+        let Some(start) = self.plan_start(t_ctrl, lead, h, now, out) else {
+            return;
         };
+        if !self.apply_goal(&goal, now, out) {
+            return;
+        }
+        let (t0, late, result) = self.solve_in_time(lead, now);
+        if late && start.replaced.is_some() {
+            // Dropped re-solve: the published pending plan stays; continue after it. Marked as
+            // planned for the current goal so the next tick does not retry a re-solve that
+            // cannot make it; the next advance plans to the new goal.
+            self.counters.late_dropped += 1;
+            self.keep_pending(start, Some(goal.version));
+            return;
+        }
+        match result {
+            Ok(s) => self.publish_plan(s, t0, start, goal.version, now, out),
+            Err(e) if late => {
+                // Unpublished advance: rewind so the chain continues from what the controller
+                // runs; an optimiser that cannot rewind has lost the chain.
+                self.counters.late_dropped += 1;
+                match &start.base {
+                    Some(b) => {
+                        self.opt.restore(b);
+                        self.opt_version = start.base_version;
+                    }
+                    None => self.fail_task(FailReason::PlannerError(e), now, out),
+                }
+            }
+            Err(e) => self.solve_failed(e, start, h, now, out),
+        }
+    }
+
+    /// The start of the next plan: rewound to the pending segment's base for a re-solve, else
+    /// the optimiser's next t0, re-based (or reset at rest) to the first sample at least `lead`
+    /// ahead of the controller when late. `None` (task failed) if it cannot re-base.
+    fn plan_start(
+        &mut self,
+        t_ctrl: RobotNs,
+        lead: u64,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) -> Option<PlanStart<O::Snapshot>> {
+        if let Some(p) = self.pending.take() {
+            // Only reached with a base (see `tick`): rewind to before the pending plan.
+            if let Some(b) = &p.base {
+                self.opt.restore(b);
+            }
+            self.opt_version = p.base_version;
+            return Some(PlanStart {
+                replaced: Some((p.t0, p.after, p.planned_version)),
+                base: p.base,
+                base_version: p.base_version,
+            });
+        }
+        let next = self.opt.next_t0();
+        if next.0 < t_ctrl.0 + lead {
+            let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
+            let t0 = RobotNs(next.0 + k * h);
+            let rebased = if self.opt.plan_end() <= next {
+                // The plan has ended at rest: any later start is continuous with it.
+                let q = self.opt.next_q();
+                self.opt_version = 0;
+                self.opt.reset(&q, t0)
+            } else {
+                self.opt.rebase(t0)
+            };
+            if let Err(e) = rebased {
+                self.fail_task(
+                    FailReason::PlannerError(format!("late and cannot re-base: {e}")),
+                    now,
+                    out,
+                );
+                return None;
+            }
+            self.counters.rebased += 1;
+        }
+        Some(PlanStart {
+            base: self.opt.snapshot(),
+            base_version: self.opt_version,
+            replaced: None,
+        })
+    }
+
+    /// Hands a new goal version to the optimiser; `false` (task failed) if it refuses it.
+    fn apply_goal(
+        &mut self,
+        goal: &crate::task::MotionGoal,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) -> bool {
         if goal.version != self.opt_version {
             // A moving goal's reference time on the controller clock (no clock yet: still).
             let motion = goal
@@ -70,10 +131,20 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                     .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())
             {
                 self.fail_task(FailReason::Unreachable(e), now, out);
-                return;
+                return false;
             }
             self.opt_version = goal.version;
         }
+        true
+    }
+
+    /// One optimiser step, with its t0 and whether it finished too late to be published.
+    fn solve_in_time(
+        &mut self,
+        lead: u64,
+        now: MonoNs,
+    ) -> (RobotNs, bool, Result<StepOut, String>) {
+        let started_at = self.tick_started;
         let t0 = self.opt.next_t0();
         let result = self.opt.step();
         // A segment that would reach the controller after (or too close to) its t0 is rejected
@@ -91,97 +162,90 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             Ok(_) if late => Err(format!("plan for t0 = {} ns finished too late", t0.0)),
             r => r,
         };
-        if late && resolving {
-            // Dropped re-solve: the published pending plan stays; continue after it.
-            self.counters.late_dropped += 1;
-            if let Some((t0_prev, after, planned)) = prev_state {
-                if let Some(a) = &after {
-                    self.opt.restore(a);
-                    self.opt_version = planned;
-                }
-                self.pending = Some(Pending {
-                    t0: t0_prev,
-                    base,
-                    base_version,
-                    // Marked as planned for the current goal so the next tick does not retry a
-                    // re-solve that cannot make it; the next advance plans to the new goal.
-                    planned_version: goal.version,
-                    after,
-                });
+        (t0, late, result)
+    }
+
+    /// After a re-solve that is not published: back to the state after the replaced pending
+    /// segment, which stays pending (with `planned_version` if given, else its own).
+    fn keep_pending(&mut self, start: PlanStart<O::Snapshot>, planned_version: Option<u64>) {
+        if let Some((t0_prev, after, planned)) = start.replaced {
+            if let Some(a) = &after {
+                self.opt.restore(a);
+                self.opt_version = planned;
             }
-            return;
+            self.pending = Some(Pending {
+                t0: t0_prev,
+                base: start.base,
+                base_version: start.base_version,
+                planned_version: planned_version.unwrap_or(planned),
+                after,
+            });
         }
-        match result {
-            Ok(s) => {
-                self.solve_failures = 0;
-                let mut seg = s.segment;
-                seg.id = self.next_id;
-                seg.t0_ns = t0.0;
-                self.next_id += 1;
-                self.segment_id = seg.id;
-                // The pose behind this segment's goal, if one is waiting to be served.
-                self.segment_capture = std::mem::take(&mut self.goal_capture);
-                self.last_solve_s = s.solve_time_s;
-                self.horizon = (
-                    u32::try_from(s.n).unwrap_or(u32::MAX),
-                    u32::try_from(s.n_s.unwrap_or(0)).unwrap_or(u32::MAX),
-                );
-                self.counters.segments += 1;
-                if resolving {
-                    self.counters.resolves += 1;
-                }
-                out.segment = Some(seg);
-                self.pending = Some(Pending {
-                    t0,
-                    base,
-                    base_version,
-                    planned_version: goal.version,
-                    after: self.opt.snapshot(),
-                });
-                // A status per segment carries the latency stamp.
-                let st = self.status(now, 0, FailureCode::None, "");
-                out.status.push(st);
-                self.last_status = now;
-            }
-            Err(e) if late => {
-                // Unpublished advance: rewind so the chain continues from what the controller
-                // runs; an optimiser that cannot rewind has lost the chain.
-                self.counters.late_dropped += 1;
-                match &base {
-                    Some(b) => {
-                        self.opt.restore(b);
-                        self.opt_version = base_version;
-                    }
-                    None => self.fail_task(FailReason::PlannerError(e), now, out),
-                }
-            }
-            Err(e) => {
-                self.counters.solve_failures += 1;
-                self.retry_after = Some(MonoNs(now.0.saturating_add(h / 2)));
-                // At rest at the goal the kept plan already holds there: a failed step there
-                // changes nothing (it is counted, not fatal).
-                if !self.at_goal() {
-                    self.solve_failures += 1;
-                }
-                if let Some((t0_prev, after, planned)) = prev_state {
-                    // The published pending plan stays valid: go back to the state after it,
-                    // so the chain continues from what the controller will run.
-                    if let Some(a) = &after {
-                        self.opt.restore(a);
-                        self.opt_version = planned;
-                    }
-                    self.pending = Some(Pending {
-                        t0: t0_prev,
-                        base,
-                        base_version,
-                        planned_version: planned,
-                        after,
-                    });
-                }
-                if self.solve_failures >= self.cfg.daemon.max_solve_failures {
-                    self.fail_task(FailReason::PlannerError(e), now, out);
-                }
-            }
+    }
+
+    /// Publishes a solved plan as the next segment (pending until its t0), with a status.
+    fn publish_plan(
+        &mut self,
+        s: StepOut,
+        t0: RobotNs,
+        start: PlanStart<O::Snapshot>,
+        goal_version: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) {
+        self.solve_failures = 0;
+        let mut seg = s.segment;
+        seg.id = self.next_id;
+        seg.t0_ns = t0.0;
+        self.next_id += 1;
+        self.segment_id = seg.id;
+        // The pose behind this segment's goal, if one is waiting to be served.
+        self.segment_capture = std::mem::take(&mut self.goal_capture);
+        self.last_solve_s = s.solve_time_s;
+        self.horizon = (
+            u32::try_from(s.n).unwrap_or(u32::MAX),
+            u32::try_from(s.n_s.unwrap_or(0)).unwrap_or(u32::MAX),
+        );
+        self.counters.segments += 1;
+        if start.replaced.is_some() {
+            self.counters.resolves += 1;
+        }
+        out.segment = Some(seg);
+        self.pending = Some(Pending {
+            t0,
+            base: start.base,
+            base_version: start.base_version,
+            planned_version: goal_version,
+            after: self.opt.snapshot(),
+        });
+        // A status per segment carries the latency stamp.
+        let st = self.status(now, 0, FailureCode::None, "");
+        out.status.push(st);
+        self.last_status = now;
+    }
+
+    /// A failed solve: counted, retried after half a period; a replaced pending segment stays
+    /// valid; the task fails after `max_solve_failures` away from the goal.
+    fn solve_failed(
+        &mut self,
+        e: String,
+        start: PlanStart<O::Snapshot>,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) {
+        self.counters.solve_failures += 1;
+        self.retry_after = Some(MonoNs(now.0.saturating_add(h / 2)));
+        // At rest at the goal the kept plan already holds there: a failed step there
+        // changes nothing (it is counted, not fatal).
+        if !self.at_goal() {
+            self.solve_failures += 1;
+        }
+        // The published pending plan stays valid: go back to the state after it, so the chain
+        // continues from what the controller will run.
+        self.keep_pending(start, None);
+        if self.solve_failures >= self.cfg.daemon.max_solve_failures {
+            self.fail_task(FailReason::PlannerError(e), now, out);
         }
     }
 
@@ -194,6 +258,30 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         };
         let lead = (self.cfg.daemon.publish_lead_s * 1e9) as u64;
         let h = self.opt.h_ns().max(1);
+        if !self.supervise(t_ctrl, lead, h, now, out) {
+            return;
+        }
+        self.step_task(now, out);
+        if let Some(goal) = self.task.goal().copied() {
+            self.schedule(goal, t_ctrl, lead, h, now, out);
+        }
+        if now.secs_since(self.last_status) >= self.cfg.daemon.status_period_s {
+            self.last_status = now;
+            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        }
+    }
+
+    /// The controller side of a tick: a lost controller fails the task and stops the chain, a
+    /// rejected segment fails the task and restarts the chain, and a chain starts only from
+    /// rest. `false`: nothing to plan in this tick.
+    fn supervise(
+        &mut self,
+        t_ctrl: RobotNs,
+        lead: u64,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) -> bool {
         if now.secs_since(self.ctrl_rx) > self.cfg.daemon.controller_timeout_s {
             if !self.task.state().is_terminal() {
                 let q = self.hold_q();
@@ -203,7 +291,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             // Nothing can be planned on a clock we no longer see.
             self.started = false;
             self.pending = None;
-            return;
+            return false;
         }
         if self.resync {
             self.resync = false;
@@ -219,13 +307,13 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             self.started = false;
         }
         if !self.started {
-            let Some(c) = self.ctrl else { return };
+            let Some(c) = self.ctrl else { return false };
             if c.qd_d
                 .iter()
                 .any(|v| v.abs() > self.cfg.daemon.at_rest_tol_rad_s)
             {
                 // A chain can only start from rest: wait until the active segment has ended.
-                return;
+                return false;
             }
             let q = JointVector::from(c.q_d);
             // First plan one full period (at least the lead) ahead.
@@ -238,12 +326,16 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 }
                 Err(e) => {
                     self.task.fail(FailReason::PlannerError(e), &q, now);
-                    return;
+                    return false;
                 }
             }
         }
+        true
+    }
 
-        // Task.
+    /// One task step on the latest estimate and controller state; its gripper action and state
+    /// change go out.
+    fn step_task(&mut self, now: MonoNs, out: &mut Outbox) {
         let est = if self.filter.is_tracking(now) {
             self.filter.estimate_at(now)
         } else {
@@ -287,30 +379,36 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         if step.state_changed {
             out.status.push(self.status(now, 0, FailureCode::None, ""));
         }
+    }
 
-        // Planning.
-        if let Some(goal) = self.task.goal().copied() {
-            // The pending segment became active: the next one can be planned.
-            if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
-                self.pending = None;
-            }
-            let backing_off = self.retry_after.is_some_and(|t| now < t);
-            let plan_now = match &self.pending {
-                None => !backing_off,
-                Some(p) => {
-                    !backing_off
-                        && goal.version != p.planned_version
-                        && p.base.is_some()
-                        && p.t0.0 > t_ctrl.0 + lead
-                }
-            };
-            if plan_now {
-                self.plan(goal, t_ctrl, lead, h, now, out);
-            }
+    /// Plans when due: after the pending segment has become active (advance), or for a new
+    /// goal version while the pending one is still far enough ahead (re-solve); not while
+    /// backing off after a failed solve.
+    fn schedule(
+        &mut self,
+        goal: crate::task::MotionGoal,
+        t_ctrl: RobotNs,
+        lead: u64,
+        h: u64,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) {
+        // The pending segment became active: the next one can be planned.
+        if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
+            self.pending = None;
         }
-        if now.secs_since(self.last_status) >= self.cfg.daemon.status_period_s {
-            self.last_status = now;
-            out.status.push(self.status(now, 0, FailureCode::None, ""));
+        let backing_off = self.retry_after.is_some_and(|t| now < t);
+        let plan_now = match &self.pending {
+            None => !backing_off,
+            Some(p) => {
+                !backing_off
+                    && goal.version != p.planned_version
+                    && p.base.is_some()
+                    && p.t0.0 > t_ctrl.0 + lead
+            }
+        };
+        if plan_now {
+            self.plan(goal, t_ctrl, lead, h, now, out);
         }
     }
 }
