@@ -10,12 +10,14 @@ use lbrgrasp_shared::traj::{Segment, SpliceTolerance};
 use nalgebra::{Isometry3, Vector3};
 
 mod daemon_support;
-use daemon_support::{TestOptimizer, H_NS, Q0};
+use daemon_support::{FakeError, TestOptimizer, H_NS, Q0};
 
 /// Joint vector = (x, y, z, yaw) of the TCP added to Q0: smooth, reachable, invertible.
 struct FakeKin;
 impl Kinematics for FakeKin {
-    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, String> {
+    type Error = FakeError;
+
+    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, FakeError> {
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
             return Err("beyond reach".into());

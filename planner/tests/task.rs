@@ -10,6 +10,23 @@ use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
+/// The test doubles' error: a reason in words.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct FakeError(pub String);
+
+impl From<String> for FakeError {
+    fn from(s: String) -> Self {
+        Self(s)
+    }
+}
+
+impl From<&str> for FakeError {
+    fn from(s: &str) -> Self {
+        Self(s.to_string())
+    }
+}
+
 #[derive(Default)]
 struct FakeKin {
     /// Every pose asked for, with its seed.
@@ -17,11 +34,17 @@ struct FakeKin {
 }
 
 impl Kinematics for FakeKin {
-    fn ik(&mut self, pose: &Isometry3<f64>, q_near: &JointVector) -> Result<JointVector, String> {
+    type Error = FakeError;
+
+    fn ik(
+        &mut self,
+        pose: &Isometry3<f64>,
+        q_near: &JointVector,
+    ) -> Result<JointVector, FakeError> {
         self.asked.push((*pose, *q_near));
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
-            return Err(format!("|p| = {:.2} m beyond reach", p.norm()));
+            return Err(format!("|p| = {:.2} m beyond reach", p.norm()).into());
         }
         // Top-down only: the TCP z axis must point down.
         let z = pose.rotation * Vector3::z();
@@ -511,7 +534,7 @@ fn stop_holds_and_busy_refuses_a_new_task() {
     t.step(&mut k, &input(ms(10), Some(&o), false));
     t.step(&mut k, &input(ms(20), Some(&o), true));
     assert_eq!(*t.state(), TaskState::Grasp);
-    let err = t.start("plier", PLACE, ms(30)).unwrap_err();
+    let err = t.start("plier", PLACE, ms(30)).unwrap_err().to_string();
     assert!(err.contains("busy"), "{err}");
     let q = home();
     t.stop(&q, ms(40));
@@ -720,7 +743,11 @@ fn max_grasp_attempts_zero_is_refused() {
         max_grasp_attempts: 0,
         ..TaskConfig::default()
     };
-    assert!(cfg.validate().unwrap_err().contains("max_grasp_attempts"));
+    assert!(cfg
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("max_grasp_attempts"));
 }
 
 /// The predicted path turns only when the object turns with it (a turntable: the path's

@@ -4,7 +4,7 @@
 use lbrgrasp_planner::daemon::{self, AnalyticIk, Core, MpcOptimizer, PlannerConfig};
 use lbrgrasp_planner::ipc::{Bus, Prefix};
 
-use super::{CliError, CliResult};
+use super::CliResult;
 
 /// Arguments of `lbr-planner run`.
 #[derive(Debug, clap::Args)]
@@ -21,7 +21,7 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let cfg = PlannerConfig::load(&args.config)?;
     let prefix = Prefix::new(args.prefix.as_deref().unwrap_or(&cfg.prefix))?;
-    let opt = MpcOptimizer::new(cfg.mpc_params()).map_err(CliError)?;
+    let opt = MpcOptimizer::new(cfg.mpc_params())?;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin)?;
     let bus = Bus::new("lbr-planner", prefix.clone())?;

@@ -2,6 +2,7 @@
 //! task's [`Kinematics`] and MP-TrajOpt as the daemon's [`Optimizer`].
 
 use super::{Optimizer, RobotNs, StepOut, TcpConfig};
+use crate::mpc::MpcError;
 use crate::task::Kinematics;
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -26,15 +27,33 @@ impl AnalyticIk {
     }
 }
 
+/// Why [`AnalyticIk`] has no solution for a pose.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum AnalyticIkError {
+    /// The analytic IK itself has none.
+    #[error(transparent)]
+    Ik(#[from] crate::ik::IkError),
+    /// Its solution is closer than the margin to a joint limit.
+    #[error("joint A{} at {value:.3} rad is within {margin_rad} rad of its limit", .joint + 1)]
+    NearLimit {
+        /// 0-based joint index.
+        joint: usize,
+        /// The joint's position in rad.
+        value: f64,
+        /// The margin in rad.
+        margin_rad: f64,
+    },
+}
+
 impl Kinematics for AnalyticIk {
+    type Error = AnalyticIkError;
+
     fn ik(
         &mut self,
         tcp_pose: &nalgebra::Isometry3<f64>,
         q_near: &JointVector,
-    ) -> Result<JointVector, String> {
-        let q = crate::ik::nearest(tcp_pose, &self.tcp, q_near)
-            .map(|s| s.q)
-            .map_err(|e| e.to_string())?;
+    ) -> Result<JointVector, AnalyticIkError> {
+        let q = crate::ik::nearest(tcp_pose, &self.tcp, q_near).map(|s| s.q)?;
         self.off_the_limits(q)
     }
 
@@ -42,14 +61,12 @@ impl Kinematics for AnalyticIk {
         &mut self,
         tcp_pose: &nalgebra::Isometry3<f64>,
         q_prev: &JointVector,
-    ) -> Result<JointVector, String> {
+    ) -> Result<JointVector, AnalyticIkError> {
         // The branch and arm angle of `q_prev`: one analytic solve (~1 µs against ~0.4 ms for
         // the nearest-solution search), continuous along a path. A singular `q_prev` (no arm
         // angle) falls back to the search.
         let q = match crate::ik::arm_angle(q_prev) {
-            Ok((gc, psi)) => {
-                crate::ik::solve(tcp_pose, &self.tcp, gc, psi).map_err(|e| e.to_string())?
-            }
+            Ok((gc, psi)) => crate::ik::solve(tcp_pose, &self.tcp, gc, psi)?,
             Err(_) => return self.ik(tcp_pose, q_prev),
         };
         self.off_the_limits(q)
@@ -61,7 +78,7 @@ impl Kinematics for AnalyticIk {
 }
 
 impl AnalyticIk {
-    fn off_the_limits(&self, q: JointVector) -> Result<JointVector, String> {
+    fn off_the_limits(&self, q: JointVector) -> Result<JointVector, AnalyticIkError> {
         // The optimiser keeps the same margin off the limits (and the controller faults
         // inside its own, smaller one): a solution closer to a limit counts as out of reach.
         let m = lbrgrasp_shared::model::Model::iiwa14();
@@ -72,11 +89,11 @@ impl AnalyticIk {
             .zip(lo.iter().zip(hi.iter()))
             .position(|(v, (l, h))| *v < l + margin || *v > h - margin);
         match near_limit {
-            Some(j) => Err(format!(
-                "joint A{} at {:.3} rad is within {margin} rad of its limit",
-                j + 1,
-                q.get(j).copied().unwrap_or(f64::NAN)
-            )),
+            Some(j) => Err(AnalyticIkError::NearLimit {
+                joint: j,
+                value: q.get(j).copied().unwrap_or(f64::NAN),
+                margin_rad: margin,
+            }),
             None => Ok(q),
         }
     }
@@ -94,38 +111,36 @@ pub struct MpcOptimizer {
 
 impl MpcOptimizer {
     /// Builds the planner (all solver structures) from its parameters.
-    pub fn new(params: crate::mpc::Params) -> Result<Self, String> {
-        crate::mpc::Planner::new(params)
-            .map(|planner| Self { planner })
-            .map_err(|e| e.to_string())
+    pub fn new(params: crate::mpc::Params) -> Result<Self, MpcError> {
+        crate::mpc::Planner::new(params).map(|planner| Self { planner })
     }
 }
 
 impl Optimizer for MpcOptimizer {
     type Snapshot = crate::mpc::PlannerState;
+    type Error = MpcError;
 
     fn h_ns(&self) -> u64 {
         (self.planner.params().h_s * 1e9).round() as u64
     }
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
-        self.planner.reset(q, t0.0).map_err(|e| e.to_string())
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), MpcError> {
+        self.planner.reset(q, t0.0)
     }
     fn set_targets(
         &mut self,
         waypoint: Option<&JointVector>,
         goal: &JointVector,
         motion: Option<&crate::mpc::TargetMotion>,
-    ) -> Result<(), String> {
+    ) -> Result<(), MpcError> {
         self.planner
             .set_targets(waypoint, goal)
             .and_then(|()| self.planner.set_target_motion(motion.copied()))
-            .map_err(|e| e.to_string())
     }
     fn next_t0(&self) -> RobotNs {
         RobotNs(self.planner.next_t0_ns())
     }
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), String> {
-        self.planner.rebase(t0.0).map_err(|e| e.to_string())
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), MpcError> {
+        self.planner.rebase(t0.0)
     }
     fn snapshot(&self) -> Option<crate::mpc::PlannerState> {
         Some(self.planner.state())
@@ -133,8 +148,8 @@ impl Optimizer for MpcOptimizer {
     fn restore(&mut self, s: &crate::mpc::PlannerState) {
         self.planner.set_state(s);
     }
-    fn step(&mut self) -> Result<StepOut, String> {
-        let r = self.planner.step().map_err(|e| e.to_string())?;
+    fn step(&mut self) -> Result<StepOut, MpcError> {
+        let r = self.planner.step()?;
         Ok(StepOut {
             segment: self.planner.plan().segment,
             solve_time_s: r.solve_time_s,

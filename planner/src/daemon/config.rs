@@ -151,6 +151,9 @@ pub enum ConfigError {
     /// A value is out of range.
     #[error("config: {0}")]
     Invalid(String),
+    /// A `[task]` value is out of range.
+    #[error("config: {0}")]
+    Task(#[from] crate::task::TaskConfigError),
 }
 
 impl PlannerConfig {
@@ -228,7 +231,7 @@ impl PlannerConfig {
             ));
         }
         PoseFilter::new(self.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
-        self.task.validate().map_err(ConfigError::Invalid)?;
+        self.task.validate()?;
         if !self.places.contains_key(&self.default_place) {
             return Err(ConfigError::Invalid(format!(
                 "default_place \"{}\" is not in [places]",

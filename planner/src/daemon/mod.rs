@@ -28,7 +28,7 @@ mod core;
 mod ports;
 
 pub use self::core::{Core, Counters, Outbox};
-pub use adapters::{AnalyticIk, MpcOptimizer};
+pub use adapters::{AnalyticIk, AnalyticIkError, MpcOptimizer};
 pub use config::{ConfigError, DaemonConfig, PlannerConfig, TcpConfig};
 pub use ports::{run, Ports};
 
@@ -56,28 +56,31 @@ pub struct StepOut {
 pub trait Optimizer {
     /// Opaque saved state (plan, clock, horizon bookkeeping).
     type Snapshot;
+    /// Why a reset, a target, a re-base or a step was refused (its text goes into
+    /// `FailReason::PlannerError` / `FailReason::Unreachable`).
+    type Error: std::error::Error;
     /// Sample spacing h in ns.
     fn h_ns(&self) -> u64;
     /// At rest at `q` (rad); the first plan starts at `t0` (controller clock).
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String>;
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), Self::Error>;
     /// New waypoint/goal (rad); resets N_s and N. `motion`: how they move on (a moving object).
     fn set_targets(
         &mut self,
         waypoint: Option<&JointVector>,
         goal: &JointVector,
         motion: Option<&crate::mpc::TargetMotion>,
-    ) -> Result<(), String>;
+    ) -> Result<(), Self::Error>;
     /// Controller time at which the next plan starts.
     fn next_t0(&self) -> RobotNs;
     /// Moves the next start forward to `t0` (must be on the current plan's sample grid).
     /// `Err` if the optimiser cannot re-base.
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), String>;
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), Self::Error>;
     /// Saves the state; `None` if the optimiser cannot rewind (then no same-t0 re-solve).
     fn snapshot(&self) -> Option<Self::Snapshot>;
     /// Restores a saved state.
     fn restore(&mut self, s: &Self::Snapshot);
     /// Plans from the current plan at `next_t0`, advances `next_t0` by h.
-    fn step(&mut self) -> Result<StepOut, String>;
+    fn step(&mut self) -> Result<StepOut, Self::Error>;
     /// The joint position (rad) the next plan starts from.
     fn next_q(&self) -> JointVector;
     /// Controller time at which the current plan ends (at rest from then on).

@@ -52,7 +52,7 @@ mod target;
 pub use outcome::{MpcError, Outcome, Plan, StepReport};
 pub use params::{Params, Table};
 pub use preview::Preview;
-pub use problem::SolverSettings;
+pub use problem::{SetupError, SolverSettings};
 pub use target::{TargetMotion, MOTION_POINTS};
 
 use correct::correct_plan;

@@ -72,7 +72,7 @@ pub enum MpcError {
     Params(&'static str),
     /// Clarabel refused the problem at set-up or an update.
     #[error("solver set-up failed: {0}")]
-    Setup(String),
+    Setup(SetupError),
     /// `step` before `set_targets`.
     #[error("no targets set")]
     NoTargets,

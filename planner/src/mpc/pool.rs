@@ -13,7 +13,7 @@
 //! errors instead of waiting, and solves every joint itself from then on. Nothing here panics on
 //! a poisoned lock (the data behind every lock is valid between statements).
 
-use super::problem::{fill_rhs, joint_values, JointData, StructuredSolver};
+use super::problem::{fill_rhs, joint_values, JointData, SetupError, StructuredSolver};
 use super::Outcome;
 use lbrgrasp_shared::model::DOF;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
@@ -33,7 +33,7 @@ struct Slot {
     solver: StructuredSolver,
     q: Vec<f64>,
     b: Vec<f64>,
-    result: Option<Result<JointResult, String>>,
+    result: Option<Result<JointResult, SetupError>>,
 }
 
 /// The job of the current step, guarded by one mutex.
@@ -135,7 +135,10 @@ pub(crate) struct JointPool {
 
 impl JointPool {
     /// Takes `solvers[n − 2][j]` and starts the worker if `threads > 1`.
-    pub fn new(solvers: Vec<Vec<StructuredSolver>>, threads: usize) -> Result<JointPool, String> {
+    pub fn new(
+        solvers: Vec<Vec<StructuredSolver>>,
+        threads: usize,
+    ) -> Result<JointPool, SetupError> {
         let slots = solvers
             .into_iter()
             .map(|row| {
@@ -171,7 +174,7 @@ impl JointPool {
                 std::thread::Builder::new()
                     .name("mpc-joint-solver".into())
                     .spawn(move || worker_main(s))
-                    .map_err(|e| format!("cannot start the solver thread: {e}"))?,
+                    .map_err(|e| SetupError::Thread(e.to_string()))?,
             )
         } else {
             None
@@ -196,11 +199,11 @@ impl JointPool {
         solve: &[bool; DOF],
         h: f64,
         gamma: f64,
-    ) -> Result<[Option<Result<JointResult, String>>; DOF], String> {
+    ) -> Result<[Option<Result<JointResult, SetupError>>; DOF], SetupError> {
         let row = n
             .checked_sub(2)
             .and_then(|i| self.shared.slots.get(i))
-            .ok_or("horizon out of range")?;
+            .ok_or(SetupError::HorizonOutOfRange)?;
         let mut order = [0; DOF];
         let mut count = 0;
         for (j, (m, d)) in row.iter().zip(data).enumerate() {
@@ -256,7 +259,7 @@ impl JointPool {
                     .unwrap_or_else(|e| e.into_inner().0);
             }
         }
-        let mut out: [Option<Result<JointResult, String>>; DOF] = Default::default();
+        let mut out: [Option<Result<JointResult, SetupError>>; DOF] = Default::default();
         for (j, (o, m)) in out.iter_mut().zip(row).enumerate() {
             if !solve.get(j).copied().unwrap_or(false) {
                 continue;
@@ -264,7 +267,7 @@ impl JointPool {
             let r = lock(m)
                 .result
                 .take()
-                .unwrap_or_else(|| Err("solver thread stopped before this joint".into()));
+                .unwrap_or(Err(SetupError::ThreadStopped));
             if let (Ok(jr), Some(it)) = (&r, self.last_iterations.get_mut(j)) {
                 *it = jr.iterations;
             }

@@ -469,12 +469,37 @@ pub(crate) struct StructuredSolver {
     pub solver: DefaultSolver<f64>,
 }
 
+/// Why Clarabel could not set up, update or run a problem.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum SetupError {
+    /// Clarabel refused the problem data or an update, with its reason.
+    #[error("{0}")]
+    Clarabel(String),
+    /// Clarabel does not allow data updates on this solver.
+    #[error("clarabel refuses data updates (presolve active?)")]
+    NoDataUpdates,
+    /// No solver structure for this horizon.
+    #[error("horizon out of range")]
+    HorizonOutOfRange,
+    /// The worker thread could not be started, with the OS reason.
+    #[error("cannot start the solver thread: {0}")]
+    Thread(String),
+    /// The worker thread stopped before it solved this joint.
+    #[error("solver thread stopped before this joint")]
+    ThreadStopped,
+}
+
+/// Clarabel's error as a [`SetupError`].
+fn clarabel(e: impl std::fmt::Display) -> SetupError {
+    SetupError::Clarabel(e.to_string())
+}
+
 impl StructuredSolver {
     pub fn new(
         structure: Structure,
         data: &Assembled,
         settings: &SolverSettings,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, SetupError> {
         let solver = DefaultSolver::new(
             &data.p,
             &data.q,
@@ -483,9 +508,9 @@ impl StructuredSolver {
             &data.cones,
             settings.clarabel(),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(clarabel)?;
         if !solver.is_data_update_allowed() {
-            return Err("clarabel refuses data updates (presolve active?)".into());
+            return Err(SetupError::NoDataUpdates);
         }
         Ok(StructuredSolver { structure, solver })
     }
@@ -497,9 +522,9 @@ impl StructuredSolver {
         &mut self,
         q: &Vec<f64>,
         b: &Vec<f64>,
-    ) -> Result<SolverStatus, String> {
-        self.solver.update_q(q).map_err(|e| e.to_string())?;
-        self.solver.update_b(b).map_err(|e| e.to_string())?;
+    ) -> Result<SolverStatus, SetupError> {
+        self.solver.update_q(q).map_err(clarabel)?;
+        self.solver.update_b(b).map_err(clarabel)?;
         self.solver.solve();
         Ok(self.solver.solution.status)
     }
@@ -509,13 +534,11 @@ impl StructuredSolver {
         &mut self,
         data: &Assembled,
         with_a: bool,
-    ) -> Result<SolverStatus, String> {
-        self.solver.update_q(&data.q).map_err(|e| e.to_string())?;
-        self.solver.update_b(&data.b).map_err(|e| e.to_string())?;
+    ) -> Result<SolverStatus, SetupError> {
+        self.solver.update_q(&data.q).map_err(clarabel)?;
+        self.solver.update_b(&data.b).map_err(clarabel)?;
         if with_a {
-            self.solver
-                .update_A(&data.a.nzval)
-                .map_err(|e| e.to_string())?;
+            self.solver.update_A(&data.a.nzval).map_err(clarabel)?;
         }
         self.solver.solve();
         Ok(self.solver.solution.status)

@@ -3,7 +3,7 @@
 
 use super::predict::{predict_xy, yaw_ahead};
 use super::{fold_yaw, posture_seed, tcp_yaw, top_down};
-use super::{Aim, FailReason, Kinematics, Task, TaskOutput, TaskState};
+use super::{Aim, FailReason, Kinematics, Task, TaskOutput, TaskState, Unreachable};
 use crate::filter::{MonoNs, PoseEstimate};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::Vector3;
@@ -26,9 +26,9 @@ impl Task {
     /// (while the jaws close).
     // Private helper: the inputs are the aimed point's figures, bundling them buys nothing.
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn choose_yaw(
+    pub(super) fn choose_yaw<K: Kinematics + ?Sized>(
         &self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         aim: &Vector3<f64>,
         yaw_obj: f64,
@@ -79,23 +79,23 @@ impl Task {
 
     /// Pre-grasp and grasp solutions (rad) for the grasp point `grasp_xy` (m, on the object's
     /// height) and gripper yaw (rad); IK seeded with `seed_pre` and the pre-grasp solution.
-    pub(super) fn grasp_pair(
+    pub(super) fn grasp_pair<K: Kinematics + ?Sized>(
         &self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         aim: &Vector3<f64>,
         yaw: f64,
         seed_pre: &JointVector,
-    ) -> Result<(JointVector, JointVector, Vector3<f64>), String> {
+    ) -> Result<(JointVector, JointVector, Vector3<f64>), Unreachable> {
         let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
         // The canonical posture, A7 on the turn of the seed (continuity).
         let a7_near = seed_pre.get(6).copied().unwrap_or(0.0);
         let q_w = kin
             .ik(&top_down(&pre_p, yaw), &posture_seed(&pre_p, yaw, a7_near))
-            .map_err(|e| format!("pre-grasp {:.3?}: {e}", pre_p.as_slice()))?;
+            .map_err(|e| Unreachable::new("pre-grasp", &pre_p, &e))?;
         let q_g = kin
             .ik(&top_down(&grasp_p, yaw), &q_w)
-            .map_err(|e| format!("grasp {:.3?}: {e}", grasp_p.as_slice()))?;
+            .map_err(|e| Unreachable::new("grasp", &grasp_p, &e))?;
         Ok((q_w, q_g, pre_p))
     }
 
@@ -103,16 +103,16 @@ impl Task {
     /// solutions. Aimed `lead_s` ahead, or at `aim` (an intercept point). A moving object's
     /// targets also get their motion ([`GoalMotion`], [`Task::motion_table`]).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn approach_goal(
+    pub(super) fn approach_goal<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         q_near: &JointVector,
         lead_s: f64,
         aim: Option<Vector3<f64>>,
         now: MonoNs,
         switch: bool,
-    ) -> Result<Aim, String> {
+    ) -> Result<Aim, Unreachable> {
         let reference = match self.grasp_yaw {
             Some(y) => y,
             None => tcp_yaw(&kin.fk(q_near)),
@@ -146,9 +146,9 @@ impl Task {
 
     /// Whether the TCP of the reference `q_ref` (rad) has reached the pre-grasp point `pre_p`
     /// (m): within `descend_tol_m` horizontally and no higher than that above it.
-    pub(super) fn at_pre_grasp(
+    pub(super) fn at_pre_grasp<K: Kinematics + ?Sized>(
         &self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         q_ref: &JointVector,
         pre_p: &Vector3<f64>,
     ) -> bool {
@@ -163,9 +163,9 @@ impl Task {
     /// task; later, while a goal is set, a moving object may pass out of reach for a while: the
     /// current goal stays (every plan ends at rest) and the task fails only when it stays out
     /// of reach for `lost_timeout_s`.
-    pub(super) fn retarget(
+    pub(super) fn retarget<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         q: &JointVector,
         q_ref: &JointVector,
@@ -211,7 +211,7 @@ impl Task {
                 if self.state == TaskState::Searching
                     || now.secs_since(since) > self.cfg.lost_timeout_s
                 {
-                    self.fail_now(FailReason::Unreachable(e), out, now);
+                    self.fail_now(FailReason::Unreachable(e.to_string()), out, now);
                 }
                 false
             }
@@ -221,9 +221,9 @@ impl Task {
     /// While closing: follows the object with the grasp pose alone (no pre-grasp waypoint, the
     /// TCP is already down). An IK failure keeps the current goal: the jaws are closing anyway
     /// and the gripper's own check decides the grasp.
-    pub(super) fn track(
+    pub(super) fn track<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         q: &JointVector,
         now: MonoNs,
@@ -241,13 +241,13 @@ impl Task {
     }
 
     /// Place-side goal: waypoint above `place` at `pre_height`, goal at the place + `height`.
-    pub(super) fn place_goal(
+    pub(super) fn place_goal<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         q: &JointVector,
         waypoint_height: Option<f64>,
         goal_height: f64,
-    ) -> Result<(Option<JointVector>, JointVector), String> {
+    ) -> Result<(Option<JointVector>, JointVector), Unreachable> {
         let p =
             Vector3::from(self.place.position) + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
         let reference = self.grasp_yaw.unwrap_or_else(|| tcp_yaw(&kin.fk(q)));
@@ -289,7 +289,7 @@ impl Task {
                 let pw = p + Vector3::new(0.0, 0.0, h);
                 Some(
                     kin.ik(&top_down(&pw, yaw), &posture_seed(&pw, yaw, a7_near))
-                        .map_err(|e| format!("pre-place {:.3?}: {e}", pw.as_slice()))?,
+                        .map_err(|e| Unreachable::new("pre-place", &pw, &e))?,
                 )
             }
             None => None,
@@ -300,7 +300,7 @@ impl Task {
                 &top_down(&pg, yaw),
                 &q_w.unwrap_or_else(|| posture_seed(&pg, yaw, a7_near)),
             )
-            .map_err(|e| format!("place {:.3?}: {e}", pg.as_slice()))?;
+            .map_err(|e| Unreachable::new("place", &pg, &e))?;
         self.grasp_yaw = Some(yaw);
         Ok((q_w, q_g))
     }

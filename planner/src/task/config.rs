@@ -205,9 +205,59 @@ fn default_descend_tol_m() -> f64 {
     0.03
 }
 
+/// A `[task]` value out of range; the text names the key (`task.<field>`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TaskConfigError {
+    /// Negative or not finite.
+    #[error("task.{key} must be finite and >= 0 (got {value})")]
+    Negative {
+        /// Field name.
+        key: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Not positive or not finite.
+    #[error("task.{key} must be finite and > 0 (got {value})")]
+    NotPositive {
+        /// Field name.
+        key: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Not finite.
+    #[error("task.{key} must be finite (got {value})")]
+    NotFinite {
+        /// Field name.
+        key: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// `moving_target_accel_band_mps2` is not `[low, high]` with `0 <= low < high`.
+    #[error(
+        "task.moving_target_accel_band_mps2 must be [low, high] with 0 <= low < high (got [{low}, {high}])"
+    )]
+    AccelBand {
+        /// Lower end in m/s².
+        low: f64,
+        /// Upper end in m/s².
+        high: f64,
+    },
+    /// `moving_target_min_horizon_s` is outside `[0, moving_target_horizon_s]`.
+    #[error("task.moving_target_min_horizon_s must be in [0, moving_target_horizon_s = {max}] (got {value})")]
+    MinHorizon {
+        /// `moving_target_horizon_s`.
+        max: f64,
+        /// `moving_target_min_horizon_s`.
+        value: f64,
+    },
+    /// `max_grasp_attempts` is 0.
+    #[error("task.max_grasp_attempts must be >= 1 (got 0)")]
+    NoGraspAttempts,
+}
+
 impl TaskConfig {
     /// Checks every value; the error names the key (`task.<field>`).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), TaskConfigError> {
         let non_negative = [
             ("pre_grasp_height_m", self.pre_grasp_height_m),
             ("pre_place_height_m", self.pre_place_height_m),
@@ -241,37 +291,38 @@ impl TaskConfig {
             ("intercept_close_speed_mps", self.intercept_close_speed_mps),
         ];
         if !(self.grasp_close_along_tol_m.is_finite() && self.grasp_close_along_tol_m >= 0.0) {
-            return Err(format!(
-                "task.grasp_close_along_tol_m must be finite and >= 0 (got {})",
-                self.grasp_close_along_tol_m
-            ));
+            return Err(TaskConfigError::Negative {
+                key: "grasp_close_along_tol_m",
+                value: self.grasp_close_along_tol_m,
+            });
         }
         let [a_lo, a_hi] = self.moving_target_accel_band_mps2;
         if !(a_lo.is_finite() && a_hi.is_finite() && 0.0 <= a_lo && a_lo < a_hi) {
-            return Err(format!(
-                "task.moving_target_accel_band_mps2 must be [low, high] with 0 <= low < high (got [{a_lo}, {a_hi}])"
-            ));
+            return Err(TaskConfigError::AccelBand {
+                low: a_lo,
+                high: a_hi,
+            });
         }
         if !(self.moving_target_min_horizon_s.is_finite()
             && self.moving_target_min_horizon_s >= 0.0
             && self.moving_target_min_horizon_s <= self.moving_target_horizon_s)
         {
-            return Err(format!(
-                "task.moving_target_min_horizon_s must be in [0, moving_target_horizon_s = {}] (got {})",
-                self.moving_target_horizon_s, self.moving_target_min_horizon_s
-            ));
+            return Err(TaskConfigError::MinHorizon {
+                max: self.moving_target_horizon_s,
+                value: self.moving_target_min_horizon_s,
+            });
         }
         if self.max_grasp_attempts == 0 {
-            return Err("task.max_grasp_attempts must be >= 1 (got 0)".into());
+            return Err(TaskConfigError::NoGraspAttempts);
         }
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("task.{k} must be finite and >= 0 (got {v})"));
+                return Err(TaskConfigError::Negative { key: k, value: v });
             }
         }
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("task.{k} must be finite and > 0 (got {v})"));
+                return Err(TaskConfigError::NotPositive { key: k, value: v });
             }
         }
         for (k, v) in [
@@ -279,7 +330,7 @@ impl TaskConfig {
             ("grasp_yaw_offset_rad", self.grasp_yaw_offset_rad),
         ] {
             if !v.is_finite() {
-                return Err(format!("task.{k} must be finite (got {v})"));
+                return Err(TaskConfigError::NotFinite { key: k, value: v });
             }
         }
         Ok(())

@@ -4,7 +4,7 @@ use super::predict::yaw_ahead;
 use super::{fold_yaw, tcp_yaw};
 use super::{
     FailReason, GoalMotion, GripperAction, GripperFeedback, Kinematics, MotionGoal, Place, Task,
-    TaskConfig, TaskInput, TaskOutput, TaskState,
+    TaskConfig, TaskError, TaskInput, TaskOutput, TaskState,
 };
 use crate::filter::{MonoNs, PoseEstimate};
 use lbrgrasp_shared::model::JointVector;
@@ -72,16 +72,15 @@ impl Task {
     }
 
     /// Starts a task for `object`, placed at `place`. Refused while the object is held.
-    pub fn start(&mut self, object: &str, place: Place, now: MonoNs) -> Result<(), String> {
+    pub fn start(&mut self, object: &str, place: Place, now: MonoNs) -> Result<(), TaskError> {
         if matches!(
             self.state,
             TaskState::Grasp | TaskState::Transport | TaskState::Release | TaskState::Retreat
         ) {
-            return Err(format!(
-                "busy: {:?} with \"{}\"; say \"stop\" first",
-                self.state.code(),
-                self.object
-            ));
+            return Err(TaskError::Busy {
+                state: self.state.code(),
+                object: self.object.clone(),
+            });
         }
         self.object = object.to_string();
         self.place = place;
@@ -156,9 +155,9 @@ impl Task {
     /// their relative speed is below `grasp_close_speed_mps` and the yaw is within
     /// `grasp_close_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
     /// the arm moves with it, where `at_goal` (at rest at a goal) never holds.
-    pub(super) fn ready_to_close(
+    pub(super) fn ready_to_close<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         input: &TaskInput<'_>,
     ) -> bool {
@@ -256,9 +255,9 @@ impl Task {
 
     /// A grasp attempt failed (the gripper reports nothing between its jaws): open and approach
     /// the object again from the pre-grasp, or fail after `max_grasp_attempts`.
-    pub(super) fn missed(
+    pub(super) fn missed<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         input: &TaskInput<'_>,
         out: &mut TaskOutput,
         what: &str,
@@ -293,7 +292,11 @@ impl Task {
     }
 
     /// Advances the machine by one step.
-    pub fn step(&mut self, kin: &mut dyn Kinematics, input: &TaskInput<'_>) -> TaskOutput {
+    pub fn step<K: Kinematics + ?Sized>(
+        &mut self,
+        kin: &mut K,
+        input: &TaskInput<'_>,
+    ) -> TaskOutput {
         let mut out = TaskOutput::default();
         let now = input.now;
         let in_state_s = now.secs_since(self.since);
@@ -333,9 +336,9 @@ impl Task {
 
     /// Searching: the first sighting of the object sets the Approach goal; none within
     /// `search_timeout_s` fails.
-    fn step_searching(
+    fn step_searching<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         input: &TaskInput<'_>,
         in_state_s: f64,
         out: &mut TaskOutput,
@@ -353,9 +356,9 @@ impl Task {
 
     /// Approach with the object in sight: close when ready (moving object) or at rest at the
     /// grasp, else re-target when it moved or was re-acquired.
-    fn step_approach_seen(
+    fn step_approach_seen<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         input: &TaskInput<'_>,
         out: &mut TaskOutput,
@@ -413,9 +416,9 @@ impl Task {
     }
 
     /// Grasp: track a moving object while the jaws close, then head for the place.
-    fn step_grasp(
+    fn step_grasp<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         input: &TaskInput<'_>,
         in_state_s: f64,
         out: &mut TaskOutput,
@@ -437,15 +440,15 @@ impl Task {
                     self.enter(TaskState::Transport, now);
                     out.state_changed = true;
                 }
-                Err(e) => self.fail_now(FailReason::Unreachable(e), out, now),
+                Err(e) => self.fail_now(FailReason::Unreachable(e.to_string()), out, now),
             }
         }
     }
 
     /// Release: once the gripper has had `release_wait_s` to open, retreat above the place.
-    fn step_release(
+    fn step_release<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         input: &TaskInput<'_>,
         in_state_s: f64,
         out: &mut TaskOutput,
@@ -460,7 +463,7 @@ impl Task {
                     self.enter(TaskState::Retreat, now);
                     out.state_changed = true;
                 }
-                Err(e) => self.fail_now(FailReason::Unreachable(e), out, now),
+                Err(e) => self.fail_now(FailReason::Unreachable(e.to_string()), out, now),
             }
         }
     }

@@ -25,7 +25,7 @@ mod config;
 mod machine;
 mod predict;
 
-pub use config::{Place, TaskConfig};
+pub use config::{Place, TaskConfig, TaskConfigError};
 
 use crate::filter::{MonoNs, PoseEstimate};
 use crate::mpc::MOTION_POINTS;
@@ -36,12 +36,14 @@ use std::f64::consts::PI;
 
 /// Robot kinematics as the task needs it.
 pub trait Kinematics {
+    /// Why a pose has no solution (its text goes into [`FailReason::Unreachable`]).
+    type Error: std::error::Error;
     /// Joint solution (rad) for a TCP pose (base frame, m) nearest to `q_near` (rad).
     fn ik(
         &mut self,
         tcp_pose: &Isometry3<f64>,
         q_near: &JointVector,
-    ) -> Result<JointVector, String>;
+    ) -> Result<JointVector, Self::Error>;
     /// Joint solution (rad) for a TCP pose that continues `q_prev` (rad) along a path: the same
     /// IK branch and arm angle (fast), for poses close to `q_prev`'s. Default: [`Kinematics::ik`]
     /// near `q_prev`.
@@ -49,7 +51,7 @@ pub trait Kinematics {
         &mut self,
         tcp_pose: &Isometry3<f64>,
         q_prev: &JointVector,
-    ) -> Result<JointVector, String> {
+    ) -> Result<JointVector, Self::Error> {
         self.ik(tcp_pose, q_prev)
     }
     /// TCP pose (base frame, m) of a configuration (rad).
@@ -108,6 +110,42 @@ impl std::fmt::Display for FailReason {
             Self::GraspFailed(n) => write!(f, "grasp failed: {n} attempts closed on nothing"),
         }
     }
+}
+
+/// No solution for a pose the task needs: which pose (`pre-grasp`, `grasp`, `pre-place`,
+/// `place`), where (TCP position in m, base frame) and the kinematics' reason.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{what} {at:.3?}: {why}")]
+pub struct Unreachable {
+    /// Which pose.
+    pub what: &'static str,
+    /// TCP position in m (base frame).
+    pub at: [f64; 3],
+    /// The kinematics' reason.
+    pub why: String,
+}
+
+impl Unreachable {
+    fn new(what: &'static str, at: &Vector3<f64>, why: &impl std::fmt::Display) -> Self {
+        Self {
+            what,
+            at: [at.x, at.y, at.z],
+            why: why.to_string(),
+        }
+    }
+}
+
+/// A task command refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TaskError {
+    /// The object is held (Grasp, Transport, Release, Retreat): a new task would drop it.
+    #[error("busy: {state:?} with \"{object}\"; say \"stop\" first")]
+    Busy {
+        /// The current state.
+        state: TaskStateCode,
+        /// The current object phrase.
+        object: String,
+    },
 }
 
 /// Task state.

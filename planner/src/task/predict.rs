@@ -123,9 +123,9 @@ impl Task {
     /// to `MAX_MOTION_YAW_RAD`). The table ends before the first pose out of reach or a joint
     /// jump (an IK branch change); `None` if it would have a single point.
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn motion_table(
+    pub(super) fn motion_table<K: Kinematics + ?Sized>(
         &self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         lead_s: f64,
         first: &Vector3<f64>,
@@ -207,9 +207,9 @@ impl Task {
     /// Lead adaptation (see [`TaskConfig::lead_adapt_time_s`]): integrates the time by which
     /// the TCP of the controller reference trails the object along its direction of motion.
     /// Only while descending (the TCP follows the object at the grasp) and in the steady regime.
-    pub(super) fn adapt_lead(
+    pub(super) fn adapt_lead<K: Kinematics + ?Sized>(
         &mut self,
-        kin: &mut dyn Kinematics,
+        kin: &mut K,
         obj: &PoseEstimate,
         input: &TaskInput<'_>,
     ) {

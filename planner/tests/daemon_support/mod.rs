@@ -4,6 +4,23 @@ use lbrgrasp_planner::daemon::{Optimizer, RobotNs, StepOut};
 use lbrgrasp_shared::model::{JointVector, DOF};
 use lbrgrasp_shared::traj::{Sample, Segment};
 
+/// The test doubles' error: a reason in words.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct FakeError(pub String);
+
+impl From<String> for FakeError {
+    fn from(s: String) -> Self {
+        Self(s)
+    }
+}
+
+impl From<&str> for FakeError {
+    fn from(s: &str) -> Self {
+        Self(s.to_string())
+    }
+}
+
 /// Sample spacing of [`TestOptimizer`] in ns (0.1 s, the seed's h).
 pub const H_NS: u64 = 100_000_000;
 /// Start configuration of the stub robot (rad): elbow up, flange pointing down.
@@ -36,11 +53,12 @@ impl TestOptimizer {
 }
 
 impl Optimizer for TestOptimizer {
+    type Error = FakeError;
     type Snapshot = TestOptimizer;
     fn h_ns(&self) -> u64 {
         H_NS
     }
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
+    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), FakeError> {
         let mut rest = Sample::default();
         rest.q.copy_from_slice(q.as_slice());
         self.plan = Segment::from_samples(1, t0.0 - H_NS, H_NS, &[rest, rest])
@@ -54,14 +72,14 @@ impl Optimizer for TestOptimizer {
         _w: Option<&JointVector>,
         g: &JointVector,
         _m: Option<&lbrgrasp_planner::mpc::TargetMotion>,
-    ) -> Result<(), String> {
+    ) -> Result<(), FakeError> {
         self.goal = *g;
         Ok(())
     }
     fn next_t0(&self) -> RobotNs {
         RobotNs(self.next_t0)
     }
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), String> {
+    fn rebase(&mut self, t0: RobotNs) -> Result<(), FakeError> {
         self.next_t0 = t0.0;
         Ok(())
     }
@@ -71,7 +89,7 @@ impl Optimizer for TestOptimizer {
     fn restore(&mut self, s: &Self) {
         *self = s.clone();
     }
-    fn step(&mut self) -> Result<StepOut, String> {
+    fn step(&mut self) -> Result<StepOut, FakeError> {
         use std::sync::atomic::Ordering;
         if self
             .fail_next

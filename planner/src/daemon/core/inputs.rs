@@ -58,10 +58,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                             ),
                         )
                     }
-                    Some(p) => {
-                        match self.task.start(&object, p, now) {
-                            Err(e) => self.status(now, cmd.seq, FailureCode::Rejected, &e),
-                            Ok(()) => match self.next_track_query(&object, now) {
+                    Some(p) => match self.task.start(&object, p, now) {
+                        Err(e) => self.status(now, cmd.seq, FailureCode::Rejected, &e.to_string()),
+                        Ok(()) => {
+                            match self.next_track_query(&object, now) {
                                 Err(e) => self.status(
                                     now,
                                     cmd.seq,
@@ -79,9 +79,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                                     &format!("ok: grasping \"{object}\", placing at \"{place_name}\""),
                                 )
                                 }
-                            },
+                            }
                         }
-                    }
+                    },
                 }
             }
         };

@@ -8,6 +8,17 @@ use crate::task::{FailReason, GripperFeedback, Kinematics, TaskInput};
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::msg::FailureCode;
 
+/// Why a plan is not published: the optimiser failed, or it finished too late for its t0.
+#[derive(Debug, thiserror::Error)]
+enum PlanError<E: std::error::Error> {
+    /// The optimiser's step failed.
+    #[error(transparent)]
+    Optimizer(E),
+    /// The plan for this t0 (ns, controller clock) finished too late to be published.
+    #[error("plan for t0 = {0} ns finished too late")]
+    TooLate(u64),
+}
+
 /// Where a plan starts: the optimiser state it is planned from (kept for later re-solves) and,
 /// for a re-solve, the pending segment it replaces.
 struct PlanStart<S> {
@@ -55,7 +66,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                         self.opt.restore(b);
                         self.opt_version = start.base_version;
                     }
-                    None => self.fail_task(FailReason::PlannerError(e), now, out),
+                    None => self.fail_task(FailReason::PlannerError(e.to_string()), now, out),
                 }
             }
             Err(e) => self.solve_failed(e, start, h, now, out),
@@ -130,7 +141,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 self.opt
                     .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())
             {
-                self.fail_task(FailReason::Unreachable(e), now, out);
+                self.fail_task(FailReason::Unreachable(e.to_string()), now, out);
                 return false;
             }
             self.opt_version = goal.version;
@@ -143,7 +154,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         &mut self,
         lead: u64,
         now: MonoNs,
-    ) -> (RobotNs, bool, Result<StepOut, String>) {
+    ) -> (RobotNs, bool, Result<StepOut, PlanError<O::Error>>) {
         let started_at = self.tick_started;
         let t0 = self.opt.next_t0();
         let result = self.opt.step();
@@ -159,8 +170,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             .robot_now(MonoNs(now.0.saturating_add(spent)))
             .is_some_and(|t| t0.0 < t.0 + lead / 2);
         let result = match result {
-            Ok(_) if late => Err(format!("plan for t0 = {} ns finished too late", t0.0)),
-            r => r,
+            Ok(_) if late => Err(PlanError::TooLate(t0.0)),
+            r => r.map_err(PlanError::Optimizer),
         };
         (t0, late, result)
     }
@@ -228,7 +239,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// valid; the task fails after `max_solve_failures` away from the goal.
     fn solve_failed(
         &mut self,
-        e: String,
+        e: PlanError<O::Error>,
         start: PlanStart<O::Snapshot>,
         h: u64,
         now: MonoNs,
@@ -245,7 +256,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         // continues from what the controller will run.
         self.keep_pending(start, None);
         if self.solve_failures >= self.cfg.daemon.max_solve_failures {
-            self.fail_task(FailReason::PlannerError(e), now, out);
+            self.fail_task(FailReason::PlannerError(e.to_string()), now, out);
         }
     }
 
@@ -325,7 +336,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                     self.pending = None;
                 }
                 Err(e) => {
-                    self.task.fail(FailReason::PlannerError(e), &q, now);
+                    self.task
+                        .fail(FailReason::PlannerError(e.to_string()), &q, now);
                     return false;
                 }
             }
