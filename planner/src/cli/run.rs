@@ -1,5 +1,5 @@
-//! `lbr-planner run [--config config/planner.toml] [--prefix P]`: the planner daemon (issue 6;
-//! `planner::daemon`). Runs until SIGINT/SIGTERM; one start-up line on stderr.
+//! `lbr-planner run [--config FILE] [--prefix P]`: the planner daemon (`planner::daemon`). Runs
+//! until SIGINT/SIGTERM; one start-up line on stderr.
 
 use lbrgrasp_planner::daemon::{self, AnalyticIk, Core, MpcOptimizer, PlannerConfig};
 use lbrgrasp_planner::ipc::{Bus, Prefix};
@@ -9,9 +9,10 @@ use super::CliResult;
 /// Arguments of `lbr-planner run`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Planner configuration (TOML).
-    #[arg(long, default_value = "config/planner.toml")]
-    config: String,
+    /// Planner configuration (TOML). Default: the configuration built into the binary (the
+    /// repository's config/planner.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<String>,
     /// Service prefix; overrides `prefix` of the config.
     #[arg(long)]
     prefix: Option<String>,
@@ -19,7 +20,10 @@ pub struct Args {
 
 /// Runs the daemon.
 pub fn run(args: &Args) -> CliResult {
-    let cfg = PlannerConfig::load(&args.config)?;
+    let cfg = match &args.config {
+        Some(path) => PlannerConfig::load(path)?,
+        None => PlannerConfig::embedded()?,
+    };
     let prefix = Prefix::new(args.prefix.as_deref().unwrap_or(&cfg.prefix))?;
     let opt = MpcOptimizer::new(cfg.mpc_params())?;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
@@ -28,7 +32,7 @@ pub fn run(args: &Args) -> CliResult {
     eprintln!(
         "lbr-planner: running on \"{}/…\" (config {})",
         prefix.as_str(),
-        args.config
+        args.config.as_deref().unwrap_or("built in")
     );
     daemon::run(&bus, &mut core, |_| false)?;
     Ok(())

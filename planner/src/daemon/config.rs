@@ -105,6 +105,9 @@ impl Default for TcpConfig {
     }
 }
 
+/// The repository's `config/planner.toml`, built in ([`PlannerConfig::embedded`]).
+pub const EMBEDDED_TOML: &str = include_str!("../../../config/planner.toml");
+
 /// The whole `config/planner.toml`.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
@@ -170,6 +173,12 @@ impl PlannerConfig {
             slack_weight: 1e4,
         });
         p
+    }
+
+    /// The default configuration, built into the binary: the repository's
+    /// `config/planner.toml` at build time.
+    pub fn embedded() -> Result<Self, ConfigError> {
+        Self::from_toml(EMBEDDED_TOML)
     }
 
     /// Parses and validates TOML text.

@@ -29,7 +29,7 @@ mod ports;
 
 pub use self::core::{Core, Counters, Outbox};
 pub use adapters::{AnalyticIk, AnalyticIkError, MpcOptimizer};
-pub use config::{ConfigError, DaemonConfig, PlannerConfig, TcpConfig};
+pub use config::{ConfigError, DaemonConfig, PlannerConfig, TcpConfig, EMBEDDED_TOML};
 pub use ports::{run, Ports};
 
 use lbrgrasp_shared::model::JointVector;
