@@ -1,4 +1,4 @@
-//! Analytic IK costs (issue 5): one (GC, ψ) solve, the interval analysis of one branch and of all
+//! Analytic IK costs: one (GC, ψ) solve, the interval analysis of one branch and of all
 //! eight, the forward map q → (GC, ψ), and the nearest-solution search.
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -383,7 +383,7 @@ fn check_common(r: &Received) {
     );
 }
 
-/// p99 bound of pose → segment latency: the 20 ms in optimised builds; generous in debug
+/// p99 bound of pose → segment latency: the required 20 ms in optimised builds; generous in debug
 /// builds (unoptimised Clarabel and IK are ~10× slower), where only the logic is under test.
 fn latency_bound_ms() -> f64 {
     if cfg!(debug_assertions) {
@@ -439,7 +439,7 @@ fn real_mpc_chain_is_continuous_and_retargets_within_one_period() {
         lat.len(),
     );
     // With the real solver the latency is the pipeline plus one MP-TrajOpt solve on new targets
-    // (printed above; p99 9.4–18.8 ms measured on the loaded 2-core VM against the issue's
+    // (printed above; p99 9.4–18.8 ms measured on the loaded 2-core VM against the required
     // 20 ms). The assertion is generous (3×) so a loaded CI host cannot make it flaky; the
     // pipeline's own 20 ms is asserted in the test below.
     assert!(d <= 0.1 + solve_max * 1e-3, "re-target took {d} s");

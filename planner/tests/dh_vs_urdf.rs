@@ -1,5 +1,5 @@
 //! Cross-check of the IK's own DH kinematics (`planner::ik`, iiwa14-model.md §2) against the URDF
-//! chain of `lbrgrasp_shared::dynamics` (iiwa14-model.md §1a), issue 5.
+//! chain of `lbrgrasp_shared::dynamics` (iiwa14-model.md §1a).
 //!
 //! The two chains use different link frames in between (the URDF joint origins carry the
 //! ±0.01 m, ±0.0105 m, ±0.0707 m y-offsets, which cancel pairwise because each pair sits on

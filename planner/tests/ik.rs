@@ -1,4 +1,4 @@
-//! Property tests of the analytic IK (issue 5, "Must show" IK items).
+//! Property tests of the analytic IK: reach, limits, singularities, nearest solution.
 // The figures 3.141/3.142 are interval ends copied from srs-ik-check.txt (3 decimals), not π.
 #![allow(clippy::approx_constant)]
 

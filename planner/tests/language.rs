@@ -1,4 +1,4 @@
-//! The seed's key-phrase step: the four commands of the issue, variants, and refusals.
+//! The seed's key-phrase step: the four commands of the grammar, variants, and refusals.
 
 use lbrgrasp_planner::language::{parse, Command, LanguageError};
 

@@ -1,4 +1,4 @@
-//! MP-TrajOpt integration tests (issue 5, "Must show" MPC items).
+//! MP-TrajOpt integration tests: limits, waypoint and goal boxes, receding-horizon arrival.
 
 use lbrgrasp_planner::mpc::{profile, Params, Planner, Preview, Table};
 use lbrgrasp_shared::model::{JointVector, DOF};

@@ -1,5 +1,5 @@
 //! `lbr-planner ik --position x,y,z --quaternion w,x,y,z [--near q1,…,q7] [--psi P] [--json]`:
-//! analytic IK of the flange pose (issue 5, item 4; `planner::ik`).
+//! analytic IK of the flange pose (`planner::ik`).
 //!
 //! Solutions: with `--psi`, every branch (GC) that is feasible at that arm angle; without it,
 //! every branch at the middle of its widest joint-limit-feasible ψ interval. With `--near` the

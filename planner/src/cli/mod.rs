@@ -33,7 +33,8 @@ pub type CliResult = Result<(), CliError>;
 #[command(
     name = "lbr-planner",
     version,
-    about = "lbrgrasp planner: robot model queries (more subcommands follow)"
+    about = "lbrgrasp planner: runs the grasp planner daemon, sends it commands, and answers robot \
+             model, inverse-kinematics and trajectory-planning queries offline"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -42,15 +43,20 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Kinematics and dynamics of the robot model at one joint state.
+    /// Print the robot model's flange pose, Jacobian, gravity torques, mass matrix or inverse
+    /// dynamics at one joint state.
     Model(model::Args),
-    /// Analytic inverse kinematics of a flange pose.
+    /// Print the analytic inverse-kinematics solutions of a flange pose within the joint
+    /// limits, one per feasible arm branch, the one nearest a seed first.
     Ik(ik::Args),
-    /// One MP-TrajOpt step, or the receding-horizon loop until the goal.
+    /// Plan a joint motion offline with MP-TrajOpt (one step, or the receding-horizon loop to
+    /// the goal) and print its duration, solve times and samples.
     Plan(plan::Args),
-    /// The planner daemon: language, vision query, pose filter, grasp task, replanning.
+    /// Run the planner daemon: it takes commands ("grasp the orange drill"), asks vision for
+    /// the object, tracks it, and streams trajectory segments to the controller and commands to
+    /// the gripper until SIGINT/SIGTERM.
     Run(run::Args),
-    /// Send a command to a running daemon and print its answer.
+    /// Send a command to a running planner daemon and print its answer.
     Say(say::Args),
 }
 

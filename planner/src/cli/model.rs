@@ -1,6 +1,5 @@
 //! `lbr-planner model <fk|jacobian|gravity|mass|rnea|coriolis> --q … [--qd …] [--qdd …]
-//! [--urdf PATH] [--json]`: evaluates `lbrgrasp_shared::dynamics` on a model loaded from a URDF
-//! (issue 2, item 6).
+//! [--urdf PATH] [--json]`: evaluates `lbrgrasp_shared::dynamics` on a model loaded from a URDF.
 //!
 //! Output: human-readable text by default; with `--json` exactly one JSON object on one line:
 //! `fk` → `{"position":[3],"rotation":[[3],[3],[3]]}` (flange in the base frame, m, row-major),

@@ -1,5 +1,5 @@
 //! `lbr-planner say "<text>" [--prefix P] [--timeout S]`: sends one command on
-//! `planner/command` and prints the daemon's answer from `planner/status` (issue 6, item 2).
+//! `planner/command` and prints the daemon's answer from `planner/status`.
 //!
 //! Output: one line `<state> <reason>: <message>`. Exit 0 when the daemon accepted the command,
 //! 2 when it refused it (not understood, rejected) or did not answer within the timeout.

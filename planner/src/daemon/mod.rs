@@ -1,5 +1,5 @@
-//! The planner daemon (issue 6; DESIGN "Time, segments and the atomic swap", "Planner details"):
-//! command text → phrase → `vision/query`; `vision/object_pose` → [`PoseFilter`] → [`Task`] →
+//! The planner daemon:
+//! command text → phrase → `vision/query`; `vision/object_pose` → [`PoseFilter`](crate::filter::PoseFilter) → [`Task`](crate::task::Task) →
 //! IK → trajectory optimiser → `controller/segment`, with replies and state on `planner/status`
 //! and gripper actions on `gripper/command`; the driver's `gripper/state` on the latest command
 //! (closed on nothing → the task re-opens and approaches again) when a driver publishes it.

@@ -90,7 +90,7 @@ pub struct TaskConfig {
     /// filter predicts it this many s ahead; that grasp point stays the goal (the arm arrives
     /// there at rest, through the pre-grasp without stopping) while the object keeps heading
     /// for it, and the gripper closes as it arrives. 0 = off (follow with the lead instead;
-    /// the default — experimental, see the issue notes).
+    /// the default: on the rig the meeting point was re-chosen nearly every frame).
     #[serde(default = "default_intercept_time_s")]
     pub intercept_time_s: f64,
     /// Object speed in m/s from which it is intercepted rather than followed.
@@ -181,7 +181,7 @@ fn default_approach_lead_s() -> f64 {
 }
 fn default_lead_adapt_time_s() -> f64 {
     // Off: moving targets have no lag of their own to cancel, and on a hand-held object the
-    // integral winds up to its limit and throws the aim ahead (offline trials, issue 7).
+    // integral winds up to its limit and throws the aim ahead (offline trials).
     0.0
 }
 fn default_lead_adapt_max_s() -> f64 {
