@@ -26,34 +26,9 @@
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
-/// Host CLOCK_MONOTONIC time in ns (the vision capture clock after mapping).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Default)]
-pub struct MonoNs(pub u64);
-
-impl MonoNs {
-    /// Seconds from `earlier` to `self` (negative if `self` is earlier).
-    pub fn secs_since(self, earlier: MonoNs) -> f64 {
-        // i128 keeps the difference exact for any two u64 values.
-        (i128::from(self.0) - i128::from(earlier.0)) as f64 * 1e-9
-    }
-
-    /// Now, from CLOCK_MONOTONIC (the clock of `controller/state` and of the vision capture
-    /// stamps; Python's `time.monotonic_ns()` reads the same clock).
-    pub fn now() -> MonoNs {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec for the duration of the call;
-        // CLOCK_MONOTONIC always exists on Linux. On failure `ts` stays zero (time 0).
-        unsafe {
-            libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-        }
-        let secs = u64::try_from(ts.tv_sec).unwrap_or(0);
-        let nanos = u64::try_from(ts.tv_nsec).unwrap_or(0);
-        MonoNs(secs.saturating_mul(1_000_000_000).saturating_add(nanos))
-    }
-}
+/// Host CLOCK_MONOTONIC time in ns (the vision capture clock after mapping): the workspace's
+/// one monotonic clock type, re-exported here.
+pub use lbrgrasp_shared::time::MonoNs;
 
 /// Filter parameters (config section `[filter]`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]

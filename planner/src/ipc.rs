@@ -9,6 +9,7 @@
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{open_service, OpenService, Payload};
 use lbrgrasp_shared::msg::{self, ServiceSpec};
 use std::fmt::Debug;
 use std::time::Duration;
@@ -22,28 +23,20 @@ pub enum IpcError {
     /// The prefix is not a valid service-name prefix.
     #[error("invalid prefix \"{0}\": use 1–64 characters of [A-Za-z0-9_.-/], no leading or trailing '/'")]
     BadPrefix(String),
-    /// Node creation failed.
-    #[error("iceoryx2 node: {0}")]
-    Node(String),
-    /// Opening or creating a service failed.
-    #[error("iceoryx2 service {name}: {why}")]
-    Service {
-        /// Full service name.
-        name: String,
-        /// iceoryx2's reason.
-        why: String,
-    },
-    /// Creating a port failed.
-    #[error("iceoryx2 port on {name}: {why}")]
-    Port {
-        /// Full service name.
-        name: String,
-        /// iceoryx2's reason.
-        why: String,
-    },
+    /// Creating the node, opening a service or creating a port failed.
+    #[error(transparent)]
+    Setup(#[from] lbrgrasp_shared::ipc::IpcError),
     /// Sending failed.
     #[error("send on {name}: {why}")]
     Send {
+        /// Full service name.
+        name: String,
+        /// iceoryx2's reason.
+        why: String,
+    },
+    /// Receiving failed.
+    #[error("receive on {name}: {why}")]
+    Receive {
         /// Full service name.
         name: String,
         /// iceoryx2's reason.
@@ -81,7 +74,7 @@ impl Prefix {
 
     /// Full service name for a spec, e.g. "lbrgrasp/vision/query".
     pub fn service(&self, spec: &ServiceSpec) -> String {
-        format!("{}/{}", self.0, spec.name)
+        lbrgrasp_shared::ipc::service_name(&self.0, spec)
     }
 }
 
@@ -107,6 +100,7 @@ pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
 
 /// Subscriber of one service.
 pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
     port: Subscriber<Svc, T, ()>,
     _svc: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
 }
@@ -117,12 +111,7 @@ impl Bus {
         // iceoryx2 warns on stderr that no config file exists; defaults are what we want.
         // `IOX2_LOG_LEVEL` still overrides this.
         set_log_level_from_env_or(LogLevel::Error);
-        let node_name =
-            NodeName::new(name).map_err(|e| IpcError::Node(format!("name {name:?}: {e:?}")))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .create::<Svc>()
-            .map_err(|e| IpcError::Node(format!("{e:?}")))?;
+        let node = lbrgrasp_shared::ipc::node(Some(name))?;
         Ok(Self { node, prefix })
     }
 
@@ -131,34 +120,8 @@ impl Bus {
         &self.prefix
     }
 
-    fn service<T: Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        spec: &ServiceSpec,
-    ) -> Result<
-        (
-            String,
-            iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
-        ),
-        IpcError,
-    > {
-        let name = self.prefix.service(spec);
-        let err = |why: String| IpcError::Service {
-            name: name.clone(),
-            why,
-        };
-        let sn = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
-        let svc = self
-            .node
-            .service_builder(&sn)
-            .publish_subscribe::<T>()
-            .history_size(spec.history_size)
-            .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-            .max_publishers(spec.max_publishers)
-            .max_subscribers(spec.max_subscribers)
-            .enable_safe_overflow(spec.safe_overflow)
-            .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
-        Ok((name, svc))
+    fn service<T: Payload>(&self, spec: &ServiceSpec) -> Result<OpenService<T>, IpcError> {
+        Ok(open_service::<T>(&self.node, self.prefix.as_str(), spec)?)
     }
 
     /// A publisher on `spec`.
@@ -166,18 +129,13 @@ impl Bus {
         &self,
         spec: &ServiceSpec,
     ) -> Result<Pub<T>, IpcError> {
-        let (name, svc) = self.service::<T>(spec)?;
-        let port = svc
-            .publisher_builder()
-            .create()
-            .map_err(|e| IpcError::Port {
-                name: name.clone(),
-                why: format!("{e:?}"),
-            })?;
+        let svc = self.service::<T>(spec)?;
+        let port = svc.publisher()?;
+        let (name, factory) = svc.into_parts();
         Ok(Pub {
             name,
             port,
-            _svc: svc,
+            _svc: factory,
         })
     }
 
@@ -186,15 +144,14 @@ impl Bus {
         &self,
         spec: &ServiceSpec,
     ) -> Result<Sub<T>, IpcError> {
-        let (name, svc) = self.service::<T>(spec)?;
-        let port = svc
-            .subscriber_builder()
-            .create()
-            .map_err(|e| IpcError::Port {
-                name,
-                why: format!("{e:?}"),
-            })?;
-        Ok(Sub { port, _svc: svc })
+        let svc = self.service::<T>(spec)?;
+        let port = svc.subscriber()?;
+        let (name, factory) = svc.into_parts();
+        Ok(Sub {
+            name,
+            port,
+            _svc: factory,
+        })
     }
 
     /// Sleeps up to `d`; `Err(Terminated)` after SIGINT/SIGTERM.
@@ -241,8 +198,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         match self.port.receive() {
             Ok(Some(s)) => Ok(Some(*s.payload())),
             Ok(None) => Ok(None),
-            Err(e) => Err(IpcError::Port {
-                name: String::new(),
+            Err(e) => Err(IpcError::Receive {
+                name: self.name.clone(),
                 why: format!("{e:?}"),
             }),
         }

@@ -143,17 +143,32 @@ fn bad_input_is_one_line_and_exit_2() {
 }
 
 #[test]
-fn default_urdf_is_relative_to_the_working_directory() {
-    // Outside the repository there is no models/iiwa14.urdf: an error, not a silent fallback.
+fn default_urdf_is_built_in_and_works_from_any_directory() {
+    // Outside the repository there is no models/iiwa14.urdf: the built-in copy answers, and
+    // exactly as the repository's file does.
     let dir = std::env::temp_dir();
-    assert!(fails(&dir, &["model", "fk", "--q", Q_A]).contains("models/iiwa14.urdf"));
-    // An explicit absolute path works from anywhere.
     let urdf = repo_root().join("models/iiwa14.urdf");
+    let built_in = run_in(&dir, &["model", "fk", "--q", Q_A, "--json"]);
+    assert!(
+        built_in.status.success(),
+        "{}",
+        String::from_utf8_lossy(&built_in.stderr)
+    );
+    // An explicit absolute path works from anywhere (and wins over the built-in copy).
     let out = run_in(
         &dir,
-        &["model", "fk", "--q", Q_A, "--urdf", urdf.to_str().unwrap()],
+        &[
+            "model",
+            "fk",
+            "--q",
+            Q_A,
+            "--urdf",
+            urdf.to_str().unwrap(),
+            "--json",
+        ],
     );
     assert!(out.status.success());
+    assert_eq!(built_in.stdout, out.stdout);
 }
 
 #[test]

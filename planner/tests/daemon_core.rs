@@ -454,7 +454,7 @@ fn controller_fault_fails_the_task_with_its_flags() {
         }
     });
     assert!(!r.core.task().state().is_terminal());
-    r.flags = (1 << 31) | (1 << 4);
+    r.flags = supervisor_flags::FAULTED | supervisor_flags::TRACKING_ERROR;
     r.tick(300 * MS);
     match r.core.task().state() {
         TaskState::Failed(FailReason::ControllerFault(f)) => assert_eq!(*f, r.flags),

@@ -1,5 +1,6 @@
 //! `lbr-planner model <fk|jacobian|gravity|mass|rnea|coriolis> --q … [--qd …] [--qdd …]
-//! [--urdf PATH] [--json]`: evaluates `lbrgrasp_shared::dynamics` on a model loaded from a URDF.
+//! [--urdf PATH] [--json]`: evaluates `lbrgrasp_shared::dynamics` on the robot model: the URDF
+//! built into the binary, or the file given with `--urdf`.
 //!
 //! Output: human-readable text by default; with `--json` exactly one JSON object on one line:
 //! `fk` → `{"position":[3],"rotation":[[3],[3],[3]]}` (flange in the base frame, m, row-major),
@@ -11,7 +12,8 @@ use std::path::PathBuf;
 
 use clap::ValueEnum;
 use lbrgrasp_shared::dynamics;
-use lbrgrasp_shared::urdf::{self, DEFAULT_BASE_LINK, DEFAULT_TIP_LINK};
+use lbrgrasp_shared::model;
+use lbrgrasp_shared::urdf::{DEFAULT_BASE_LINK, DEFAULT_TIP_LINK};
 use lbrgrasp_shared::{JointVector, DOF};
 use nalgebra::{Matrix, RawStorage};
 use serde_json::{json, Value};
@@ -50,9 +52,16 @@ pub struct Args {
     /// Joint accelerations in rad/s² (default zero).
     #[arg(long, value_name = "QDD1,…,QDD7", allow_hyphen_values = true)]
     qdd: Option<String>,
-    /// Robot description (relative paths from the current directory).
-    #[arg(long, value_name = "PATH", default_value = "models/iiwa14.urdf")]
-    urdf: PathBuf,
+    /// Robot description (URDF; relative paths from the current directory).
+    #[arg(
+        long,
+        value_name = "PATH",
+        help = format!(
+            "Robot description (URDF; relative paths from the current directory). Default: {}",
+            model::DEFAULT_URDF_SOURCE
+        )
+    )]
+    urdf: Option<PathBuf>,
     /// Base link of the chain in the URDF.
     #[arg(long, default_value = DEFAULT_BASE_LINK)]
     base_link: String,
@@ -95,7 +104,7 @@ pub fn run(a: &Args) -> CliResult {
     let q = joint_vector("--q", Some(&a.q))?;
     let qd = joint_vector("--qd", a.qd.as_deref())?;
     let qdd = joint_vector("--qdd", a.qdd.as_deref())?;
-    let m = urdf::load_file(&a.urdf, &a.base_link, &a.tip_link)?;
+    let m = model::load(a.urdf.as_deref(), &a.base_link, &a.tip_link)?;
     let (value, text): (Value, String) = match a.query {
         Query::Fk => {
             let t = dynamics::flange_pose(&m, &q);

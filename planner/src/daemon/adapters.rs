@@ -1,7 +1,7 @@
 //! The production implementations of the core's two dependencies: the analytic IK as the
 //! task's [`Kinematics`] and MP-TrajOpt as the daemon's [`Optimizer`].
 
-use super::{Optimizer, RobotNs, StepOut, TcpConfig};
+use super::{Optimizer, RobotTime, StepOut, TcpConfig};
 use crate::mpc::MpcError;
 use crate::task::Kinematics;
 use lbrgrasp_shared::model::JointVector;
@@ -123,8 +123,8 @@ impl Optimizer for MpcOptimizer {
     fn h_ns(&self) -> u64 {
         (self.planner.params().h_s * 1e9).round() as u64
     }
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), MpcError> {
-        self.planner.reset(q, t0.0)
+    fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), MpcError> {
+        self.planner.reset(q, t0.as_nanos())
     }
     fn set_targets(
         &mut self,
@@ -136,11 +136,11 @@ impl Optimizer for MpcOptimizer {
             .set_targets(waypoint, goal)
             .and_then(|()| self.planner.set_target_motion(motion.copied()))
     }
-    fn next_t0(&self) -> RobotNs {
-        RobotNs(self.planner.next_t0_ns())
+    fn next_t0(&self) -> RobotTime {
+        RobotTime::from_nanos(self.planner.next_t0_ns())
     }
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), MpcError> {
-        self.planner.rebase(t0.0)
+    fn rebase(&mut self, t0: RobotTime) -> Result<(), MpcError> {
+        self.planner.rebase(t0.as_nanos())
     }
     fn snapshot(&self) -> Option<crate::mpc::PlannerState> {
         Some(self.planner.state())
@@ -160,7 +160,7 @@ impl Optimizer for MpcOptimizer {
     fn next_q(&self) -> JointVector {
         JointVector::from(self.planner.next_initial_state().q)
     }
-    fn plan_end(&self) -> RobotNs {
-        RobotNs(self.planner.plan().segment.end_ns())
+    fn plan_end(&self) -> RobotTime {
+        RobotTime::from_nanos(self.planner.plan().segment.end_ns())
     }
 }

@@ -4,7 +4,7 @@
 //! and gripper actions on `gripper/command`; the driver's `gripper/state` on the latest command
 //! (closed on nothing → the task re-opens and approaches again) when a driver publishes it.
 //!
-//! Timing (all on the controller's clock, [`RobotNs`], mapped from host time with the latest
+//! Timing (all on the controller's clock, [`RobotTime`], mapped from host time with the latest
 //! `controller/state` pair `(t, monotonic)`):
 //! - the chain: plan n+1 starts at `t0_{n+1} = t0_n + h` from plan n's sample there (the
 //!   optimiser does that from its current plan);
@@ -35,9 +35,8 @@ pub use ports::{run, Ports};
 use lbrgrasp_shared::model::JointVector;
 use lbrgrasp_shared::traj::Segment;
 
-/// Controller trajectory time in ns (robot clock).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Default)]
-pub struct RobotNs(pub u64);
+/// Controller trajectory time in ns (robot clock): the workspace's one robot-time type.
+pub use lbrgrasp_shared::time::RobotTime;
 
 /// What one optimiser step produced.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,7 +61,7 @@ pub trait Optimizer {
     /// Sample spacing h in ns.
     fn h_ns(&self) -> u64;
     /// At rest at `q` (rad); the first plan starts at `t0` (controller clock).
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), Self::Error>;
+    fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), Self::Error>;
     /// New waypoint/goal (rad); resets N_s and N. `motion`: how they move on (a moving object).
     fn set_targets(
         &mut self,
@@ -71,10 +70,10 @@ pub trait Optimizer {
         motion: Option<&crate::mpc::TargetMotion>,
     ) -> Result<(), Self::Error>;
     /// Controller time at which the next plan starts.
-    fn next_t0(&self) -> RobotNs;
+    fn next_t0(&self) -> RobotTime;
     /// Moves the next start forward to `t0` (must be on the current plan's sample grid).
     /// `Err` if the optimiser cannot re-base.
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), Self::Error>;
+    fn rebase(&mut self, t0: RobotTime) -> Result<(), Self::Error>;
     /// Saves the state; `None` if the optimiser cannot rewind (then no same-t0 re-solve).
     fn snapshot(&self) -> Option<Self::Snapshot>;
     /// Restores a saved state.
@@ -84,5 +83,5 @@ pub trait Optimizer {
     /// The joint position (rad) the next plan starts from.
     fn next_q(&self) -> JointVector;
     /// Controller time at which the current plan ends (at rest from then on).
-    fn plan_end(&self) -> RobotNs;
+    fn plan_end(&self) -> RobotTime;
 }

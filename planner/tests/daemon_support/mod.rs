@@ -1,6 +1,6 @@
 //! Shared fixtures of the daemon tests: a trajectory optimiser with snapshot/restore.
 
-use lbrgrasp_planner::daemon::{Optimizer, RobotNs, StepOut};
+use lbrgrasp_planner::daemon::{Optimizer, RobotTime, StepOut};
 use lbrgrasp_shared::model::{JointVector, DOF};
 use lbrgrasp_shared::traj::{Sample, Segment};
 
@@ -58,12 +58,12 @@ impl Optimizer for TestOptimizer {
     fn h_ns(&self) -> u64 {
         H_NS
     }
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), FakeError> {
+    fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), FakeError> {
         let mut rest = Sample::default();
         rest.q.copy_from_slice(q.as_slice());
-        self.plan = Segment::from_samples(1, t0.0 - H_NS, H_NS, &[rest, rest])
+        self.plan = Segment::from_samples(1, t0.as_nanos() - H_NS, H_NS, &[rest, rest])
             .map_err(|e| format!("{e:?}"))?;
-        self.next_t0 = t0.0;
+        self.next_t0 = t0.as_nanos();
         self.goal = *q;
         Ok(())
     }
@@ -76,11 +76,11 @@ impl Optimizer for TestOptimizer {
         self.goal = *g;
         Ok(())
     }
-    fn next_t0(&self) -> RobotNs {
-        RobotNs(self.next_t0)
+    fn next_t0(&self) -> RobotTime {
+        RobotTime::from_nanos(self.next_t0)
     }
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), FakeError> {
-        self.next_t0 = t0.0;
+    fn rebase(&mut self, t0: RobotTime) -> Result<(), FakeError> {
+        self.next_t0 = t0.as_nanos();
         Ok(())
     }
     fn snapshot(&self) -> Option<Self> {
@@ -132,7 +132,7 @@ impl Optimizer for TestOptimizer {
     fn next_q(&self) -> JointVector {
         JointVector::from(self.plan.eval(self.next_t0).q)
     }
-    fn plan_end(&self) -> RobotNs {
-        RobotNs(self.plan.end_ns())
+    fn plan_end(&self) -> RobotTime {
+        RobotTime::from_nanos(self.plan.end_ns())
     }
 }

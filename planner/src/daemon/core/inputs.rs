@@ -1,7 +1,7 @@
 //! What arrives at the core: commands, object poses, gripper and controller states, and the
 //! vision queries that ask for poses.
 
-use super::{Core, Outbox, FAULTED_FLAG};
+use super::{Core, Outbox};
 use crate::daemon::Optimizer;
 use crate::filter::{MonoNs, UpdateOutcome};
 use crate::language::{self, Command};
@@ -165,10 +165,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 }
             }
         }
-        let newly_faulted = s.supervisor_flags & FAULTED_FLAG != 0
-            && self
-                .ctrl
-                .is_none_or(|c| c.supervisor_flags & FAULTED_FLAG == 0);
+        let newly_faulted = s.is_faulted() && self.ctrl.is_none_or(|c| !c.is_faulted());
         // Segment ids must exceed every id the controller has seen: a restarted planner (or a
         // restarted chain) continues above the controller's, never from 1.
         let seen = s.active_segment_id.max(s.pending_segment_id);

@@ -4,7 +4,7 @@
 mod inputs;
 mod schedule;
 
-use super::{ConfigError, Optimizer, PlannerConfig, RobotNs};
+use super::{ConfigError, Optimizer, PlannerConfig, RobotTime};
 use crate::filter::{MonoNs, PoseFilter};
 use crate::task::{FailReason, GripperAction, Kinematics, Task};
 use lbrgrasp_shared::model::JointVector;
@@ -13,10 +13,6 @@ use lbrgrasp_shared::msg::{
     VisionQuery,
 };
 use lbrgrasp_shared::traj::Segment;
-
-/// `supervisor_flags` bit of `controller/state` set while a fault is latched (the controller's
-/// `supervisor::flags::FAULTED`).
-const FAULTED_FLAG: u32 = 1 << 31;
 
 /// What a [`Core`] call asks the IPC side to publish.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -60,7 +56,7 @@ pub struct Counters {
 #[derive(Clone, Copy, Debug)]
 struct Pending<S> {
     /// Start of the pending segment on the controller clock.
-    t0: RobotNs,
+    t0: RobotTime,
     /// Optimiser state before that segment was planned (for re-solves).
     base: Option<S>,
     /// Goal version the optimiser had in `base`.
@@ -220,11 +216,11 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     }
 
     /// Controller time at host time `now`, from the latest controller state.
-    pub fn robot_now(&self, now: MonoNs) -> Option<RobotNs> {
+    pub fn robot_now(&self, now: MonoNs) -> Option<RobotTime> {
         let c = self.ctrl.as_ref()?;
         let dt = i128::from(now.0) - i128::from(c.monotonic_ns);
         let t = i128::from(c.t_ns) + dt;
-        Some(RobotNs(u64::try_from(t.max(0)).unwrap_or(0)))
+        Some(RobotTime::from_nanos(u64::try_from(t.max(0)).unwrap_or(0)))
     }
 
     pub(super) fn status(

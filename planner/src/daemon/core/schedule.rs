@@ -2,7 +2,7 @@
 //! or re-bases the next segment on the controller's clock.
 
 use super::{gripper_msg, Core, Outbox, Pending};
-use crate::daemon::{Optimizer, RobotNs, StepOut};
+use crate::daemon::{Optimizer, RobotTime, StepOut};
 use crate::filter::MonoNs;
 use crate::task::{FailReason, GripperFeedback, Kinematics, TaskInput};
 use lbrgrasp_shared::model::JointVector;
@@ -25,7 +25,7 @@ struct PlanStart<S> {
     base: Option<S>,
     base_version: u64,
     /// The replaced pending segment: its t0, the optimiser state after it, its goal version.
-    replaced: Option<(RobotNs, Option<S>, u64)>,
+    replaced: Option<(RobotTime, Option<S>, u64)>,
 }
 
 impl<O: Optimizer, K: Kinematics> Core<O, K> {
@@ -34,7 +34,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     fn plan(
         &mut self,
         goal: crate::task::MotionGoal,
-        t_ctrl: RobotNs,
+        t_ctrl: RobotTime,
         lead: u64,
         h: u64,
         now: MonoNs,
@@ -78,7 +78,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// ahead of the controller when late. `None` (task failed) if it cannot re-base.
     fn plan_start(
         &mut self,
-        t_ctrl: RobotNs,
+        t_ctrl: RobotTime,
         lead: u64,
         h: u64,
         now: MonoNs,
@@ -97,9 +97,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             });
         }
         let next = self.opt.next_t0();
-        if next.0 < t_ctrl.0 + lead {
-            let k = (t_ctrl.0 + lead - next.0).div_ceil(h);
-            let t0 = RobotNs(next.0 + k * h);
+        if next.as_nanos() < t_ctrl.as_nanos() + lead {
+            let k = (t_ctrl.as_nanos() + lead - next.as_nanos()).div_ceil(h);
+            let t0 = RobotTime::from_nanos(next.as_nanos() + k * h);
             let rebased = if self.opt.plan_end() <= next {
                 // The plan has ended at rest: any later start is continuous with it.
                 let q = self.opt.next_q();
@@ -134,9 +134,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     ) -> bool {
         if goal.version != self.opt_version {
             // A moving goal's reference time on the controller clock (no clock yet: still).
-            let motion = goal
-                .motion
-                .and_then(|m| self.robot_now(m.stamp).map(|t| m.to_target_motion(t.0)));
+            let motion = goal.motion.and_then(|m| {
+                self.robot_now(m.stamp)
+                    .map(|t| m.to_target_motion(t.as_nanos()))
+            });
             if let Err(e) =
                 self.opt
                     .set_targets(goal.waypoint.as_ref(), &goal.goal, motion.as_ref())
@@ -154,7 +155,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         &mut self,
         lead: u64,
         now: MonoNs,
-    ) -> (RobotNs, bool, Result<StepOut, PlanError<O::Error>>) {
+    ) -> (RobotTime, bool, Result<StepOut, PlanError<O::Error>>) {
         let started_at = self.tick_started;
         let t0 = self.opt.next_t0();
         let result = self.opt.step();
@@ -168,9 +169,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         };
         let late = self
             .robot_now(MonoNs(now.0.saturating_add(spent)))
-            .is_some_and(|t| t0.0 < t.0 + lead / 2);
+            .is_some_and(|t| t0.as_nanos() < t.as_nanos() + lead / 2);
         let result = match result {
-            Ok(_) if late => Err(PlanError::TooLate(t0.0)),
+            Ok(_) if late => Err(PlanError::TooLate(t0.as_nanos())),
             r => r.map_err(PlanError::Optimizer),
         };
         (t0, late, result)
@@ -198,7 +199,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     fn publish_plan(
         &mut self,
         s: StepOut,
-        t0: RobotNs,
+        t0: RobotTime,
         start: PlanStart<O::Snapshot>,
         goal_version: u64,
         now: MonoNs,
@@ -207,7 +208,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         self.solve_failures = 0;
         let mut seg = s.segment;
         seg.id = self.next_id;
-        seg.t0_ns = t0.0;
+        seg.t0_ns = t0.as_nanos();
         self.next_id += 1;
         self.segment_id = seg.id;
         // The pose behind this segment's goal, if one is waiting to be served.
@@ -287,7 +288,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// rest. `false`: nothing to plan in this tick.
     fn supervise(
         &mut self,
-        t_ctrl: RobotNs,
+        t_ctrl: RobotTime,
         lead: u64,
         h: u64,
         now: MonoNs,
@@ -328,7 +329,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
             let q = JointVector::from(c.q_d);
             // First plan one full period (at least the lead) ahead.
-            let t0 = RobotNs(t_ctrl.0 + lead + h);
+            let t0 = RobotTime::from_nanos(t_ctrl.as_nanos() + lead + h);
             match self.opt.reset(&q, t0) {
                 Ok(()) => {
                     self.started = true;
@@ -399,7 +400,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     fn schedule(
         &mut self,
         goal: crate::task::MotionGoal,
-        t_ctrl: RobotNs,
+        t_ctrl: RobotTime,
         lead: u64,
         h: u64,
         now: MonoNs,
@@ -416,7 +417,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 !backing_off
                     && goal.version != p.planned_version
                     && p.base.is_some()
-                    && p.t0.0 > t_ctrl.0 + lead
+                    && p.t0.as_nanos() > t_ctrl.as_nanos() + lead
             }
         };
         if plan_now {
