@@ -45,14 +45,8 @@ fn main() {
                 let dt = moving_s / (MOTION_POINTS - 1) as f64;
                 let table: [JointVector; MOTION_POINTS] =
                     std::array::from_fn(|i| goal_at(t + lead + i as f64 * dt));
-                pl.set_target_motion(Some(TargetMotion {
-                    t_ref_ns: (t * 1e9) as u64,
-                    dt_s: dt,
-                    len: MOTION_POINTS,
-                    waypoint: table,
-                    goal: table,
-                }))
-                .unwrap();
+                pl.set_target_motion(Some(TargetMotion::same_table((t * 1e9) as u64, dt, table)))
+                    .unwrap();
             }
         }
         let r = pl.step().unwrap();

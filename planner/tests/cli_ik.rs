@@ -2,19 +2,9 @@
 
 use lbrgrasp_planner::ik;
 use lbrgrasp_shared::model::JointVector;
-use std::process::Command;
 
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lbr-planner"))
-        .args(args)
-        .output()
-        .expect("run lbr-planner");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod cli_support;
+use cli_support::run;
 
 fn pose_args(q: &JointVector) -> (String, String) {
     let t = ik::fk(q);

@@ -1,18 +1,7 @@
 //! `lbr-planner plan` end to end: one step and `--until-goal` JSON, sampling, errors.
 
-use std::process::Command;
-
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lbr-planner"))
-        .args(args)
-        .output()
-        .expect("run lbr-planner");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod cli_support;
+use cli_support::run;
 
 const FROM: &str = "0,0.3,0,-1.2,0,0.8,0";
 const WP: &str = "0.5,0.5,0.2,-1.0,0.3,0.9,0.5";

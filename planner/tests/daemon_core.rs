@@ -10,17 +10,23 @@ use lbrgrasp_shared::traj::{Segment, SpliceTolerance};
 use nalgebra::{Isometry3, Vector3};
 
 mod daemon_support;
-use daemon_support::{FakeError, TestOptimizer, H_NS, Q0};
+use daemon_support::{TestOptimizer, H_NS, Q0};
 
 /// Joint vector = (x, y, z, yaw) of the TCP added to Q0: smooth, reachable, invertible.
 struct FakeKin;
-impl Kinematics for FakeKin {
-    type Error = FakeError;
 
-    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, FakeError> {
+/// The fake kinematics' only refusal.
+#[derive(Debug, thiserror::Error)]
+#[error("beyond reach")]
+struct BeyondReach;
+
+impl Kinematics for FakeKin {
+    type Error = BeyondReach;
+
+    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, BeyondReach> {
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
-            return Err("beyond reach".into());
+            return Err(BeyondReach);
         }
         let mut q = JointVector::from(Q0);
         q[0] += p.x * 0.1;

@@ -10,21 +10,15 @@ use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
-/// The test doubles' error: a reason in words.
+/// Why the fake kinematics has no solution.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-struct FakeError(pub String);
-
-impl From<String> for FakeError {
-    fn from(s: String) -> Self {
-        Self(s)
-    }
-}
-
-impl From<&str> for FakeError {
-    fn from(s: &str) -> Self {
-        Self(s.to_string())
-    }
+enum FakeIkError {
+    /// Farther than 0.9 m from the base (m).
+    #[error("|p| = {0:.2} m beyond reach")]
+    BeyondReach(f64),
+    /// The TCP z axis does not point down.
+    #[error("not top-down")]
+    NotTopDown,
 }
 
 #[derive(Default)]
@@ -34,22 +28,22 @@ struct FakeKin {
 }
 
 impl Kinematics for FakeKin {
-    type Error = FakeError;
+    type Error = FakeIkError;
 
     fn ik(
         &mut self,
         pose: &Isometry3<f64>,
         q_near: &JointVector,
-    ) -> Result<JointVector, FakeError> {
+    ) -> Result<JointVector, FakeIkError> {
         self.asked.push((*pose, *q_near));
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
-            return Err(format!("|p| = {:.2} m beyond reach", p.norm()).into());
+            return Err(FakeIkError::BeyondReach(p.norm()));
         }
         // Top-down only: the TCP z axis must point down.
         let z = pose.rotation * Vector3::z();
         if (z + Vector3::z()).norm() > 1e-9 {
-            return Err("not top-down".into());
+            return Err(FakeIkError::NotTopDown);
         }
         Ok(JointVector::from_column_slice(&[
             p.x,

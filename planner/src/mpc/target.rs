@@ -34,6 +34,18 @@ pub struct TargetMotion {
 }
 
 impl TargetMotion {
+    /// Waypoint and goal both following `table` (rad, `dt_s` s apart from `t_ref_ns` on), all
+    /// `MOTION_POINTS` points valid.
+    pub fn same_table(t_ref_ns: u64, dt_s: f64, table: [JointVector; MOTION_POINTS]) -> Self {
+        Self {
+            t_ref_ns,
+            dt_s,
+            len: MOTION_POINTS,
+            waypoint: table,
+            goal: table,
+        }
+    }
+
     /// Joint `j` of `table` at controller time `t_ns` (rad).
     pub(super) fn at(&self, table: &[JointVector; MOTION_POINTS], j: usize, t_ns: u64) -> f64 {
         let tau = (t_ns as f64 - self.t_ref_ns as f64) / 1e9;

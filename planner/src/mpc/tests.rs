@@ -61,6 +61,17 @@ fn some_joint(n: usize, j: usize) -> JointData {
     }
 }
 
+/// Largest difference of the two solvers' solutions.
+fn max_difference(a: &StructuredSolver, b: &StructuredSolver) -> f64 {
+    a.solver
+        .solution
+        .x
+        .iter()
+        .zip(&b.solver.solution.x)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
 /// Clarabel updated in place must give what a freshly built solver gives (Clarabel's own
 /// `tests/data_updating.rs` habit), for the per-joint and the coupled structure.
 #[test]
@@ -90,14 +101,7 @@ fn warm_updated_solver_matches_a_fresh_one() {
     fresh.solver.solve();
     assert_eq!(st, SolverStatus::Solved);
     assert_eq!(fresh.solver.solution.status, SolverStatus::Solved);
-    let dx = warm
-        .solver
-        .solution
-        .x
-        .iter()
-        .zip(&fresh.solver.solution.x)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let dx = max_difference(&warm, &fresh);
     // Clarabel's cost scaling comes from the data at build time, so the iterates differ slightly:
     // both are optimal to the solver tolerance (1e-7 gap), not bit-identical.
     assert!(dx < 1e-5, "per-joint warm vs fresh {dx}");
@@ -134,14 +138,7 @@ fn warm_updated_solver_matches_a_fresh_one() {
     fresh.solver.solve();
     assert_eq!(st, fresh.solver.solution.status);
     assert!(st == SolverStatus::Solved, "{st:?}");
-    let dx = warm
-        .solver
-        .solution
-        .x
-        .iter()
-        .zip(&fresh.solver.solution.x)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let dx = max_difference(&warm, &fresh);
     assert!(dx < 1e-5, "coupled warm vs fresh {dx}");
     // And the per-joint form equals the coupled one when the table rows are slack.
     let loose = TableData {
@@ -345,14 +342,8 @@ fn moving_target_is_followed_with_matched_velocity() {
             let table: [JointVector; MOTION_POINTS] =
                 std::array::from_fn(|i| goal_at(t + i as f64 * dt));
             p.set_targets(None, &goal_at(t)).unwrap();
-            p.set_target_motion(Some(TargetMotion {
-                t_ref_ns: (t * 1e9) as u64,
-                dt_s: dt,
-                len: MOTION_POINTS,
-                waypoint: table,
-                goal: table,
-            }))
-            .unwrap();
+            p.set_target_motion(Some(TargetMotion::same_table((t * 1e9) as u64, dt, table)))
+                .unwrap();
         }
         let r = p.step().unwrap();
         assert!(

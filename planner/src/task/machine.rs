@@ -433,15 +433,30 @@ impl Task {
             }
         } else {
             let pre = self.cfg.pre_place_height_m;
-            match self.place_goal(kin, &input.q, Some(pre), 0.0) {
-                Ok((q_w, q_g)) => {
-                    self.set_goal(q_w, q_g);
-                    out.goal_changed = true;
-                    self.enter(TaskState::Transport, now);
-                    out.state_changed = true;
-                }
-                Err(e) => self.fail_now(FailReason::Unreachable(e.to_string()), out, now),
+            self.head_for_place(kin, input, Some(pre), 0.0, TaskState::Transport, out);
+        }
+    }
+
+    /// Sets the place-side goal ([`Task::place_goal`]) and enters `next`; fails if it is out of
+    /// reach.
+    fn head_for_place<K: Kinematics + ?Sized>(
+        &mut self,
+        kin: &mut K,
+        input: &TaskInput<'_>,
+        waypoint_height: Option<f64>,
+        goal_height: f64,
+        next: TaskState,
+        out: &mut TaskOutput,
+    ) {
+        let now = input.now;
+        match self.place_goal(kin, &input.q, waypoint_height, goal_height) {
+            Ok((q_w, q_g)) => {
+                self.set_goal(q_w, q_g);
+                out.goal_changed = true;
+                self.enter(next, now);
+                out.state_changed = true;
             }
+            Err(e) => self.fail_now(FailReason::Unreachable(e.to_string()), out, now),
         }
     }
 
@@ -453,18 +468,10 @@ impl Task {
         in_state_s: f64,
         out: &mut TaskOutput,
     ) {
-        let now = input.now;
         if in_state_s >= self.cfg.release_wait_s {
+            // Without a waypoint height there is no waypoint: straight up to the retreat.
             let h = self.cfg.retreat_height_m;
-            match self.place_goal(kin, &input.q, None, h) {
-                Ok((_, q_g)) => {
-                    self.set_goal(None, q_g);
-                    out.goal_changed = true;
-                    self.enter(TaskState::Retreat, now);
-                    out.state_changed = true;
-                }
-                Err(e) => self.fail_now(FailReason::Unreachable(e.to_string()), out, now),
-            }
+            self.head_for_place(kin, input, None, h, TaskState::Retreat, out);
         }
     }
 }

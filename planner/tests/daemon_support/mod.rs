@@ -4,21 +4,15 @@ use lbrgrasp_planner::daemon::{Optimizer, RobotTime, StepOut};
 use lbrgrasp_shared::model::{JointVector, DOF};
 use lbrgrasp_shared::traj::{Sample, Segment};
 
-/// The test doubles' error: a reason in words.
+/// Why a test double refuses.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct FakeError(pub String);
-
-impl From<String> for FakeError {
-    fn from(s: String) -> Self {
-        Self(s)
-    }
-}
-
-impl From<&str> for FakeError {
-    fn from(s: &str) -> Self {
-        Self(s.to_string())
-    }
+pub enum FakeError {
+    /// A failure the test asked for (`fail_next`).
+    #[error("injected failure (MaxTime)")]
+    Injected,
+    /// The double's own plan is not a valid segment.
+    #[error("segment: {0:?}")]
+    Segment(lbrgrasp_shared::traj::SegmentError),
 }
 
 /// Sample spacing of [`TestOptimizer`] in ns (0.1 s, the seed's h).
@@ -62,7 +56,7 @@ impl Optimizer for TestOptimizer {
         let mut rest = Sample::default();
         rest.q.copy_from_slice(q.as_slice());
         self.plan = Segment::from_samples(1, t0.as_nanos() - H_NS, H_NS, &[rest, rest])
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(FakeError::Segment)?;
         self.next_t0 = t0.as_nanos();
         self.goal = *q;
         Ok(())
@@ -96,7 +90,7 @@ impl Optimizer for TestOptimizer {
             .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
             .is_ok()
         {
-            return Err("injected failure (MaxTime)".into());
+            return Err(FakeError::Injected);
         }
         let t = std::time::Instant::now();
         std::thread::sleep(std::time::Duration::from_millis(
@@ -114,12 +108,12 @@ impl Optimizer for TestOptimizer {
                     .clamp(-50.0, 50.0);
             }
             let seg =
-                Segment::integrate(0, 0, H_NS, &x, &[x.jerk, u]).map_err(|e| format!("{e:?}"))?;
+                Segment::integrate(0, 0, H_NS, &x, &[x.jerk, u]).map_err(FakeError::Segment)?;
             x = seg.samples[1];
             jerks.push(u);
         }
         let seg =
-            Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(|e| format!("{e:?}"))?;
+            Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(FakeError::Segment)?;
         self.plan = seg;
         self.next_t0 += H_NS;
         Ok(StepOut {

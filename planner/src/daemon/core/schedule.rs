@@ -19,6 +19,15 @@ enum PlanError<E: std::error::Error> {
     TooLate(u64),
 }
 
+/// The clocks of one tick: host time, controller time, the publish lead and the period h (ns).
+#[derive(Clone, Copy, Debug)]
+struct Tick {
+    now: MonoNs,
+    t_ctrl: RobotTime,
+    lead: u64,
+    h: u64,
+}
+
 /// Where a plan starts: the optimiser state it is planned from (kept for later re-solves) and,
 /// for a re-solve, the pending segment it replaces.
 struct PlanStart<S> {
@@ -31,16 +40,9 @@ struct PlanStart<S> {
 impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Plans and publishes: a re-solve of the pending t0 from its base when a segment is pending,
     /// else the next segment of the chain (re-based if late).
-    fn plan(
-        &mut self,
-        goal: crate::task::MotionGoal,
-        t_ctrl: RobotTime,
-        lead: u64,
-        h: u64,
-        now: MonoNs,
-        out: &mut Outbox,
-    ) {
-        let Some(start) = self.plan_start(t_ctrl, lead, h, now, out) else {
+    fn plan(&mut self, goal: crate::task::MotionGoal, tick: Tick, out: &mut Outbox) {
+        let Tick { now, lead, h, .. } = tick;
+        let Some(start) = self.plan_start(tick, out) else {
             return;
         };
         if !self.apply_goal(&goal, now, out) {
@@ -76,14 +78,13 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// The start of the next plan: rewound to the pending segment's base for a re-solve, else
     /// the optimiser's next t0, re-based (or reset at rest) to the first sample at least `lead`
     /// ahead of the controller when late. `None` (task failed) if it cannot re-base.
-    fn plan_start(
-        &mut self,
-        t_ctrl: RobotTime,
-        lead: u64,
-        h: u64,
-        now: MonoNs,
-        out: &mut Outbox,
-    ) -> Option<PlanStart<O::Snapshot>> {
+    fn plan_start(&mut self, tick: Tick, out: &mut Outbox) -> Option<PlanStart<O::Snapshot>> {
+        let Tick {
+            now,
+            t_ctrl,
+            lead,
+            h,
+        } = tick;
         if let Some(p) = self.pending.take() {
             // Only reached with a base (see `tick`): rewind to before the pending plan.
             if let Some(b) = &p.base {
@@ -270,12 +271,18 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         };
         let lead = (self.cfg.daemon.publish_lead_s * 1e9) as u64;
         let h = self.opt.h_ns().max(1);
-        if !self.supervise(t_ctrl, lead, h, now, out) {
+        let tick = Tick {
+            now,
+            t_ctrl,
+            lead,
+            h,
+        };
+        if !self.supervise(tick, out) {
             return;
         }
         self.step_task(now, out);
         if let Some(goal) = self.task.goal().copied() {
-            self.schedule(goal, t_ctrl, lead, h, now, out);
+            self.schedule(goal, tick, out);
         }
         if now.secs_since(self.last_status) >= self.cfg.daemon.status_period_s {
             self.last_status = now;
@@ -286,14 +293,13 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// The controller side of a tick: a lost controller fails the task and stops the chain, a
     /// rejected segment fails the task and restarts the chain, and a chain starts only from
     /// rest. `false`: nothing to plan in this tick.
-    fn supervise(
-        &mut self,
-        t_ctrl: RobotTime,
-        lead: u64,
-        h: u64,
-        now: MonoNs,
-        out: &mut Outbox,
-    ) -> bool {
+    fn supervise(&mut self, tick: Tick, out: &mut Outbox) -> bool {
+        let Tick {
+            now,
+            t_ctrl,
+            lead,
+            h,
+        } = tick;
         if now.secs_since(self.ctrl_rx) > self.cfg.daemon.controller_timeout_s {
             if !self.task.state().is_terminal() {
                 let q = self.hold_q();
@@ -397,15 +403,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Plans when due: after the pending segment has become active (advance), or for a new
     /// goal version while the pending one is still far enough ahead (re-solve); not while
     /// backing off after a failed solve.
-    fn schedule(
-        &mut self,
-        goal: crate::task::MotionGoal,
-        t_ctrl: RobotTime,
-        lead: u64,
-        h: u64,
-        now: MonoNs,
-        out: &mut Outbox,
-    ) {
+    fn schedule(&mut self, goal: crate::task::MotionGoal, tick: Tick, out: &mut Outbox) {
+        let Tick {
+            now, t_ctrl, lead, ..
+        } = tick;
         // The pending segment became active: the next one can be planned.
         if self.pending.as_ref().is_some_and(|p| t_ctrl >= p.t0) {
             self.pending = None;
@@ -421,7 +422,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             }
         };
         if plan_now {
-            self.plan(goal, t_ctrl, lead, h, now, out);
+            self.plan(goal, tick, out);
         }
     }
 }
