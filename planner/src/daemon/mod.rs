@@ -1,6 +1,6 @@
-//! The planner daemon:
-//! command text → phrase → `vision/query`; `vision/object_pose` → [`PoseFilter`](crate::filter::PoseFilter) → [`Task`](crate::task::Task) →
-//! IK → trajectory optimiser → `controller/segment`, with replies and state on `planner/status`
+//! The planner daemon: command text → phrase → `vision/query`; `vision/object_pose` →
+//! [`PoseFilter`](crate::filter::PoseFilter) → [`Task`](crate::task::Task) → IK → trajectory
+//! optimiser → `controller/segment`, with replies and state on `planner/status`
 //! and gripper actions on `gripper/command`; the driver's `gripper/state` on the latest command
 //! (closed on nothing → the task re-opens and approaches again) when a driver publishes it.
 //!
@@ -21,6 +21,11 @@
 //!
 //! [`Core`] is the whole logic without IPC (unit-testable with fakes); [`run`] wires it to
 //! iceoryx2 through [`crate::ipc`].
+//!
+//! Layout: `config` (the whole `config/planner.toml`, built in as [`EMBEDDED_TOML`]), `core` (the
+//! logic: its inputs in `core::inputs`, the planning cycle in `core::schedule`), `ports` (the
+//! iceoryx2 ports and [`run`]), `adapters` (the analytic IK as [`crate::task::Kinematics`] and
+//! MP-TrajOpt as [`Optimizer`]).
 
 mod adapters;
 mod config;

@@ -37,6 +37,11 @@
 //! Guarantees: [`Planner::step`] never panics on its inputs; a failed or infeasible solve is
 //! reported as [`MpcError::Solve`] with its [`Outcome`] and the previous plan (which ends at rest)
 //! is kept.
+//!
+//! Layout: `params` ([`Params`], [`Table`]), `outcome` (what a step returns), `target` (moving
+//! targets), `planner` ([`Planner`]'s interface and one step), `solve` (the per-step split, the
+//! per-joint and coupled solves and the re-integration), `correct` (the plan correction),
+//! `problem` (the SOCP rows and Clarabel), `pool` (the solver thread), `preview`, `profile`.
 
 mod correct;
 mod outcome;

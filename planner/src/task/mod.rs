@@ -19,6 +19,11 @@
 //! The machine is pure logic: it sees the world through [`TaskInput`] and the robot's kinematics
 //! through the [`Kinematics`] trait (analytic IK in the daemon, fakes in tests), and it hands out a
 //! joint-space [`MotionGoal`] and gripper actions. It never blocks and never panics.
+//!
+//! Layout: this module holds the task's types; `config` its parameters ([`TaskConfig`]),
+//! `machine` the state machine ([`Task::step`] one phase per state), `aim` the grasp and place
+//! solutions and re-targeting, `predict` where a moving object will be and the moving-target
+//! tables.
 
 mod aim;
 mod config;
