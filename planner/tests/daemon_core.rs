@@ -14,11 +14,19 @@ use daemon_support::{TestOptimizer, H_NS, Q0};
 
 /// Joint vector = (x, y, z, yaw) of the TCP added to Q0: smooth, reachable, invertible.
 struct FakeKin;
+
+/// The fake kinematics' only refusal.
+#[derive(Debug, thiserror::Error)]
+#[error("beyond reach")]
+struct BeyondReach;
+
 impl Kinematics for FakeKin {
-    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, String> {
+    type Error = BeyondReach;
+
+    fn ik(&mut self, pose: &Isometry3<f64>, _q: &JointVector) -> Result<JointVector, BeyondReach> {
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
-            return Err("beyond reach".into());
+            return Err(BeyondReach);
         }
         let mut q = JointVector::from(Q0);
         q[0] += p.x * 0.1;
@@ -452,7 +460,7 @@ fn controller_fault_fails_the_task_with_its_flags() {
         }
     });
     assert!(!r.core.task().state().is_terminal());
-    r.flags = (1 << 31) | (1 << 4);
+    r.flags = supervisor_flags::FAULTED | supervisor_flags::TRACKING_ERROR;
     r.tick(300 * MS);
     match r.core.task().state() {
         TaskState::Failed(FailReason::ControllerFault(f)) => assert_eq!(*f, r.flags),

@@ -10,6 +10,17 @@ use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
+/// Why the fake kinematics has no solution.
+#[derive(Debug, thiserror::Error)]
+enum FakeIkError {
+    /// Farther than 0.9 m from the base (m).
+    #[error("|p| = {0:.2} m beyond reach")]
+    BeyondReach(f64),
+    /// The TCP z axis does not point down.
+    #[error("not top-down")]
+    NotTopDown,
+}
+
 #[derive(Default)]
 struct FakeKin {
     /// Every pose asked for, with its seed.
@@ -17,16 +28,22 @@ struct FakeKin {
 }
 
 impl Kinematics for FakeKin {
-    fn ik(&mut self, pose: &Isometry3<f64>, q_near: &JointVector) -> Result<JointVector, String> {
+    type Error = FakeIkError;
+
+    fn ik(
+        &mut self,
+        pose: &Isometry3<f64>,
+        q_near: &JointVector,
+    ) -> Result<JointVector, FakeIkError> {
         self.asked.push((*pose, *q_near));
         let p = pose.translation.vector;
         if p.norm() > 0.9 {
-            return Err(format!("|p| = {:.2} m beyond reach", p.norm()));
+            return Err(FakeIkError::BeyondReach(p.norm()));
         }
         // Top-down only: the TCP z axis must point down.
         let z = pose.rotation * Vector3::z();
         if (z + Vector3::z()).norm() > 1e-9 {
-            return Err("not top-down".into());
+            return Err(FakeIkError::NotTopDown);
         }
         Ok(JointVector::from_column_slice(&[
             p.x,
@@ -511,7 +528,7 @@ fn stop_holds_and_busy_refuses_a_new_task() {
     t.step(&mut k, &input(ms(10), Some(&o), false));
     t.step(&mut k, &input(ms(20), Some(&o), true));
     assert_eq!(*t.state(), TaskState::Grasp);
-    let err = t.start("plier", PLACE, ms(30)).unwrap_err();
+    let err = t.start("plier", PLACE, ms(30)).unwrap_err().to_string();
     assert!(err.contains("busy"), "{err}");
     let q = home();
     t.stop(&q, ms(40));
@@ -720,7 +737,11 @@ fn max_grasp_attempts_zero_is_refused() {
         max_grasp_attempts: 0,
         ..TaskConfig::default()
     };
-    assert!(cfg.validate().unwrap_err().contains("max_grasp_attempts"));
+    assert!(cfg
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("max_grasp_attempts"));
 }
 
 /// The predicted path turns only when the object turns with it (a turntable: the path's

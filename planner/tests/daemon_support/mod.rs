@@ -1,8 +1,19 @@
 //! Shared fixtures of the daemon tests: a trajectory optimiser with snapshot/restore.
 
-use lbrgrasp_planner::daemon::{Optimizer, RobotNs, StepOut};
+use lbrgrasp_planner::daemon::{Optimizer, RobotTime, StepOut};
 use lbrgrasp_shared::model::{JointVector, DOF};
 use lbrgrasp_shared::traj::{Sample, Segment};
+
+/// Why a test double refuses.
+#[derive(Debug, thiserror::Error)]
+pub enum FakeError {
+    /// A failure the test asked for (`fail_next`).
+    #[error("injected failure (MaxTime)")]
+    Injected,
+    /// The double's own plan is not a valid segment.
+    #[error("segment: {0:?}")]
+    Segment(lbrgrasp_shared::traj::SegmentError),
+}
 
 /// Sample spacing of [`TestOptimizer`] in ns (0.1 s, the seed's h).
 pub const H_NS: u64 = 100_000_000;
@@ -36,16 +47,17 @@ impl TestOptimizer {
 }
 
 impl Optimizer for TestOptimizer {
+    type Error = FakeError;
     type Snapshot = TestOptimizer;
     fn h_ns(&self) -> u64 {
         H_NS
     }
-    fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
+    fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), FakeError> {
         let mut rest = Sample::default();
         rest.q.copy_from_slice(q.as_slice());
-        self.plan = Segment::from_samples(1, t0.0 - H_NS, H_NS, &[rest, rest])
-            .map_err(|e| format!("{e:?}"))?;
-        self.next_t0 = t0.0;
+        self.plan = Segment::from_samples(1, t0.as_nanos() - H_NS, H_NS, &[rest, rest])
+            .map_err(FakeError::Segment)?;
+        self.next_t0 = t0.as_nanos();
         self.goal = *q;
         Ok(())
     }
@@ -54,15 +66,15 @@ impl Optimizer for TestOptimizer {
         _w: Option<&JointVector>,
         g: &JointVector,
         _m: Option<&lbrgrasp_planner::mpc::TargetMotion>,
-    ) -> Result<(), String> {
+    ) -> Result<(), FakeError> {
         self.goal = *g;
         Ok(())
     }
-    fn next_t0(&self) -> RobotNs {
-        RobotNs(self.next_t0)
+    fn next_t0(&self) -> RobotTime {
+        RobotTime::from_nanos(self.next_t0)
     }
-    fn rebase(&mut self, t0: RobotNs) -> Result<(), String> {
-        self.next_t0 = t0.0;
+    fn rebase(&mut self, t0: RobotTime) -> Result<(), FakeError> {
+        self.next_t0 = t0.as_nanos();
         Ok(())
     }
     fn snapshot(&self) -> Option<Self> {
@@ -71,14 +83,14 @@ impl Optimizer for TestOptimizer {
     fn restore(&mut self, s: &Self) {
         *self = s.clone();
     }
-    fn step(&mut self) -> Result<StepOut, String> {
+    fn step(&mut self) -> Result<StepOut, FakeError> {
         use std::sync::atomic::Ordering;
         if self
             .fail_next
             .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
             .is_ok()
         {
-            return Err("injected failure (MaxTime)".into());
+            return Err(FakeError::Injected);
         }
         let t = std::time::Instant::now();
         std::thread::sleep(std::time::Duration::from_millis(
@@ -96,12 +108,12 @@ impl Optimizer for TestOptimizer {
                     .clamp(-50.0, 50.0);
             }
             let seg =
-                Segment::integrate(0, 0, H_NS, &x, &[x.jerk, u]).map_err(|e| format!("{e:?}"))?;
+                Segment::integrate(0, 0, H_NS, &x, &[x.jerk, u]).map_err(FakeError::Segment)?;
             x = seg.samples[1];
             jerks.push(u);
         }
         let seg =
-            Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(|e| format!("{e:?}"))?;
+            Segment::integrate(0, self.next_t0, H_NS, &x0, &jerks).map_err(FakeError::Segment)?;
         self.plan = seg;
         self.next_t0 += H_NS;
         Ok(StepOut {
@@ -114,7 +126,7 @@ impl Optimizer for TestOptimizer {
     fn next_q(&self) -> JointVector {
         JointVector::from(self.plan.eval(self.next_t0).q)
     }
-    fn plan_end(&self) -> RobotNs {
-        RobotNs(self.plan.end_ns())
+    fn plan_end(&self) -> RobotTime {
+        RobotTime::from_nanos(self.plan.end_ns())
     }
 }
