@@ -14,11 +14,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use lbrgrasp_hil::campaign::trial_plan;
-use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
 use lbrgrasp_hil::rig::{run_grasp_height_m, run_place_m};
-use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneFileConfig};
-use lbrgrasp_hil::vision::{QueryOutcome, VisionSim};
+use lbrgrasp_hil::runs::campaign::trial_plan;
+use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene};
+use lbrgrasp_hil::world::vision::{QueryOutcome, VisionSim};
+use lbrgrasp_hil::world::SceneFileConfig;
 use lbrgrasp_planner::daemon::{AnalyticIk, Core, MpcOptimizer, Outbox, PlannerConfig};
 use lbrgrasp_planner::filter::MonoNs;
 use lbrgrasp_planner::task::{Kinematics, TaskState};

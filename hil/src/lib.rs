@@ -1,22 +1,16 @@
-//! lbrgrasp-hil: mock FRI robot, simulation, scene, vision stand-in, campaigns and reports.
+//! lbrgrasp-hil: the hardware-in-the-loop rig, in layers from the bottom up.
+//!
+//! * [`robot`]: the mock FRI robot (the Sunrise side of the wire): its dynamics, link faults,
+//!   connection-quality judgement, wire codec and recorder.
+//! * [`world`]: what the robot acts on and sees: the scene, the gripper, the vision stand-in and
+//!   their configuration.
+//! * [`rig`]: one trial with the real controller and planner binaries against the mock robot and
+//!   the world, its children, its IPC bus, host measurements, and its report.
+//! * [`runs`]: what is built from trials: the grasp campaign, the soak and the fault campaign.
+//! * [`cli`]: the `lbr-hil` subcommands.
 
-pub mod gripper;
-pub mod report;
-pub mod scene;
-pub mod vision;
-
-// The HIL rig (one trial with the real binaries) and trial campaigns.
-pub mod campaign;
-pub mod rig;
-
-// Issue 8's fault campaign on the rig.
-pub mod faults;
-
-// Issue 8's soak: grasp after grasp on the rig with random faults.
-pub mod soak;
-
-// Mock FRI robot, its simulation and link faults; `lbr-hil` subcommands.
 pub mod cli;
-pub mod fault;
+pub mod rig;
 pub mod robot;
-pub mod sim;
+pub mod runs;
+pub mod world;

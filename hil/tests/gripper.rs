@@ -3,10 +3,10 @@
 
 use std::f64::consts::PI;
 
-use lbrgrasp_hil::gripper::{
+use lbrgrasp_hil::world::gripper::{
     Gripper, GripperCommand, GripperConfig, GripperEvent, GripperEventKind, MissReason,
 };
-use lbrgrasp_hil::scene::{MotionKind, ObjectKind, ObjectState, Scene, SceneConfig};
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, ObjectState, Scene, SceneConfig};
 use lbrgrasp_shared::msg;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 

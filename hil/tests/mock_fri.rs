@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use lbrgrasp_hil::fault::FaultConfig;
+use lbrgrasp_hil::robot::link_faults::FaultConfig;
 use lbrgrasp_hil::robot::recorder::Direction;
 use lbrgrasp_hil::robot::{AbortReason, MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::dynamics::{forward_dynamics, gravity};

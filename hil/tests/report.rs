@@ -3,12 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use lbrgrasp_hil::report::{
+use lbrgrasp_hil::rig::report::{
     csv_header, report_markdown, trace_csv, write_atomic, write_campaign, write_report,
     CampaignSummary, RunEvent, RunOutcome, RunRecord, Sample, Stats, TopViewOutline, TrialSummary,
     PLOT_FILES,
 };
-use lbrgrasp_hil::scene::SceneConfig;
+use lbrgrasp_hil::world::scene::SceneConfig;
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
 

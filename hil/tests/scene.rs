@@ -2,10 +2,10 @@
 
 use std::f64::consts::PI;
 
-use lbrgrasp_hil::scene::{
-    symmetric_yaw_error, ConfigError, MotionKind, ObjectKind, ObjectMotion, Scene, SceneConfig,
-    SceneFileConfig, CATALOGUE,
+use lbrgrasp_hil::world::scene::{
+    symmetric_yaw_error, MotionKind, ObjectKind, ObjectMotion, Scene, SceneConfig, CATALOGUE,
 };
+use lbrgrasp_hil::world::{ConfigError, SceneFileConfig};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 fn times(until_s: f64, dt_s: f64) -> impl DoubleEndedIterator<Item = f64> {
@@ -132,9 +132,9 @@ fn velocity_is_the_derivative_of_the_pose() {
                     (fd - v).norm() < 1e-4,
                     "{kind:?} seed {seed} t {t}: fd {fd:?} v {v:?}"
                 );
-                let y0 = lbrgrasp_hil::scene::yaw_of(&m.pose_at(t - h));
-                let y1 = lbrgrasp_hil::scene::yaw_of(&m.pose_at(t + h));
-                let w = lbrgrasp_hil::scene::wrap_pi(y1 - y0) / (2.0 * h);
+                let y0 = lbrgrasp_hil::world::scene::yaw_of(&m.pose_at(t - h));
+                let y1 = lbrgrasp_hil::world::scene::yaw_of(&m.pose_at(t + h));
+                let w = lbrgrasp_hil::world::scene::wrap_pi(y1 - y0) / (2.0 * h);
                 assert!((w - m.velocity_at(t).yaw_rate_rad_s).abs() < 1e-3);
                 checked += 1;
             }
@@ -376,7 +376,7 @@ fn motion_names_round_trip() {
 fn a_grasp_aimed_at_the_object_origin_lands_on_the_handle() {
     // A planner that knows only the grasp height (not the horizontal offset) aims at the origin;
     // the offset must then stay inside the across-jaw allowance with 15 mm to spare.
-    let g = lbrgrasp_hil::gripper::GripperConfig::default();
+    let g = lbrgrasp_hil::world::gripper::GripperConfig::default();
     for s in &CATALOGUE {
         let [x, y, _] = s.grasp.offset_m;
         assert_eq!(y, 0.0, "{}", s.phrase);

@@ -4,11 +4,12 @@
 //! noise, dropouts and outliers with the default tolerances. This is the library-level sanity
 //! check of the rig's physics; the real campaign runs the planner and controller instead.
 
-use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
-use lbrgrasp_hil::scene::{
-    symmetric_yaw_error, wrap_pi, yaw_of, MotionKind, ObjectKind, Scene, SceneFileConfig,
+use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
+use lbrgrasp_hil::world::scene::{
+    symmetric_yaw_error, wrap_pi, yaw_of, MotionKind, ObjectKind, Scene,
 };
-use lbrgrasp_hil::vision::{VisionConfig, VisionSim};
+use lbrgrasp_hil::world::vision::{VisionConfig, VisionSim};
+use lbrgrasp_hil::world::SceneFileConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 const DT: f64 = 0.002;

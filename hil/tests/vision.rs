@@ -1,8 +1,8 @@
 //! Vision stand-in: query handling, first-detection delay, rate, latency, error bounds,
 //! dropouts, outliers, per-trial detection failure (miss or segmentation error), determinism.
 
-use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
-use lbrgrasp_hil::vision::{
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
+use lbrgrasp_hil::world::vision::{
     DetectionFailure, PoseObservation, QueryOutcome, VisionConfig, VisionSim,
 };
 
@@ -352,8 +352,13 @@ fn scene_and_vision_share_a_seed_without_sharing_numbers() {
     let mut speeds_of_failures = Vec::new();
     for seed in 0..400 {
         if VisionSim::new(cfg, seed).detection_failure().is_some() {
-            let m =
-                lbrgrasp_hil::scene::ObjectMotion::new(&scfg, spec, MotionKind::Linear, None, seed);
+            let m = lbrgrasp_hil::world::scene::ObjectMotion::new(
+                &scfg,
+                spec,
+                MotionKind::Linear,
+                None,
+                seed,
+            );
             speeds_of_failures.push(m.speed_mps());
         }
     }

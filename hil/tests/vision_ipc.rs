@@ -5,9 +5,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
-use lbrgrasp_hil::vision::ipc::{monotonic_ns, open_service, Factory};
-use lbrgrasp_hil::vision::{spawn_ipc, SceneClock, VisionConfig, VisionSim};
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
+use lbrgrasp_hil::world::vision::ipc::{monotonic_ns, open_service, Factory};
+use lbrgrasp_hil::world::vision::{spawn_ipc, SceneClock, VisionConfig, VisionSim};
 use lbrgrasp_shared::msg::{
     ObjectPose, ServiceSpec, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };

@@ -1,4 +1,4 @@
-//! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::campaign`]); progress per
+//! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::runs::campaign`]); progress per
 //! trial on stderr; issue 7's JSON on stdout with `--json`, the summary table otherwise. The
 //! JSON and the table are also written to `<dir>/campaign.{json,md}`. Exit 0 when the campaign
 //! ran (whatever its success rate), 2 when it could not.
@@ -6,9 +6,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::campaign::{default_dir, run_campaign, CampaignSpec};
-use crate::cli::run::stop_flag;
-use crate::cli::RigArgs;
+use crate::cli::rig_args::{stop_flag, RigArgs};
+use crate::runs::campaign::{default_dir, run_campaign, CampaignSpec};
 
 /// Arguments of `campaign`.
 #[derive(Debug, clap::Args)]

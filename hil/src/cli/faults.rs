@@ -1,12 +1,12 @@
-//! `lbr-hil faults`: issue 8's fault scenarios on the full rig ([`crate::faults`]). Progress on
+//! `lbr-hil faults`: issue 8's fault scenarios on the full rig ([`crate::runs::fault_campaign`]). Progress on
 //! stderr (stdout with `--json` carries only the JSON), one line per scenario at the end, exit 0
 //! when every scenario run survived, 1 otherwise, 2 when the campaign cannot start.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::RigArgs;
-use crate::faults::{run_campaign, scenarios, to_json, FaultOptions};
+use crate::cli::rig_args::RigArgs;
+use crate::runs::fault_campaign::{run_campaign, scenarios, to_json, FaultOptions};
 
 /// Arguments of `faults`.
 #[derive(Debug, clap::Args)]

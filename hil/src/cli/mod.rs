@@ -4,16 +4,14 @@
 //! `pub fn run(args: Args) -> ExitCode`, add `pub mod <name>;` and a variant to [`Command`], and
 //! one arm to [`run()`].
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::rig::RigPaths;
-
 pub mod campaign;
 pub mod faults;
 pub mod mock_fri;
+pub mod rig_args;
 pub mod run;
 pub mod soak;
 
@@ -39,34 +37,6 @@ pub enum Command {
     Faults(faults::Args),
     /// Grasp after grasp on the rig with random faults for --minutes; counts at the end.
     Soak(soak::Args),
-}
-
-/// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
-/// `faults` and `soak` share.
-#[derive(Debug, Clone, clap::Args)]
-pub struct RigArgs {
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority); below the
-    /// controller's default 80 so the controller preempts the robot, not the other way round.
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
-}
-
-impl RigArgs {
-    /// The binaries and configuration files, checked to exist.
-    pub fn paths(&self) -> Result<RigPaths, String> {
-        RigPaths::locate(self.bin_dir.clone(), self.config_dir.clone())
-    }
-
-    /// The robot thread's SCHED_FIFO priority (`None`: normal priority).
-    pub fn robot_priority(&self) -> Option<i32> {
-        (self.robot_priority > 0).then_some(self.robot_priority)
-    }
 }
 
 /// Run the parsed command line.

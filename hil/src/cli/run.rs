@@ -4,13 +4,11 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
-use crate::campaign::yes;
-use crate::cli::RigArgs;
+use crate::cli::rig_args::{stop_flag, RigArgs};
 use crate::rig::{run_trial, TrialSpec};
-use crate::scene::{MotionKind, ObjectKind};
+use crate::runs::campaign::yes;
+use crate::world::scene::{MotionKind, ObjectKind};
 
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
@@ -40,16 +38,6 @@ pub struct Args {
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
-}
-
-/// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children
-/// and writes what it has).
-pub fn stop_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
-    }
-    flag
 }
 
 /// Run id: `<object>-<motion>-s<seed>-<unix seconds>`.
@@ -123,7 +111,7 @@ pub fn run(a: Args) -> ExitCode {
             if let Some(e) = &r.report_error {
                 eprintln!("lbr-hil run: {e}");
             }
-            let lat = crate::report::Stats::of(r.record.cycle_latency_s.iter().copied());
+            let lat = crate::rig::report::Stats::of(r.record.cycle_latency_s.iter().copied());
             println!(
                 "RESULT grasped={} placed={} time_to_grasp={} replans={} \
                  max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \

@@ -1,5 +1,5 @@
 //! `lbr-hil soak --minutes M [--seed S] [--json] [--bin-dir D] [--config-dir C]`: grasp after
-//! grasp on the full rig with random faults per trial ([`crate::soak`]). Progress per trial on
+//! grasp on the full rig with random faults per trial ([`crate::runs::soak`]). Progress per trial on
 //! stderr; the counts on stdout (JSON with `--json`), also in `<dir>/soak.{json,txt}`. Exit 0
 //! when the soak ran healthy (no safety stop, no FRI session loss, no process crash; grasp
 //! failures are counted, not fatal), 1 when it did not, 2 when it could not run.
@@ -7,10 +7,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::run::stop_flag;
-use crate::cli::RigArgs;
-use crate::scene::MotionKind;
-use crate::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+use crate::cli::rig_args::{stop_flag, RigArgs};
+use crate::runs::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+use crate::world::scene::MotionKind;
 
 /// Arguments of `soak`.
 #[derive(Debug, clap::Args)]
@@ -71,7 +70,7 @@ pub fn run(a: Args) -> ExitCode {
         return usage("--max-trials must be ≥ 1");
     }
     let motions = if a.motions.is_empty() {
-        crate::campaign::MOTION_ORDER.to_vec()
+        crate::runs::campaign::MOTION_ORDER.to_vec()
     } else {
         match a
             .motions

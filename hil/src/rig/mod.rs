@@ -25,6 +25,9 @@
 
 pub mod bus;
 pub mod children;
+pub mod controller_exit;
+pub mod host;
+pub mod report;
 
 use std::collections::HashMap;
 use std::net::UdpSocket;
@@ -40,12 +43,13 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use self::bus::RigBus;
 use self::children::{ChildProc, StopOutcome};
-use crate::gripper::{Gripper, GripperCommand, GripperEventKind};
-use crate::report::{self, ReportFiles, RunEvent, RunRecord, Sample};
+use self::report::{ReportFiles, RunEvent, RunRecord, Sample};
 use crate::robot::recorder::Direction;
 use crate::robot::{Counters, HilConfig, MockRobot, MockRobotHandle, RobotState};
-use crate::scene::{MotionKind, ObjectKind, ObjectMotion, Scene, SceneFileConfig};
-use crate::vision::{spawn_ipc, SceneClock, VisionIpcStats, VisionSim};
+use crate::world::gripper::{Gripper, GripperCommand, GripperEventKind};
+use crate::world::scene::{MotionKind, ObjectKind, ObjectMotion, Scene};
+use crate::world::vision::{spawn_ipc, SceneClock, VisionIpcStats, VisionSim};
+use crate::world::SceneFileConfig;
 
 /// Period of the world loop (gripper, payload, trace): 2 ms, well above the gripper's 100 Hz.
 pub const WORLD_PERIOD: Duration = Duration::from_millis(2);
@@ -622,7 +626,7 @@ pub fn run_trial_with(
     hook: &mut dyn TrialHook,
 ) -> Result<TrialResult, String> {
     let wall = Instant::now();
-    let steal_at_start = crate::soak::host_steal_ms();
+    let steal_at_start = host::host_steal_ms();
     let controller_bin = paths.binary("lbr-controller")?;
     let planner_bin = paths.binary("lbr-planner")?;
     let scene_cfg =
@@ -927,10 +931,10 @@ pub fn run_trial_with(
         wall_s: wall.elapsed().as_secs_f64(),
         max_external_torque_nm: std::fs::read_to_string(controller.stderr_path())
             .ok()
-            .and_then(|t| crate::soak::parse_controller_exit(&t))
+            .and_then(|t| controller_exit::parse_controller_exit(&t))
             .and_then(|c| c.max_external_torque_nm),
         host_steal_ms: steal_at_start
-            .zip(crate::soak::host_steal_ms())
+            .zip(host::host_steal_ms())
             .map(|(a, b)| b.saturating_sub(a)),
         torque: trial.torque.figures,
     })

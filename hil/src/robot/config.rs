@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::fault::FaultConfig;
+use crate::robot::link_faults::FaultConfig;
 
 /// What the client commands in the overlay (the robot application's `ClientCommandMode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]

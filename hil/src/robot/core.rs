@@ -30,7 +30,7 @@ use super::config::{MockFriConfig, Mode};
 use super::quality::{
     is_sufficient, QualityEstimator, QualityReport, RunFollowUp, WindowBreakdown,
 };
-use crate::sim::{DriveInput, Friction, Sim, Torques};
+use crate::robot::dynamics::{DriveInput, Friction, Sim, Torques};
 
 /// Why a decoded command was rejected by the robot. `code()` is recorded as 1000 + code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,7 +130,7 @@ pub enum Request {
     /// zero ends the contact. It shows in `externalTorque` as on the robot.
     SetContactForce([f64; 3]),
     /// Replace the fault settings.
-    SetFaults(crate::fault::FaultConfig),
+    SetFaults(crate::robot::link_faults::FaultConfig),
     /// Release a safety stop: the arm holds where it stopped.
     ClearSafetyStop,
     /// IDLE: stop sending.

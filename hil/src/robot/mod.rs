@@ -4,7 +4,7 @@
 //! message to `client` every send period (absolute deadlines, [`timing`]) and receives the
 //! client's commands in between. The robot logic is [`core::RobotCore`] (session state machine,
 //! validation, dynamics, docs/fri-protocol.md §4, §5, §8); link faults come from
-//! [`crate::fault`]; everything sent and received is in the [`recorder`]. The
+//! [`crate::robot::link_faults`]; everything sent and received is in the [`recorder`]. The
 //! [`MockRobotHandle`] reads state, requests overlay start/stop, sets a payload, changes faults,
 //! and stops the robot when dropped.
 //!
@@ -14,6 +14,8 @@
 
 pub mod config;
 pub mod core;
+pub mod dynamics;
+pub mod link_faults;
 pub mod quality;
 pub mod recorder;
 pub mod timing;
@@ -31,7 +33,7 @@ pub use self::config::{HilConfig, MockFriConfig, Mode};
 pub use self::core::{AbortReason, Counters, Invalid, Request, RobotCore, RobotState};
 use self::recorder::{Direction, Event, Recorder};
 use self::timing::PeriodStats;
-use crate::fault::{FaultCounters, FaultInjector};
+use crate::robot::link_faults::{FaultCounters, FaultInjector};
 
 /// Errors of starting the mock robot.
 #[derive(Debug, thiserror::Error)]
@@ -191,7 +193,7 @@ impl MockRobotHandle {
     }
 
     /// Replace the link faults.
-    pub fn set_faults(&self, f: crate::fault::FaultConfig) {
+    pub fn set_faults(&self, f: crate::robot::link_faults::FaultConfig) {
         self.request(Request::SetFaults(f));
     }
 

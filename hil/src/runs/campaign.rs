@@ -1,6 +1,6 @@
 //! Trial campaigns (issue 7 "lbr-hil campaign"): N rig trials over the seed's ten objects and
 //! the five motions, like the seed's 10 objects × 5 trials, summarised as issue 7's JSON
-//! ([`crate::report::CampaignSummary`]).
+//! ([`crate::rig::report::CampaignSummary`]).
 //!
 //! Trial `i = 10 a + b` uses object `b` and motion `(a + b) mod 5` of [`MOTION_ORDER`], so 50
 //! trials cover every object × motion pair exactly once, and any 10 consecutive trials cover all
@@ -10,9 +10,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use crate::report::{self, CampaignSummary, TrialSummary};
+use crate::rig::report::{self, CampaignSummary, TrialSummary};
 use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
-use crate::scene::{MotionKind, ObjectKind};
+use crate::world::scene::{MotionKind, ObjectKind};
 
 /// Motion order of the campaign: moving motions first, so short campaigns move.
 pub const MOTION_ORDER: [MotionKind; 5] = [

@@ -33,9 +33,9 @@ use lbrgrasp_shared::msg;
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::scene::{
-    check_non_negative, check_positive, invalid, symmetric_yaw_error, wrap_pi, yaw_of, ConfigError,
-    ObjectState, ObjectVelocity, PlaceCheck, Scene,
+use crate::world::config_check::{check_non_negative, check_positive, invalid, ConfigError};
+use crate::world::scene::{
+    symmetric_yaw_error, wrap_pi, yaw_of, ObjectState, ObjectVelocity, PlaceCheck, Scene,
 };
 
 /// Standard gravity in m/s².

@@ -23,8 +23,9 @@
 //!
 //! # Example
 //! ```
-//! use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
-//! use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneFileConfig};
+//! use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
+//! use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene};
+//! use lbrgrasp_hil::world::SceneFileConfig;
 //!
 //! let cfg = SceneFileConfig::default();
 //! let mut scene = Scene::single(&cfg.scene, ObjectKind::Hammer, MotionKind::Static, None, 7);
@@ -52,7 +53,6 @@
 //!   the forward difference of the sampled path for the random walk).
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
-use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -60,120 +60,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::gripper::GripperConfig;
-use crate::vision::VisionConfig;
-
-/// Errors from loading or validating `config/scene.toml`.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
-    Io {
-        /// The path that was read.
-        path: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// The TOML did not parse or did not match the schema (unknown keys are rejected here; the
-    /// message names the key).
-    #[error("scene config: {0}")]
-    Parse(#[from] toml::de::Error),
-    /// A value parsed but is out of its physical range.
-    #[error("scene config: `{key}` {reason}")]
-    Invalid {
-        /// Dotted key, e.g. `gripper.close_time_s`.
-        key: String,
-        /// What is wrong with it.
-        reason: String,
-    },
-}
-
-pub(crate) fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid {
-        key: key.to_string(),
-        reason: reason.into(),
-    }
-}
-
-/// Checks that a value is finite and strictly positive.
-pub(crate) fn check_positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be finite and > 0, got {v}")))
-    }
-}
-
-/// Checks that a value is finite and `≥ 0`.
-pub(crate) fn check_non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be finite and >= 0, got {v}")))
-    }
-}
-
-/// Checks that a probability lies in `[0, 1]`.
-pub(crate) fn check_probability(key: &str, v: f64) -> Result<(), ConfigError> {
-    if (0.0..=1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(invalid(
-            key,
-            format!("must be a probability in [0, 1], got {v}"),
-        ))
-    }
-}
-
-/// Checks that `[lo, hi]` is a finite, non-empty interval.
-pub(crate) fn check_range(key: &str, r: [f64; 2]) -> Result<(), ConfigError> {
-    let [lo, hi] = r;
-    if lo.is_finite() && hi.is_finite() && lo <= hi {
-        Ok(())
-    } else {
-        Err(invalid(
-            key,
-            format!("must be [min, max] with min <= max, got {r:?}"),
-        ))
-    }
-}
-
-/// The whole `config/scene.toml`: world, gripper and vision stand-in.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SceneFileConfig {
-    /// Table, workspace, place box and object motions.
-    pub scene: SceneConfig,
-    /// Gripper timing and grasp tolerances.
-    pub gripper: GripperConfig,
-    /// Vision stand-in timing and error model.
-    pub vision: VisionConfig,
-}
-
-impl SceneFileConfig {
-    /// Parses and validates a TOML document.
-    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Reads, parses and validates a TOML file.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml_str(&text)
-    }
-
-    /// Checks every field's physical range; the error names the offending key.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        self.scene.validate()?;
-        self.gripper.validate()?;
-        self.vision.validate()
-    }
-}
+use crate::world::config_check::{
+    check_non_negative, check_positive, check_range, invalid, ConfigError,
+};
 
 /// The table the objects rest on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -121,7 +121,7 @@ pub struct RunRecord {
     pub name: String,
     /// Object phrase.
     pub object: String,
-    /// Motion name ([`crate::scene::MotionKind::name`]).
+    /// Motion name ([`crate::world::scene::MotionKind::name`]).
     pub motion: String,
     /// Seed of the run.
     pub seed: u64,
@@ -148,8 +148,8 @@ pub struct TopViewOutline {
     pub workspace_m: [f64; 4],
 }
 
-impl From<&crate::scene::SceneConfig> for TopViewOutline {
-    fn from(c: &crate::scene::SceneConfig) -> Self {
+impl From<&crate::world::scene::SceneConfig> for TopViewOutline {
+    fn from(c: &crate::world::scene::SceneConfig) -> Self {
         let [px, py, _] = c.place.center_m;
         let [hx, hy] = c.place.half_extent_m;
         Self {

@@ -19,8 +19,8 @@ use lbrgrasp_shared::msg::{
     ObjectPose, Phrase, ServiceSpec, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
 
-use super::{PoseObservation, QueryOutcome, VisionSim};
-use crate::scene::Scene;
+use crate::world::scene::Scene;
+use crate::world::vision::sim::{PoseObservation, QueryOutcome, VisionSim};
 
 /// Reads CLOCK_MONOTONIC in ns.
 pub fn monotonic_ns() -> u64 {

@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use serde_json::{json, Map, Value};
 
-use super::{FaultOptions, ScenarioResult};
 use crate::rig::children::ChildProc;
+use crate::runs::fault_campaign::harness::{not_run, FaultOptions, ScenarioResult};
 
 /// Longest wait for a refusal.
 const REFUSAL_TIMEOUT: Duration = Duration::from_secs(10);
@@ -229,7 +229,7 @@ pub fn run(opts: &FaultOptions, progress: &mut dyn FnMut(&str)) -> ScenarioResul
     let dir = opts.out_dir.join("config-errors");
     let _ = std::fs::remove_dir_all(&dir);
     if let Err(e) = std::fs::create_dir_all(&dir) {
-        return super::not_run("config-errors", format!("{}: {e}", dir.display()));
+        return not_run("config-errors", format!("{}: {e}", dir.display()));
     }
     let mut problems = Vec::new();
     let mut per_case = Map::new();

@@ -1,0 +1,45 @@
+//! What the rig subcommands share: the rig's arguments and the stop flag that Ctrl-C sets.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use crate::rig::RigPaths;
+
+/// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
+/// `faults` and `soak` share.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RigArgs {
+    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority); below the
+    /// controller's default 80 so the controller preempts the robot, not the other way round.
+    #[arg(long, default_value_t = 70)]
+    pub robot_priority: i32,
+    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Folder of the configuration files (default: ./config).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+impl RigArgs {
+    /// The binaries and configuration files, checked to exist.
+    pub fn paths(&self) -> Result<RigPaths, String> {
+        RigPaths::locate(self.bin_dir.clone(), self.config_dir.clone())
+    }
+
+    /// The robot thread's SCHED_FIFO priority (`None`: normal priority).
+    pub fn robot_priority(&self) -> Option<i32> {
+        (self.robot_priority > 0).then_some(self.robot_priority)
+    }
+}
+
+/// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children
+/// and writes what it has).
+pub fn stop_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
+    }
+    flag
+}

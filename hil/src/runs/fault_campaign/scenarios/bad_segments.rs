@@ -1,0 +1,227 @@
+//! Bad segments on the controller's segment service.
+
+use std::collections::BTreeMap;
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use lbrgrasp_shared::msg::{SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
+use lbrgrasp_shared::traj::Segment;
+use serde_json::json;
+
+use crate::runs::fault_campaign::harness::{
+    run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
+};
+use crate::world::vision::ipc::{open_service, Factory, Svc};
+
+struct SegmentPort {
+    _node: Node<Svc>,
+    _svc: Factory<SegmentMsg>,
+    publisher: Publisher<Svc, SegmentMsg, ()>,
+}
+
+fn segment_port(prefix: &str) -> Result<SegmentPort, String> {
+    let node = NodeBuilder::new()
+        .create::<Svc>()
+        .map_err(|e| format!("node: {e:?}"))?;
+    // Created here, before the controller and planner open it, with room for one more
+    // publisher (the planner's stays the first; the injector is the second).
+    let spec = ServiceSpec {
+        max_publishers: SERVICE_SEGMENT.max_publishers + 1,
+        ..SERVICE_SEGMENT
+    };
+    let (_, svc) = open_service::<SegmentMsg>(&node, prefix, &spec).map_err(|e| e.to_string())?;
+    let publisher = svc
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("segment publisher: {e:?}"))?;
+    Ok(SegmentPort {
+        _node: node,
+        _svc: svc,
+        publisher,
+    })
+}
+
+/// The bad segments: (name, expected reason code).
+const BAD_SEGMENTS: [(&str, u32); 5] = [
+    ("nan", 4),
+    ("outside_limits", 5),
+    ("discontinuous", 12),
+    ("past", 11),
+    ("out_of_order", 10),
+];
+
+fn bad_segment(kind: &str, t_ns: u64, q_d: [f64; 7], k: u64) -> Segment {
+    let future = t_ns + 50_000_000;
+    let fresh = u64::MAX / 2 + k;
+    match kind {
+        "nan" => {
+            let mut s = Segment::hold(fresh, future, q_d);
+            s.samples[0].q[0] = f64::NAN;
+            s
+        }
+        "outside_limits" => {
+            let mut q = q_d;
+            q[0] = 3.5;
+            Segment::hold(fresh, future, q)
+        }
+        "discontinuous" => {
+            let mut q = q_d;
+            q[0] += 0.2;
+            Segment::hold(fresh, future, q)
+        }
+        "past" => Segment::hold(fresh, t_ns.saturating_sub(500_000_000), q_d),
+        _ => Segment::hold(1, future, q_d),
+    }
+}
+
+/// A bad segment waiting for its rejection.
+#[derive(Clone, Copy)]
+struct Injected {
+    /// Index into [`BAD_SEGMENTS`].
+    kind: usize,
+    /// The controller's rejection count when it was sent.
+    rejections_before: u64,
+    /// Scene time in s when it was sent.
+    t_s: f64,
+    /// Its segment id.
+    id: u64,
+    /// Sent a second time (the first was never seen).
+    resent: bool,
+    /// The controller showed it as pending or active.
+    accepted: bool,
+}
+
+pub(super) fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
+    let port: std::rc::Rc<std::cell::RefCell<Option<SegmentPort>>> = Default::default();
+    let port_b = std::rc::Rc::clone(&port);
+    let mut k = 0u64;
+    let mut next = 0.0;
+    let mut pending: Option<Injected> = None;
+    let mut resent = 0u32;
+    let mut results: BTreeMap<String, String> = BTreeMap::new();
+    let mut ok = 0;
+    let mut last_rej = (0u64, 0u32);
+    let mut flags_seen = 0u32;
+    let mut rej_start = None;
+    let mut hook = Hook::new(120.0, move |b: &mut Base, ctx| {
+        for s in ctx.states {
+            last_rej = (s.rejections, s.last_rejection);
+            if b.injected {
+                flags_seen |= s.supervisor_flags;
+            }
+            if let Some(inj) = pending.as_mut() {
+                inj.accepted |= s.pending_segment_id == inj.id || s.active_segment_id == inj.id;
+            }
+        }
+        if let Some(inj) = pending {
+            let (name, code) = BAD_SEGMENTS[inj.kind];
+            if last_rej.0 > inj.rejections_before {
+                let got = last_rej.1;
+                results.insert(format!("{name}#{k}"), format!("rejected code {got}"));
+                if got == code {
+                    ok += 1;
+                } else {
+                    b.problem(format!("{name}: reason code {got}, expected {code}"));
+                }
+                pending = None;
+            } else if ctx.t_s > inj.t_s + 0.2 {
+                if inj.accepted {
+                    results.insert(format!("{name}#{k}"), "accepted".into());
+                    b.problem(format!("{name}: accepted by the controller"));
+                    pending = None;
+                } else if !inj.resent {
+                    // Never seen: the controller's bridge keeps the latest segment of each 1 ms
+                    // poll, and a planner segment published in the same millisecond replaced
+                    // this one before the RT cycle took it. Sent once more.
+                    let (_, st) = b.state?;
+                    let seg = bad_segment(name, st.t_ns, st.q_d, k);
+                    let mut guard = port.borrow_mut();
+                    let sent = guard.as_mut().is_some_and(|p| {
+                        p.publisher.send_copy(SegmentMsg { segment: seg }).is_ok()
+                    });
+                    if sent {
+                        resent += 1;
+                        say(
+                            ctx,
+                            &format!("bad segment {k} ({name}) not seen, sent again"),
+                        );
+                        pending = Some(Injected {
+                            rejections_before: last_rej.0,
+                            t_s: ctx.t_s,
+                            resent: true,
+                            ..inj
+                        });
+                    } else {
+                        return Some("bad segment could not be sent again".into());
+                    }
+                } else {
+                    results.insert(format!("{name}#{k}"), "no rejection seen".into());
+                    b.problem(format!("{name}: not rejected within 0.2 s (sent twice)"));
+                    pending = None;
+                }
+            }
+            return None;
+        }
+        if !b.mid_approach(0.2) || k >= 10 || ctx.t_s < next {
+            if k >= 10 && !b.notes.iter().any(|n| n.starts_with("10 bad")) {
+                let total = last_rej.0 - rej_start.unwrap_or(0);
+                b.fig("rejections_during_injection", total);
+                b.fig("bad_segments_rejected_with_code", ok);
+                b.fig(
+                    "supervisor_flags_during_injection",
+                    format!("{flags_seen:#x}"),
+                );
+                b.fig("per_segment", json!(results));
+                b.fig("resent_not_seen", resent);
+                if flags_seen & (1 << 31) != 0 {
+                    b.problem(format!(
+                        "controller faulted during injection ({flags_seen:#x})"
+                    ));
+                }
+                b.notes.push(format!(
+                    "10 bad segments, {ok} rejected with the expected code; {} rejection(s) in all",
+                    total
+                ));
+                b.concluded = true;
+            }
+            return None;
+        }
+        let (_, st) = b.state?;
+        let i = (k % BAD_SEGMENTS.len() as u64) as usize;
+        k += 1;
+        let seg = bad_segment(BAD_SEGMENTS[i].0, st.t_ns, st.q_d, k);
+        let mut guard = port.borrow_mut();
+        let Some(port) = guard.as_mut() else {
+            return Some("no segment port".into());
+        };
+        if std::env::var_os("LBRHIL_FAULTS_DRY").is_some() {
+            b.injected = true;
+            next = ctx.t_s + 0.25;
+            return None;
+        }
+        if port
+            .publisher
+            .send_copy(SegmentMsg { segment: seg })
+            .is_ok()
+        {
+            say(ctx, &format!("bad segment {} ({})", k, BAD_SEGMENTS[i].0));
+            rej_start.get_or_insert(last_rej.0);
+            b.injected = true;
+            pending = Some(Injected {
+                kind: i,
+                rejections_before: last_rej.0,
+                t_s: ctx.t_s,
+                id: seg.id,
+                resent: false,
+                accepted: false,
+            });
+        }
+        next = ctx.t_s + 0.25;
+        None
+    })
+    .with_before(move |prefix| {
+        *port_b.borrow_mut() = Some(segment_port(prefix)?);
+        Ok(())
+    });
+    run_hooked(o, "bad-segments", 150.0, Expect::default(), &mut hook, p)
+}

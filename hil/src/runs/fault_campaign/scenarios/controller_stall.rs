@@ -1,0 +1,104 @@
+//! The controller silent for 100 ms mid-approach.
+
+use lbrgrasp_shared::fri::SessionState;
+
+use crate::runs::fault_campaign::harness::{
+    round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
+};
+
+pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
+    let mut phase = 0;
+    let (mut t_stop, mut t_cont, mut t_left, mut t_back) = (0.0, 0.0, None, 0.0);
+    let mut entries = 0;
+    let mut overlay_asked = false;
+    let mut hook = Hook::new(120.0, move |b: &mut Base, ctx| {
+        let s = ctx.robot_state;
+        match phase {
+            0 if b.mid_approach(0.3) => {
+                entries = s.counters.commanding_entries;
+                if ctx.controller.signal(libc::SIGSTOP) {
+                    b.injected = true;
+                    t_stop = ctx.t_s;
+                    say(ctx, "controller SIGSTOP");
+                    phase = 1;
+                }
+            }
+            1 => {
+                if s.session != SessionState::CommandingActive && t_left.is_none() {
+                    t_left = Some(ctx.t_s - t_stop);
+                }
+                if ctx.t_s >= t_stop + 0.1 {
+                    ctx.controller.signal(libc::SIGCONT);
+                    t_cont = ctx.t_s;
+                    say(ctx, "controller SIGCONT");
+                    phase = 2;
+                }
+            }
+            2 => {
+                if s.session != SessionState::CommandingActive && t_left.is_none() {
+                    t_left = Some(ctx.t_s - t_stop);
+                }
+                if t_left.is_some() && s.session == SessionState::MonitoringReady && !overlay_asked
+                {
+                    // The robot application starts a new overlay motion (as on the real
+                    // robot, commanding never resumes by itself).
+                    ctx.robot.start_overlay();
+                    overlay_asked = true;
+                    say(ctx, "overlay restarted");
+                }
+                if s.session == SessionState::CommandingActive
+                    && s.counters.commanding_entries > entries
+                {
+                    t_back = ctx.t_s;
+                    b.fig("silence_to_commanding_end_s", t_left.map(|v| round(v, 3)));
+                    b.fig("cont_to_commanding_active_s", round(t_back - t_cont, 3));
+                    b.fig("abort_reason", format!("{:?}", s.last_abort));
+                    b.notes.push(format!(
+                        "robot ended commanding {:.3} s into the 0.1 s silence ({:?}); \
+                         COMMANDING_ACTIVE again {:.2} s after SIGCONT",
+                        t_left.unwrap_or(f64::NAN),
+                        s.last_abort,
+                        t_back - t_cont
+                    ));
+                    phase = 3;
+                } else if ctx.t_s > t_cont + 15.0 {
+                    if t_left.is_none() {
+                        b.problem("the robot never ended commanding during the silence");
+                    }
+                    b.problem("no COMMANDING_ACTIVE within 15 s after SIGCONT");
+                    return Some("no re-entry".into());
+                }
+            }
+            3 if ctx.t_s > t_back + 3.0 && b.rested(0.5) => {
+                b.fig(
+                    "planner_state_after_reentry",
+                    format!("{:?}", b.task_state()),
+                );
+                b.concluded = true;
+                return Some(format!(
+                    "resynchronised; ended at rest {:.1} s after re-entry in {:?}",
+                    ctx.t_s - t_back,
+                    b.task_state()
+                ));
+            }
+            3 if ctx.t_s > t_back + 30.0 => {
+                b.problem("arm not at rest 30 s after re-entry");
+                return Some("no rest after re-entry".into());
+            }
+            _ => {}
+        }
+        None
+    })
+    .with_setup(|s| s.tolerate_session_loss = true);
+    run_hooked(
+        o,
+        "controller-stall",
+        150.0,
+        Expect {
+            session_loss: true,
+            ..Expect::default()
+        },
+        &mut hook,
+        p,
+    )
+}
