@@ -79,6 +79,23 @@ fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> Pla
     cfg
 }
 
+/// One offline trial in progress: the planner core and the world it acts on.
+struct Sim {
+    core: Core<MpcOptimizer, AnalyticIk>,
+    fk: AnalyticIk,
+    scene: Scene,
+    vision: VisionSim,
+    gripper: Gripper,
+    active: Option<Segment>,
+    pending: Option<Segment>,
+    out: Outbox,
+    last_state: String,
+    gripper_cmd_seq: u64,
+    gripper_state_seq: u64,
+    misses: u32,
+    stats: Vec<Stat>,
+}
+
 fn trial(
     planner_toml: &Path,
     scene_cfg: &SceneFileConfig,
@@ -87,85 +104,114 @@ fn trial(
     seed: u64,
     tune: &Tune,
 ) -> Outcome {
-    let (verbose, trace, feedback) = (tune.verbose, tune.trace, tune.feedback);
-    let cfg = planner_config(planner_toml, scene_cfg, kind);
-    let mut params = cfg.mpc_params();
-    // Simulated time has no solve budget: Clarabel's wall-clock limit would make a loaded host
-    // change the result (MaxTime). With it lifted, a trial depends on its seed alone.
-    params.solver.time_limit_s = 10.0;
-    if let Some(v) = tune.sigma {
-        params.sigma = v;
-    }
-    if let Some(v) = tune.d_min {
-        params.d_min = v;
-    }
-    if let Some(v) = tune.gamma {
-        params.gamma = v;
-    }
-    let mut fk = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
-    let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
-    let opt = MpcOptimizer::new(params).expect("optimiser");
-    let mut core = Core::new(cfg, opt, kin).expect("core");
-    // A solve takes no simulated time: the run depends on its seed alone.
-    core.set_simulated_time();
-    let mut scene = Scene::single(&scene_cfg.scene, kind, motion, None, seed);
-    let mut vision = VisionSim::new(scene_cfg.vision, seed);
-    let mut gripper = Gripper::new(scene_cfg.gripper);
-
-    let mut active: Option<Segment> = None;
-    let mut pending: Option<Segment> = None;
-    let mut out = Outbox::default();
-    let text = format!("Please grasp the {}", kind.phrase());
-    core.on_command(
-        &PlannerCommand::new(1, &text).expect("command"),
-        MonoNs(1),
-        &mut out,
-    );
-    let mut last_state = String::new();
-    let (mut gripper_cmd_seq, mut gripper_state_seq) = (0, 0);
-    let mut misses = 0;
-    let mut stats: Vec<Stat> = Vec::new();
-    let summary = |stats: &mut Vec<Stat>| {
-        if stats.is_empty() {
-            return;
-        }
-        let n = stats.len();
-        let ok = stats.iter().filter(|s| s.ok).count();
-        let pct = |f: &dyn Fn(&Stat) -> f64| {
-            let mut v: Vec<f64> = stats.iter().map(f).collect();
-            v.sort_by(f64::total_cmp);
-            (v[n / 10], v[n / 2])
-        };
-        let e = pct(&|s| s.e * 1e3);
-        let h = pct(&|s| s.h * 1e3);
-        let dz = pct(&|s| s.dz * 1e3);
-        let v = pct(&|s| s.v);
-        let fe = pct(&|s| s.fe * 1e3);
-        let fv = pct(&|s| s.fv);
-        let ae = pct(&|s| s.ae * 1e3);
-        let te = pct(&|s| s.te * 1e3);
-        let accel = pct(&|s| s.accel);
-        println!(
-            "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s²; graspable {:.1} %",
-            n as f64 * DT_S,
-            e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, accel.0, accel.1,
-            100.0 * ok as f64 / n as f64
-        );
-        stats.clear();
-    };
+    let mut sim = Sim::new(planner_toml, scene_cfg, kind, motion, seed, tune);
     let mut t = 0.0;
     while t < 90.0 {
         t += DT_S;
-        let host_ns = (t * 1e9) as u64;
-        let robot_ns = host_ns + ROBOT_OFFSET_NS;
-        if let Some(p) = pending.filter(|p| p.t0_ns <= robot_ns) {
-            active = Some(p);
-            pending = None;
+        if let Some(o) = sim.step(t, tune) {
+            return o;
         }
-        let r = active.map(|s| s.eval(robot_ns));
+    }
+    summary(&mut sim.stats);
+    Outcome {
+        grasped: false,
+        t_s: t,
+        why: format!("timeout in {}", sim.last_state),
+    }
+}
+
+impl Sim {
+    /// The planner core on the shipped configuration (with the tuning applied) in simulated
+    /// time, the scene, the vision stand-in and the gripper; the grasp command sent.
+    fn new(
+        planner_toml: &Path,
+        scene_cfg: &SceneFileConfig,
+        kind: ObjectKind,
+        motion: MotionKind,
+        seed: u64,
+        tune: &Tune,
+    ) -> Self {
+        let cfg = planner_config(planner_toml, scene_cfg, kind);
+        let mut params = cfg.mpc_params();
+        // Simulated time has no solve budget: Clarabel's wall-clock limit would make a loaded
+        // host change the result (MaxTime). With it lifted, a trial depends on its seed alone.
+        params.solver.time_limit_s = 10.0;
+        if let Some(v) = tune.sigma {
+            params.sigma = v;
+        }
+        if let Some(v) = tune.d_min {
+            params.d_min = v;
+        }
+        if let Some(v) = tune.gamma {
+            params.gamma = v;
+        }
+        let fk = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
+        let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
+        let opt = MpcOptimizer::new(params).expect("optimiser");
+        let mut core = Core::new(cfg, opt, kin).expect("core");
+        // A solve takes no simulated time: the run depends on its seed alone.
+        core.set_simulated_time();
+        let scene = Scene::single(&scene_cfg.scene, kind, motion, None, seed);
+        let vision = VisionSim::new(scene_cfg.vision, seed);
+        let gripper = Gripper::new(scene_cfg.gripper);
+        let mut out = Outbox::default();
+        let text = format!("Please grasp the {}", kind.phrase());
+        core.on_command(
+            &PlannerCommand::new(1, &text).expect("command"),
+            MonoNs(1),
+            &mut out,
+        );
+        Self {
+            core,
+            fk,
+            scene,
+            vision,
+            gripper,
+            active: None,
+            pending: None,
+            out,
+            last_state: String::new(),
+            gripper_cmd_seq: 0,
+            gripper_state_seq: 0,
+            misses: 0,
+            stats: Vec::new(),
+        }
+    }
+
+    /// One step of `DT_S` at scene time `t`; `Some` ends the trial.
+    fn step(&mut self, t: f64, tune: &Tune) -> Option<Outcome> {
+        let host_ns = (t * 1e9) as u64;
+        let (q, qd) = self.track(host_ns);
+        self.feed_vision(t, tune);
+        if tune.feedback {
+            self.feed_gripper_state();
+        }
+        self.core.tick(MonoNs(host_ns), &mut self.out);
+        if let Some(o) = self.route_outbox(t) {
+            return Some(o);
+        }
+        let tcp = self.fk.fk(&nalgebra::SVector::from(q));
+        if tune.verbose && self.last_state == "Approach" {
+            self.measure(t, host_ns, &tcp, q, qd, tune.trace);
+        }
+        if let Some(o) = self.gripper_step(t, &tcp, tune) {
+            return Some(o);
+        }
+        self.follow_task(t, tune.verbose)
+    }
+
+    /// The controller that tracks every segment exactly: the active segment at robot time,
+    /// reported to the core as `controller/state`. Returns the measured q and q̇.
+    fn track(&mut self, host_ns: u64) -> ([f64; 7], [f64; 7]) {
+        let robot_ns = host_ns + ROBOT_OFFSET_NS;
+        if let Some(p) = self.pending.filter(|p| p.t0_ns <= robot_ns) {
+            self.active = Some(p);
+            self.pending = None;
+        }
+        let r = self.active.map(|s| s.eval(robot_ns));
         let q = r.map_or(Q0, |r| r.q);
         let qd = r.map_or([0.0; 7], |r| r.qd);
-        core.on_controller_state(
+        self.core.on_controller_state(
             &ControllerState {
                 t_ns: robot_ns,
                 monotonic_ns: host_ns,
@@ -173,19 +219,24 @@ fn trial(
                 qd,
                 q_d: q,
                 qd_d: qd,
-                active_segment_id: active.map_or(0, |s| s.id),
-                pending_segment_id: pending.map_or(0, |s| s.id),
+                active_segment_id: self.active.map_or(0, |s| s.id),
+                pending_segment_id: self.pending.map_or(0, |s| s.id),
                 ..ControllerState::default()
             },
             MonoNs(host_ns),
         );
-        while let Some(mut o) = vision.poll(t, &scene) {
+        (q, qd)
+    }
+
+    /// The vision stand-in's observations due by `t`, to the core.
+    fn feed_vision(&mut self, t: f64, tune: &Tune) {
+        while let Some(mut o) = self.vision.poll(t, &self.scene) {
             if tune.perfect_vision {
                 o.position_m = o.truth.translation.vector;
                 o.orientation = o.truth.rotation;
             }
             let qo = o.orientation.quaternion();
-            core.on_pose(&ObjectPose {
+            self.core.on_pose(&ObjectPose {
                 query_id: o.query_id,
                 capture_ns: (o.capture_time_s * 1e9) as u64,
                 position: [o.position_m.x, o.position_m.y, o.position_m.z],
@@ -194,189 +245,263 @@ fn trial(
                 label: Phrase::new_truncated(&o.label),
             });
         }
-        if feedback {
-            gripper_state_seq += 1;
-            core.on_gripper_state(&msg::GripperState {
-                seq: gripper_state_seq,
-                command_seq: gripper_cmd_seq,
-                status: gripper.status(),
-                reserved: 0,
-                width_m: gripper.width_m(),
-            });
-        }
-        core.tick(MonoNs(host_ns), &mut out);
-        if let Some(qy) = out.query.take() {
+    }
+
+    /// The gripper's state, to the core.
+    fn feed_gripper_state(&mut self) {
+        self.gripper_state_seq += 1;
+        self.core.on_gripper_state(&msg::GripperState {
+            seq: self.gripper_state_seq,
+            command_seq: self.gripper_cmd_seq,
+            status: self.gripper.status(),
+            reserved: 0,
+            width_m: self.gripper.width_m(),
+        });
+    }
+
+    /// What the core sent: a vision query, a segment, a gripper command.
+    fn route_outbox(&mut self, t: f64) -> Option<Outcome> {
+        if let Some(qy) = self.out.query.take() {
             let phrase = qy.phrase.as_str().unwrap_or("").to_string();
             if qy.action != msg::VisionQuery::ACTION_TRACK {
-                vision.cancel();
-            } else if let QueryOutcome::NotDetected = vision.query(t, &phrase, qy.query_id, &scene)
+                self.vision.cancel();
+            } else if let QueryOutcome::NotDetected =
+                self.vision.query(t, &phrase, qy.query_id, &self.scene)
             {
-                return Outcome {
+                return Some(Outcome {
                     grasped: false,
                     t_s: t,
                     why: "not detected".into(),
-                };
+                });
             }
         }
-        if let Some(s) = out.segment.take() {
-            pending = Some(s);
+        if let Some(s) = self.out.segment.take() {
+            self.pending = Some(s);
         }
-        if let Some(g) = out.gripper.take() {
-            gripper_cmd_seq = g.seq;
-            gripper.command(if g.action == msg::GripperCommand::CLOSE {
-                GripperCommand::Close { force_n: g.force_n }
-            } else {
-                GripperCommand::Open
+        if let Some(g) = self.out.gripper.take() {
+            self.gripper_cmd_seq = g.seq;
+            self.gripper
+                .command(if g.action == msg::GripperCommand::CLOSE {
+                    GripperCommand::Close { force_n: g.force_n }
+                } else {
+                    GripperCommand::Open
+                });
+        }
+        self.out.status.clear();
+        None
+    }
+
+    /// The approach figures of this step (verbose runs): grasp errors, filter and aim errors.
+    fn measure(
+        &mut self,
+        t: f64,
+        host_ns: u64,
+        tcp: &nalgebra::Isometry3<f64>,
+        q: [f64; 7],
+        qd: [f64; 7],
+        trace: bool,
+    ) {
+        let Some(c) = self.gripper.check_grasp(&self.scene, 0, t, tcp) else {
+            return;
+        };
+        let (core, fk, scene, gripper) = (&self.core, &mut self.fk, &self.scene, &self.gripper);
+        let g = gripper.config();
+        let spec = &scene.objects[0].spec.grasp;
+        let [ex, ey, ez] = c.offset_in_grasp_m;
+        let ok = ex.abs() <= c.across_allowance_m
+            && ey.abs() <= 0.5 * (gripper.width_m() - spec.width_m) - g.closing_margin_m
+            && ez.abs() <= g.height_tolerance_m
+            && c.yaw_error_rad.abs() <= g.yaw_tolerance_rad
+            && c.relative_speed_mps <= g.relative_speed_tolerance_mps;
+        let truth = scene.objects[0].motion.pose_at(t).translation.vector;
+        let v_true = scene.objects[0].motion.velocity_at(t).linear_mps;
+        let (fe, fv) = core
+            .filter()
+            .estimate_at(MonoNs(host_ns))
+            .map_or((0.0, 0.0), |e| {
+                (
+                    (e.position - truth).xy().norm(),
+                    (e.velocity - v_true).xy().norm(),
+                )
             });
+        let aim_q = aim_now(core, t);
+        let grasp_z = scene.objects[0].spec.grasp.offset_m[2];
+        let (ae, te) = aim_q.map_or((0.0, 0.0), |aq| {
+            let a = fk.fk(&aq).translation.vector;
+            let truth_g = truth + nalgebra::Vector3::new(0.0, 0.0, grasp_z);
+            (
+                (a - truth_g).xy().norm(),
+                (tcp.translation.vector - a).xy().norm(),
+            )
+        });
+        if trace && ((t / DT_S).round() as u64).is_multiple_of(50) {
+            print_trace(core, fk, t, host_ns, [truth, v_true], aim_q, tcp, q, qd);
         }
-        out.status.clear();
-        let tcp = fk.fk(&nalgebra::SVector::from(q));
-        if verbose && last_state == "Approach" {
-            if let Some(c) = gripper.check_grasp(&scene, 0, t, &tcp) {
-                let g = gripper.config();
-                let spec = &scene.objects[0].spec.grasp;
-                let [ex, ey, ez] = c.offset_in_grasp_m;
-                let ok = ex.abs() <= c.across_allowance_m
-                    && ey.abs() <= 0.5 * (gripper.width_m() - spec.width_m) - g.closing_margin_m
-                    && ez.abs() <= g.height_tolerance_m
-                    && c.yaw_error_rad.abs() <= g.yaw_tolerance_rad
-                    && c.relative_speed_mps <= g.relative_speed_tolerance_mps;
-                let truth = scene.objects[0].motion.pose_at(t).translation.vector;
-                let v_true = scene.objects[0].motion.velocity_at(t).linear_mps;
-                let (fe, fv) = core
-                    .filter()
-                    .estimate_at(MonoNs(host_ns))
-                    .map_or((0.0, 0.0), |e| {
-                        (
-                            (e.position - truth).xy().norm(),
-                            (e.velocity - v_true).xy().norm(),
-                        )
-                    });
-                // The goal the MPC chases now: the motion table interpolated at now.
-                let aim_q = core.task().goal().map(|g| match g.motion {
-                    Some(m) => {
-                        let x = (t - m.stamp.0 as f64 * 1e-9) / m.dt_s;
-                        let i = (x.max(0.0).floor() as usize).min(m.len - 1);
-                        let j = (i + 1).min(m.len - 1);
-                        let f = (x - i as f64).clamp(0.0, 1.0);
-                        m.goal[i] * (1.0 - f) + m.goal[j] * f
-                    }
-                    None => g.goal,
-                });
-                let grasp_z = scene.objects[0].spec.grasp.offset_m[2];
-                let (ae, te) = aim_q.map_or((0.0, 0.0), |aq| {
-                    let a = fk.fk(&aq).translation.vector;
-                    let truth_g = truth + nalgebra::Vector3::new(0.0, 0.0, grasp_z);
-                    (
-                        (a - truth_g).xy().norm(),
-                        (tcp.translation.vector - a).xy().norm(),
-                    )
-                });
-                if trace && ((t / DT_S).round() as u64).is_multiple_of(50) {
-                    let e = core.filter().estimate_at(MonoNs(host_ns));
-                    let a = aim_q.map(|aq| fk.fk(&aq).translation.vector);
-                    let g = core.task().goal();
-                    println!(
-                        "    t {t:6.2} truth [{:.3} {:.3}] v [{:.3} {:.3}] est [{:.3} {:.3}] v [{:.3} {:.3}] aim [{:.3} {:.3}] tcp [{:.3} {:.3} {:.3}] lead {:.2} table {} wp {}",
-                        truth.x, truth.y, v_true.x, v_true.y,
-                        e.map_or(0.0, |e| e.position.x), e.map_or(0.0, |e| e.position.y),
-                        e.map_or(0.0, |e| e.velocity.x), e.map_or(0.0, |e| e.velocity.y),
-                        a.map_or(0.0, |a| a.x), a.map_or(0.0, |a| a.y),
-                        tcp.translation.x, tcp.translation.y, tcp.translation.z,
-                        core.task().extra_lead_s(),
-                        g.and_then(|g| g.motion).map_or(0, |m| m.len),
-                        g.is_some_and(|g| g.waypoint.is_some()),
-                    );
-                    if let Some(aq) = aim_q {
-                        let dq = nalgebra::SVector::<f64, 7>::from(q) - aq;
-                        println!(
-                            "           q - aim [{:.3} {:.3} {:.3} {:.3} {:.3} {:.3} {:.3}] rad, qd [{:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}]",
-                            dq[0], dq[1], dq[2], dq[3], dq[4], dq[5], dq[6],
-                            qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], qd[6]
-                        );
-                    }
+        let gp = scene
+            .grasp_pose(0, t)
+            .map_or(tcp.translation.vector, |g| g.translation.vector);
+        let d = tcp.translation.vector - gp;
+        let accel = core.task().unexplained_accel_mps2();
+        self.stats.push(Stat {
+            e: c.position_error_m,
+            v: c.relative_speed_mps,
+            ok,
+            fe,
+            fv,
+            h: d.xy().norm(),
+            dz: d.z,
+            ae,
+            te,
+            accel,
+        });
+    }
+
+    /// The gripper at the TCP; a grasp ends the trial, and so does a miss without feedback.
+    fn gripper_step(
+        &mut self,
+        t: f64,
+        tcp: &nalgebra::Isometry3<f64>,
+        tune: &Tune,
+    ) -> Option<Outcome> {
+        let ev = self.gripper.step(t, tcp, &mut self.scene)?;
+        summary(&mut self.stats);
+        match ev.kind {
+            GripperEventKind::Grasped { check, .. } => Some(Outcome {
+                grasped: true,
+                t_s: t,
+                why: format!(
+                    "grasped {:.1} mm, {:.3} m/s after {} misses",
+                    check.position_error_m * 1e3,
+                    check.relative_speed_mps,
+                    self.misses
+                ),
+            }),
+            GripperEventKind::Missed { reason, check, .. } => {
+                let why = match check {
+                    Some(c) => format!(
+                        "missed ({reason:?}) {:.1} mm {:?} mm, yaw {:.3}, {:.3} m/s",
+                        c.position_error_m * 1e3,
+                        c.offset_in_grasp_m.map(|v| (v * 1e3).round()),
+                        c.yaw_error_rad,
+                        c.relative_speed_mps
+                    ),
+                    None => format!("missed ({reason:?})"),
+                };
+                self.misses += 1;
+                if tune.verbose || !tune.feedback {
+                    println!("  {t:6.2} s {why}");
                 }
-                let gp = scene
-                    .grasp_pose(0, t)
-                    .map_or(tcp.translation.vector, |g| g.translation.vector);
-                let d = tcp.translation.vector - gp;
-                stats.push(Stat {
-                    e: c.position_error_m,
-                    v: c.relative_speed_mps,
-                    ok,
-                    fe,
-                    fv,
-                    h: d.xy().norm(),
-                    dz: d.z,
-                    ae,
-                    te,
-                    accel: core.task().unexplained_accel_mps2(),
-                });
+                (!tune.feedback).then_some(Outcome {
+                    grasped: false,
+                    t_s: t,
+                    why,
+                })
             }
+            _ => None,
         }
-        if let Some(ev) = gripper.step(t, &tcp, &mut scene) {
-            summary(&mut stats);
-            match ev.kind {
-                GripperEventKind::Grasped { check, .. } => {
-                    return Outcome {
-                        grasped: true,
-                        t_s: t,
-                        why: format!(
-                            "grasped {:.1} mm, {:.3} m/s after {misses} misses",
-                            check.position_error_m * 1e3,
-                            check.relative_speed_mps
-                        ),
-                    }
-                }
-                GripperEventKind::Missed { reason, check, .. } => {
-                    let why = match check {
-                        Some(c) => format!(
-                            "missed ({reason:?}) {:.1} mm {:?} mm, yaw {:.3}, {:.3} m/s",
-                            c.position_error_m * 1e3,
-                            c.offset_in_grasp_m.map(|v| (v * 1e3).round()),
-                            c.yaw_error_rad,
-                            c.relative_speed_mps
-                        ),
-                        None => format!("missed ({reason:?})"),
-                    };
-                    misses += 1;
-                    if verbose || !feedback {
-                        println!("  {t:6.2} s {why}");
-                    }
-                    if !feedback {
-                        return Outcome {
-                            grasped: false,
-                            t_s: t,
-                            why,
-                        };
-                    }
-                }
-                _ => {}
-            }
-        }
-        let st = core.task().state().clone();
+    }
+
+    /// The task's state: its changes (verbose), and a failure ends the trial.
+    fn follow_task(&mut self, t: f64, verbose: bool) -> Option<Outcome> {
+        let st = self.core.task().state().clone();
         let name = format!("{st:?}");
-        if name != last_state {
+        if name != self.last_state {
             if verbose {
-                println!("  {t:6.2} s {name} {}", core.task().note());
+                println!("  {t:6.2} s {name} {}", self.core.task().note());
             }
-            last_state = name;
+            self.last_state = name;
         }
         if let TaskState::Failed(f) = st {
-            summary(&mut stats);
-            return Outcome {
+            summary(&mut self.stats);
+            return Some(Outcome {
                 grasped: false,
                 t_s: t,
                 why: format!("planner failed: {f}"),
-            };
+            });
         }
+        None
     }
-    summary(&mut stats);
-    Outcome {
-        grasped: false,
-        t_s: t,
-        why: format!("timeout in {last_state}"),
+}
+
+/// The goal the MPC chases now: the motion table interpolated at `t`.
+fn aim_now(core: &Core<MpcOptimizer, AnalyticIk>, t: f64) -> Option<nalgebra::SVector<f64, 7>> {
+    core.task().goal().map(|g| match g.motion {
+        Some(m) => {
+            let x = (t - m.stamp.0 as f64 * 1e-9) / m.dt_s;
+            let i = (x.max(0.0).floor() as usize).min(m.len - 1);
+            let j = (i + 1).min(m.len - 1);
+            let f = (x - i as f64).clamp(0.0, 1.0);
+            m.goal[i] * (1.0 - f) + m.goal[j] * f
+        }
+        None => g.goal,
+    })
+}
+
+/// The signals of one step (`--trace`): truth, estimate, aim, TCP, lead, and q against the aim.
+#[allow(clippy::too_many_arguments)]
+fn print_trace(
+    core: &Core<MpcOptimizer, AnalyticIk>,
+    fk: &mut AnalyticIk,
+    t: f64,
+    host_ns: u64,
+    [truth, v_true]: [nalgebra::Vector3<f64>; 2],
+    aim_q: Option<nalgebra::SVector<f64, 7>>,
+    tcp: &nalgebra::Isometry3<f64>,
+    q: [f64; 7],
+    qd: [f64; 7],
+) {
+    let e = core.filter().estimate_at(MonoNs(host_ns));
+    let a = aim_q.map(|aq| fk.fk(&aq).translation.vector);
+    let g = core.task().goal();
+    println!(
+        "    t {t:6.2} truth [{:.3} {:.3}] v [{:.3} {:.3}] est [{:.3} {:.3}] v [{:.3} {:.3}] aim [{:.3} {:.3}] tcp [{:.3} {:.3} {:.3}] lead {:.2} table {} wp {}",
+        truth.x, truth.y, v_true.x, v_true.y,
+        e.map_or(0.0, |e| e.position.x), e.map_or(0.0, |e| e.position.y),
+        e.map_or(0.0, |e| e.velocity.x), e.map_or(0.0, |e| e.velocity.y),
+        a.map_or(0.0, |a| a.x), a.map_or(0.0, |a| a.y),
+        tcp.translation.x, tcp.translation.y, tcp.translation.z,
+        core.task().extra_lead_s(),
+        g.and_then(|g| g.motion).map_or(0, |m| m.len),
+        g.is_some_and(|g| g.waypoint.is_some()),
+    );
+    if let Some(aq) = aim_q {
+        let dq = nalgebra::SVector::<f64, 7>::from(q) - aq;
+        println!(
+            "           q - aim [{:.3} {:.3} {:.3} {:.3} {:.3} {:.3} {:.3}] rad, qd [{:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}]",
+            dq[0], dq[1], dq[2], dq[3], dq[4], dq[5], dq[6],
+            qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], qd[6]
+        );
     }
+}
+
+/// Prints the approach's p10/p50 figures (verbose runs) and clears them.
+fn summary(stats: &mut Vec<Stat>) {
+    if stats.is_empty() {
+        return;
+    }
+    let n = stats.len();
+    let ok = stats.iter().filter(|s| s.ok).count();
+    let pct = |f: &dyn Fn(&Stat) -> f64| {
+        let mut v: Vec<f64> = stats.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        (v[n / 10], v[n / 2])
+    };
+    let e = pct(&|s| s.e * 1e3);
+    let h = pct(&|s| s.h * 1e3);
+    let dz = pct(&|s| s.dz * 1e3);
+    let v = pct(&|s| s.v);
+    let fe = pct(&|s| s.fe * 1e3);
+    let fv = pct(&|s| s.fv);
+    let ae = pct(&|s| s.ae * 1e3);
+    let te = pct(&|s| s.te * 1e3);
+    let accel = pct(&|s| s.accel);
+    println!(
+        "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s²; graspable {:.1} %",
+        n as f64 * DT_S,
+        e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, accel.0, accel.1,
+        100.0 * ok as f64 / n as f64
+    );
+    stats.clear();
 }
 
 /// Offline grasp trials (see the module documentation).

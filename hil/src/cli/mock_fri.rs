@@ -85,7 +85,7 @@ fn load(args: &Args) -> Result<HilConfig, String> {
     if let Some(p) = args.rt_priority {
         m.session.rt_priority = Some(p);
     }
-    m.validate()?;
+    m.validate().map_err(|e| e.to_string())?;
     Ok(cfg)
 }
 

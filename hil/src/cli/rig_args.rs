@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-use crate::rig::RigPaths;
+use crate::rig::{RigError, RigPaths};
 
 /// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
 /// `faults` and `soak` share.
@@ -24,7 +24,7 @@ pub struct RigArgs {
 
 impl RigArgs {
     /// The binaries and configuration files, checked to exist.
-    pub fn paths(&self) -> Result<RigPaths, String> {
+    pub fn paths(&self) -> Result<RigPaths, RigError> {
         RigPaths::locate(self.bin_dir.clone(), self.config_dir.clone())
     }
 

@@ -84,7 +84,7 @@ pub fn run(a: Args) -> ExitCode {
     };
     let paths = match a.rig.paths() {
         Ok(p) => p,
-        Err(e) => return usage(&e),
+        Err(e) => return usage(&e.to_string()),
     };
     let spec = SoakSpec {
         minutes: a.minutes,

@@ -204,3 +204,11 @@ impl Drop for ChildProc {
         let _ = self.stop();
     }
 }
+
+/// The first of `children` that has exited, as a failure text with the tail of its stderr.
+pub fn first_exit(children: &mut [&mut ChildProc]) -> Option<String> {
+    children.iter_mut().find_map(|c| {
+        c.exited()
+            .map(|code| format!("{} exited (code {code:?}): {}", c.name(), c.stderr_tail(3)))
+    })
+}

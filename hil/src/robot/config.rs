@@ -7,6 +7,7 @@ use std::net::SocketAddr;
 
 use serde::{Deserialize, Serialize};
 
+use crate::robot::config_error::{HilConfigError, InvalidConfig};
 use crate::robot::link_faults::FaultConfig;
 
 /// What the client commands in the overlay (the robot application's `ClientCommandMode`).
@@ -232,8 +233,8 @@ pub struct HilConfig {
 
 impl HilConfig {
     /// Parse TOML text; unknown keys are errors.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let c: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_toml(text: &str) -> Result<Self, HilConfigError> {
+        let c: Self = toml::from_str(text)?;
         c.mock_fri.validate()?;
         Ok(c)
     }
@@ -241,36 +242,43 @@ impl HilConfig {
 
 impl MockFriConfig {
     /// Check ranges and addresses.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        let bad = |m: String| InvalidConfig(m);
         self.listen
             .parse::<SocketAddr>()
-            .map_err(|e| format!("mock_fri.listen = {:?}: {e}", self.listen))?;
+            .map_err(|e| bad(format!("mock_fri.listen = {:?}: {e}", self.listen)))?;
         self.client
             .parse::<SocketAddr>()
-            .map_err(|e| format!("mock_fri.client = {:?}: {e}", self.client))?;
+            .map_err(|e| bad(format!("mock_fri.client = {:?}: {e}", self.client)))?;
         let s = &self.session;
         if !(1..=100).contains(&s.send_period_ms) {
-            return Err(format!(
+            return Err(bad(format!(
                 "session.send_period_ms = {} is not in 1..=100 ms",
                 s.send_period_ms
-            ));
+            )));
         }
         if s.receive_multiplier == 0 || s.receive_multiplier * s.send_period_ms > 100 {
-            return Err(format!(
+            return Err(bad(format!(
                 "session.receive_multiplier = {}: need 1 ≤ multiplier·send_period ≤ 100 ms",
                 s.receive_multiplier
-            ));
+            )));
         }
         let q = &self.quality;
         if !(q.fair <= q.good && q.good <= q.excellent && q.excellent <= 1.0 && q.fair >= 0.0) {
-            return Err("quality thresholds must satisfy 0 ≤ fair ≤ good ≤ excellent ≤ 1".into());
+            return Err(bad(
+                "quality thresholds must satisfy 0 ≤ fair ≤ good ≤ excellent ≤ 1".into(),
+            ));
         }
         if q.window_ms < s.send_period_ms * s.receive_multiplier * 4 {
-            return Err("quality.window_ms must cover at least 4 receive periods".into());
+            return Err(bad(
+                "quality.window_ms must cover at least 4 receive periods".into(),
+            ));
         }
         let d = &self.dynamics;
         if !(d.max_step_ms > 0.0 && d.max_step_ms <= 1.0) {
-            return Err("dynamics.max_step_ms must be in (0, 1] ms (≥ 1 kHz)".into());
+            return Err(bad(
+                "dynamics.max_step_ms must be in (0, 1] ms (≥ 1 kHz)".into()
+            ));
         }
         let all = d
             .initial_q
@@ -282,7 +290,7 @@ impl MockFriConfig {
             .chain(&d.viscous_friction)
             .chain(&d.coulomb_friction);
         if all.into_iter().any(|x| !x.is_finite()) {
-            return Err("dynamics: every value must be finite".into());
+            return Err(bad("dynamics: every value must be finite".into()));
         }
         self.faults.validate()
     }

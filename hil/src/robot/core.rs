@@ -27,6 +27,7 @@ use lbrgrasp_shared::fri::{
 use lbrgrasp_shared::{JointVector, Model};
 
 use super::config::{MockFriConfig, Mode};
+use super::config_error::InvalidConfig;
 use super::quality::{
     is_sufficient, QualityEstimator, QualityReport, RunFollowUp, WindowBreakdown,
 };
@@ -246,11 +247,11 @@ pub struct RobotCore {
 
 impl RobotCore {
     /// Build from a validated config; `epoch_ns` = Unix time of sim time 0, in ns.
-    pub fn new(cfg: MockFriConfig, epoch_ns: u64) -> Result<Self, String> {
+    pub fn new(cfg: MockFriConfig, epoch_ns: u64) -> Result<Self, InvalidConfig> {
         cfg.validate()?;
         let base_model = match &cfg.dynamics.urdf {
             Some(path) => lbrgrasp_shared::urdf::load_file(path, "lbr_link_0", "lbr_link_ee")
-                .map_err(|e| format!("dynamics.urdf {path}: {e}"))?,
+                .map_err(|e| InvalidConfig(format!("dynamics.urdf {path}: {e}")))?,
             None => Model::iiwa14(),
         };
         let t = &cfg.dynamics;

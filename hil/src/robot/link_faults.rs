@@ -6,6 +6,7 @@
 //! delay + jitter, duplication, reordering, corrupted bytes, late start. Times here are host
 //! monotonic ([`std::time::Instant`]); they never enter the simulated robot clock.
 
+use crate::robot::config_error::InvalidConfig;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -57,7 +58,7 @@ impl Default for FaultConfig {
 
 impl FaultConfig {
     /// Check ranges: percentages in 0..=100, times ≥ 0 and finite.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         for (name, v) in [
             ("loss_pct", self.loss_pct),
             ("incoming_loss_pct", self.incoming_loss_pct),
@@ -66,7 +67,9 @@ impl FaultConfig {
             ("corrupt_pct", self.corrupt_pct),
         ] {
             if !(0.0..=100.0).contains(&v) {
-                return Err(format!("faults.{name} = {v} is not in 0..=100 %"));
+                return Err(InvalidConfig(format!(
+                    "faults.{name} = {v} is not in 0..=100 %"
+                )));
             }
         }
         for (name, v) in [
@@ -75,7 +78,9 @@ impl FaultConfig {
             ("late_start_ms", self.late_start_ms),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("faults.{name} = {v} must be finite and ≥ 0 ms"));
+                return Err(InvalidConfig(format!(
+                    "faults.{name} = {v} must be finite and ≥ 0 ms"
+                )));
             }
         }
         Ok(())

@@ -13,6 +13,7 @@
 //! only for deadlines, latency and the recorder's `host_ns`.
 
 pub mod config;
+pub mod config_error;
 pub mod core;
 pub mod dynamics;
 pub mod link_faults;
@@ -30,9 +31,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use lbrgrasp_shared::fri;
 
 pub use self::config::{HilConfig, MockFriConfig, Mode};
+use self::config_error::InvalidConfig;
 pub use self::core::{AbortReason, Counters, Invalid, Request, RobotCore, RobotState};
 use self::recorder::{Direction, Event, Recorder};
-use self::timing::PeriodStats;
+use self::timing::{FifoError, PeriodStats};
 use crate::robot::link_faults::{FaultCounters, FaultInjector};
 
 /// Errors of starting the mock robot.
@@ -40,7 +42,7 @@ use crate::robot::link_faults::{FaultCounters, FaultInjector};
 pub enum MockError {
     /// Invalid configuration.
     #[error("mock FRI config: {0}")]
-    Config(String),
+    Config(#[from] InvalidConfig),
     /// Socket set-up failed.
     #[error("mock FRI socket: {0}")]
     Io(#[from] std::io::Error),
@@ -60,7 +62,7 @@ struct Shared {
     /// Run time limit, if any.
     duration: Option<Duration>,
     /// Outcome of the SCHED_FIFO request (None if not requested).
-    rt: Mutex<Option<Result<(), String>>>,
+    rt: Mutex<Option<Result<(), FifoError>>>,
     finished: AtomicBool,
 }
 
@@ -97,21 +99,21 @@ impl MockRobot {
         cfg: MockFriConfig,
         duration: Option<Duration>,
     ) -> Result<MockRobotHandle, MockError> {
-        cfg.validate().map_err(MockError::Config)?;
+        cfg.validate()?;
         let listen: SocketAddr = cfg
             .listen
             .parse()
-            .map_err(|e| MockError::Config(format!("listen: {e}")))?;
+            .map_err(|e| InvalidConfig(format!("listen: {e}")))?;
         let client: SocketAddr = cfg
             .client
             .parse()
-            .map_err(|e| MockError::Config(format!("client: {e}")))?;
+            .map_err(|e| InvalidConfig(format!("client: {e}")))?;
         let socket = UdpSocket::bind(listen)?;
         let local = socket.local_addr()?;
         let epoch_ns = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64);
-        let core = RobotCore::new(cfg.clone(), epoch_ns).map_err(MockError::Config)?;
+        let core = RobotCore::new(cfg.clone(), epoch_ns)?;
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             requests: Mutex::new(Vec::new()),
@@ -238,7 +240,7 @@ impl MockRobotHandle {
 
     /// Outcome of the SCHED_FIFO request of `session.rt_priority` (None: not requested or the
     /// thread has not started yet).
-    pub fn rt_status(&self) -> Option<Result<(), String>> {
+    pub fn rt_status(&self) -> Option<Result<(), FifoError>> {
         lock(&self.shared.rt).clone()
     }
 

@@ -71,9 +71,9 @@ fn abs_sleep(until: Instant, now: Instant) {
 /// Make the calling thread SCHED_FIFO at `priority` (1..=98). Needs CAP_SYS_NICE or an
 /// RLIMIT_RTPRIO allowance; the error says why it was refused.
 #[cfg(target_os = "linux")]
-pub fn set_fifo(priority: i32) -> Result<(), String> {
+pub fn set_fifo(priority: i32) -> Result<(), FifoError> {
     if !(1..=98).contains(&priority) {
-        return Err(format!("priority {priority} not in 1..=98"));
+        return Err(FifoError::Priority(priority));
     }
     let param = libc::sched_param {
         sched_priority: priority,
@@ -83,14 +83,28 @@ pub fn set_fifo(priority: i32) -> Result<(), String> {
     if rc == 0 {
         Ok(())
     } else {
-        Err(std::io::Error::from_raw_os_error(rc).to_string())
+        Err(FifoError::Refused(rc))
     }
 }
 
 /// Real-time scheduling is only implemented for Linux.
 #[cfg(not(target_os = "linux"))]
-pub fn set_fifo(_priority: i32) -> Result<(), String> {
-    Err("SCHED_FIFO is only supported on Linux".into())
+pub fn set_fifo(_priority: i32) -> Result<(), FifoError> {
+    Err(FifoError::Unsupported)
+}
+
+/// Why the thread did not get SCHED_FIFO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FifoError {
+    /// The priority is outside 1..=98.
+    #[error("priority {0} not in 1..=98")]
+    Priority(i32),
+    /// The kernel refused (errno; needs CAP_SYS_NICE or an RLIMIT_RTPRIO allowance).
+    #[error("{}", std::io::Error::from_raw_os_error(*.0))]
+    Refused(i32),
+    /// Not Linux.
+    #[error("SCHED_FIFO is only supported on Linux")]
+    Unsupported,
 }
 
 /// Upper edges of the jitter histogram buckets, in µs (late = actual send − deadline).

@@ -489,156 +489,208 @@ impl Gripper {
         }
         self.last = Some((t_s, *tcp));
         let dt = dt.max(0.0);
-        let event = |kind| Some(GripperEvent { t_s, kind });
-        match self.jaws {
-            Jaws::Holding { object, .. } if self.open_requested => {
-                self.open_requested = false;
-                self.jaws = Jaws::Moving {
-                    width_m: self.width_m(),
-                    target_m: self.cfg.stroke_m,
-                    force_n: 0.0,
-                };
-                let check = release(scene, object, tcp)?;
-                if check.placed {
-                    event(GripperEventKind::Placed {
-                        object,
-                        error_m: check.horizontal_error_m,
-                    })
-                } else {
-                    event(GripperEventKind::Dropped {
-                        object,
-                        error_m: check.horizontal_error_m,
-                        drop_height_m: check.drop_height_m,
-                    })
-                }
-            }
+        let kind = match self.jaws {
+            Jaws::Holding { object, .. } if self.open_requested => self.open_on(object, tcp, scene),
             Jaws::Holding {
                 object, force_n, ..
-            } => {
-                // The force may have been lowered below what carries the weight.
-                let mass = scene.objects.get(object).map_or(0.0, |o| o.spec.mass_kg);
-                let required_n = self.required_force_n(mass);
-                if force_n < required_n {
-                    release(scene, object, tcp)?;
-                    self.miss_reported = true;
-                    self.jaws = Jaws::Moving {
-                        width_m: self.width_m(),
-                        target_m: 0.0,
-                        force_n,
-                    };
-                    return event(GripperEventKind::Slipped {
-                        object,
-                        force_n,
-                        required_n,
-                    });
-                }
-                let v = self.tcp_velocity_mps;
-                if let Some(ObjectState::Held {
-                    tcp_t_object,
-                    pose,
-                    velocity,
-                }) = scene.objects.get_mut(object).map(|o| &mut o.state)
-                {
-                    *pose = tcp * *tcp_t_object;
-                    *velocity = ObjectVelocity {
-                        linear_mps: v,
-                        yaw_rate_rad_s: yaw_rate,
-                    };
-                }
-                None
-            }
+            } => self.hold(object, force_n, tcp, yaw_rate, scene),
             Jaws::Moving {
                 width_m,
                 target_m,
                 force_n,
-            } => {
-                let closing = target_m < width_m;
-                let time = if closing {
-                    self.cfg.close_time_s
-                } else {
-                    self.cfg.open_time_s
-                };
-                let travel = self.cfg.stroke_m / time * dt;
-                let new_w = if closing {
-                    (width_m - travel).max(target_m)
-                } else {
-                    (width_m + travel).min(target_m)
-                };
-                self.jaws = Jaws::Moving {
-                    width_m: new_w,
-                    target_m,
-                    force_n,
-                };
-                if !closing || self.miss_reported {
-                    return None;
-                }
-                // The free object nearest the TCP whose grasp width the jaws pass in this step.
-                let tcp_p = tcp.translation.vector;
-                let contact = scene
-                    .objects
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, o)| o.state == ObjectState::Free)
-                    .filter(|(_, o)| {
-                        width_m >= o.spec.grasp.width_m && new_w < o.spec.grasp.width_m
-                    })
-                    .filter_map(|(i, _)| {
-                        let g = scene.grasp_pose(i, t_s)?;
-                        Some((i, (g.translation.vector - tcp_p).norm()))
-                    })
-                    .filter(|(_, d)| *d <= self.cfg.capture_radius_m)
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map(|(i, _)| i);
-                if let Some(i) = contact {
-                    let check = self.check_grasp(scene, i, t_s, tcp)?;
-                    if let Some(reason) = self.judge(&check) {
-                        self.miss_reported = true;
-                        return event(GripperEventKind::Missed {
-                            object: Some(i),
-                            reason,
-                            check: Some(check),
-                        });
-                    }
-                    let o = scene.objects.get(i)?;
-                    let required_n = self.required_force_n(o.spec.mass_kg);
-                    if force_n < required_n {
-                        self.miss_reported = true;
-                        return event(GripperEventKind::Slipped {
-                            object: i,
-                            force_n,
-                            required_n,
-                        });
-                    }
-                    let width_m = o.spec.grasp.width_m;
-                    let object_pose = scene.object_pose(i, t_s)?;
-                    if let Some(o) = scene.objects.get_mut(i) {
-                        o.state = ObjectState::Held {
-                            tcp_t_object: tcp.inverse() * object_pose,
-                            pose: object_pose,
-                            velocity: ObjectVelocity {
-                                linear_mps: self.tcp_velocity_mps,
-                                yaw_rate_rad_s: yaw_rate,
-                            },
-                        };
-                    }
-                    self.jaws = Jaws::Holding {
-                        width_m,
-                        force_n,
-                        object: i,
-                    };
-                    return event(GripperEventKind::Grasped { object: i, check });
-                }
-                if new_w <= 0.0 {
-                    self.miss_reported = true;
-                    return event(GripperEventKind::Missed {
-                        object: None,
-                        reason: MissReason::NothingBetweenJaws,
-                        check: None,
-                    });
-                }
-                None
-            }
+            } => self.move_jaws([width_m, target_m, force_n], dt, t_s, tcp, yaw_rate, scene),
+        };
+        kind.map(|kind| GripperEvent { t_s, kind })
+    }
+
+    /// Opening while holding: the object is released, placed or dropped.
+    fn open_on(
+        &mut self,
+        object: usize,
+        tcp: &Isometry3<f64>,
+        scene: &mut Scene,
+    ) -> Option<GripperEventKind> {
+        self.open_requested = false;
+        self.jaws = Jaws::Moving {
+            width_m: self.width_m(),
+            target_m: self.cfg.stroke_m,
+            force_n: 0.0,
+        };
+        let check = release(scene, object, tcp)?;
+        if check.placed {
+            Some(GripperEventKind::Placed {
+                object,
+                error_m: check.horizontal_error_m,
+            })
+        } else {
+            Some(GripperEventKind::Dropped {
+                object,
+                error_m: check.horizontal_error_m,
+                drop_height_m: check.drop_height_m,
+            })
         }
+    }
+
+    /// Holding: the object follows the TCP unless the force no longer carries its weight.
+    fn hold(
+        &mut self,
+        object: usize,
+        force_n: f64,
+        tcp: &Isometry3<f64>,
+        yaw_rate: f64,
+        scene: &mut Scene,
+    ) -> Option<GripperEventKind> {
+        // The force may have been lowered below what carries the weight.
+        let mass = scene.objects.get(object).map_or(0.0, |o| o.spec.mass_kg);
+        let required_n = self.required_force_n(mass);
+        if force_n < required_n {
+            release(scene, object, tcp)?;
+            self.miss_reported = true;
+            self.jaws = Jaws::Moving {
+                width_m: self.width_m(),
+                target_m: 0.0,
+                force_n,
+            };
+            return Some(GripperEventKind::Slipped {
+                object,
+                force_n,
+                required_n,
+            });
+        }
+        let v = self.tcp_velocity_mps;
+        if let Some(ObjectState::Held {
+            tcp_t_object,
+            pose,
+            velocity,
+        }) = scene.objects.get_mut(object).map(|o| &mut o.state)
+        {
+            *pose = tcp * *tcp_t_object;
+            *velocity = ObjectVelocity {
+                linear_mps: v,
+                yaw_rate_rad_s: yaw_rate,
+            };
+        }
+        None
+    }
+
+    /// Moving jaws (`[width, target, force]`): travel for `dt`, and while closing, contact with
+    /// the nearest free object whose grasp width they pass.
+    fn move_jaws(
+        &mut self,
+        [width_m, target_m, force_n]: [f64; 3],
+        dt: f64,
+        t_s: f64,
+        tcp: &Isometry3<f64>,
+        yaw_rate: f64,
+        scene: &mut Scene,
+    ) -> Option<GripperEventKind> {
+        let closing = target_m < width_m;
+        let time = if closing {
+            self.cfg.close_time_s
+        } else {
+            self.cfg.open_time_s
+        };
+        let travel = self.cfg.stroke_m / time * dt;
+        let new_w = if closing {
+            (width_m - travel).max(target_m)
+        } else {
+            (width_m + travel).min(target_m)
+        };
+        self.jaws = Jaws::Moving {
+            width_m: new_w,
+            target_m,
+            force_n,
+        };
+        if !closing || self.miss_reported {
+            return None;
+        }
+        if let Some(i) = self.contact(scene, width_m, new_w, t_s, tcp) {
+            return self.close_on(i, force_n, t_s, tcp, yaw_rate, scene);
+        }
+        if new_w <= 0.0 {
+            self.miss_reported = true;
+            return Some(GripperEventKind::Missed {
+                object: None,
+                reason: MissReason::NothingBetweenJaws,
+                check: None,
+            });
+        }
+        None
+    }
+
+    /// The free object nearest the TCP whose grasp width the jaws pass in this step (from
+    /// `width_m` to `new_w`).
+    fn contact(
+        &self,
+        scene: &Scene,
+        width_m: f64,
+        new_w: f64,
+        t_s: f64,
+        tcp: &Isometry3<f64>,
+    ) -> Option<usize> {
+        let tcp_p = tcp.translation.vector;
+        scene
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.state == ObjectState::Free)
+            .filter(|(_, o)| width_m >= o.spec.grasp.width_m && new_w < o.spec.grasp.width_m)
+            .filter_map(|(i, _)| {
+                let g = scene.grasp_pose(i, t_s)?;
+                Some((i, (g.translation.vector - tcp_p).norm()))
+            })
+            .filter(|(_, d)| *d <= self.cfg.capture_radius_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+
+    /// The jaws touch object `i`: judged, then grasped, missed or slipped.
+    fn close_on(
+        &mut self,
+        i: usize,
+        force_n: f64,
+        t_s: f64,
+        tcp: &Isometry3<f64>,
+        yaw_rate: f64,
+        scene: &mut Scene,
+    ) -> Option<GripperEventKind> {
+        let check = self.check_grasp(scene, i, t_s, tcp)?;
+        if let Some(reason) = self.judge(&check) {
+            self.miss_reported = true;
+            return Some(GripperEventKind::Missed {
+                object: Some(i),
+                reason,
+                check: Some(check),
+            });
+        }
+        let o = scene.objects.get(i)?;
+        let required_n = self.required_force_n(o.spec.mass_kg);
+        if force_n < required_n {
+            self.miss_reported = true;
+            return Some(GripperEventKind::Slipped {
+                object: i,
+                force_n,
+                required_n,
+            });
+        }
+        let width_m = o.spec.grasp.width_m;
+        let object_pose = scene.object_pose(i, t_s)?;
+        if let Some(o) = scene.objects.get_mut(i) {
+            o.state = ObjectState::Held {
+                tcp_t_object: tcp.inverse() * object_pose,
+                pose: object_pose,
+                velocity: ObjectVelocity {
+                    linear_mps: self.tcp_velocity_mps,
+                    yaw_rate_rad_s: yaw_rate,
+                },
+            };
+        }
+        self.jaws = Jaws::Holding {
+            width_m,
+            force_n,
+            object: i,
+        };
+        Some(GripperEventKind::Grasped { object: i, check })
     }
 }
 

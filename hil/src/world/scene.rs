@@ -619,63 +619,70 @@ impl Path2 {
                     yaw_rate: omega,
                 }
             }
-            Path2::Walk { ref samples } => {
-                let k = t / WALK_DT_S;
-                let i = k.floor() as usize;
-                match (samples.get(i), samples.get(i + 1)) {
-                    (Some(a), Some(b)) => {
-                        let f = k - i as f64;
-                        let lerp = |j: usize| a[j] + f * (b[j] - a[j]);
-                        Planar {
-                            x: lerp(0),
-                            y: lerp(1),
-                            yaw: lerp(2),
-                            vx: (b[0] - a[0]) / WALK_DT_S,
-                            vy: (b[1] - a[1]) / WALK_DT_S,
-                            yaw_rate: (b[2] - a[2]) / WALK_DT_S,
-                        }
-                    }
-                    _ => {
-                        let last = samples.last().copied().unwrap_or([0.0; 3]);
-                        Planar {
-                            x: last[0],
-                            y: last[1],
-                            yaw: last[2],
-                            vx: 0.0,
-                            vy: 0.0,
-                            yaw_rate: 0.0,
-                        }
-                    }
-                }
-            }
+            Path2::Walk { ref samples } => walk_state(samples, t),
             Path2::MovedOnce {
                 from,
                 to,
                 at,
                 duration,
-            } => {
-                let (s, ds) = min_jerk((t - at) / duration);
-                let moving = t > at && t < at + duration;
-                let rate = if moving { ds / duration } else { 0.0 };
-                // Exactly the end pose once the move is over (no rounding drift).
-                let p = |j: usize| {
-                    if t >= at + duration {
-                        to[j]
-                    } else {
-                        from[j] + s * (to[j] - from[j])
-                    }
-                };
-                let v = |j: usize| rate * (to[j] - from[j]);
-                Planar {
-                    x: p(0),
-                    y: p(1),
-                    yaw: p(2),
-                    vx: v(0),
-                    vy: v(1),
-                    yaw_rate: v(2),
-                }
+            } => moved_once_state(from, to, at, duration, t),
+        }
+    }
+}
+
+/// The random walk at `t`: linear between its samples, at rest on the last one after them.
+fn walk_state(samples: &[[f64; 3]], t: f64) -> Planar {
+    let k = t / WALK_DT_S;
+    let i = k.floor() as usize;
+    match (samples.get(i), samples.get(i + 1)) {
+        (Some(a), Some(b)) => {
+            let f = k - i as f64;
+            let lerp = |j: usize| a[j] + f * (b[j] - a[j]);
+            Planar {
+                x: lerp(0),
+                y: lerp(1),
+                yaw: lerp(2),
+                vx: (b[0] - a[0]) / WALK_DT_S,
+                vy: (b[1] - a[1]) / WALK_DT_S,
+                yaw_rate: (b[2] - a[2]) / WALK_DT_S,
             }
         }
+        _ => {
+            let last = samples.last().copied().unwrap_or([0.0; 3]);
+            Planar {
+                x: last[0],
+                y: last[1],
+                yaw: last[2],
+                vx: 0.0,
+                vy: 0.0,
+                yaw_rate: 0.0,
+            }
+        }
+    }
+}
+
+/// The "moved once" object at `t`: a minimum-jerk move from `from` to `to` (`[x, y, yaw]`)
+/// starting at `at` and lasting `duration` s.
+fn moved_once_state(from: [f64; 3], to: [f64; 3], at: f64, duration: f64, t: f64) -> Planar {
+    let (s, ds) = min_jerk((t - at) / duration);
+    let moving = t > at && t < at + duration;
+    let rate = if moving { ds / duration } else { 0.0 };
+    // Exactly the end pose once the move is over (no rounding drift).
+    let p = |j: usize| {
+        if t >= at + duration {
+            to[j]
+        } else {
+            from[j] + s * (to[j] - from[j])
+        }
+    };
+    let v = |j: usize| rate * (to[j] - from[j]);
+    Planar {
+        x: p(0),
+        y: p(1),
+        yaw: p(2),
+        vx: v(0),
+        vy: v(1),
+        yaw_rate: v(2),
     }
 }
 
@@ -710,13 +717,6 @@ impl ObjectMotion {
         };
         let bx = shrink(cfg.workspace.x_m);
         let by = shrink(cfg.workspace.y_m);
-        let uniform = |rng: &mut ChaCha8Rng, r: [f64; 2]| {
-            if r[1] > r[0] {
-                rng.random_range(r[0]..=r[1])
-            } else {
-                r[0]
-            }
-        };
         // Drawn even when overridden, so that the rest of the stream does not depend on it.
         let drawn_speed = uniform(&mut rng, m.speed_mps);
         let speed = speed_mps.unwrap_or(drawn_speed).max(0.0);
@@ -724,60 +724,7 @@ impl ObjectMotion {
         let y = uniform(&mut rng, by);
         let yaw = rng.random_range(-FRAC_PI_2..FRAC_PI_2);
         let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
-        let path = match kind {
-            MotionKind::Static => Path2::Static { x, y, yaw },
-            MotionKind::Linear => {
-                // Conveyor along base y through the drawn start; arc length s is measured from
-                // the start along the drawn direction.
-                let (s_min, s_max) = if sign > 0.0 {
-                    (by[0] - y, by[1] - y)
-                } else {
-                    (y - by[1], y - by[0])
-                };
-                Path2::Linear {
-                    x0: x,
-                    y0: y,
-                    dx: 0.0,
-                    dy: sign,
-                    s_min,
-                    s_max,
-                    speed,
-                    yaw,
-                }
-            }
-            MotionKind::Circular => {
-                // A large radius on a narrow band shrinks to fit.
-                let r = m
-                    .circular_radius_m
-                    .min(0.5 * (bx[1] - bx[0]))
-                    .min(0.5 * (by[1] - by[0]))
-                    .max(1e-3);
-                let cx = uniform(&mut rng, [bx[0] + r, (bx[1] - r).max(bx[0] + r)]);
-                let cy = uniform(&mut rng, [by[0] + r, (by[1] - r).max(by[0] + r)]);
-                Path2::Circular {
-                    cx,
-                    cy,
-                    radius: r,
-                    phase0: rng.random_range(0.0..TAU),
-                    omega: sign * speed / r,
-                    yaw0: yaw,
-                }
-            }
-            MotionKind::RandomWalk => Path2::Walk {
-                samples: random_walk(&mut rng, m, speed, [x, y, yaw], bx, by),
-            },
-            MotionKind::MovedOnce => {
-                let dir = rng.random_range(0.0..TAU);
-                let tx = (x + m.moved_once_distance_m * dir.cos()).clamp(bx[0], bx[1]);
-                let ty = (y + m.moved_once_distance_m * dir.sin()).clamp(by[0], by[1]);
-                Path2::MovedOnce {
-                    from: [x, y, yaw],
-                    to: [tx, ty, yaw + sign * m.moved_once_yaw_rad],
-                    at: m.moved_once_at_s,
-                    duration: m.moved_once_duration_s,
-                }
-            }
-        };
+        let path = draw_path(&mut rng, m, kind, speed, [x, y, yaw], sign, [bx, by]);
         Self {
             kind,
             speed_mps: match &path {
@@ -819,6 +766,82 @@ impl ObjectMotion {
         ObjectVelocity {
             linear_mps: Vector3::new(p.vx, p.vy, 0.0),
             yaw_rate_rad_s: p.yaw_rate,
+        }
+    }
+}
+
+/// A uniform draw from `[lo, hi]`, or `lo` for an empty range.
+fn uniform(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
+    if r[1] > r[0] {
+        rng.random_range(r[0]..=r[1])
+    } else {
+        r[0]
+    }
+}
+
+/// The planar path of one motion from its start `[x, y, yaw]`, drawing what it needs next from
+/// `rng`; `[bx, by]` are the grasp-point bounds.
+fn draw_path(
+    rng: &mut ChaCha8Rng,
+    m: &MotionConfig,
+    kind: MotionKind,
+    speed: f64,
+    [x, y, yaw]: [f64; 3],
+    sign: f64,
+    [bx, by]: [[f64; 2]; 2],
+) -> Path2 {
+    match kind {
+        MotionKind::Static => Path2::Static { x, y, yaw },
+        MotionKind::Linear => {
+            // Conveyor along base y through the drawn start; arc length s is measured from
+            // the start along the drawn direction.
+            let (s_min, s_max) = if sign > 0.0 {
+                (by[0] - y, by[1] - y)
+            } else {
+                (y - by[1], y - by[0])
+            };
+            Path2::Linear {
+                x0: x,
+                y0: y,
+                dx: 0.0,
+                dy: sign,
+                s_min,
+                s_max,
+                speed,
+                yaw,
+            }
+        }
+        MotionKind::Circular => {
+            // A large radius on a narrow band shrinks to fit.
+            let r = m
+                .circular_radius_m
+                .min(0.5 * (bx[1] - bx[0]))
+                .min(0.5 * (by[1] - by[0]))
+                .max(1e-3);
+            let cx = uniform(rng, [bx[0] + r, (bx[1] - r).max(bx[0] + r)]);
+            let cy = uniform(rng, [by[0] + r, (by[1] - r).max(by[0] + r)]);
+            Path2::Circular {
+                cx,
+                cy,
+                radius: r,
+                phase0: rng.random_range(0.0..TAU),
+                omega: sign * speed / r,
+                yaw0: yaw,
+            }
+        }
+        MotionKind::RandomWalk => Path2::Walk {
+            samples: random_walk(rng, m, speed, [x, y, yaw], bx, by),
+        },
+        MotionKind::MovedOnce => {
+            let dir = rng.random_range(0.0..TAU);
+            let tx = (x + m.moved_once_distance_m * dir.cos()).clamp(bx[0], bx[1]);
+            let ty = (y + m.moved_once_distance_m * dir.sin()).clamp(by[0], by[1]);
+            Path2::MovedOnce {
+                from: [x, y, yaw],
+                to: [tx, ty, yaw + sign * m.moved_once_yaw_rad],
+                at: m.moved_once_at_s,
+                duration: m.moved_once_duration_s,
+            }
         }
     }
 }

@@ -12,7 +12,9 @@ use serde_json::{json, Map, Value};
 use iceoryx2::prelude::*;
 
 use crate::rig::children::ChildProc;
-use crate::rig::{run_trial_with, HookCtx, RigPaths, RigSetup, TrialHook, TrialResult, TrialSpec};
+use crate::rig::{
+    run_trial_with, HookCtx, HookError, RigPaths, RigSetup, TrialHook, TrialResult, TrialSpec,
+};
 use crate::robot::RobotState;
 use crate::world::scene::{MotionKind, ObjectKind};
 use crate::world::vision::ipc::Svc;
@@ -201,7 +203,7 @@ impl Base {
 }
 
 type SetupFn<'a> = Box<dyn FnMut(&mut RigSetup) + 'a>;
-type BeforeFn<'a> = Box<dyn FnMut(&str) -> Result<(), String> + 'a>;
+type BeforeFn<'a> = Box<dyn FnMut(&str) -> Result<(), HookError> + 'a>;
 type TickFn<'a> = Box<dyn FnMut(&mut Base, &mut HookCtx<'_>) -> Option<String> + 'a>;
 type AfterFn<'a> = Box<dyn FnMut(&mut Base, &ChildProc, &ChildProc) + 'a>;
 
@@ -240,7 +242,7 @@ impl<'a> Hook<'a> {
     }
 
     /// With a step before the children start.
-    pub fn with_before(mut self, f: impl FnMut(&str) -> Result<(), String> + 'a) -> Self {
+    pub fn with_before(mut self, f: impl FnMut(&str) -> Result<(), HookError> + 'a) -> Self {
         self.before = Box::new(f);
         self
     }
@@ -258,7 +260,7 @@ impl TrialHook for Hook<'_> {
         (self.setup)(setup);
     }
 
-    fn before_children(&mut self, prefix: &str) -> Result<(), String> {
+    fn before_children(&mut self, prefix: &str) -> Result<(), HookError> {
         (self.before)(prefix)
     }
 

@@ -8,6 +8,7 @@ use lbrgrasp_shared::msg::{SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
 use lbrgrasp_shared::traj::Segment;
 use serde_json::json;
 
+use crate::rig::HookError;
 use crate::runs::fault_campaign::harness::{
     run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
@@ -220,7 +221,7 @@ pub(super) fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenari
         None
     })
     .with_before(move |prefix| {
-        *port_b.borrow_mut() = Some(segment_port(prefix)?);
+        *port_b.borrow_mut() = Some(segment_port(prefix).map_err(HookError)?);
         Ok(())
     });
     run_hooked(o, "bad-segments", 150.0, Expect::default(), &mut hook, p)

@@ -169,7 +169,9 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
     let cfg = path.display().to_string();
     let (program, args): (PathBuf, Vec<String>) = match c.bin {
         Bin::Controller => (
-            opts.paths.binary("lbr-controller")?,
+            opts.paths
+                .binary("lbr-controller")
+                .map_err(|e| e.to_string())?,
             [
                 "--robot",
                 "127.0.0.1:9",
@@ -187,7 +189,9 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
             .to_vec(),
         ),
         Bin::Planner => (
-            opts.paths.binary("lbr-planner")?,
+            opts.paths
+                .binary("lbr-planner")
+                .map_err(|e| e.to_string())?,
             ["run", "--config", &cfg, "--prefix", "lbrhil-faults-cfg"]
                 .map(String::from)
                 .to_vec(),

@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use serde_json::json;
 
+use crate::rig::HookError;
 use crate::runs::fault_campaign::harness::{
     round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
@@ -233,7 +234,7 @@ pub(super) fn vision(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResul
         None
     })
     .with_before(move |prefix| {
-        *port_b.borrow_mut() = Some(pose_port(prefix)?);
+        *port_b.borrow_mut() = Some(pose_port(prefix).map_err(HookError)?);
         Ok(())
     });
     let mut r = run_hooked(o, "vision-faults", 150.0, Expect::default(), &mut hook, p);

@@ -1,0 +1,636 @@
+//! One trial as its phases: prepare the run's configuration, start the mock robot and the
+//! children, bring the session up, run the world loop, stop everything in dependency order, judge
+//! the outcome and write the report.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use lbrgrasp_shared::fri::SessionState;
+use lbrgrasp_shared::Model;
+
+use crate::rig::bus::RigBus;
+use crate::rig::children::{first_exit, ChildProc, StopOutcome};
+use crate::rig::controller_exit::parse_controller_exit;
+use crate::rig::error::RigError;
+use crate::rig::hook::{HookError, NoHook, RigSetup, TrialHook};
+use crate::rig::host::host_steal_ms;
+use crate::rig::paths::RigPaths;
+use crate::rig::report::{self, RunEvent, RunRecord};
+use crate::rig::run_configs::{
+    free_udp_port, ipc_prefix, robot_config, write_run_configs, RunConfigs,
+};
+use crate::rig::spec::{TrialResult, TrialSpec};
+use crate::rig::torque::TorqueTracker;
+use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo};
+use crate::robot::{MockFriConfig, MockRobot, MockRobotHandle, RobotState};
+use crate::world::gripper::Gripper;
+use crate::world::scene::{ObjectMotion, Scene};
+use crate::world::vision::{
+    spawn_ipc, DetectionFailure, SceneClock, VisionIpc, VisionIpcStats, VisionSim,
+};
+use crate::world::SceneFileConfig;
+
+/// Longest wait for the controller to bring the session to MONITORING_READY and then
+/// COMMANDING_ACTIVE, and for the first planner status.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(20);
+/// SIGTERM → SIGKILL grace of the children (the controller brings the arm to rest first).
+const CHILD_GRACE: Duration = Duration::from_secs(5);
+
+/// Runs one trial; see the module documentation of [`crate::rig`]. `Err` only for set-up
+/// problems that make the trial meaningless (missing binary or config); everything that goes
+/// wrong once the rig runs is a failed trial with its reason in `record.outcome.failure`.
+pub fn run_trial(
+    paths: &RigPaths,
+    spec: &TrialSpec,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<TrialResult, RigError> {
+    run_trial_with(paths, spec, stop, progress, &mut NoHook)
+}
+
+/// [`run_trial`] with a scenario's [`TrialHook`] (the fault campaign).
+pub fn run_trial_with(
+    paths: &RigPaths,
+    spec: &TrialSpec,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+    hook: &mut dyn TrialHook,
+) -> Result<TrialResult, RigError> {
+    let wall = Instant::now();
+    let steal_at_start = host_steal_ms();
+    let prep = prepare(paths, spec, hook)?;
+    let scene = build_scene(&prep.scene_cfg, spec);
+    let mut trial = new_trial(spec, &prep, &scene, progress);
+    let mut kids = start_children(&prep, spec, hook, &mut trial, progress)?;
+    let (end, vision, injected) = run_world(
+        &prep, spec, stop, hook, &scene, &mut kids, &mut trial, progress,
+    );
+    let stopped = stop_all(&mut kids, vision, hook, &mut trial);
+    judge(&mut trial, end, &stopped, injected);
+    Ok(finish(trial, spec, kids, stopped, wall, steal_at_start))
+}
+
+/// What the trial runs with, prepared before anything starts.
+struct Prepared {
+    controller_bin: PathBuf,
+    planner_bin: PathBuf,
+    scene_cfg: SceneFileConfig,
+    prefix: String,
+    cfgs: RunConfigs,
+    controller_port: u16,
+    setup: RigSetup,
+    period_ns: u64,
+}
+
+/// Finds the binaries, loads the scene, writes the run's configuration files and lets the hook
+/// adjust the set-up.
+fn prepare(
+    paths: &RigPaths,
+    spec: &TrialSpec,
+    hook: &mut dyn TrialHook,
+) -> Result<Prepared, RigError> {
+    let controller_bin = paths.binary("lbr-controller")?;
+    let planner_bin = paths.binary("lbr-planner")?;
+    let scene_cfg = SceneFileConfig::load(&paths.config_dir.join("scene.toml"))?;
+    std::fs::create_dir_all(&spec.out_dir).map_err(RigError::io(&spec.out_dir))?;
+    let prefix = ipc_prefix(&spec.name);
+    let cfgs = write_run_configs(paths, &spec.out_dir, &prefix, &scene_cfg, spec.object)?;
+    let controller_port = free_udp_port()?;
+    let robot_cfg = robot_config(paths, controller_port, spec.quality_window_ms)?;
+    let mut setup = RigSetup {
+        robot: robot_cfg.mock_fri,
+        controller_robot: None,
+        controller_toml_extra: String::new(),
+        tolerate_session_loss: false,
+        tolerate_child_exit: false,
+        record_torque: false,
+    };
+    hook.setup(&mut setup);
+    if setup.record_torque {
+        setup.robot.recorder.keep_bytes = true;
+    }
+    if !setup.controller_toml_extra.is_empty() {
+        let mut text = std::fs::read_to_string(&cfgs.controller_toml)
+            .map_err(RigError::io(&cfgs.controller_toml))?;
+        text.push('\n');
+        text.push_str(&setup.controller_toml_extra);
+        report::write_atomic(&cfgs.controller_toml, text.as_bytes())?;
+    }
+    let period_ns = u64::from(setup.robot.session.send_period_ms) * 1_000_000;
+    Ok(Prepared {
+        controller_bin,
+        planner_bin,
+        scene_cfg,
+        prefix,
+        cfgs,
+        controller_port,
+        setup,
+        period_ns,
+    })
+}
+
+/// The scene: the drawn speed times the scale (an explicit speed replaces the drawn one).
+fn build_scene(scene_cfg: &SceneFileConfig, spec: &TrialSpec) -> Arc<Mutex<Scene>> {
+    let drawn = ObjectMotion::new(
+        &scene_cfg.scene,
+        spec.object.spec(),
+        spec.motion,
+        spec.speed_mps,
+        spec.seed,
+    )
+    .speed_mps();
+    let speed =
+        (spec.speed_scale != 1.0 || spec.speed_mps.is_some()).then_some(drawn * spec.speed_scale);
+    Arc::new(Mutex::new(Scene::single(
+        &scene_cfg.scene,
+        spec.object,
+        spec.motion,
+        speed,
+        spec.seed,
+    )))
+}
+
+/// The trial's bookkeeping, and its start event.
+fn new_trial(
+    spec: &TrialSpec,
+    prep: &Prepared,
+    scene: &Mutex<Scene>,
+    progress: &mut dyn FnMut(&str),
+) -> Trial {
+    let speed_now = scene
+        .lock()
+        .map(|s| s.objects.first().map_or(0.0, |o| o.motion.speed_mps()))
+        .unwrap_or(0.0);
+    let mut trial = Trial {
+        record: RunRecord {
+            name: spec.name.clone(),
+            object: spec.object.phrase().to_string(),
+            motion: spec.motion.name().to_string(),
+            seed: spec.seed,
+            ..RunRecord::default()
+        },
+        scene_clock: None,
+        last_state: None,
+        last_message: String::new(),
+        last_target: None,
+        retarget_m: prep.cfgs.retarget_m,
+        last_segment: 0,
+        q_d: None,
+        controller_cycle_max_ns: 0,
+        controller_rejections: 0,
+        supervisor_flags: 0,
+        sent_ns: Default::default(),
+        miss: None,
+        placed_error: None,
+        torque: TorqueTracker::new(prep.period_ns),
+    };
+    trial.event(
+        progress,
+        "start",
+        format!(
+            "{} {} at {speed_now:.3} m/s, seed {}, prefix {}",
+            spec.object.phrase(),
+            spec.motion.name(),
+            spec.seed,
+            prep.prefix
+        ),
+    );
+    trial
+}
+
+/// The mock robot, the rig's IPC ports and the two child processes.
+struct Children {
+    robot: MockRobotHandle,
+    bus: RigBus,
+    controller: ChildProc,
+    planner: ChildProc,
+}
+
+/// Starts the mock robot, opens the rig's ports, then starts the controller (pointed at the
+/// mock) and the planner.
+fn start_children(
+    prep: &Prepared,
+    spec: &TrialSpec,
+    hook: &mut dyn TrialHook,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Children, RigError> {
+    let robot = spawn_robot_rt(
+        prep.setup.robot.clone(),
+        spec.robot_priority,
+        trial,
+        progress,
+    )?;
+    let bus = RigBus::open(&prep.prefix).map_err(RigError::Ipc)?;
+    hook.before_children(&prep.prefix)
+        .map_err(|HookError(why)| RigError::Hook(why))?;
+    let robot_addr = robot.local_addr();
+    let controller_robot = prep
+        .setup
+        .controller_robot
+        .clone()
+        .unwrap_or_else(|| robot_addr.to_string());
+    let controller = ChildProc::spawn(
+        "controller",
+        &prep.controller_bin,
+        &[
+            "--robot".into(),
+            controller_robot,
+            "--port".into(),
+            prep.controller_port.to_string(),
+            "--bind".into(),
+            "127.0.0.1".into(),
+            "--rt".into(),
+            "try".into(),
+            "--config".into(),
+            prep.cfgs.controller_toml.display().to_string(),
+            "--ipc-prefix".into(),
+            prep.prefix.clone(),
+        ],
+        &spec.out_dir,
+        CHILD_GRACE,
+    )
+    .map_err(RigError::Child)?;
+    let planner = ChildProc::spawn(
+        "planner",
+        &prep.planner_bin,
+        &[
+            "run".into(),
+            "--config".into(),
+            prep.cfgs.planner_toml.display().to_string(),
+            "--prefix".into(),
+            prep.prefix.clone(),
+        ],
+        &spec.out_dir,
+        CHILD_GRACE,
+    )
+    .map_err(RigError::Child)?;
+    Ok(Children {
+        robot,
+        bus,
+        controller,
+        planner,
+    })
+}
+
+/// Brings the session up, starts scene time and the vision stand-in, and runs the world loop.
+/// Returns why it ended, the vision stand-in (if it started) and the seeded detection failure.
+#[allow(clippy::too_many_arguments)]
+fn run_world(
+    prep: &Prepared,
+    spec: &TrialSpec,
+    stop: &AtomicBool,
+    hook: &mut dyn TrialHook,
+    scene: &Arc<Mutex<Scene>>,
+    kids: &mut Children,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> (End, Option<VisionIpc>, Option<DetectionFailure>) {
+    let model = Model::iiwa14();
+    // The world loop shares the robot's state and recorder mutexes with the FIFO robot thread;
+    // at normal priority it could be preempted while holding one and stall the robot for tens
+    // of ms (priority inversion). So it runs FIFO too, just below the robot; the children are
+    // already started (they would inherit it) and the vision thread is spawned at normal
+    // priority.
+    let world_priority = spec.robot_priority.map(|p| (p - 10).max(1));
+    let world_fifo = world_priority.is_some_and(|p| set_thread_fifo(Some(p)));
+    let Children {
+        robot,
+        bus,
+        controller,
+        planner,
+    } = kids;
+    let mut vision = None;
+    let mut injected = None;
+    let end = match startup(robot, bus, &mut [&mut *controller, &mut *planner], stop) {
+        Err(why) => End::Failed(why),
+        Ok(()) => {
+            trial.event(
+                progress,
+                "rig",
+                "COMMANDING_ACTIVE, controller and planner up".into(),
+            );
+            let clock = SceneClock::start_now();
+            trial.scene_clock = Some(clock);
+            let spawned = start_vision(
+                prep,
+                spec,
+                scene,
+                clock,
+                world_fifo,
+                world_priority,
+                trial,
+                progress,
+            );
+            injected = spawned.1;
+            match spawned.0 {
+                Err(e) => End::Failed(e),
+                Ok(v) => {
+                    vision = Some(v);
+                    world_loop(
+                        &mut WorldIo {
+                            robot,
+                            bus,
+                            children: [controller, planner],
+                            scene,
+                            gripper: Gripper::new(prep.scene_cfg.gripper),
+                            model: &model,
+                            flange_t_tcp: prep.cfgs.flange_t_tcp,
+                            stop,
+                            timeout_s: spec.timeout_s,
+                            hook: &mut *hook,
+                            setup: &prep.setup,
+                            controller_addr: std::net::SocketAddr::from((
+                                [127, 0, 0, 1],
+                                prep.controller_port,
+                            )),
+                        },
+                        trial,
+                        progress,
+                    )
+                }
+            }
+        }
+    };
+    if world_fifo {
+        set_thread_fifo(None);
+    }
+    (end, vision, injected)
+}
+
+/// Starts the vision stand-in at normal priority with this trial's seeded detection failure.
+#[allow(clippy::too_many_arguments)]
+fn start_vision(
+    prep: &Prepared,
+    spec: &TrialSpec,
+    scene: &Arc<Mutex<Scene>>,
+    clock: SceneClock,
+    world_fifo: bool,
+    world_priority: Option<i32>,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> (Result<VisionIpc, String>, Option<DetectionFailure>) {
+    if world_fifo {
+        set_thread_fifo(None);
+    }
+    let sim = VisionSim::new(prep.scene_cfg.vision, spec.seed);
+    let injected = sim.detection_failure();
+    if let Some(f) = injected {
+        // Evaluation only: the planner learns nothing of it.
+        trial.event(
+            progress,
+            "vision",
+            format!("seeded detection failure this trial: {f}"),
+        );
+    }
+    let spawned = spawn_ipc(&prep.prefix, sim, Arc::clone(scene), clock);
+    if world_fifo {
+        set_thread_fifo(world_priority);
+    }
+    (spawned.map_err(|e| e.to_string()), injected)
+}
+
+/// The robot's state when the trial was judged and at the end, and the camera's counters.
+struct Stopped {
+    judged: RobotState,
+    final_state: RobotState,
+    vision_stats: VisionIpcStats,
+}
+
+/// Judges the robot, ends the overlay the way a robot application does, then stops the
+/// planner, the controller, the camera and the robot in dependency order.
+fn stop_all(
+    kids: &mut Children,
+    vision: Option<VisionIpc>,
+    hook: &mut dyn TrialHook,
+    trial: &mut Trial,
+) -> Stopped {
+    let robot = &mut kids.robot;
+    // Judge the robot before the rig ends the session itself, then end the overlay the way a
+    // robot application does (the arm holds under the robot's own position control), so that
+    // stopping the controller is not counted as a session loss.
+    let judged = robot.state();
+    if judged.session == SessionState::CommandingActive {
+        robot.stop_overlay();
+        let _ = robot.wait_for(Duration::from_millis(500), |s| {
+            !matches!(
+                s.session,
+                SessionState::CommandingActive | SessionState::CommandingWait
+            )
+        });
+    }
+    // Stop in dependency order: the planner (no new segments), the controller (damped stop
+    // while the robot still answers), the camera, then the robot.
+    let vision_stats = vision
+        .map(|v| v.stop().unwrap_or_default())
+        .unwrap_or_default();
+    for c in [&mut kids.planner, &mut kids.controller] {
+        let how = c.stop();
+        let detail = match how {
+            Some(StopOutcome::Terminated(code)) => format!("stopped (exit {code:?})"),
+            Some(StopOutcome::AlreadyExited(code)) => format!("had exited (exit {code:?})"),
+            Some(StopOutcome::Killed) => "ignored SIGTERM, killed".into(),
+            None => "not running".into(),
+        };
+        trial.record.events.push(RunEvent {
+            t_s: trial.t(),
+            kind: format!("{}_exit", c.name()),
+            detail,
+        });
+    }
+    drain_latencies(robot, trial);
+    trial.torque.finish_tick();
+    hook.after(&kids.controller, &kids.planner);
+    let final_state = robot.state();
+    robot.stop();
+    Stopped {
+        judged,
+        final_state,
+        vision_stats,
+    }
+}
+
+/// The outcome: the world loop's reason, else a safety stop, a session loss, a miss or a drop.
+fn judge(trial: &mut Trial, end: End, stopped: &Stopped, injected: Option<DetectionFailure>) {
+    let safety_stop = stopped.final_state.counters.safety_stops > 0;
+    let session_losses = stopped.judged.counters.commanding_aborts;
+    let outcome = &mut trial.record.outcome;
+    outcome.failure = match end {
+        End::Failed(why) => Some(why),
+        End::Done => None,
+    };
+    if outcome.failure.is_none() {
+        outcome.failure = if safety_stop {
+            Some(format!(
+                "safety stop of the robot ({:?})",
+                stopped.final_state.last_abort
+            ))
+        } else if session_losses > 0 {
+            Some(format!(
+                "FRI session lost ({:?})",
+                stopped.judged.last_abort
+            ))
+        } else if !outcome.grasped {
+            Some(
+                trial
+                    .miss
+                    .clone()
+                    .unwrap_or_else(|| "planner done but nothing grasped".into()),
+            )
+        } else if !outcome.placed {
+            Some(
+                trial
+                    .placed_error
+                    .clone()
+                    .unwrap_or_else(|| "planner done but object not released".into()),
+            )
+        } else {
+            None
+        };
+    }
+    if let (Some(why), Some(f)) = (outcome.failure.as_mut(), injected) {
+        why.push_str(&format!(" (vision stand-in: {f})"));
+    }
+}
+
+/// Writes the report and gathers the trial's figures.
+fn finish(
+    mut trial: Trial,
+    spec: &TrialSpec,
+    kids: Children,
+    stopped: Stopped,
+    wall: Instant,
+    steal_at_start: Option<u64>,
+) -> TrialResult {
+    let Stopped {
+        judged,
+        final_state,
+        vision_stats,
+    } = stopped;
+    trial.record.events.push(RunEvent {
+        t_s: trial.t(),
+        kind: "rig".into(),
+        detail: format!(
+            "robot counters {:?}; vision {:?}; bus {:?}",
+            final_state.counters, vision_stats, kids.bus.counters
+        ),
+    });
+    let (report, report_error) = match report::write_report(&trial.record, &spec.out_dir) {
+        Ok(f) => (Some(f), None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    TrialResult {
+        record: trial.record,
+        report,
+        report_error,
+        robot: final_state.counters,
+        safety_stop: final_state.counters.safety_stops > 0,
+        session_losses: judged.counters.commanding_aborts,
+        vision: vision_stats,
+        controller_cycle_max_ns: trial.controller_cycle_max_ns,
+        controller_rejections: trial.controller_rejections,
+        wall_s: wall.elapsed().as_secs_f64(),
+        max_external_torque_nm: std::fs::read_to_string(kids.controller.stderr_path())
+            .ok()
+            .and_then(|t| parse_controller_exit(&t))
+            .and_then(|c| c.max_external_torque_nm),
+        host_steal_ms: steal_at_start
+            .zip(host_steal_ms())
+            .map(|(a, b)| b.saturating_sub(a)),
+        torque: trial.torque.figures,
+    }
+}
+
+/// Puts the calling thread under SCHED_FIFO at `priority`, or back to SCHED_OTHER for `None`;
+/// `false` if not permitted.
+fn set_thread_fifo(priority: Option<i32>) -> bool {
+    let (policy, prio) = match priority {
+        Some(p) => (libc::SCHED_FIFO, p),
+        None => (libc::SCHED_OTHER, 0),
+    };
+    let param = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: pthread_self() is always a valid handle of the calling thread and `param` lives
+    // for the duration of the call; the call only changes scheduling.
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) == 0 }
+}
+
+/// Starts the mock robot with its thread under SCHED_FIFO at `priority` (the Sunrise side of
+/// FRI is a hard-real-time controller too; a normal-priority robot thread on a loaded 2-core
+/// host stalls for tens of ms and ends commanding on quality, which would be the rig's fault,
+/// not the controller's). Threads inherit the policy of the thread that creates them, so the
+/// calling thread is FIFO only around the spawn. Without permission the robot runs at normal
+/// priority and the run says so.
+fn spawn_robot_rt(
+    cfg: MockFriConfig,
+    priority: Option<i32>,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> Result<MockRobotHandle, RigError> {
+    let Some(prio) = priority else {
+        return Ok(MockRobot::spawn(cfg)?);
+    };
+    let raised = set_thread_fifo(Some(prio));
+    let robot = MockRobot::spawn(cfg).map_err(RigError::from);
+    if raised {
+        set_thread_fifo(None);
+    }
+    trial.event(
+        progress,
+        "rig",
+        if raised {
+            format!("mock robot thread SCHED_FIFO {prio}")
+        } else {
+            "mock robot thread at normal priority (SCHED_FIFO not permitted)".into()
+        },
+    );
+    robot
+}
+
+/// Brings the FRI session to COMMANDING_ACTIVE and waits until both children talk.
+fn startup(
+    robot: &MockRobotHandle,
+    bus: &mut RigBus,
+    children: &mut [&mut ChildProc],
+    stop: &AtomicBool,
+) -> Result<(), String> {
+    let deadline = Instant::now() + STARTUP_TIMEOUT;
+    let mut overlay_requested = false;
+    let mut have_state = false;
+    let mut have_status = false;
+    loop {
+        if let Some(why) = first_exit(children) {
+            return Err(format!("during start-up: {why}"));
+        }
+        if stop.load(Ordering::Acquire) {
+            return Err("interrupted during start-up".into());
+        }
+        let s = robot.state();
+        if s.session == SessionState::MonitoringReady && !overlay_requested {
+            robot.start_overlay();
+            overlay_requested = true;
+        }
+        have_state |= bus.next_state().is_some();
+        while bus.next_status().is_some() {
+            have_status = true;
+        }
+        if s.session == SessionState::CommandingActive && have_state && have_status {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            return Err(format!(
+                "start-up timeout after {} s: session {:?}, quality {:?}, controller state {}, \
+                 planner status {}",
+                STARTUP_TIMEOUT.as_secs(),
+                s.session,
+                s.quality.quality,
+                if have_state { "seen" } else { "never seen" },
+                if have_status { "seen" } else { "never seen" },
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
