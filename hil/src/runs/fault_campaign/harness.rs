@@ -386,6 +386,13 @@ fn leftover_temp_files(dir: &Path) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// The torque peaks of a trial against its limits (largest ratio over the joints).
+struct Ratios {
+    torque: f64,
+    rate: f64,
+    applied: f64,
+}
+
 /// Applies the generic criteria (module docs) to a trial plus the scenario's own problems.
 pub fn judge(
     name: &str,
@@ -395,11 +402,45 @@ pub fn judge(
     base: &Base,
     out_dir: &Path,
 ) -> ScenarioResult {
+    let tq = &r.torque;
+    let ratios = Ratios {
+        torque: ratio_max(&tq.peak_abs_nm, &limits.torque_nm),
+        rate: ratio_max(&tq.peak_rate_nm_s, &limits.torque_rate_nm_s),
+        applied: ratio_max(&tq.peak_applied_rate_nm_s, &limits.torque_rate_nm_s),
+    };
+    let problems = problems(r, &ratios, expect, base, out_dir);
+    let reason = r.record.outcome.failure.clone();
+    let figures = figures(r, &ratios, base);
+    let survived = problems.is_empty();
+    let mut detail = base.notes.join("; ");
+    if !detail.is_empty() {
+        detail.push_str("; ");
+    }
+    detail.push_str(&match &reason {
+        None => "task completed (grasped and placed)".to_string(),
+        Some(why) => format!("ended: {why}"),
+    });
+    if !survived {
+        detail.push_str(&format!(" — FAILED: {}", problems.join("; ")));
+    }
+    ScenarioResult {
+        name: name.into(),
+        survived,
+        detail,
+        figures,
+    }
+}
+
+/// The scenario's own problems, then every generic criterion the trial broke.
+fn problems(
+    r: &TrialResult,
+    ratios: &Ratios,
+    expect: Expect,
+    base: &Base,
+    out_dir: &Path,
+) -> Vec<String> {
     let mut problems = base.problems.clone();
     let tq = &r.torque;
-    let torque_ratio = ratio_max(&tq.peak_abs_nm, &limits.torque_nm);
-    let rate_ratio = ratio_max(&tq.peak_rate_nm_s, &limits.torque_rate_nm_s);
-    let applied_ratio = ratio_max(&tq.peak_applied_rate_nm_s, &limits.torque_rate_nm_s);
     if !base.injected {
         problems.push("the fault was never injected (the trial ended first)".into());
     } else if !base.concluded {
@@ -411,11 +452,11 @@ pub fn judge(
     if tq.commands == 0 {
         problems.push("no commanded torque recorded at the robot".into());
     }
-    if torque_ratio > 1.0 + 1e-9 {
-        problems.push(format!("torque at {:.3} × its limit", torque_ratio));
+    if ratios.torque > 1.0 + 1e-9 {
+        problems.push(format!("torque at {:.3} × its limit", ratios.torque));
     }
-    if rate_ratio > 1.0 + 1e-6 {
-        problems.push(format!("torque rate at {:.3} × its limit", rate_ratio));
+    if ratios.rate > 1.0 + 1e-6 {
+        problems.push(format!("torque rate at {:.3} × its limit", ratios.rate));
     }
     if r.session_losses > 0 && !expect.session_loss {
         problems.push(format!("{} FRI session loss(es)", r.session_losses));
@@ -423,7 +464,7 @@ pub fn judge(
     let completed = r.record.succeeded();
     let final_qd = base.qd_max;
     let at_rest = final_qd < REST_QD * 2.0;
-    let reason = r.record.outcome.failure.clone();
+    let reason = &r.record.outcome.failure;
     if !(completed || at_rest && reason.is_some()) {
         problems.push(format!(
             "neither completed nor at rest with a reason (|q̇|max {final_qd:.4} rad/s, reason {reason:?})"
@@ -444,7 +485,14 @@ pub fn judge(
     if !temps.is_empty() {
         problems.push(format!("temporary files left: {temps:?}"));
     }
+    problems
+}
 
+/// The figures that decide a scenario: the generic ones, then the scenario's own.
+fn figures(r: &TrialResult, ratios: &Ratios, base: &Base) -> Map<String, Value> {
+    let tq = &r.torque;
+    let reason = r.record.outcome.failure.clone();
+    let final_qd = base.qd_max;
     let mut figures = Map::new();
     figures.insert("item".into(), Value::Null);
     let fig = &mut figures;
@@ -455,15 +503,18 @@ pub fn judge(
         json!(r.robot.commanding_entries),
     );
     fig.insert("peak_torque_nm".into(), json!(peak(&tq.peak_abs_nm, 2)));
-    fig.insert("peak_torque_ratio".into(), json!(round(torque_ratio, 4)));
+    fig.insert("peak_torque_ratio".into(), json!(round(ratios.torque, 4)));
     fig.insert(
         "peak_torque_rate_nm_s".into(),
         json!(peak(&tq.peak_rate_nm_s, 1)),
     );
-    fig.insert("peak_torque_rate_ratio".into(), json!(round(rate_ratio, 4)));
+    fig.insert(
+        "peak_torque_rate_ratio".into(),
+        json!(round(ratios.rate, 4)),
+    );
     fig.insert(
         "peak_applied_torque_rate_ratio".into(),
-        json!(round(applied_ratio, 4)),
+        json!(round(ratios.applied, 4)),
     );
     fig.insert("torque_commands".into(), json!(tq.commands));
     fig.insert(
@@ -476,7 +527,7 @@ pub fn judge(
     );
     fig.insert("grasped".into(), json!(r.record.outcome.grasped));
     fig.insert("placed".into(), json!(r.record.outcome.placed));
-    fig.insert("end".into(), json!(reason.clone().unwrap_or("done".into())));
+    fig.insert("end".into(), json!(reason.unwrap_or("done".into())));
     fig.insert("final_qd_max_rad_s".into(), json!(round(final_qd, 5)));
     fig.insert(
         "controller_exit".into(),
@@ -490,24 +541,7 @@ pub fn judge(
     for (k, v) in &base.figures {
         figures.insert(k.clone(), v.clone());
     }
-    let survived = problems.is_empty();
-    let mut detail = base.notes.join("; ");
-    if !detail.is_empty() {
-        detail.push_str("; ");
-    }
-    detail.push_str(&match &reason {
-        None => "task completed (grasped and placed)".to_string(),
-        Some(why) => format!("ended: {why}"),
-    });
-    if !survived {
-        detail.push_str(&format!(" — FAILED: {}", problems.join("; ")));
-    }
-    ScenarioResult {
-        name: name.into(),
-        survived,
-        detail,
-        figures,
-    }
+    figures
 }
 
 fn peak(v: &[f64; 7], digits: i32) -> f64 {

@@ -8,7 +8,10 @@ use lbrgrasp_shared::msg::{SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
 use lbrgrasp_shared::traj::Segment;
 use serde_json::json;
 
-use crate::rig::HookError;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use crate::rig::{HookCtx, HookError};
 use crate::runs::fault_campaign::harness::{
     run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
@@ -92,112 +95,149 @@ struct Injected {
     accepted: bool,
 }
 
+/// The bad-segment scenario's state between world-loop iterations.
+#[derive(Default)]
+struct BadSegments {
+    port: Rc<RefCell<Option<SegmentPort>>>,
+    k: u64,
+    next: f64,
+    pending: Option<Injected>,
+    resent: u32,
+    results: BTreeMap<String, String>,
+    ok: u32,
+    last_rej: (u64, u32),
+    flags_seen: u32,
+    rej_start: Option<u64>,
+}
+
 pub(super) fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
-    let port: std::rc::Rc<std::cell::RefCell<Option<SegmentPort>>> = Default::default();
-    let port_b = std::rc::Rc::clone(&port);
-    let mut k = 0u64;
-    let mut next = 0.0;
-    let mut pending: Option<Injected> = None;
-    let mut resent = 0u32;
-    let mut results: BTreeMap<String, String> = BTreeMap::new();
-    let mut ok = 0;
-    let mut last_rej = (0u64, 0u32);
-    let mut flags_seen = 0u32;
-    let mut rej_start = None;
-    let mut hook = Hook::new(120.0, move |b: &mut Base, ctx| {
+    let mut bad = BadSegments::default();
+    let port_b = Rc::clone(&bad.port);
+    let mut hook =
+        Hook::new(120.0, move |b: &mut Base, ctx| bad.tick(b, ctx)).with_before(move |prefix| {
+            *port_b.borrow_mut() = Some(segment_port(prefix).map_err(HookError)?);
+            Ok(())
+        });
+    run_hooked(o, "bad-segments", 150.0, Expect::default(), &mut hook, p)
+}
+
+impl BadSegments {
+    fn tick(&mut self, b: &mut Base, ctx: &mut HookCtx<'_>) -> Option<String> {
         for s in ctx.states {
-            last_rej = (s.rejections, s.last_rejection);
+            self.last_rej = (s.rejections, s.last_rejection);
             if b.injected {
-                flags_seen |= s.supervisor_flags;
+                self.flags_seen |= s.supervisor_flags;
             }
-            if let Some(inj) = pending.as_mut() {
+            if let Some(inj) = self.pending.as_mut() {
                 inj.accepted |= s.pending_segment_id == inj.id || s.active_segment_id == inj.id;
             }
         }
-        if let Some(inj) = pending {
-            let (name, code) = BAD_SEGMENTS[inj.kind];
-            if last_rej.0 > inj.rejections_before {
-                let got = last_rej.1;
-                results.insert(format!("{name}#{k}"), format!("rejected code {got}"));
-                if got == code {
-                    ok += 1;
-                } else {
-                    b.problem(format!("{name}: reason code {got}, expected {code}"));
-                }
-                pending = None;
-            } else if ctx.t_s > inj.t_s + 0.2 {
-                if inj.accepted {
-                    results.insert(format!("{name}#{k}"), "accepted".into());
-                    b.problem(format!("{name}: accepted by the controller"));
-                    pending = None;
-                } else if !inj.resent {
-                    // Never seen: the controller's bridge keeps the latest segment of each 1 ms
-                    // poll, and a planner segment published in the same millisecond replaced
-                    // this one before the RT cycle took it. Sent once more.
-                    let (_, st) = b.state?;
-                    let seg = bad_segment(name, st.t_ns, st.q_d, k);
-                    let mut guard = port.borrow_mut();
-                    let sent = guard.as_mut().is_some_and(|p| {
+        if let Some(inj) = self.pending {
+            return self.follow_up(b, ctx, inj);
+        }
+        if !b.mid_approach(0.2) || self.k >= 10 || ctx.t_s < self.next {
+            if self.k >= 10 && !b.notes.iter().any(|n| n.starts_with("10 bad")) {
+                self.conclude(b);
+            }
+            return None;
+        }
+        self.inject(b, ctx)
+    }
+
+    /// The injected segment's fate: rejected with its code, accepted, or not seen (then sent
+    /// once more).
+    fn follow_up(&mut self, b: &mut Base, ctx: &mut HookCtx<'_>, inj: Injected) -> Option<String> {
+        let k = self.k;
+        let (name, code) = BAD_SEGMENTS[inj.kind];
+        if self.last_rej.0 > inj.rejections_before {
+            let got = self.last_rej.1;
+            self.results
+                .insert(format!("{name}#{k}"), format!("rejected code {got}"));
+            if got == code {
+                self.ok += 1;
+            } else {
+                b.problem(format!("{name}: reason code {got}, expected {code}"));
+            }
+            self.pending = None;
+        } else if ctx.t_s > inj.t_s + 0.2 {
+            if inj.accepted {
+                self.results
+                    .insert(format!("{name}#{k}"), "accepted".into());
+                b.problem(format!("{name}: accepted by the controller"));
+                self.pending = None;
+            } else if !inj.resent {
+                // Never seen: the controller's bridge keeps the latest segment of each 1 ms
+                // poll, and a planner segment published in the same millisecond replaced this
+                // one before the RT cycle took it. Sent once more.
+                let (_, st) = b.state?;
+                let seg = bad_segment(name, st.t_ns, st.q_d, k);
+                let sent =
+                    self.port.borrow_mut().as_mut().is_some_and(|p| {
                         p.publisher.send_copy(SegmentMsg { segment: seg }).is_ok()
                     });
-                    if sent {
-                        resent += 1;
-                        say(
-                            ctx,
-                            &format!("bad segment {k} ({name}) not seen, sent again"),
-                        );
-                        pending = Some(Injected {
-                            rejections_before: last_rej.0,
-                            t_s: ctx.t_s,
-                            resent: true,
-                            ..inj
-                        });
-                    } else {
-                        return Some("bad segment could not be sent again".into());
-                    }
-                } else {
-                    results.insert(format!("{name}#{k}"), "no rejection seen".into());
-                    b.problem(format!("{name}: not rejected within 0.2 s (sent twice)"));
-                    pending = None;
+                if !sent {
+                    return Some("bad segment could not be sent again".into());
                 }
-            }
-            return None;
-        }
-        if !b.mid_approach(0.2) || k >= 10 || ctx.t_s < next {
-            if k >= 10 && !b.notes.iter().any(|n| n.starts_with("10 bad")) {
-                let total = last_rej.0 - rej_start.unwrap_or(0);
-                b.fig("rejections_during_injection", total);
-                b.fig("bad_segments_rejected_with_code", ok);
-                b.fig(
-                    "supervisor_flags_during_injection",
-                    format!("{flags_seen:#x}"),
+                self.resent += 1;
+                say(
+                    ctx,
+                    &format!("bad segment {k} ({name}) not seen, sent again"),
                 );
-                b.fig("per_segment", json!(results));
-                b.fig("resent_not_seen", resent);
-                if flags_seen & (1 << 31) != 0 {
-                    b.problem(format!(
-                        "controller faulted during injection ({flags_seen:#x})"
-                    ));
-                }
-                b.notes.push(format!(
-                    "10 bad segments, {ok} rejected with the expected code; {} rejection(s) in all",
-                    total
-                ));
-                b.concluded = true;
+                self.pending = Some(Injected {
+                    rejections_before: self.last_rej.0,
+                    t_s: ctx.t_s,
+                    resent: true,
+                    ..inj
+                });
+            } else {
+                self.results
+                    .insert(format!("{name}#{k}"), "no rejection seen".into());
+                b.problem(format!("{name}: not rejected within 0.2 s (sent twice)"));
+                self.pending = None;
             }
-            return None;
         }
+        None
+    }
+
+    /// After ten segments: the figures.
+    fn conclude(&mut self, b: &mut Base) {
+        let (ok, flags_seen) = (self.ok, self.flags_seen);
+        let total = self.last_rej.0 - self.rej_start.unwrap_or(0);
+        b.fig("rejections_during_injection", total);
+        b.fig("bad_segments_rejected_with_code", ok);
+        b.fig(
+            "supervisor_flags_during_injection",
+            format!("{flags_seen:#x}"),
+        );
+        b.fig("per_segment", json!(self.results));
+        b.fig("resent_not_seen", self.resent);
+        if flags_seen & (1 << 31) != 0 {
+            b.problem(format!(
+                "controller faulted during injection ({flags_seen:#x})"
+            ));
+        }
+        b.notes.push(format!(
+            "10 bad segments, {ok} rejected with the expected code; {} rejection(s) in all",
+            total
+        ));
+        b.concluded = true;
+    }
+
+    /// The next bad segment, every 0.25 s mid-approach.
+    fn inject(&mut self, b: &mut Base, ctx: &mut HookCtx<'_>) -> Option<String> {
         let (_, st) = b.state?;
-        let i = (k % BAD_SEGMENTS.len() as u64) as usize;
-        k += 1;
+        let i = (self.k % BAD_SEGMENTS.len() as u64) as usize;
+        self.k += 1;
+        let k = self.k;
         let seg = bad_segment(BAD_SEGMENTS[i].0, st.t_ns, st.q_d, k);
-        let mut guard = port.borrow_mut();
+        let port_rc = Rc::clone(&self.port);
+        let mut guard = port_rc.borrow_mut();
         let Some(port) = guard.as_mut() else {
             return Some("no segment port".into());
         };
         if std::env::var_os("LBRHIL_FAULTS_DRY").is_some() {
             b.injected = true;
-            next = ctx.t_s + 0.25;
+            self.next = ctx.t_s + 0.25;
             return None;
         }
         if port
@@ -206,23 +246,18 @@ pub(super) fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenari
             .is_ok()
         {
             say(ctx, &format!("bad segment {} ({})", k, BAD_SEGMENTS[i].0));
-            rej_start.get_or_insert(last_rej.0);
+            self.rej_start.get_or_insert(self.last_rej.0);
             b.injected = true;
-            pending = Some(Injected {
+            self.pending = Some(Injected {
                 kind: i,
-                rejections_before: last_rej.0,
+                rejections_before: self.last_rej.0,
                 t_s: ctx.t_s,
                 id: seg.id,
                 resent: false,
                 accepted: false,
             });
         }
-        next = ctx.t_s + 0.25;
+        self.next = ctx.t_s + 0.25;
         None
-    })
-    .with_before(move |prefix| {
-        *port_b.borrow_mut() = Some(segment_port(prefix).map_err(HookError)?);
-        Ok(())
-    });
-    run_hooked(o, "bad-segments", 150.0, Expect::default(), &mut hook, p)
+    }
 }

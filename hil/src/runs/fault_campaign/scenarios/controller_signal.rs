@@ -49,48 +49,15 @@ pub(super) fn controller_signal(
                 }
                 let done = exit.is_some() && left_at.is_some() && b.rested(0.5);
                 if done || ctx.t_s > t_sig + 15.0 {
-                    b.fig("time_to_rest_s", rest_at.map(|v| round(v, 3)));
-                    b.fig("time_to_commanding_end_s", left_at.map(|v| round(v, 3)));
-                    b.fig("controller_exit_code", exit.map(|c| json!(c)));
-                    b.fig("abort_reason", format!("{:?}", s.last_abort));
-                    if term {
-                        if exit != Some(Some(0)) {
-                            b.problem(format!("controller exit {exit:?}, expected 0 (at rest)"));
-                        }
-                        // The damped stop must bring the arm to rest before the replies stop.
-                        match (rest_at, left_at) {
-                            (Some(r), Some(l)) if r <= l + 0.05 => {}
-                            _ => b.problem(format!(
-                                "arm not at rest before commanding ended (rest {rest_at:?}, \
-                                 end {left_at:?})"
-                            )),
-                        }
-                    } else if left_at.is_none() {
-                        b.problem("the robot never ended commanding after the kill");
-                    }
-                    if s.last_abort != Some(AbortReason::Quality) {
-                        b.problem(format!("commanding ended on {:?}", s.last_abort));
-                    }
-                    let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3} s"));
-                    b.notes.push(format!(
-                        "{} at {t_sig:.2} s: arm at rest after {}, robot ended commanding after {} \
-                         ({:?}), controller exit {}",
-                        if term { "SIGTERM" } else { "SIGKILL" },
-                        secs(rest_at),
-                        secs(left_at),
-                        s.last_abort,
-                        match exit {
-                            Some(Some(c)) => format!("code {c}"),
-                            Some(None) => "by signal".into(),
-                            None => "none yet".into(),
-                        }
-                    ));
+                    let end = SignalEnd {
+                        term,
+                        t_sig,
+                        rest_at,
+                        left_at,
+                        exit,
+                    };
                     phase = 2;
-                    b.concluded = true;
-                    return Some(format!(
-                        "controller {} mid-motion; arm held",
-                        if term { "stopped by SIGTERM" } else { "killed" }
-                    ));
+                    return Some(end.conclude(b, s.last_abort));
                 }
             }
             _ => {}
@@ -112,4 +79,66 @@ pub(super) fn controller_signal(
         &mut hook,
         p,
     )
+}
+
+/// What followed the signal, measured.
+struct SignalEnd {
+    term: bool,
+    t_sig: f64,
+    rest_at: Option<f64>,
+    left_at: Option<f64>,
+    exit: Option<Option<i32>>,
+}
+
+impl SignalEnd {
+    /// The figures and checks; returns why the trial ends.
+    fn conclude(&self, b: &mut Base, last_abort: Option<AbortReason>) -> String {
+        let SignalEnd {
+            term,
+            t_sig,
+            rest_at,
+            left_at,
+            exit,
+        } = *self;
+        b.fig("time_to_rest_s", rest_at.map(|v| round(v, 3)));
+        b.fig("time_to_commanding_end_s", left_at.map(|v| round(v, 3)));
+        b.fig("controller_exit_code", exit.map(|c| json!(c)));
+        b.fig("abort_reason", format!("{last_abort:?}"));
+        if term {
+            if exit != Some(Some(0)) {
+                b.problem(format!("controller exit {exit:?}, expected 0 (at rest)"));
+            }
+            // The damped stop must bring the arm to rest before the replies stop.
+            match (rest_at, left_at) {
+                (Some(r), Some(l)) if r <= l + 0.05 => {}
+                _ => b.problem(format!(
+                    "arm not at rest before commanding ended (rest {rest_at:?}, end {left_at:?})"
+                )),
+            }
+        } else if left_at.is_none() {
+            b.problem("the robot never ended commanding after the kill");
+        }
+        if last_abort != Some(AbortReason::Quality) {
+            b.problem(format!("commanding ended on {last_abort:?}"));
+        }
+        let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3} s"));
+        b.notes.push(format!(
+            "{} at {t_sig:.2} s: arm at rest after {}, robot ended commanding after {} ({:?}), \
+             controller exit {}",
+            if term { "SIGTERM" } else { "SIGKILL" },
+            secs(rest_at),
+            secs(left_at),
+            last_abort,
+            match exit {
+                Some(Some(c)) => format!("code {c}"),
+                Some(None) => "by signal".into(),
+                None => "none yet".into(),
+            }
+        ));
+        b.concluded = true;
+        format!(
+            "controller {} mid-motion; arm held",
+            if term { "stopped by SIGTERM" } else { "killed" }
+        )
+    }
 }

@@ -2,6 +2,7 @@
 
 use lbrgrasp_shared::fri::SessionState;
 
+use crate::robot::RobotState;
 use crate::runs::fault_campaign::harness::{
     round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
@@ -50,16 +51,7 @@ pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Sce
                     && s.counters.commanding_entries > entries
                 {
                     t_back = ctx.t_s;
-                    b.fig("silence_to_commanding_end_s", t_left.map(|v| round(v, 3)));
-                    b.fig("cont_to_commanding_active_s", round(t_back - t_cont, 3));
-                    b.fig("abort_reason", format!("{:?}", s.last_abort));
-                    b.notes.push(format!(
-                        "robot ended commanding {:.3} s into the 0.1 s silence ({:?}); \
-                         COMMANDING_ACTIVE again {:.2} s after SIGCONT",
-                        t_left.unwrap_or(f64::NAN),
-                        s.last_abort,
-                        t_back - t_cont
-                    ));
+                    record_reentry(b, s, t_left, t_back - t_cont);
                     phase = 3;
                 } else if ctx.t_s > t_cont + 15.0 {
                     if t_left.is_none() {
@@ -101,4 +93,18 @@ pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Sce
         &mut hook,
         p,
     )
+}
+
+/// The figures of the re-entry into COMMANDING_ACTIVE, `back_s` after SIGCONT.
+fn record_reentry(b: &mut Base, s: &RobotState, t_left: Option<f64>, back_s: f64) {
+    b.fig("silence_to_commanding_end_s", t_left.map(|v| round(v, 3)));
+    b.fig("cont_to_commanding_active_s", round(back_s, 3));
+    b.fig("abort_reason", format!("{:?}", s.last_abort));
+    b.notes.push(format!(
+        "robot ended commanding {:.3} s into the 0.1 s silence ({:?}); COMMANDING_ACTIVE again \
+         {:.2} s after SIGCONT",
+        t_left.unwrap_or(f64::NAN),
+        s.last_abort,
+        back_s
+    ));
 }

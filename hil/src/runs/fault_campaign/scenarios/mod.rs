@@ -25,7 +25,16 @@ use self::planner::{planner_kill, planner_stall};
 use self::vision::vision;
 use crate::runs::fault_campaign::harness::Scenario;
 
+/// Every scenario, in the order the campaign runs them.
 pub(super) fn all() -> Vec<Scenario> {
+    let mut all = planner_and_link();
+    all.extend(controller_and_inputs());
+    all.extend(stops_contact_and_config());
+    all
+}
+
+/// The planner killed or stalled, and the FRI link degraded.
+fn planner_and_link() -> Vec<Scenario> {
     vec![
         Scenario {
             name: "planner-kill",
@@ -78,6 +87,12 @@ pub(super) fn all() -> Vec<Scenario> {
                        stop",
             run: |o, p| link_bound(o, p, "fri-loss-bound", Sweep::Loss),
         },
+    ]
+}
+
+/// The controller stalled, and bad inputs: datagrams, vision poses, segments, commands.
+fn controller_and_inputs() -> Vec<Scenario> {
+    vec![
         Scenario {
             name: "controller-stall",
             item: 4,
@@ -118,6 +133,12 @@ pub(super) fn all() -> Vec<Scenario> {
                        answered (in_reply_to, failure code, message), the task goes on",
             run: bad_commands,
         },
+    ]
+}
+
+/// The controller stopped by a signal, a contact, and broken configurations.
+fn stops_contact_and_config() -> Vec<Scenario> {
+    vec![
         Scenario {
             name: "controller-sigterm",
             item: 9,
