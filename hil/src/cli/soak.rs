@@ -106,7 +106,7 @@ pub fn run(a: Args) -> ExitCode {
     let stop = stop_flag();
     let mut progress = |line: &str| eprintln!("{line}");
     match run_soak(&paths, &spec, &stop, &mut progress) {
-        Err(e) => usage(&e),
+        Err(e) => usage(&e.to_string()),
         Ok(s) => {
             eprint!("{}", s.text());
             eprintln!("soak folder: {}", spec.dir.display());

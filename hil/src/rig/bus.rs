@@ -36,6 +36,16 @@ pub struct BusCounters {
     pub transfer_errors: u64,
 }
 
+impl BusCounters {
+    /// The counters in words.
+    pub fn text(&self) -> String {
+        format!(
+            "{} invalid messages dropped, {} transfer errors",
+            self.invalid, self.transfer_errors
+        )
+    }
+}
+
 /// Node and ports of one rig run.
 pub struct RigBus {
     _node: Node<Svc>,

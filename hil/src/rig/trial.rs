@@ -513,8 +513,10 @@ fn finish(
         t_s: trial.t(),
         kind: "rig".into(),
         detail: format!(
-            "robot counters {:?}; vision {:?}; bus {:?}",
-            final_state.counters, vision_stats, kids.bus.counters
+            "mock robot: {}; vision stand-in: {}; rig bus: {}",
+            final_state.counters.text(),
+            vision_stats.text(),
+            kids.bus.counters.text()
         ),
     });
     let (report, report_error) = match report::write_report(&trial.record, &spec.out_dir) {

@@ -315,7 +315,7 @@ fn drive_gripper(
             GripperCommand::Open
         };
         io.gripper.command(cmd);
-        trial.event(progress, "gripper_command", format!("{cmd:?}"));
+        trial.event(progress, "gripper_command", cmd.to_string());
     }
     let (gripper_event, payload, object_m) = {
         let mut scene = io.scene.lock().unwrap_or_else(|p| p.into_inner());

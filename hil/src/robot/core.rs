@@ -106,6 +106,44 @@ pub struct Counters {
     pub worst_window_follow_up: Option<RunFollowUp>,
 }
 
+impl Counters {
+    /// The counters in words, with the worst quality window and the one at a session loss.
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "{} monitoring messages sent, {} datagrams received ({} undecodable, {} commands \
+             rejected), COMMANDING_ACTIVE entered {} times and ended by itself {} times, {} \
+             safety stops",
+            self.sent,
+            self.received,
+            self.decode_errors,
+            self.invalid_commands,
+            self.commanding_entries,
+            self.commanding_aborts,
+            self.safety_stops
+        );
+        for (what, w, f) in [
+            (
+                "worst quality window",
+                self.worst_window,
+                self.worst_window_follow_up,
+            ),
+            (
+                "quality window at the last session loss",
+                self.last_quality_loss,
+                self.last_quality_loss_follow_up,
+            ),
+        ] {
+            if let Some(w) = w {
+                s.push_str(&format!("; {what}: {}", w.text()));
+                if let Some(f) = f {
+                    s.push_str(&format!(", then {}", f.text()));
+                }
+            }
+        }
+        s
+    }
+}
+
 /// How long after a session loss on quality the messages of its longest untimely run are
 /// looked at again (late replies have arrived by then; lost ones never will); at most half the
 /// quality window, so that the run is still in it.

@@ -38,8 +38,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::rig::controller_exit::{parse_controller_exit, ControllerExit};
+use crate::rig::report::ReportError;
 use crate::rig::report::{self, RunEvent};
-use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
+use crate::rig::{self, RigError, RigPaths, TrialResult, TrialSpec};
 use crate::robot::quality::{RunFollowUp, WindowBreakdown};
 use crate::robot::HilConfig;
 use crate::runs::campaign::{self, MOTION_ORDER};
@@ -152,21 +153,21 @@ pub fn write_trial_config(
     paths: &RigPaths,
     dir: &Path,
     faults: &TrialFaults,
-) -> Result<RigPaths, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+) -> Result<RigPaths, SoakError> {
+    std::fs::create_dir_all(dir).map_err(SoakError::io(dir))?;
     for name in ["controller.toml", "planner.toml"] {
         let src = paths.config_dir.join(name);
         if src.is_file() {
-            let bytes = std::fs::read(&src).map_err(|e| format!("{}: {e}", src.display()))?;
-            report::write_atomic(&dir.join(name), &bytes).map_err(|e| e.to_string())?;
+            let bytes = std::fs::read(&src).map_err(SoakError::io(&src))?;
+            report::write_atomic(&dir.join(name), &bytes)?;
         }
     }
 
     let hil_src = paths.config_dir.join("hil.toml");
     let mut hil = if hil_src.is_file() {
-        let text =
-            std::fs::read_to_string(&hil_src).map_err(|e| format!("{}: {e}", hil_src.display()))?;
-        HilConfig::from_toml(&text).map_err(|e| format!("{}: {e}", hil_src.display()))?
+        let text = std::fs::read_to_string(&hil_src).map_err(SoakError::io(&hil_src))?;
+        HilConfig::from_toml(&text)
+            .map_err(|e| SoakError::Config(format!("{}: {e}", hil_src.display())))?
     } else {
         HilConfig::default()
     };
@@ -175,19 +176,21 @@ pub fn write_trial_config(
     f.loss_pct = faults.loss_pct;
     f.incoming_loss_pct = faults.incoming_loss_pct;
     f.jitter_ms = faults.jitter_ms;
-    let hil_text = toml::to_string(&hil).map_err(|e| format!("hil.toml: {e}"))?;
-    HilConfig::from_toml(&hil_text).map_err(|e| format!("soak hil.toml: {e}"))?;
-    report::write_atomic(&dir.join("hil.toml"), hil_text.as_bytes()).map_err(|e| e.to_string())?;
+    let hil_text =
+        toml::to_string(&hil).map_err(|e| SoakError::Config(format!("hil.toml: {e}")))?;
+    HilConfig::from_toml(&hil_text)
+        .map_err(|e| SoakError::Config(format!("soak hil.toml: {e}")))?;
+    report::write_atomic(&dir.join("hil.toml"), hil_text.as_bytes())?;
 
-    let mut scene =
-        SceneFileConfig::load(&paths.config_dir.join("scene.toml")).map_err(|e| e.to_string())?;
+    let mut scene = SceneFileConfig::load(&paths.config_dir.join("scene.toml"))?;
     scene.vision.outlier_probability = faults.outlier_probability;
     scene.vision.dropout_probability = faults.dropout_probability;
     scene.vision.dropout_frames = faults.dropout_frames;
-    let scene_text = toml::to_string(&scene).map_err(|e| format!("scene.toml: {e}"))?;
-    SceneFileConfig::from_toml_str(&scene_text).map_err(|e| format!("soak scene.toml: {e}"))?;
-    report::write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())
-        .map_err(|e| e.to_string())?;
+    let scene_text =
+        toml::to_string(&scene).map_err(|e| SoakError::Config(format!("scene.toml: {e}")))?;
+    SceneFileConfig::from_toml_str(&scene_text)
+        .map_err(|e| SoakError::Config(format!("soak scene.toml: {e}")))?;
+    report::write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())?;
     Ok(RigPaths {
         bin_dir: paths.bin_dir.clone(),
         config_dir: dir.to_path_buf(),
@@ -502,6 +505,48 @@ pub fn soak_trial(
     }
 }
 
+/// Why a soak could not run (a failed trial is counted, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum SoakError {
+    /// The soak was given no motions.
+    #[error("soak: no motions")]
+    NoMotions,
+    /// A file or folder could not be read or created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A trial's configuration could not be made (the message names the file).
+    #[error("{0}")]
+    Config(String),
+    /// The shipped `scene.toml` did not load.
+    #[error(transparent)]
+    Scene(#[from] crate::world::ConfigError),
+    /// A trial could not be set up.
+    #[error("soak trial {trial}: {source}")]
+    Trial {
+        /// The trial's number from 1.
+        trial: usize,
+        /// Why.
+        source: RigError,
+    },
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] ReportError),
+}
+
+impl SoakError {
+    fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SoakError + '_ {
+        move |source| SoakError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
 /// Runs the soak; `progress` gets the rig's lines (indented) and one result line per trial.
 /// `Err` only when a trial cannot be set up at all (missing binary or config).
 pub fn run_soak(
@@ -509,11 +554,11 @@ pub fn run_soak(
     spec: &SoakSpec,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&str),
-) -> Result<SoakSummary, String> {
+) -> Result<SoakSummary, SoakError> {
     if spec.motions.is_empty() {
-        return Err("soak: no motions".into());
+        return Err(SoakError::NoMotions);
     }
-    std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
+    std::fs::create_dir_all(&spec.dir).map_err(SoakError::io(&spec.dir))?;
     let started = Instant::now();
     let budget_s = spec.minutes * 60.0;
     let mut sum = SoakSummary {
@@ -528,107 +573,125 @@ pub fn run_soak(
             progress("soak interrupted");
             break;
         }
-        let (object, motion) = trial_plan(i, &spec.motions);
-        let seed = spec.seed.wrapping_add(i as u64);
-        let faults = draw_faults(&spec.faults, seed);
-        let name = campaign::trial_name(i, object, motion);
-        let out_dir = spec.dir.join(&name);
-        let trial_paths = write_trial_config(paths, &out_dir.join("config"), &faults)?;
-        progress(&format!(
-            "soak trial {} [{:.1}/{} min]: {} {} seed {seed}; faults: FRI loss {:.2} % out / \
-             {:.2} % in, jitter {:.2} ms, vision outliers {:.3}, dropouts {:.3} × ≤{} frames",
-            i + 1,
-            started.elapsed().as_secs_f64() / 60.0,
-            spec.minutes,
-            object.phrase(),
-            motion.name(),
-            faults.loss_pct,
-            faults.incoming_loss_pct,
-            faults.jitter_ms,
-            faults.outlier_probability,
-            faults.dropout_probability,
-            faults.dropout_frames[1]
-        ));
-        let t = TrialSpec {
-            name: name.clone(),
-            object,
-            motion,
-            speed_mps: None,
-            speed_scale: 1.0,
-            seed,
-            timeout_s: spec.timeout_s,
-            out_dir: out_dir.clone(),
-            robot_priority: spec.robot_priority,
-            quality_window_ms: spec.quality_window_ms,
-        };
-        let mut sub = |line: &str| progress(&format!("  {line}"));
-        let r = rig::run_trial(&trial_paths, &t, stop, &mut sub)
-            .map_err(|e| format!("soak trial {}: {e}", i + 1))?;
-        let mut st = soak_trial(i, &name, faults, &r, &out_dir);
-        // The rig measured it over the trial.
-        st.host_steal_ms = r.host_steal_ms;
-        progress(&format!(
-            "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
-             crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
-             max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
-            i + 1,
-            if st.succeeded { "OK  " } else { "FAIL" },
-            campaign::yes(st.grasped),
-            campaign::yes(st.placed),
-            campaign::yes(st.safety_stop),
-            st.session_losses,
-            st.crash.as_deref().unwrap_or("no"),
-            st.controller
-                .map_or("?".into(), |c| c.datagrams_dropped().to_string()),
-            st.segments_rejected,
-            st.supervisor_during_run.as_deref().unwrap_or("none"),
-            st.max_tracking_error_rad,
-            st.controller.map_or("?".into(), |c| format!(
-                "{:.1}ms",
-                c.cycle_max_us as f64 * 1e-3
-            )),
-            st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
-            st.wall_s,
-            st.failure
-                .as_deref()
-                .map_or(String::new(), |f| format!(" failure: {f}"))
-        ));
-        if let Some(b) = st.worst_window {
-            progress(&format!(
-                "soak trial {}: worst quality window {}",
-                i + 1,
-                b.text()
-            ));
-            if let Some(f) = st.worst_window_follow_up {
-                progress(&format!(
-                    "soak trial {}: worst window follow-up {}",
-                    i + 1,
-                    f.text()
-                ));
-            }
-        }
-        if let Some(b) = st.quality_loss {
-            progress(&format!("soak trial {}: quality loss {}", i + 1, b.text()));
-            if let Some(f) = st.quality_loss_follow_up {
-                progress(&format!(
-                    "soak trial {}: quality loss follow-up {}",
-                    i + 1,
-                    f.text()
-                ));
-            }
-        }
+        let st = run_one(paths, spec, i, started, stop, progress)?;
+        print_trial(i, &st, progress);
         sum.add(st);
         sum.elapsed_s = started.elapsed().as_secs_f64();
-        report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())
-            .map_err(|e| e.to_string())?;
+        report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())?;
         i += 1;
     }
     sum.elapsed_s = started.elapsed().as_secs_f64();
-    report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())
-        .map_err(|e| e.to_string())?;
-    report::write_atomic(&spec.dir.join("soak.txt"), sum.text().as_bytes())
-        .map_err(|e| e.to_string())?;
+    report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())?;
+    report::write_atomic(&spec.dir.join("soak.txt"), sum.text().as_bytes())?;
     Ok(sum)
+}
+
+/// Trial `i` of the soak: its faults drawn, its configuration written, the rig run.
+fn run_one(
+    paths: &RigPaths,
+    spec: &SoakSpec,
+    i: usize,
+    started: Instant,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SoakTrial, SoakError> {
+    let (object, motion) = trial_plan(i, &spec.motions);
+    let seed = spec.seed.wrapping_add(i as u64);
+    let faults = draw_faults(&spec.faults, seed);
+    let name = campaign::trial_name(i, object, motion);
+    let out_dir = spec.dir.join(&name);
+    let trial_paths = write_trial_config(paths, &out_dir.join("config"), &faults)?;
+    progress(&format!(
+        "soak trial {} [{:.1}/{} min]: {} {} seed {seed}; faults: FRI loss {:.2} % out / \
+         {:.2} % in, jitter {:.2} ms, vision outliers {:.3}, dropouts {:.3} × ≤{} frames",
+        i + 1,
+        started.elapsed().as_secs_f64() / 60.0,
+        spec.minutes,
+        object.phrase(),
+        motion.name(),
+        faults.loss_pct,
+        faults.incoming_loss_pct,
+        faults.jitter_ms,
+        faults.outlier_probability,
+        faults.dropout_probability,
+        faults.dropout_frames[1]
+    ));
+    let t = TrialSpec {
+        name: name.clone(),
+        object,
+        motion,
+        speed_mps: None,
+        speed_scale: 1.0,
+        seed,
+        timeout_s: spec.timeout_s,
+        out_dir: out_dir.clone(),
+        robot_priority: spec.robot_priority,
+        quality_window_ms: spec.quality_window_ms,
+    };
+    let mut sub = |line: &str| progress(&format!("  {line}"));
+    let r =
+        rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|source| SoakError::Trial {
+            trial: i + 1,
+            source,
+        })?;
+    let mut st = soak_trial(i, &name, faults, &r, &out_dir);
+    // The rig measured it over the trial.
+    st.host_steal_ms = r.host_steal_ms;
+    Ok(st)
+}
+
+/// The result line of trial `i`, and its quality windows when it has them.
+fn print_trial(i: usize, st: &SoakTrial, progress: &mut dyn FnMut(&str)) {
+    progress(&format!(
+        "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
+         crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
+         max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
+        i + 1,
+        if st.succeeded { "OK  " } else { "FAIL" },
+        campaign::yes(st.grasped),
+        campaign::yes(st.placed),
+        campaign::yes(st.safety_stop),
+        st.session_losses,
+        st.crash.as_deref().unwrap_or("no"),
+        st.controller
+            .map_or("?".into(), |c| c.datagrams_dropped().to_string()),
+        st.segments_rejected,
+        st.supervisor_during_run.as_deref().unwrap_or("none"),
+        st.max_tracking_error_rad,
+        st.controller.map_or("?".into(), |c| format!(
+            "{:.1}ms",
+            c.cycle_max_us as f64 * 1e-3
+        )),
+        st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
+        st.wall_s,
+        st.failure
+            .as_deref()
+            .map_or(String::new(), |f| format!(" failure: {f}"))
+    ));
+    if let Some(b) = st.worst_window {
+        progress(&format!(
+            "soak trial {}: worst quality window {}",
+            i + 1,
+            b.text()
+        ));
+        if let Some(f) = st.worst_window_follow_up {
+            progress(&format!(
+                "soak trial {}: worst window follow-up {}",
+                i + 1,
+                f.text()
+            ));
+        }
+    }
+    if let Some(b) = st.quality_loss {
+        progress(&format!("soak trial {}: quality loss {}", i + 1, b.text()));
+        if let Some(f) = st.quality_loss_follow_up {
+            progress(&format!(
+                "soak trial {}: quality loss follow-up {}",
+                i + 1,
+                f.text()
+            ));
+        }
+    }
 }
 
 /// Default soak folder: `target/hil/soak-<unix seconds>`.

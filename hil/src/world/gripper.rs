@@ -145,6 +145,15 @@ pub enum GripperCommand {
     },
 }
 
+impl std::fmt::Display for GripperCommand {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GripperCommand::Open => write!(f, "open"),
+            GripperCommand::Close { force_n } => write!(f, "close with {force_n:.0} N"),
+        }
+    }
+}
+
 impl GripperCommand {
     /// The command carried by a `gripper/command` payload, after validating it (the payload's
     /// width is the planner's expectation and is not needed by the simulated jaws).

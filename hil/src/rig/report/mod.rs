@@ -19,6 +19,8 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::coord::cartesian::Cartesian2d;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use serde::{Deserialize, Serialize};
@@ -562,10 +564,19 @@ pub fn report_markdown(record: &RunRecord) -> String {
         )
     };
     let _ = writeln!(s, "Result: {verdict}.\n");
-    let q = &record.samples;
+    let _ = writeln!(s, "| Metric | Value |\n|---|---|");
+    for (k, v) in metric_rows(record) {
+        let _ = writeln!(s, "| {k} | {v} |");
+    }
+    write_plots_and_events(&mut s, record);
+    s
+}
+
+/// The FRI quality over the trace: its lowest level and the share of EXCELLENT samples.
+fn quality_text(q: &[Sample]) -> String {
     let min_q = q.iter().map(|x| x.fri_quality).min();
     let excellent = q.iter().filter(|x| x.fri_quality >= 3).count();
-    let quality = match min_q {
+    match min_q {
         Some(m) => format!(
             "lowest {}, EXCELLENT in {:.1} % of samples",
             QUALITY_NAMES
@@ -575,8 +586,13 @@ pub fn report_markdown(record: &RunRecord) -> String {
             100.0 * excellent as f64 / q.len().max(1) as f64
         ),
         None => "no data".to_string(),
-    };
-    let rows: [(&str, String); 8] = [
+    }
+}
+
+/// The metrics table of `report.md`.
+fn metric_rows(record: &RunRecord) -> [(&'static str, String); 8] {
+    let o = &record.outcome;
+    [
         (
             "Success rate",
             format!("{:.2}", if record.succeeded() { 1.0 } else { 0.0 }),
@@ -608,13 +624,13 @@ pub fn report_markdown(record: &RunRecord) -> String {
             "Controller cycle latency median / p99 / max",
             fmt_stats(Stats::of(record.cycle_latency_s.iter().copied()), 1e6, "µs"),
         ),
-        ("FRI quality", quality),
+        ("FRI quality", quality_text(&record.samples)),
         ("Events", record.events.len().to_string()),
-    ];
-    let _ = writeln!(s, "| Metric | Value |\n|---|---|");
-    for (k, v) in rows {
-        let _ = writeln!(s, "| {k} | {v} |");
-    }
+    ]
+}
+
+/// The plots, the events and the link to the trace.
+fn write_plots_and_events(s: &mut String, record: &RunRecord) {
     let _ = writeln!(s, "\n## Plots\n");
     let captions = [
         "Joint positions q (measured) and q_d (reference)",
@@ -634,7 +650,6 @@ pub fn report_markdown(record: &RunRecord) -> String {
         let _ = writeln!(s, "- {:8.3} s `{}` {}", e.t_s, e.kind, e.detail);
     }
     let _ = writeln!(s, "\nRaw robot-side signals: [trace.csv](trace.csv).");
-    s
 }
 
 /// Writes the run report into `dir` (created if missing): the plots and `trace.csv` first,
@@ -830,30 +845,7 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
         if samples.is_empty() {
             return no_data(root);
         }
-        let xs = samples
-            .iter()
-            .flat_map(|x| [Some(x.tcp_m[0]), x.object_m.map(|o| o[0])])
-            .flatten();
-        let ys = samples
-            .iter()
-            .flat_map(|x| [Some(x.tcp_m[1]), x.object_m.map(|o| o[1])])
-            .flatten();
-        let rects: Vec<[f64; 4]> = record
-            .outline
-            .map(|o| vec![o.place_box_m, o.workspace_m])
-            .unwrap_or_default();
-        // The robot base (origin) is always in view, to orient the reader.
-        let xs = xs
-            .chain(rects.iter().flat_map(|r| [r[0], r[1]]))
-            .chain([0.0]);
-        let ys = ys
-            .chain(rects.iter().flat_map(|r| [r[2], r[3]]))
-            .chain([0.0]);
-        let (x0, x1) = finite_range(xs);
-        let (y0, y1) = finite_range(ys);
-        // Equal scale on both axes: a top view must not distort the paths.
-        let half = 0.5 * (x1 - x0).max(y1 - y0);
-        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let (half, cx, cy) = top_view_square(record);
         // Plot with base y to the left as seen from above the robot: horizontal axis is -y.
         let mut chart = ChartBuilder::on(root)
             .caption(
@@ -875,84 +867,10 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
             .axis_desc_style((FONT, 20))
             .draw()
             .map_err(|e| e.to_string())?;
-        let orange = RGBColor(230, 120, 0);
-        let green = RGBColor(0, 150, 60);
-        let grey = RGBColor(120, 120, 120);
         if let Some(o) = record.outline {
-            // (y, x) corners: the horizontal axis is base y.
-            let closed = |r: [f64; 4]| {
-                vec![
-                    (r[2], r[0]),
-                    (r[3], r[0]),
-                    (r[3], r[1]),
-                    (r[2], r[1]),
-                    (r[2], r[0]),
-                ]
-            };
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    closed(o.workspace_m),
-                    grey.stroke_width(1),
-                )))
-                .map_err(|e| e.to_string())?
-                .label("workspace")
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1))
-                });
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    closed(o.place_box_m),
-                    green.stroke_width(3),
-                )))
-                .map_err(|e| e.to_string())?
-                .label("place box")
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(3))
-                });
+            draw_outline(&mut chart, o)?;
         }
-        chart
-            .draw_series(LineSeries::new(
-                decimate(samples, MAX_POINTS)
-                    .filter_map(|x| x.object_m)
-                    .map(|o| (o[1], o[0]))
-                    .filter(|p| p.0.is_finite() && p.1.is_finite()),
-                orange.stroke_width(3),
-            ))
-            .map_err(|e| e.to_string())?
-            .label("object")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(3))
-            });
-        chart
-            .draw_series(LineSeries::new(
-                decimate(samples, MAX_POINTS)
-                    .map(|x| (x.tcp_m[1], x.tcp_m[0]))
-                    .filter(|p| p.0.is_finite() && p.1.is_finite()),
-                BLUE.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
-            .label("TCP")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
-        chart
-            .draw_series(std::iter::once(TriangleMarker::new(
-                (0.0, 0.0),
-                10,
-                BLACK.filled(),
-            )))
-            .map_err(|e| e.to_string())?
-            .label("robot base")
-            .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
-        if let Some(first) = samples.first() {
-            chart
-                .draw_series(std::iter::once(Circle::new(
-                    (first.tcp_m[1], first.tcp_m[0]),
-                    6,
-                    BLUE.filled(),
-                )))
-                .map_err(|e| e.to_string())?
-                .label("TCP start")
-                .legend(|(x, y)| Circle::new((x + 10, y), 5, BLUE.filled()));
-        }
+        draw_top_paths(&mut chart, samples)?;
         chart
             .configure_series_labels()
             .label_font((FONT, 18))
@@ -963,6 +881,120 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
             .map_err(|e| e.to_string())?;
         Ok(())
     })
+}
+
+/// The top view's chart: base y horizontal, base x vertical, in m.
+type TopChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Half-width and centre (base x, y) of the square top view: the paths, the outline and the
+/// robot base at equal scale on both axes.
+fn top_view_square(record: &RunRecord) -> (f64, f64, f64) {
+    let samples = &record.samples;
+    let xs = samples
+        .iter()
+        .flat_map(|x| [Some(x.tcp_m[0]), x.object_m.map(|o| o[0])])
+        .flatten();
+    let ys = samples
+        .iter()
+        .flat_map(|x| [Some(x.tcp_m[1]), x.object_m.map(|o| o[1])])
+        .flatten();
+    let rects: Vec<[f64; 4]> = record
+        .outline
+        .map(|o| vec![o.place_box_m, o.workspace_m])
+        .unwrap_or_default();
+    // The robot base (origin) is always in view, to orient the reader.
+    let xs = xs
+        .chain(rects.iter().flat_map(|r| [r[0], r[1]]))
+        .chain([0.0]);
+    let ys = ys
+        .chain(rects.iter().flat_map(|r| [r[2], r[3]]))
+        .chain([0.0]);
+    let (x0, x1) = finite_range(xs);
+    let (y0, y1) = finite_range(ys);
+    // Equal scale on both axes: a top view must not distort the paths.
+    let half = 0.5 * (x1 - x0).max(y1 - y0);
+    (half, 0.5 * (x0 + x1), 0.5 * (y0 + y1))
+}
+
+/// The workspace and the place box.
+fn draw_outline(chart: &mut TopChart<'_, '_>, o: TopViewOutline) -> Result<(), String> {
+    let green = RGBColor(0, 150, 60);
+    let grey = RGBColor(120, 120, 120);
+    // (y, x) corners: the horizontal axis is base y.
+    let closed = |r: [f64; 4]| {
+        vec![
+            (r[2], r[0]),
+            (r[3], r[0]),
+            (r[3], r[1]),
+            (r[2], r[1]),
+            (r[2], r[0]),
+        ]
+    };
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            closed(o.workspace_m),
+            grey.stroke_width(1),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("workspace")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            closed(o.place_box_m),
+            green.stroke_width(3),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("place box")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(3)));
+    Ok(())
+}
+
+/// The object's and the TCP's paths, the robot base and the TCP's start.
+fn draw_top_paths(chart: &mut TopChart<'_, '_>, samples: &[Sample]) -> Result<(), String> {
+    let orange = RGBColor(230, 120, 0);
+    chart
+        .draw_series(LineSeries::new(
+            decimate(samples, MAX_POINTS)
+                .filter_map(|x| x.object_m)
+                .map(|o| (o[1], o[0]))
+                .filter(|p| p.0.is_finite() && p.1.is_finite()),
+            orange.stroke_width(3),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("object")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange.stroke_width(3)));
+    chart
+        .draw_series(LineSeries::new(
+            decimate(samples, MAX_POINTS)
+                .map(|x| (x.tcp_m[1], x.tcp_m[0]))
+                .filter(|p| p.0.is_finite() && p.1.is_finite()),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("TCP")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(std::iter::once(TriangleMarker::new(
+            (0.0, 0.0),
+            10,
+            BLACK.filled(),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("robot base")
+        .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
+    if let Some(first) = samples.first() {
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (first.tcp_m[1], first.tcp_m[0]),
+                6,
+                BLUE.filled(),
+            )))
+            .map_err(|e| e.to_string())?
+            .label("TCP start")
+            .legend(|(x, y)| Circle::new((x + 10, y), 5, BLUE.filled()));
+    }
+    Ok(())
 }
 
 fn plot_histogram(

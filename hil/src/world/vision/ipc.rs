@@ -109,6 +109,23 @@ pub struct VisionIpcStats {
     pub transfer_errors: u64,
 }
 
+impl VisionIpcStats {
+    /// The counters in words.
+    pub fn text(&self) -> String {
+        format!(
+            "{} queries ({} rejected, {} of unknown phrases, {} not detected), {} poses \
+             published ({} invalid and not sent, {} transfer errors)",
+            self.queries,
+            self.rejected_queries,
+            self.unknown_phrases,
+            self.not_detected,
+            self.published,
+            self.invalid_poses,
+            self.transfer_errors
+        )
+    }
+}
+
 /// A running IPC stand-in; stops (and joins its thread) on [`VisionIpc::stop`] or drop.
 #[derive(Debug)]
 pub struct VisionIpc {
