@@ -582,3 +582,78 @@ fn binary_rejects_unknown_config_keys_and_runs_for_a_duration() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Runs `lbr-hil mock-fri` on its own against a client on `socket` that answers every state
+/// as the SDK does; returns the sessions the client saw and the binary's stdout.
+fn run_binary_alone(socket: UdpSocket, extra: &[&str], duration_s: &str) -> (ClientLog, String) {
+    let client_addr = socket.local_addr().expect("addr").to_string();
+    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    // 2 ms: the debug binary's simulation has no slack at 1 ms on a loaded host (module docs).
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lbr-hil"))
+        .args([
+            "mock-fri",
+            "--listen",
+            "127.0.0.1:0",
+            "--client",
+            &client_addr,
+            "--send-period-ms",
+            "2",
+            "--mode",
+            "torque",
+            "--duration-s",
+            duration_s,
+        ])
+        .args(extra)
+        .output()
+        .expect("run lbr-hil");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        client.finish(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
+#[test]
+fn binary_alone_starts_the_overlay_once_the_connection_is_good() {
+    let _g = serial();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("bind client");
+    let (log, stdout) = run_binary_alone(socket, &[], "3");
+    assert!(
+        log.sessions.contains(&SessionState::MonitoringReady),
+        "{:?}",
+        log.sessions
+    );
+    assert!(
+        log.sessions.contains(&SessionState::CommandingWait),
+        "the overlay never started: {:?}",
+        log.sessions
+    );
+    assert!(
+        log.sessions.contains(&SessionState::CommandingActive),
+        "{:?}\n{stdout}",
+        log.sessions
+    );
+    assert!(!stdout.contains("commanding entries 0"), "{stdout}");
+}
+
+#[test]
+fn binary_waits_for_the_overlay_when_told_to() {
+    let _g = serial();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("bind client");
+    let (log, stdout) = run_binary_alone(socket, &["--wait-for-overlay"], "1.5");
+    assert!(
+        log.sessions.contains(&SessionState::MonitoringReady),
+        "{:?}",
+        log.sessions
+    );
+    assert!(
+        !log.sessions.contains(&SessionState::CommandingWait),
+        "{:?}",
+        log.sessions
+    );
+    assert!(stdout.contains("commanding entries 0"), "{stdout}");
+}

@@ -1,5 +1,10 @@
 //! `lbr-hil mock-fri`: run the mock FRI robot until `--duration-s` or Ctrl-C, logging session
 //! changes to stderr, and print period statistics with the jitter histogram at exit.
+//!
+//! On its own the mock behaves like a robot whose application runs a motion with an FRI
+//! overlay: it starts the overlay (MONITORING_READY → COMMANDING_WAIT) as soon as the session
+//! is MONITORING_READY, i.e. once the connection quality has been GOOD for `ready_after_ms`
+//! (`--auto-overlay-after-ms` delays that; `--wait-for-overlay` never starts it).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -7,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::robot::{HilConfig, MockRobot, Mode};
+use crate::robot::{HilConfig, MockRobot, MockRobotHandle, Mode};
 
 /// Arguments of `mock-fri`; each overrides the matching field of the config file.
 #[derive(Debug, clap::Args)]
@@ -30,9 +35,14 @@ pub struct Args {
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long)]
     pub duration_s: Option<f64>,
-    /// Start the overlay this long after MONITORING_READY, in ms (default: from config).
-    #[arg(long)]
+    /// Start the overlay this long after MONITORING_READY, in ms (default: the config's
+    /// `auto_overlay_after_ms`, else 0: at once, as a robot application with an FRI overlay
+    /// does).
+    #[arg(long, conflicts_with = "wait_for_overlay")]
     pub auto_overlay_after_ms: Option<u64>,
+    /// Never start the overlay: stay in MONITORING_READY (for a client that only monitors).
+    #[arg(long)]
+    pub wait_for_overlay: bool,
     /// Use the FRI 2.7 frame.
     #[arg(long)]
     pub frame27: bool,
@@ -76,9 +86,13 @@ fn load(args: &Args) -> Result<HilConfig, String> {
             .try_into()
             .map_err(|_| format!("--initial-q needs 7 values, got {}", q.len()))?;
     }
-    if let Some(v) = args.auto_overlay_after_ms {
-        m.session.auto_overlay_after_ms = Some(v);
-    }
+    m.session.auto_overlay_after_ms = if args.wait_for_overlay {
+        None
+    } else {
+        args.auto_overlay_after_ms
+            .or(m.session.auto_overlay_after_ms)
+            .or(Some(0))
+    };
     if args.frame27 {
         m.frame27 = true;
     }
@@ -131,6 +145,15 @@ pub fn run(args: Args) -> ExitCode {
             ""
         }
     );
+    watch(&robot, &cfg, &interrupted);
+    robot.stop();
+    print_summary(&robot, &cfg);
+    ExitCode::SUCCESS
+}
+
+/// Logs the SCHED_FIFO outcome and every change of session, quality or safety until the robot
+/// ends or a signal arrives.
+fn watch(robot: &MockRobotHandle, cfg: &HilConfig, interrupted: &AtomicBool) {
     let mut last = None;
     let mut rt_reported = cfg.mock_fri.session.rt_priority.is_none();
     while !robot.is_finished() && !interrupted.load(Ordering::Relaxed) {
@@ -159,7 +182,10 @@ pub fn run(args: Args) -> ExitCode {
             last = Some(now);
         }
     }
-    robot.stop();
+}
+
+/// The counters, the link faults injected and the period statistics.
+fn print_summary(robot: &MockRobotHandle, cfg: &HilConfig) {
     let s = robot.state();
     let c = s.counters;
     println!(
@@ -168,8 +194,7 @@ pub fn run(args: Args) -> ExitCode {
     );
     let f = robot.fault_counters();
     if cfg.mock_fri.faults.is_active() {
-        println!("mock-fri: faults {f:?}");
+        println!("mock-fri: faults {}", f.text());
     }
     print!("{}", robot.period_stats().report());
-    ExitCode::SUCCESS
 }

@@ -111,6 +111,17 @@ pub struct FaultCounters {
     pub corrupted: u64,
 }
 
+impl FaultCounters {
+    /// The counters in words.
+    pub fn text(&self) -> String {
+        format!(
+            "{} sent datagrams dropped, {} received dropped, {} duplicated, {} reordered, {} \
+             corrupted",
+            self.dropped, self.dropped_incoming, self.duplicated, self.reordered, self.corrupted
+        )
+    }
+}
+
 /// Applies [`FaultConfig`] to a stream of datagrams; owns the queue of delayed datagrams.
 #[derive(Debug)]
 pub struct FaultInjector {

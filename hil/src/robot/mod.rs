@@ -401,6 +401,40 @@ fn flush(
     }
 }
 
+/// The handle's requests, taken up when the lock is free (never waited for).
+fn take_requests(core: &mut RobotCore, faults: &mut FaultInjector, shared: &Shared) {
+    let now = Instant::now();
+    if let Some(mut requests) = try_lock(&shared.requests) {
+        for r in requests.drain(..) {
+            if let Request::SetFaults(f) = r {
+                faults.set_config(f);
+            }
+            core.request(&r, now);
+        }
+    }
+}
+
+/// Hands events, period statistics, state and fault counters to the handle where the lock is
+/// free (what is not taken now is kept for the next cycle).
+fn share(
+    shared: &Arc<Shared>,
+    core: &RobotCore,
+    faults: &FaultInjector,
+    pending: &mut Vec<Event>,
+    pending_stats: &mut Vec<(Instant, Instant)>,
+) {
+    publish_events(shared, pending);
+    if let Some(mut st) = try_lock(&shared.stats) {
+        pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
+    }
+    if let Some(mut st) = try_lock(&shared.state) {
+        *st = core.state();
+    }
+    if let Some(mut f) = try_lock(&shared.faults) {
+        *f = faults.counters;
+    }
+}
+
 fn run(
     mut core: RobotCore,
     socket: UdpSocket,
@@ -444,15 +478,7 @@ fn run(
             &mut pending,
             start,
         );
-        let now = Instant::now();
-        if let Some(mut requests) = try_lock(&shared.requests) {
-            for r in requests.drain(..) {
-                if let Request::SetFaults(f) = r {
-                    faults.set_config(f);
-                }
-                core.request(&r, now);
-            }
-        }
+        take_requests(&mut core, &mut faults, shared);
         if let Some(m) = core.tick(deadline) {
             if let Ok(n) = core.encode(&m, &mut out_buf) {
                 let bytes = out_buf.get(..n).unwrap_or_default();
@@ -461,6 +487,11 @@ fn run(
                 flush(&mut faults, &socket, client, &mut due);
                 core.on_sent(m.sequence_counter, sent_at);
                 pending_stats.push((deadline, sent_at));
+                let meta = Meta {
+                    seq: Some(m.sequence_counter),
+                    reflected: Some(m.reflected_sequence_counter),
+                    error_code: None,
+                };
                 record(
                     &mut pending,
                     &core,
@@ -468,24 +499,11 @@ fn run(
                     sent_at,
                     Direction::Sent,
                     bytes,
-                    Meta {
-                        seq: Some(m.sequence_counter),
-                        reflected: Some(m.reflected_sequence_counter),
-                        error_code: None,
-                    },
+                    meta,
                 );
             }
         }
-        publish_events(shared, &mut pending);
-        if let Some(mut st) = try_lock(&shared.stats) {
-            pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
-        }
-        if let Some(mut st) = try_lock(&shared.state) {
-            *st = core.state();
-        }
-        if let Some(mut f) = try_lock(&shared.faults) {
-            *f = faults.counters;
-        }
+        share(shared, &core, &faults, &mut pending, &mut pending_stats);
         // Next deadline; if the host overran by whole periods, skip them (no burst of
         // catch-up datagrams, as a real controller would not send one).
         k = k.wrapping_add(1);
