@@ -6,19 +6,20 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene, SceneConfig};
-use lbrgrasp_hil::world::vision::ipc::{monotonic_ns, open_service, Factory};
 use lbrgrasp_hil::world::vision::{spawn_ipc, SceneClock, VisionConfig, VisionSim};
+use lbrgrasp_shared::ipc::{open_service, Factory};
 use lbrgrasp_shared::msg::{
     ObjectPose, ServiceSpec, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
+use lbrgrasp_shared::time::MonoNs;
 
-fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+fn open<T: lbrgrasp_shared::ipc::Payload>(
     node: &Node<ipc::Service>,
     prefix: &str,
     spec: &ServiceSpec,
 ) -> Factory<T> {
     open_service::<T>(node, prefix, spec)
-        .map(|(_, f)| f)
+        .map(|s| s.into_parts().1)
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -60,7 +61,7 @@ fn answers_known_phrases_and_ignores_unknown_ones() {
         let end = Instant::now() + Duration::from_secs_f64(for_s);
         while Instant::now() < end {
             while let Ok(Some(s)) = sub.receive() {
-                got.push((monotonic_ns(), *s.payload()));
+                got.push((MonoNs::now().as_nanos(), *s.payload()));
             }
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -68,7 +69,7 @@ fn answers_known_phrases_and_ignores_unknown_ones() {
     };
 
     let q = VisionQuery::track(5, "orange drill").unwrap_or_else(|e| panic!("{e}"));
-    let sent_ns = monotonic_ns();
+    let sent_ns = MonoNs::now().as_nanos();
     publisher.send_copy(q).unwrap_or_else(|e| panic!("{e:?}"));
     let poses = drain(2.5);
     // About 57 expected (first after 0.2-0.6 s, then 30 Hz); generous for a loaded machine.

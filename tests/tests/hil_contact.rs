@@ -9,6 +9,7 @@
 use std::path::Path;
 use std::process::Command;
 
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_tests::{
     config_copy, lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
 };
@@ -49,7 +50,7 @@ fn a_push_on_the_flange_latches_the_contact_fault_and_the_arm_holds() {
         .join(format!("contact-{}", std::process::id()));
     let (s, stderr) = contact(&bin, &repo_root().join("config"), &dir.join("on"));
     assert_eq!(s["survived"], true, "{s}\nstderr:\n{stderr}");
-    assert_eq!(s["fault_code"], 108, "{s}");
+    assert_eq!(s["fault_code"], Reason::ExternalTorque.code(), "{s}");
     let f = s["force_at_fault_n"].as_f64().expect("force at the fault");
     assert!(f > 20.0 && f <= 55.0, "fault at {f} N: {s}");
     let on = s["travel_into_push_after_fault_m"]

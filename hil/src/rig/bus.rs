@@ -9,22 +9,20 @@
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
 use lbrgrasp_shared::msg::{
-    ControllerState, GripperCommand, GripperState, PlannerCommand, PlannerStatus, ServiceSpec,
+    ControllerState, GripperCommand, GripperState, PlannerCommand, PlannerStatus,
     SERVICE_CONTROLLER_STATE, SERVICE_GRIPPER_COMMAND, SERVICE_GRIPPER_STATE,
     SERVICE_PLANNER_COMMAND, SERVICE_PLANNER_STATUS,
 };
 
-type Svc = ipc::Service;
-type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
-
-/// The service factories, kept alive with the ports.
+/// The services, kept alive with the ports.
 type Services = (
-    Factory<PlannerCommand>,
-    Factory<PlannerStatus>,
-    Factory<ControllerState>,
-    Factory<GripperCommand>,
-    Factory<GripperState>,
+    OpenService<PlannerCommand>,
+    OpenService<PlannerStatus>,
+    OpenService<ControllerState>,
+    OpenService<GripperCommand>,
+    OpenService<GripperState>,
 );
 
 /// Counters of the rig's IPC side.
@@ -67,56 +65,20 @@ impl std::fmt::Debug for RigBus {
     }
 }
 
-fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<Svc>,
-    prefix: &str,
-    spec: &ServiceSpec,
-) -> Result<Factory<T>, String> {
-    let name = format!("{prefix}/{}", spec.name);
-    let sn = ServiceName::new(&name).map_err(|e| format!("service {name}: {e:?}"))?;
-    node.service_builder(&sn)
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .map_err(|e| format!("service {name}: {e:?}"))
-}
-
 impl RigBus {
     /// Opens (or creates) the five services under `prefix` and their ports.
-    pub fn open(prefix: &str) -> Result<Self, String> {
-        let node = NodeBuilder::new()
-            .create::<Svc>()
-            .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-        let cmd = open::<PlannerCommand>(&node, prefix, &SERVICE_PLANNER_COMMAND)?;
-        let status = open::<PlannerStatus>(&node, prefix, &SERVICE_PLANNER_STATUS)?;
-        let state = open::<ControllerState>(&node, prefix, &SERVICE_CONTROLLER_STATE)?;
-        let gripper = open::<GripperCommand>(&node, prefix, &SERVICE_GRIPPER_COMMAND)?;
-        let gripper_state = open::<GripperState>(&node, prefix, &SERVICE_GRIPPER_STATE)?;
-        let port = |what: &str, e: String| format!("iceoryx2 port {prefix}/{what}: {e}");
-        let command = cmd
-            .publisher_builder()
-            .create()
-            .map_err(|e| port("planner/command", format!("{e:?}")))?;
-        let status_sub = status
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port("planner/status", format!("{e:?}")))?;
-        let state_sub = state
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port("controller/state", format!("{e:?}")))?;
-        let gripper_sub = gripper
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port("gripper/command", format!("{e:?}")))?;
-        let gripper_state_pub = gripper_state
-            .publisher_builder()
-            .create()
-            .map_err(|e| port("gripper/state", format!("{e:?}")))?;
+    pub fn open(prefix: &str) -> Result<Self, IpcError> {
+        let node = node(None)?;
+        let cmd = open_service::<PlannerCommand>(&node, prefix, &SERVICE_PLANNER_COMMAND)?;
+        let status = open_service::<PlannerStatus>(&node, prefix, &SERVICE_PLANNER_STATUS)?;
+        let state = open_service::<ControllerState>(&node, prefix, &SERVICE_CONTROLLER_STATE)?;
+        let gripper = open_service::<GripperCommand>(&node, prefix, &SERVICE_GRIPPER_COMMAND)?;
+        let gripper_state = open_service::<GripperState>(&node, prefix, &SERVICE_GRIPPER_STATE)?;
+        let command = cmd.publisher()?;
+        let status_sub = status.subscriber()?;
+        let state_sub = state.subscriber()?;
+        let gripper_sub = gripper.subscriber()?;
+        let gripper_state_pub = gripper_state.publisher()?;
         Ok(Self {
             _node: node,
             command,

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use lbrgrasp_shared::ipc::IpcError;
+
 use crate::rig::report::ReportError;
 use crate::robot::config_error::InvalidConfig;
 use crate::robot::MockError;
@@ -71,8 +73,8 @@ pub enum RigError {
     #[error(transparent)]
     Robot(#[from] MockError),
     /// An iceoryx2 node, service or port could not be opened.
-    #[error("{0}")]
-    Ipc(String),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
     /// A child process could not be started.
     #[error("{0}")]
     Child(String),

@@ -223,7 +223,7 @@ fn start_children(
         trial,
         progress,
     )?;
-    let bus = RigBus::open(&prep.prefix).map_err(RigError::Ipc)?;
+    let bus = RigBus::open(&prep.prefix)?;
     hook.before_children(&prep.prefix)
         .map_err(|HookError(why)| RigError::Hook(why))?;
     let robot_addr = robot.local_addr();

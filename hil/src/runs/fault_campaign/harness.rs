@@ -17,7 +17,7 @@ use crate::rig::{
 };
 use crate::robot::RobotState;
 use crate::world::scene::{MotionKind, ObjectKind};
-use crate::world::vision::ipc::Svc;
+use lbrgrasp_shared::ipc::Svc;
 
 /// Joint speed in rad/s below which the arm counts as at rest (every joint).
 pub const REST_QD: f64 = 0.005;
@@ -160,8 +160,7 @@ impl Base {
         }
         if let Some(s) = ctx.states.last() {
             self.state = Some((ctx.t_s, *s));
-            self.controller_fault =
-                (s.supervisor_flags & (1 << 31) != 0).then_some((s.supervisor_flags >> 16) & 0xFF);
+            self.controller_fault = s.fault_code().map(u32::from);
         }
         if let Some(s) = ctx.statuses.last() {
             self.status = Some((ctx.t_s, *s));

@@ -14,27 +14,14 @@ use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{node, open_service, IpcError};
 use lbrgrasp_shared::msg::{
-    ObjectPose, Phrase, ServiceSpec, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
+    ObjectPose, Phrase, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
+use lbrgrasp_shared::time::MonoNs;
 
 use crate::world::scene::Scene;
 use crate::world::vision::sim::{PoseObservation, QueryOutcome, VisionSim};
-
-/// Reads CLOCK_MONOTONIC in ns.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux, and on
-    // failure `ts` stays zero, which only makes the clock read 0.
-    let _ = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec.max(0) as u64)
-        .saturating_mul(1_000_000_000)
-        .saturating_add(ts.tv_nsec.max(0) as u64)
-}
 
 /// Maps scene time (s since the trial start) onto CLOCK_MONOTONIC (ns) of this host.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,13 +34,13 @@ impl SceneClock {
     /// Scene time 0 is now.
     pub fn start_now() -> Self {
         Self {
-            origin_ns: monotonic_ns(),
+            origin_ns: MonoNs::now().as_nanos(),
         }
     }
 
     /// Current scene time in s.
     pub fn now_s(&self) -> f64 {
-        monotonic_ns().saturating_sub(self.origin_ns) as f64 * 1e-9
+        MonoNs::now().as_nanos().saturating_sub(self.origin_ns) as f64 * 1e-9
     }
 
     /// CLOCK_MONOTONIC in ns of scene time `t_s` (s); negative times clamp to the origin.
@@ -63,28 +50,12 @@ impl SceneClock {
     }
 }
 
-/// Set-up failures of the IPC stand-in (iceoryx2's errors, formatted).
+/// Set-up failures of the IPC stand-in.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum VisionIpcError {
-    /// Node creation failed.
-    #[error("vision ipc: node: {0}")]
-    Node(String),
-    /// A service could not be opened or created.
-    #[error("vision ipc: service {name}: {why}")]
-    Service {
-        /// Full service name.
-        name: String,
-        /// iceoryx2's reason.
-        why: String,
-    },
-    /// A port could not be created.
-    #[error("vision ipc: port on {name}: {why}")]
-    Port {
-        /// Full service name.
-        name: String,
-        /// iceoryx2's reason.
-        why: String,
-    },
+    /// The node, a service or a port could not be created.
+    #[error("vision ipc: {0}")]
+    Ipc(#[from] IpcError),
     /// The worker thread could not start or died.
     #[error("vision ipc: thread: {0}")]
     Thread(String),
@@ -157,39 +128,6 @@ impl Drop for VisionIpc {
     }
 }
 
-/// The iceoryx2 service flavour: inter-process shared memory.
-pub type Svc = ipc::Service;
-/// Port factory of a publish-subscribe service.
-pub type Factory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
-
-/// Opens (or creates) the publish-subscribe service `spec` under `prefix` with the creator QoS
-/// from `shared::msg`, as every process of the system does. Returns the full service name and
-/// the port factory (which keeps the service alive).
-pub fn open_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<Svc>,
-    prefix: &str,
-    spec: &ServiceSpec,
-) -> Result<(String, Factory<T>), VisionIpcError> {
-    let name = format!("{prefix}/{}", spec.name);
-    let err = |why: String| VisionIpcError::Service {
-        name: name.clone(),
-        why,
-    };
-    let sn = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
-    // Every process opens with the same creator QoS, so whoever comes first creates it.
-    let svc = node
-        .service_builder(&sn)
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .map_err(|e| err(format!("{e:?}")))?;
-    Ok((name, svc))
-}
-
 /// Converts an observation to the wire payload (scene time mapped through `clock`).
 pub fn to_object_pose(o: &PoseObservation, clock: &SceneClock) -> ObjectPose {
     let q = o.orientation.quaternion();
@@ -249,25 +187,11 @@ fn worker(
 ) -> VisionIpcStats {
     let mut stats = VisionIpcStats::default();
     let setup = || -> Result<_, VisionIpcError> {
-        let node = NodeBuilder::new()
-            .create::<Svc>()
-            .map_err(|e| VisionIpcError::Node(format!("{e:?}")))?;
-        let (qname, qsvc) = open_service::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)?;
-        let (pname, psvc) = open_service::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)?;
-        let sub = qsvc
-            .subscriber_builder()
-            .create()
-            .map_err(|e| VisionIpcError::Port {
-                name: qname,
-                why: format!("{e:?}"),
-            })?;
-        let publisher = psvc
-            .publisher_builder()
-            .create()
-            .map_err(|e| VisionIpcError::Port {
-                name: pname,
-                why: format!("{e:?}"),
-            })?;
+        let node = node(None)?;
+        let qsvc = open_service::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)?;
+        let psvc = open_service::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)?;
+        let sub = qsvc.subscriber()?;
+        let publisher = psvc.publisher()?;
         Ok((node, qsvc, psvc, sub, publisher))
     };
     let (_node, _qsvc, _psvc, sub, publisher) = match setup() {

@@ -4,7 +4,8 @@ use std::collections::BTreeMap;
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use lbrgrasp_shared::msg::{SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
+use lbrgrasp_shared::msg::{supervisor_flags, SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::Segment;
 use serde_json::json;
 
@@ -15,29 +16,24 @@ use crate::rig::{HookCtx, HookError};
 use crate::runs::fault_campaign::harness::{
     run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
-use crate::world::vision::ipc::{open_service, Factory, Svc};
+use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
 
 struct SegmentPort {
     _node: Node<Svc>,
-    _svc: Factory<SegmentMsg>,
+    _svc: OpenService<SegmentMsg>,
     publisher: Publisher<Svc, SegmentMsg, ()>,
 }
 
-fn segment_port(prefix: &str) -> Result<SegmentPort, String> {
-    let node = NodeBuilder::new()
-        .create::<Svc>()
-        .map_err(|e| format!("node: {e:?}"))?;
+fn segment_port(prefix: &str) -> Result<SegmentPort, IpcError> {
+    let node = node(None)?;
     // Created here, before the controller and planner open it, with room for one more
     // publisher (the planner's stays the first; the injector is the second).
     let spec = ServiceSpec {
         max_publishers: SERVICE_SEGMENT.max_publishers + 1,
         ..SERVICE_SEGMENT
     };
-    let (_, svc) = open_service::<SegmentMsg>(&node, prefix, &spec).map_err(|e| e.to_string())?;
-    let publisher = svc
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("segment publisher: {e:?}"))?;
+    let svc = open_service::<SegmentMsg>(&node, prefix, &spec)?;
+    let publisher = svc.publisher()?;
     Ok(SegmentPort {
         _node: node,
         _svc: svc,
@@ -47,11 +43,11 @@ fn segment_port(prefix: &str) -> Result<SegmentPort, String> {
 
 /// The bad segments: (name, expected reason code).
 const BAD_SEGMENTS: [(&str, u32); 5] = [
-    ("nan", 4),
-    ("outside_limits", 5),
-    ("discontinuous", 12),
-    ("past", 11),
-    ("out_of_order", 10),
+    ("nan", Reason::SegmentNonFinite.code() as u32),
+    ("outside_limits", Reason::SegmentPositionLimit.code() as u32),
+    ("discontinuous", Reason::SegmentDiscontinuous.code() as u32),
+    ("past", Reason::SegmentLate.code() as u32),
+    ("out_of_order", Reason::SegmentOutOfOrder.code() as u32),
 ];
 
 fn bad_segment(kind: &str, t_ns: u64, q_d: [f64; 7], k: u64) -> Segment {
@@ -115,7 +111,8 @@ pub(super) fn bad_segments(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenari
     let port_b = Rc::clone(&bad.port);
     let mut hook =
         Hook::new(120.0, move |b: &mut Base, ctx| bad.tick(b, ctx)).with_before(move |prefix| {
-            *port_b.borrow_mut() = Some(segment_port(prefix).map_err(HookError)?);
+            *port_b.borrow_mut() =
+                Some(segment_port(prefix).map_err(|e| HookError(e.to_string()))?);
             Ok(())
         });
     run_hooked(o, "bad-segments", 150.0, Expect::default(), &mut hook, p)
@@ -211,7 +208,7 @@ impl BadSegments {
         );
         b.fig("per_segment", json!(self.results));
         b.fig("resent_not_seen", self.resent);
-        if flags_seen & (1 << 31) != 0 {
+        if supervisor_flags::is_faulted(flags_seen) {
             b.problem(format!(
                 "controller faulted during injection ({flags_seen:#x})"
             ));

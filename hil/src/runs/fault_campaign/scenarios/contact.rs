@@ -1,6 +1,7 @@
 //! An upward push on the flange mid-approach: the controller's contact check.
 
 use lbrgrasp_shared::dynamics::{flange_pose, jacobian};
+use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::{JointVector, Model};
 use nalgebra::Vector3;
 use serde_json::json;
@@ -182,7 +183,7 @@ impl Contact {
     fn check(&self, b: &mut Base, code: Option<u32>) {
         let (fault_after, force_at_fault) = (self.fault_after, self.force_at_fault);
         let (into_after_fault, give_way) = (self.into_after_fault, self.give_way);
-        if code != Some(108) {
+        if code != Some(u32::from(Reason::ExternalTorque.code())) {
             b.problem(format!("controller fault {code:?}, expected 108 (contact)"));
         }
         // 30 N·m on A2 at the flange's ~0.7 m reach is ~43 N; the 5 ms debounce and the rig's

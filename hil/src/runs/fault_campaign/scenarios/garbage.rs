@@ -9,16 +9,9 @@ use super::datagrams::{self, Garbage};
 use crate::runs::fault_campaign::harness::{
     counts, run_hooked, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
+use lbrgrasp_shared::summary::ExitSummary;
 
 /// Reads `key=<u64>` from the controller's exit summary.
-fn summary_field(stderr: &str, key: &str) -> Option<u64> {
-    let pat = format!("{key}=");
-    stderr
-        .split_whitespace()
-        .rev()
-        .find_map(|w| w.strip_prefix(&pat)?.parse().ok())
-}
-
 pub(super) fn garbage(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
     let mut sock: Option<UdpSocket> = None;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed);
@@ -65,9 +58,10 @@ pub(super) fn garbage(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResu
     })
     .with_after(move |b, controller, _| {
         let text = std::fs::read_to_string(controller.stderr_path()).unwrap_or_default();
-        let dec = summary_field(&text, "decode_errors");
-        let nan = summary_field(&text, "non_finite_dropped");
-        let foreign = summary_field(&text, "foreign_dropped");
+        let summary = ExitSummary::parse(&text).ok();
+        let dec = summary.as_ref().map(|s| s.decode_errors);
+        let nan = summary.as_ref().map(|s| s.non_finite_dropped);
+        let foreign = summary.as_ref().map(|s| s.foreign_dropped);
         let n = total.get();
         b.fig("garbage_total", n);
         b.fig("controller_decode_errors", dec);

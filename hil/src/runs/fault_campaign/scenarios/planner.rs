@@ -5,6 +5,8 @@ use std::collections::BTreeMap;
 use lbrgrasp_shared::msg::PlannerCommand;
 use serde_json::json;
 
+use lbrgrasp_shared::msg::supervisor_flags;
+
 use crate::runs::fault_campaign::harness::{
     cleanup_dead_nodes, counts, round, run_hooked, say, Base, Expect, FaultOptions, Hook,
     ScenarioResult, REST_QD,
@@ -32,7 +34,7 @@ pub(super) fn planner_kill(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenari
                 let flags = b.state.map_or(0, |(_, s)| s.supervisor_flags);
                 b.fig("controller_flags_at_rest", flags);
                 b.fig("active_segment_at_kill", active_at_kill);
-                if flags & (1 << 31) != 0 {
+                if supervisor_flags::is_faulted(flags) {
                     b.problem(format!("controller faulted after the kill ({flags:#x})"));
                 }
                 b.notes.push(format!(

@@ -17,32 +17,23 @@ use crate::runs::fault_campaign::harness::{
     round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
 use crate::world::scene::{ObjectState, SceneObject};
-use crate::world::vision::ipc::{monotonic_ns, open_service, Factory, Svc};
+use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
+use lbrgrasp_shared::time::MonoNs;
 
 struct PosePort {
     _node: Node<Svc>,
-    _svc: Factory<ObjectPose>,
-    _qsvc: Factory<VisionQuery>,
+    _svc: OpenService<ObjectPose>,
+    _qsvc: OpenService<VisionQuery>,
     publisher: Publisher<Svc, ObjectPose, ()>,
     queries: Subscriber<Svc, VisionQuery, ()>,
 }
 
-fn pose_port(prefix: &str) -> Result<PosePort, String> {
-    let node = NodeBuilder::new()
-        .create::<Svc>()
-        .map_err(|e| format!("node: {e:?}"))?;
-    let (_, svc) = open_service::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)
-        .map_err(|e| e.to_string())?;
-    let (_, qsvc) = open_service::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)
-        .map_err(|e| e.to_string())?;
-    let publisher = svc
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("pose publisher: {e:?}"))?;
-    let queries = qsvc
-        .subscriber_builder()
-        .create()
-        .map_err(|e| format!("query subscriber: {e:?}"))?;
+fn pose_port(prefix: &str) -> Result<PosePort, IpcError> {
+    let node = node(None)?;
+    let svc = open_service::<ObjectPose>(&node, prefix, &SERVICE_OBJECT_POSE)?;
+    let qsvc = open_service::<VisionQuery>(&node, prefix, &SERVICE_VISION_QUERY)?;
+    let publisher = svc.publisher()?;
+    let queries = qsvc.subscriber()?;
     Ok(PosePort {
         _node: node,
         _svc: svc,
@@ -55,7 +46,7 @@ fn pose_port(prefix: &str) -> Result<PosePort, String> {
 fn pose_msg(query_id: u64, label: &str, p: [f64; 3], q: [f64; 4]) -> ObjectPose {
     ObjectPose {
         query_id,
-        capture_ns: monotonic_ns().saturating_sub(33_000_000),
+        capture_ns: MonoNs::now().as_nanos().saturating_sub(33_000_000),
         position: p,
         orientation: q,
         confidence: 0.9,
@@ -102,7 +93,7 @@ pub(super) fn vision(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResul
     };
     let mut hook =
         Hook::new(120.0, move |b: &mut Base, ctx| faults.tick(b, ctx)).with_before(move |prefix| {
-            *port_b.borrow_mut() = Some(pose_port(prefix).map_err(HookError)?);
+            *port_b.borrow_mut() = Some(pose_port(prefix).map_err(|e| HookError(e.to_string()))?);
             Ok(())
         });
     let mut r = run_hooked(o, "vision-faults", 150.0, Expect::default(), &mut hook, p);
