@@ -1,4 +1,4 @@
-//! `lbr-hil faults` end to end (issue 8). On every `make test`, with the debug binaries of this
+//! `lbr-hil faults` end to end. On every `make test`, with the debug binaries of this
 //! build: the config refusals (no rig) and the refusal of an unknown scenario. Ignored (release
 //! binaries, the full rig; `cargo test --release -p lbrgrasp-hil --test faults -- --ignored`):
 //! the controller SIGTERM / SIGKILL trials and the whole campaign. Each test runs its scenarios

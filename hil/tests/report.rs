@@ -1,5 +1,5 @@
 //! Report: files written atomically, valid PNGs, CSV header and rows, markdown table, campaign
-//! JSON in issue 7's exact shape.
+//! JSON in its exact shape.
 
 use std::path::{Path, PathBuf};
 
@@ -212,7 +212,7 @@ fn atomic_write_replaces_whole_files_and_cleans_up_on_error() {
 }
 
 #[test]
-fn campaign_json_has_issue_7s_shape() {
+fn campaign_json_has_its_shape() {
     let ok = synthetic_run().trial_summary();
     let failed = TrialSummary {
         object: "scale".into(),

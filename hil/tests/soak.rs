@@ -1,4 +1,4 @@
-//! `lbr-hil soak` (issue 8 "soak") end to end: the real `lbr-hil`, `lbr-controller` and
+//! `lbr-hil soak` end to end: the real `lbr-hil`, `lbr-controller` and
 //! `lbr-planner run` over real UDP and iceoryx2, faults drawn per trial.
 //!
 //! The one-trial test runs one static trial (budget 0.01 min, `--max-trials 1`, ~17 s in debug)

@@ -1,4 +1,4 @@
-//! CI's short campaign (issue 7 "Must show"): `lbr-hil campaign --first 3 --trials 3 --json` on the full
+//! CI's short campaign: `lbr-hil campaign --first 3 --trials 3 --json` on the full
 //! rig — mock robot, scene, gripper and vision stand-in in `lbr-hil`, the real `lbr-controller`
 //! and `lbr-planner run` as child processes over real UDP and iceoryx2 — must grasp and place in
 //! every trial, replan in every moving trial, with no safety stop and no FRI session loss (the
@@ -6,7 +6,7 @@
 //!
 //! The three trials are the campaign's trials 3–5: green block moved once mid-approach, plier
 //! at rest, scissors on the linear conveyor. (Not trials 0–2, conveyor, turntable and hand: a
-//! hand-held grasp takes 5–75 s and one in 30 ran out of time in session 6, see the README.)
+//! hand-held grasp takes 5–75 s and one in 30 has run out of time.)
 //! Runtime ≈ 1 min after the release build.
 
 use std::process::Command;

@@ -1,5 +1,4 @@
-//! The vision stand-in's seeded segmentation error on the full rig (issue 7: closed-loop
-//! replanning in every moving trial, each failure with its reason): with
+//! The vision stand-in's seeded segmentation error on the full rig (closed-loop replanning in every moving trial, each failure with its reason): with
 //! `vision.detection_failure_probability = 1` every pose of the trial is the blue block's moved
 //! by 3–8 cm and turned by up to 0.6 rad (twice the shipped `segmentation_yaw_rad`, see below).
 //! The planner must still follow the moving object and replan, every grasp closes next to the

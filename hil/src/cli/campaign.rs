@@ -1,5 +1,5 @@
 //! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::runs::campaign`]); progress per
-//! trial on stderr; issue 7's JSON on stdout with `--json`, the summary table otherwise. The
+//! trial on stderr; the campaign JSON (`{"trials":[…],"success_rate":…}`) on stdout with `--json`, the summary table otherwise. The
 //! JSON and the table are also written to `<dir>/campaign.{json,md}`. Exit 0 when the campaign
 //! ran (whatever its success rate), 2 when it could not.
 
@@ -25,7 +25,7 @@ pub struct Args {
     /// Factor on every trial's object speed.
     #[arg(long, default_value_t = 1.0)]
     pub speed_scale: f64,
-    /// Print issue 7's JSON on stdout instead of the table.
+    /// Print the campaign JSON (every trial and the success rate) on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Campaign folder (default: target/hil/campaign-<unix seconds>).

@@ -1,5 +1,5 @@
-//! `lbr-hil faults`: issue 8's fault scenarios on the full rig ([`crate::runs::fault_campaign`]). Progress on
-//! stderr (stdout with `--json` carries only the JSON), one line per scenario at the end, exit 0
+//! `lbr-hil faults`: the fault scenarios on the full rig ([`crate::runs::fault_campaign`]).
+//! Progress on stderr (stdout with `--json` carries only the JSON), one line per scenario at the end, exit 0
 //! when every scenario run survived, 1 otherwise, 2 when the campaign cannot start.
 
 use std::path::PathBuf;

@@ -27,15 +27,22 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Mock FRI robot: the robot side of KUKA FRI over UDP, with dynamics and fault injection.
+    /// Runs the mock KUKA robot on its own: the Sunrise side of FRI over UDP, with dynamics,
+    /// link faults and connection-quality judgement. It starts the overlay once the connection
+    /// is good (--wait-for-overlay: stays in MONITORING_READY) and prints period statistics at
+    /// the end.
     MockFri(mock_fri::Args),
-    /// One grasp-and-place trial on the full rig (real controller and planner processes).
+    /// Runs one grasp-and-place trial on the full rig (mock robot, scene, gripper and camera
+    /// here; the real controller and planner as child processes) and writes its report folder.
     Run(run::Args),
-    /// N rig trials over objects × motions; issue 7's JSON with --json.
+    /// Runs N rig trials over the ten objects × five motions and prints the success rate and a
+    /// table per trial (the campaign JSON with --json).
     Campaign(campaign::Args),
-    /// Issue 8's fault scenarios on the full rig; `{"scenarios":[…]}` with --json.
+    /// Runs the fault scenarios on the rig, one fault per trial, and judges whether the system
+    /// survived each (`{"scenarios":[…]}` with --json).
     Faults(faults::Args),
-    /// Grasp after grasp on the rig with random faults for --minutes; counts at the end.
+    /// Runs grasp after grasp on the rig with random link and vision faults for --minutes and
+    /// prints the counts (grasps, safety stops, session losses, crashes).
     Soak(soak::Args),
 }
 

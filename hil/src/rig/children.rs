@@ -68,7 +68,7 @@ impl ChildProc {
 
     /// Sends `signal` (e.g. `libc::SIGSTOP`, `SIGCONT`, `SIGKILL`, `SIGTERM`) to the child;
     /// `false` if it is not running (already reaped) or the signal could not be sent. Used by
-    /// fault scenarios (issue 8); the child stays owned and is still reaped by [`stop`](Self::stop).
+    /// fault scenarios; the child stays owned and is still reaped by [`stop`](Self::stop).
     pub fn signal(&mut self, signal: i32) -> bool {
         let Some(child) = self.child.as_mut() else {
             return false;

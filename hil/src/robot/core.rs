@@ -2,7 +2,7 @@
 //! monitoring message of each cycle. Deterministic for a given sequence of (time, datagram)
 //! inputs, so it is tested directly; [`super::MockRobot`] wraps it with a socket and a clock.
 //!
-//! Session (docs/fri-protocol.md §4.1, issue 3):
+//! Session (docs/fri-protocol.md §4.1):
 //! - IDLE: nothing is sent (before `open_session`, after `close_session`).
 //! - MONITORING_WAIT → MONITORING_READY once quality has been ≥ GOOD for `ready_after_ms`;
 //!   back to WAIT as soon as quality < GOOD.

@@ -1,6 +1,6 @@
 //! Rigid-body simulation of the iiwa behind the mock FRI robot.
 //!
-//! Follows docs/fri-protocol.md §5 (torque overlay semantics) and issue 3: the drives apply
+//! Follows docs/fri-protocol.md §5 (torque overlay semantics): the drives apply
 //!
 //! `τ_motor = g_robot(q) + K (q_cmd − q) − D q̇ + τ_FRI`
 //!

@@ -2,7 +2,7 @@
 //!
 //! Applied to datagrams the robot sends (monitoring) and, for loss, to datagrams it receives
 //! (commands). Every decision comes from one ChaCha8 stream seeded by [`FaultConfig::seed`], so a
-//! run is reproducible for a given seed and datagram sequence. Faults (issue 3): loss %,
+//! run is reproducible for a given seed and datagram sequence. Faults: loss %,
 //! delay + jitter, duplication, reordering, corrupted bytes, late start. Times here are host
 //! monotonic ([`std::time::Instant`]); they never enter the simulated robot clock.
 

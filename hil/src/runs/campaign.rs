@@ -1,5 +1,5 @@
-//! Trial campaigns (issue 7 "lbr-hil campaign"): N rig trials over the seed's ten objects and
-//! the five motions, like the seed's 10 objects × 5 trials, summarised as issue 7's JSON
+//! Trial campaigns (`lbr-hil campaign`): N rig trials over the seed's ten objects and the five
+//! motions, like the seed's 10 objects × 5 trials, summarised as the campaign JSON
 //! ([`crate::rig::report::CampaignSummary`]).
 //!
 //! Trial `i = 10 a + b` uses object `b` and motion `(a + b) mod 5` of [`MOTION_ORDER`], so 50
@@ -63,7 +63,7 @@ pub struct CampaignSpec {
 /// A campaign's per-trial results and its summary.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CampaignResult {
-    /// Issue 7's JSON content.
+    /// The campaign JSON's content.
     pub summary: CampaignSummary,
     /// Rig figures per trial (absent where the rig could not start the trial).
     pub results: Vec<Option<TrialResult>>,
@@ -78,7 +78,7 @@ pub fn trial_name(i: usize, object: ObjectKind, motion: MotionKind) -> String {
     )
 }
 
-/// The issue-7 summary of one trial, with the rig's own failures (safety stop, session loss)
+/// The campaign summary of one trial, with the rig's own failures (safety stop, session loss)
 /// overriding a success the record alone would show.
 pub fn summarise(r: &TrialResult) -> TrialSummary {
     let mut s = r.record.trial_summary();

@@ -1,4 +1,4 @@
-//! Soak (issue 8 "soak"): grasp after grasp on the full rig ([`rig::run_trial`], real
+//! Soak (`lbr-hil soak`): grasp after grasp on the full rig ([`rig::run_trial`], real
 //! `lbr-controller` and `lbr-planner` processes) for a wall-time budget, with faults drawn at
 //! random for every trial, and the counts that decide whether the system survives long runs.
 //!
@@ -64,7 +64,7 @@ pub struct FaultRanges {
 }
 
 impl Default for FaultRanges {
-    /// Issue 8's soak: loss 0–2 %, jitter up to 0.5 ms (scenario 3's ±0.5 ms), vision outliers
+    /// The soak's ranges: loss 0–2 %, jitter up to 0.5 ms (the fri-jitter scenario's ±0.5 ms), vision outliers
     /// and dropouts from the shipped rates (0.005, 0.01 per frame) up to ten and four times them,
     /// bursts up to 5–15 frames.
     fn default() -> Self {
@@ -307,7 +307,7 @@ pub struct SoakTrial {
     pub host_steal_ms: Option<u64>,
 }
 
-/// The soak's counts (issue 8 "soak"), also its JSON.
+/// The soak's counts, also its JSON.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct SoakSummary {
     /// Wall-time budget in minutes.

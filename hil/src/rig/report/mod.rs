@@ -1,11 +1,11 @@
 //! Run reports and campaign summaries.
 //!
-//! Follows issue 7 ("Report"): a run folder with `report.md` (the seed's Table II columns —
+//! A run folder with `report.md` (the seed's Table II columns —
 //! success rate, closed-loop replanning — plus time to grasp, tracking error, solve times,
 //! controller cycle latency and FRI quality), `trace.csv` of the robot-side signals and five PNG
 //! plots drawn with plotters and an embedded font (Noto Sans from the `ttf-noto-sans` crate, so
-//! no system fontconfig is needed; DESIGN.md, docs/realtime-and-ipc.md §6). The campaign JSON has
-//! exactly the shape of issue 7.
+//! no system fontconfig is needed; DESIGN.md, docs/realtime-and-ipc.md §6). The campaign JSON is
+//! `{"trials":[…],"success_rate":…}` ([`CampaignSummary`]).
 //!
 //! # Guarantees
 //! * Every file is written to a temporary file in the same folder, flushed to disk and renamed
@@ -249,7 +249,7 @@ impl RunRecord {
     }
 }
 
-/// One trial of a campaign, exactly the object of issue 7's JSON.
+/// One trial of a campaign, one object of the campaign JSON's `trials`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrialSummary {
@@ -290,7 +290,7 @@ impl TrialSummary {
     }
 }
 
-/// A campaign: `{"trials":[…],"success_rate":…}` (issue 7).
+/// A campaign: `{"trials":[…],"success_rate":…}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CampaignSummary {

@@ -60,7 +60,7 @@ pub type RunFn = fn(&FaultOptions, &mut dyn FnMut(&str)) -> ScenarioResult;
 pub struct Scenario {
     /// Name (`--only`).
     pub name: &'static str,
-    /// Issue 8 item number.
+    /// Number of the fault class the scenario belongs to (`item` in the JSON).
     pub item: u32,
     /// Expected behaviour (README table).
     pub expected: &'static str,

@@ -1,7 +1,7 @@
-//! The fault campaign (issue 8, `lbr-hil faults`): each scenario is one rig trial
+//! The fault campaign (`lbr-hil faults`): each scenario is one rig trial
 //! ([`crate::rig::run_trial_with`]) with the real `lbr-controller` and `lbr-planner` processes,
 //! real UDP and real iceoryx2, its own IPC prefix and ports, and a [`TrialHook`] that injects the
-//! fault and records what follows. Scenario 10 (config errors) runs the binaries alone.
+//! fault and records what follows. The config-errors scenario runs the binaries alone.
 //!
 //! "Survived" is decided from measured figures only ([`judge`]):
 //! - no safety stop of the mock robot;
@@ -32,12 +32,12 @@ pub use self::harness::{
 };
 pub use self::scenarios::{config_errors, datagrams};
 
-/// All scenarios in issue order.
+/// All scenarios, in the order the campaign runs them.
 pub fn scenarios() -> Vec<Scenario> {
     scenarios::all()
 }
 
-/// Runs the scenarios named in `only` (all when empty), in issue order.
+/// Runs the scenarios named in `only` (all when empty), in campaign order.
 pub fn run_campaign(
     opts: &FaultOptions,
     only: &[String],

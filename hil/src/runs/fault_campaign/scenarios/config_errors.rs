@@ -1,4 +1,4 @@
-//! Scenario 10 (issue 8): the binaries refuse to start on a broken configuration — a missing
+//! The config-errors scenario: the binaries refuse to start on a broken configuration — a missing
 //! file, a key with the wrong unit suffix, a value in the wrong type, a negative gain, an
 //! unknown key — with a non-zero exit code and a message that names the key (or the file).
 //!

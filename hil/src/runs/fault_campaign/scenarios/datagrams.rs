@@ -1,4 +1,4 @@
-//! Bad FRI monitoring datagrams for the garbage scenario (issue 8 scenario 5): random bytes,
+//! Bad FRI monitoring datagrams for the garbage scenario: random bytes,
 //! a truncated message, a wrong message id, a 6-joint measured position, NaN positions, and an
 //! oversize datagram. Every kind except [`Garbage::NonFinite`] must fail the project's decoder
 //! (checked by the tests below); the NaN one decodes and must be dropped by the controller.
