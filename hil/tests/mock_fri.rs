@@ -5,6 +5,8 @@
 //! ≈ 0.8 ms (unoptimised nalgebra), which leaves a 1 ms loop no slack on a loaded machine. The
 //! 1 ms period is measured by `keeps_its_period_generous_bounds` and, in release, by
 //! `lbr-hil mock-fri --send-period-ms 1 --duration-s 10`.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -3,6 +3,8 @@
 //! the seed's 10 objects × 5 motions must be graspable and placeable through the stand-in's
 //! noise, dropouts and outliers with the default tolerances. This is the library-level sanity
 //! check of the rig's physics; the real campaign runs the planner and controller instead.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
 use lbrgrasp_hil::world::scene::{

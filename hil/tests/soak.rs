@@ -6,6 +6,8 @@
 //! `cargo test -p lbrgrasp-hil`), a 500 ms quality window as the soak uses, and checks the counts
 //! and the exit code. The multi-minute soak over all
 //! motions is `#[ignore]` (run it with `make soak` or `--include-ignored` in release).
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

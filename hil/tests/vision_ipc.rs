@@ -1,5 +1,7 @@
 //! Vision stand-in over real iceoryx2: a peer publishes `vision/query` and reads
 //! `vision/object_pose` exactly as the planner (or a Python node) would.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

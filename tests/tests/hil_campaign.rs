@@ -8,6 +8,8 @@
 //! at rest, scissors on the linear conveyor. (Not trials 0–2, conveyor, turntable and hand: a
 //! hand-held grasp takes 5–75 s and one in 30 has run out of time.)
 //! Runtime ≈ 1 min after the release build.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::process::Command;
 

@@ -1,10 +1,13 @@
-//! The vision stand-in's seeded segmentation error on the full rig (closed-loop replanning in every moving trial, each failure with its reason): with
+//! The vision stand-in's seeded segmentation error on the full rig (closed-loop replanning in
+//! every moving trial, each failure with its reason): with
 //! `vision.detection_failure_probability = 1` every pose of the trial is the blue block's moved
 //! by 3–8 cm and turned by up to 0.6 rad (twice the shipped `segmentation_yaw_rad`, see below).
 //! The planner must still follow the moving object and replan, every grasp closes next to the
 //! block or turned against it (beyond the 0.2 rad yaw tolerance), and the trial ends in a named
 //! failure: no safety stop, no session loss, the seeded failure in the reason. Runtime ≈ 15 s
 //! after the release build.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::process::Command;
 

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::cli::rig_args::{stop_flag, RigArgs};
-use crate::rig::{run_trial, TrialSpec};
+use crate::rig::{run_trial, TrialResult, TrialSpec};
 use crate::runs::campaign::yes;
 use crate::world::scene::{MotionKind, ObjectKind};
 
@@ -107,30 +107,10 @@ pub fn run(a: Args) -> ExitCode {
             ExitCode::from(2)
         }
         Ok(r) => {
-            let o = &r.record.outcome;
             if let Some(e) = &r.report_error {
                 eprintln!("lbr-hil run: {e}");
             }
-            let lat = crate::rig::report::Stats::of(r.record.cycle_latency_s.iter().copied());
-            println!(
-                "RESULT grasped={} placed={} time_to_grasp={} replans={} \
-                 max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
-                 session_losses={} wall={:.1}s host_steal={} report={}{}",
-                yes(o.grasped),
-                yes(o.placed),
-                o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
-                o.replans,
-                r.record.max_tracking_error_rad(),
-                lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
-                r.robot.safety_stops,
-                r.session_losses,
-                r.wall_s,
-                r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
-                spec.out_dir.join("report.md").display(),
-                o.failure
-                    .as_deref()
-                    .map_or(String::new(), |f| format!(" failure=\"{f}\""))
-            );
+            print_result(&r, &spec);
             if r.succeeded() && r.report.is_some() {
                 ExitCode::SUCCESS
             } else {
@@ -138,4 +118,29 @@ pub fn run(a: Args) -> ExitCode {
             }
         }
     }
+}
+
+/// The `RESULT` line: outcome, replans, tracking, reply latency, safety, host and report.
+fn print_result(r: &TrialResult, spec: &TrialSpec) {
+    let o = &r.record.outcome;
+    let lat = crate::rig::report::Stats::of(r.record.cycle_latency_s.iter().copied());
+    println!(
+        "RESULT grasped={} placed={} time_to_grasp={} replans={} \
+         max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
+         session_losses={} wall={:.1}s host_steal={} report={}{}",
+        yes(o.grasped),
+        yes(o.placed),
+        o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
+        o.replans,
+        r.record.max_tracking_error_rad(),
+        lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
+        r.robot.safety_stops,
+        r.session_losses,
+        r.wall_s,
+        r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
+        spec.out_dir.join("report.md").display(),
+        o.failure
+            .as_deref()
+            .map_or(String::new(), |f| format!(" failure=\"{f}\""))
+    );
 }

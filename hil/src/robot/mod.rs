@@ -241,7 +241,7 @@ impl MockRobotHandle {
     /// Outcome of the SCHED_FIFO request of `session.rt_priority` (None: not requested or the
     /// thread has not started yet).
     pub fn rt_status(&self) -> Option<Result<(), FifoError>> {
-        lock(&self.shared.rt).clone()
+        *lock(&self.shared.rt)
     }
 
     /// Whether the robot thread has ended (duration reached or stopped).

@@ -49,6 +49,13 @@ fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
 }
 
 fn cases() -> Vec<Case> {
+    let mut all = controller_cases();
+    all.extend(planner_and_robot_cases());
+    all
+}
+
+/// The controller's broken configurations.
+fn controller_cases() -> Vec<Case> {
     vec![
         Case {
             name: "controller_missing_file",
@@ -90,6 +97,12 @@ fn cases() -> Vec<Case> {
             }),
             names: "omgea",
         },
+    ]
+}
+
+/// The planner's and the mock robot's broken configurations.
+fn planner_and_robot_cases() -> Vec<Case> {
+    vec![
         Case {
             name: "planner_missing_file",
             bin: Bin::Planner,

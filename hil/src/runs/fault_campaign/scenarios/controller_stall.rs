@@ -2,6 +2,7 @@
 
 use lbrgrasp_shared::fri::SessionState;
 
+use crate::rig::HookCtx;
 use crate::robot::RobotState;
 use crate::runs::fault_campaign::harness::{
     round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
@@ -61,22 +62,7 @@ pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Sce
                     return Some("no re-entry".into());
                 }
             }
-            3 if ctx.t_s > t_back + 3.0 && b.rested(0.5) => {
-                b.fig(
-                    "planner_state_after_reentry",
-                    format!("{:?}", b.task_state()),
-                );
-                b.concluded = true;
-                return Some(format!(
-                    "resynchronised; ended at rest {:.1} s after re-entry in {:?}",
-                    ctx.t_s - t_back,
-                    b.task_state()
-                ));
-            }
-            3 if ctx.t_s > t_back + 30.0 => {
-                b.problem("arm not at rest 30 s after re-entry");
-                return Some("no rest after re-entry".into());
-            }
+            3 => return end_after_reentry(b, ctx, t_back),
             _ => {}
         }
         None
@@ -107,4 +93,26 @@ fn record_reentry(b: &mut Base, s: &RobotState, t_left: Option<f64>, back_s: f64
         s.last_abort,
         back_s
     ));
+}
+
+/// After the re-entry at `t_back`: the trial ends once the arm is at rest 3 s later, or fails
+/// after 30 s without rest.
+fn end_after_reentry(b: &mut Base, ctx: &HookCtx<'_>, t_back: f64) -> Option<String> {
+    if ctx.t_s > t_back + 3.0 && b.rested(0.5) {
+        b.fig(
+            "planner_state_after_reentry",
+            format!("{:?}", b.task_state()),
+        );
+        b.concluded = true;
+        return Some(format!(
+            "resynchronised; ended at rest {:.1} s after re-entry in {:?}",
+            ctx.t_s - t_back,
+            b.task_state()
+        ));
+    }
+    if ctx.t_s > t_back + 30.0 {
+        b.problem("arm not at rest 30 s after re-entry");
+        return Some("no rest after re-entry".into());
+    }
+    None
 }
