@@ -163,6 +163,13 @@ fn auto_overlay() -> MockFriConfig {
 
 const TIMEOUT: Duration = Duration::from_secs(10);
 
+/// A robot on `cfg` with link `faults`, and a mirroring client.
+fn with_faults(mut cfg: MockFriConfig, faults: FaultConfig) -> (MockRobotHandle, Client) {
+    cfg.faults = faults;
+    let (robot, socket) = setup(cfg);
+    (robot, Client::spawn(socket, mirroring([0.0; 7]), None))
+}
+
 #[test]
 fn well_behaved_client_reaches_commanding_active() {
     let _g = serial();
@@ -426,14 +433,12 @@ fn zero_stiffness_half_newton_metre_on_a7_accelerates_as_the_model_says() {
 #[test]
 fn heavy_loss_keeps_the_session_out_of_commanding() {
     let _g = serial();
-    let mut cfg = auto_overlay();
-    cfg.faults = FaultConfig {
+    let faults = FaultConfig {
         loss_pct: 30.0,
         seed: 3,
         ..FaultConfig::default()
     };
-    let (robot, socket) = setup(cfg);
-    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    let (robot, client) = with_faults(auto_overlay(), faults);
     std::thread::sleep(Duration::from_millis(600));
     let s = robot.state();
     assert_eq!(s.session, SessionState::MonitoringWait, "{s:?}");
@@ -453,15 +458,13 @@ fn heavy_loss_keeps_the_session_out_of_commanding() {
 #[test]
 fn corrupted_and_duplicated_datagrams_reach_the_client_as_such() {
     let _g = serial();
-    let mut cfg = base();
-    cfg.faults = FaultConfig {
+    let faults = FaultConfig {
         corrupt_pct: 20.0,
         duplicate_pct: 10.0,
         seed: 9,
         ..FaultConfig::default()
     };
-    let (robot, socket) = setup(cfg);
-    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    let (robot, client) = with_faults(base(), faults);
     std::thread::sleep(Duration::from_millis(500));
     let log = client.finish();
     let f = robot.fault_counters();

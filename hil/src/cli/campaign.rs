@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs};
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
 use crate::runs::campaign::{default_dir, run_campaign, CampaignSpec};
 
 /// Arguments of `campaign`.
@@ -31,13 +31,9 @@ pub struct Args {
     /// Campaign folder (default: target/hil/campaign-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest time in s of one trial.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
-    /// longer tolerates longer host stalls before the robot ends commanding.
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -47,7 +43,7 @@ pub struct Args {
 pub fn run(a: Args) -> ExitCode {
     if a.trials == 0
         || !(a.speed_scale.is_finite() && a.speed_scale >= 0.0)
-        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
+        || !a.trial.timeout_ok()
     {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);
@@ -64,12 +60,12 @@ pub fn run(a: Args) -> ExitCode {
         trials: a.trials,
         seed: a.seed,
         speed_scale: a.speed_scale,
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let started = std::time::Instant::now();

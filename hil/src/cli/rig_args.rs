@@ -1,4 +1,5 @@
-//! What the rig subcommands share: the rig's arguments and the stop flag that Ctrl-C sets.
+//! What the rig subcommands share: the rig's and the trial's arguments and the stop flag that
+//! Ctrl-C sets.
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -31,6 +32,25 @@ impl RigArgs {
     /// The robot thread's SCHED_FIFO priority (`None`: normal priority).
     pub fn robot_priority(&self) -> Option<i32> {
         (self.robot_priority > 0).then_some(self.robot_priority)
+    }
+}
+
+/// The trial settings `run`, `campaign` and `soak` share.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrialArgs {
+    /// Longest time in s of one trial, from the command to Done.
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
+    /// longer tolerates longer host stalls before the robot ends commanding.
+    #[arg(long)]
+    pub quality_window_ms: Option<u32>,
+}
+
+impl TrialArgs {
+    /// Whether `--timeout-s` is a usable time limit (finite and > 0).
+    pub fn timeout_ok(&self) -> bool {
+        self.timeout_s.is_finite() && self.timeout_s > 0.0
     }
 }
 

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs};
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
 use crate::rig::{run_trial, TrialResult, TrialSpec};
 use crate::runs::campaign::yes;
 use crate::world::scene::{MotionKind, ObjectKind};
@@ -28,13 +28,9 @@ pub struct Args {
     /// Report folder (default: target/hil/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest trial time in s from the command to Done.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
-    /// longer tolerates longer host stalls before the robot ends commanding.
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -70,9 +66,7 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0))
-        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
-    {
+    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !a.trial.timeout_ok() {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }
@@ -94,10 +88,10 @@ pub fn run(a: Args) -> ExitCode {
         speed_mps: a.speed,
         speed_scale: 1.0,
         seed: a.seed,
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         out_dir: out,
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs};
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
 use crate::runs::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
 use crate::world::scene::MotionKind;
 
@@ -38,12 +38,9 @@ pub struct Args {
     /// Soak folder (default: target/hil/soak-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest time in s of one trial.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`).
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -58,7 +55,7 @@ pub fn run(a: Args) -> ExitCode {
     if !(a.minutes.is_finite() && a.minutes > 0.0) {
         return usage("--minutes must be > 0");
     }
-    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) {
+    if !a.trial.timeout_ok() {
         return usage("--timeout-s must be > 0");
     }
     if !((0.0..=100.0).contains(&a.max_loss_pct) && a.max_jitter_ms.is_finite())
@@ -96,12 +93,12 @@ pub fn run(a: Args) -> ExitCode {
             jitter_ms_max: a.max_jitter_ms,
             ..FaultRanges::default()
         },
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| eprintln!("{line}");

@@ -898,6 +898,18 @@ mod tests {
         RobotCore::new(cfg, 1_700_000_000_000_000_000).expect("core")
     }
 
+    /// A core on the default configuration that a good client has brought to
+    /// COMMANDING_ACTIVE within 400 cycles (the overlay starts at once).
+    fn commanding() -> (RobotCore, Instant) {
+        let mut cfg = MockFriConfig::default();
+        cfg.session.auto_overlay_after_ms = Some(0);
+        let mut c = core(cfg);
+        let t0 = Instant::now();
+        run(&mut c, t0, 0, 400, good_client);
+        assert_eq!(c.session(), SessionState::CommandingActive);
+        (c, t0)
+    }
+
     /// Drive the core with a perfect in-process client for `n` cycles; the client's behaviour
     /// per monitoring message is `reply`.
     fn run(
@@ -975,12 +987,7 @@ mod tests {
 
     #[test]
     fn position_jump_rejected() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         run(&mut c, t0, 400, 2, |m, _| {
             let mut p = m.ipo_position.unwrap_or([0.0; 7]);
             p[0] += 0.1; // 0.1 rad in 1 ms ≫ 85 °/s
@@ -998,12 +1005,7 @@ mod tests {
 
     #[test]
     fn velocity_limit_gives_safety_stop() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         // 40 N·m on A7 (max) with zero stiffness spins A7 past 135 °/s quickly.
         run(&mut c, t0, 400, 300, |m, _| {
             Some(Command {
@@ -1074,12 +1076,7 @@ mod tests {
 
     #[test]
     fn a_session_loss_keeps_its_evidence() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         // A clean 300 ms of commanding with every 25th reply lost: the worst window is known.
         run(&mut c, t0, 400, 300, |m, k| {
             (k % 25 != 0).then(|| good_client(m, k)).flatten()
