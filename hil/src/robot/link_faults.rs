@@ -6,13 +6,14 @@
 //! delay + jitter, duplication, reordering, corrupted bytes, late start. Times here are host
 //! monotonic ([`std::time::Instant`]); they never enter the simulated robot clock.
 
-use crate::robot::config_error::InvalidConfig;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+use crate::robot::config_error::InvalidConfig;
 
 /// Fault settings; all zero = a perfect link.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

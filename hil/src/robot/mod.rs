@@ -3,8 +3,9 @@
 //! [`MockRobot::spawn`] binds `listen` (port 0 allowed), and a thread then sends a monitoring
 //! message to `client` every send period (absolute deadlines, [`timing`]) and receives the
 //! client's commands in between. The robot logic is [`core::RobotCore`] (session state machine,
-//! validation, dynamics, docs/fri-protocol.md §4, §5, §8); link faults come from
-//! [`crate::robot::link_faults`]; everything sent and received is in the [`recorder`]. The
+//! validation, docs/fri-protocol.md §4, §5, §8) with the arm's [`dynamics`] and the
+//! connection-[`quality`] judgement; link faults come from [`link_faults`], datagrams go through
+//! [`wire`], and everything sent and received is in the [`recorder`]. The
 //! [`MockRobotHandle`] reads state, requests overlay start/stop, sets a payload, changes faults,
 //! and stops the robot when dropped.
 //!

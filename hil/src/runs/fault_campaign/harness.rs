@@ -5,11 +5,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::Svc;
 use lbrgrasp_shared::msg::{ControllerState, PlannerStatus, TaskStateCode};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
-
-use iceoryx2::prelude::*;
 
 use crate::rig::children::ChildProc;
 use crate::rig::{
@@ -17,7 +17,6 @@ use crate::rig::{
 };
 use crate::robot::RobotState;
 use crate::world::scene::{MotionKind, ObjectKind};
-use lbrgrasp_shared::ipc::Svc;
 
 /// Joint speed in rad/s below which the arm counts as at rest (every joint).
 pub const REST_QD: f64 = 0.005;

@@ -1,22 +1,21 @@
 //! Bad segments on the controller's segment service.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
+use std::rc::Rc;
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
 use lbrgrasp_shared::msg::{supervisor_flags, SegmentMsg, ServiceSpec, SERVICE_SEGMENT};
 use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::Segment;
 use serde_json::json;
 
-use std::cell::RefCell;
-use std::rc::Rc;
-
 use crate::rig::{HookCtx, HookError};
 use crate::runs::fault_campaign::harness::{
     run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
-use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
 
 struct SegmentPort {
     _node: Node<Svc>,

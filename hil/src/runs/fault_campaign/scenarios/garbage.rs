@@ -3,13 +3,13 @@
 use std::collections::BTreeMap;
 use std::net::UdpSocket;
 
+use lbrgrasp_shared::summary::ExitSummary;
 use rand::SeedableRng;
 
 use super::datagrams::{self, Garbage};
 use crate::runs::fault_campaign::harness::{
     counts, run_hooked, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
-use lbrgrasp_shared::summary::ExitSummary;
 
 /// Reads `key=<u64>` from the controller's exit summary.
 pub(super) fn garbage(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {

@@ -1,24 +1,25 @@
 //! Vision faults: NaN poses, outliers, a dropout, a wrong label, a teleported object.
 
+use std::cell::RefCell;
+use std::rc::Rc;
+
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
 use lbrgrasp_shared::msg::{
     ObjectPose, Phrase, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
+use lbrgrasp_shared::time::MonoNs;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use serde_json::json;
-use std::cell::RefCell;
-use std::rc::Rc;
 
 use crate::rig::{HookCtx, HookError};
 use crate::runs::fault_campaign::harness::{
     round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
 };
 use crate::world::scene::{ObjectState, SceneObject};
-use lbrgrasp_shared::ipc::{node, open_service, IpcError, OpenService, Svc};
-use lbrgrasp_shared::time::MonoNs;
 
 struct PosePort {
     _node: Node<Svc>,
