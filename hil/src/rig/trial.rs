@@ -429,8 +429,10 @@ fn stop_all(
     for c in [&mut kids.planner, &mut kids.controller] {
         let how = c.stop();
         let detail = match how {
-            Some(StopOutcome::Terminated(code)) => format!("stopped (exit {code:?})"),
-            Some(StopOutcome::AlreadyExited(code)) => format!("had exited (exit {code:?})"),
+            Some(StopOutcome::Terminated(code)) => format!("stopped ({})", exit_words(code)),
+            Some(StopOutcome::AlreadyExited(code)) => {
+                format!("had exited ({})", exit_words(code))
+            }
             Some(StopOutcome::Killed) => "ignored SIGTERM, killed".into(),
             None => "not running".into(),
         };
@@ -450,6 +452,11 @@ fn stop_all(
         final_state,
         vision_stats,
     }
+}
+
+/// An exit status in words: its code, or the signal that ended the process.
+fn exit_words(code: Option<i32>) -> String {
+    code.map_or("ended by a signal".into(), |c| format!("exit code {c}"))
 }
 
 /// The outcome: the world loop's reason, else a safety stop, a session loss, a miss or a drop.

@@ -209,7 +209,7 @@ pub fn child_crash(events: &[RunEvent]) -> Option<String> {
                 Some(format!("{name} {}", e.detail))
             } else if e.detail.contains("killed") {
                 Some(format!("{name} {} (hung on SIGTERM)", e.detail))
-            } else if e.detail == "stopped (exit None)" {
+            } else if e.detail == "stopped (ended by a signal)" {
                 Some(format!("{name} died by a signal after SIGTERM"))
             } else {
                 None
@@ -786,17 +786,17 @@ mod tests {
         };
         assert_eq!(
             child_crash(&[
-                ev("planner_exit", "stopped (exit Some(0))"),
-                ev("controller_exit", "stopped (exit Some(0))")
+                ev("planner_exit", "stopped (exit code 0)"),
+                ev("controller_exit", "stopped (exit code 0)")
             ]),
             None
         );
         assert!(
-            child_crash(&[ev("controller_exit", "had exited (exit Some(101))")])
+            child_crash(&[ev("controller_exit", "had exited (exit code 101)")])
                 .is_some_and(|c| c.starts_with("controller"))
         );
         assert!(child_crash(&[ev("planner_exit", "ignored SIGTERM, killed")]).is_some());
-        assert!(child_crash(&[ev("planner_exit", "stopped (exit None)")]).is_some());
+        assert!(child_crash(&[ev("planner_exit", "stopped (ended by a signal)")]).is_some());
     }
 
     #[test]
