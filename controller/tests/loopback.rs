@@ -3,19 +3,21 @@
 //! reaches COMMANDING_ACTIVE, the arm holds its pose with no segment, tracks a published segment,
 //! and the binary's recv → send latency histogram (printed at SIGTERM) has p99 < 100 µs under
 //! `--rt try`. One scenario per test process step, in order, because they share the binary run.
+// The binary run is one scenario whose steps depend on each other: it reads best top to bottom.
+#![allow(clippy::too_many_lines)]
 use iceoryx2::prelude::*;
 use lbrgrasp_hil::robot::{MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::fri::SessionState;
+use lbrgrasp_shared::ipc::{self as shm, open_service, OpenService, Payload, Svc};
 use lbrgrasp_shared::msg::{
     ControllerState, SegmentMsg, ServiceSpec, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
 };
+use lbrgrasp_shared::summary::ExitSummary;
 use lbrgrasp_shared::traj::{Sample, Segment};
 use std::io::Read;
 use std::net::UdpSocket;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-type Svc = ipc::Service;
 
 fn free_udp_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0")
@@ -34,21 +36,8 @@ impl Drop for Ctl {
     }
 }
 
-fn open<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<Svc>,
-    prefix: &str,
-    spec: &ServiceSpec,
-) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()> {
-    let name = format!("{prefix}/{}", spec.name);
-    node.service_builder(&ServiceName::new(&name).unwrap())
-        .publish_subscribe::<T>()
-        .history_size(spec.history_size)
-        .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .enable_safe_overflow(spec.safe_overflow)
-        .open_or_create()
-        .unwrap()
+fn open<T: Payload>(node: &Node<Svc>, prefix: &str, spec: &ServiceSpec) -> OpenService<T> {
+    open_service::<T>(node, prefix, spec).unwrap()
 }
 
 /// Receives state samples for `d`, returning all of them.
@@ -128,11 +117,11 @@ fn controller_binary_against_mock_robot() {
     );
     let q_start = s.q;
 
-    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let node = shm::node(None).unwrap();
     let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
-    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let state_sub = state_svc.subscriber().unwrap();
     let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
-    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+    let seg_pub = seg_svc.publisher().unwrap();
 
     // 2. Hold with no segment: 1.5 s.
     let mut hold = collect(&state_sub, Duration::from_millis(1500));
@@ -260,28 +249,18 @@ fn controller_binary_against_mock_robot() {
         .unwrap();
     println!("{err}");
     assert!(status.success(), "exit status {status}");
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("latency recv->send"))
-        .expect("latency line");
-    let p99: u64 = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("p99="))
-        .and_then(|v| v.trim_end_matches("us").parse().ok())
-        .expect("p99");
+    let summary = ExitSummary::parse(&err).expect("exit summary");
+    let p99: u64 = summary.latency.p99_ns / 1000;
     // The 100 µs figure is for the release build (`cargo test --release`); an unoptimised debug
     // build (plain `cargo test --workspace`) is held to 1 ms, one FRI period.
     let bound = if cfg!(debug_assertions) { 1000 } else { 100 };
     assert!(p99 < bound, "recv→send p99 {p99} µs (bound {bound} µs)");
+    assert!(summary.segments_in == 2, "bridge received both segments");
     assert!(
-        err.contains("segments_in=2"),
-        "bridge received both segments"
-    );
-    assert!(
-        err.contains("foreign_dropped=5"),
+        summary.foreign_dropped == 5,
         "foreign datagrams dropped and counted"
     );
-    assert!(err.contains("stopped_at_rest=true"));
+    assert!(summary.stopped_at_rest);
     let after = robot.state();
     let v = after.qd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     println!("robot speed after the stop: {v:.2e} rad/s");
@@ -302,11 +281,11 @@ fn position_mode_sends_the_reference() {
         "never reached COMMANDING_ACTIVE: {:?} {:?}",
         s.session, s.last_abort
     );
-    let node = NodeBuilder::new().create::<Svc>().unwrap();
+    let node = shm::node(None).unwrap();
     let state_svc = open::<ControllerState>(&node, &prefix, &SERVICE_CONTROLLER_STATE);
-    let state_sub = state_svc.subscriber_builder().create().unwrap();
+    let state_sub = state_svc.subscriber().unwrap();
     let seg_svc = open::<SegmentMsg>(&node, &prefix, &SERVICE_SEGMENT);
-    let seg_pub = seg_svc.publisher_builder().create().unwrap();
+    let seg_pub = seg_svc.publisher().unwrap();
     let last = *collect(&state_sub, Duration::from_millis(200))
         .last()
         .unwrap();
