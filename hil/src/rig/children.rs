@@ -51,7 +51,7 @@ impl ChildProc {
         args: &[String],
         dir: &Path,
         grace: Duration,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ChildError> {
         let (child, stdout, stderr) = start(name, program, args, dir)?;
         Ok(Self {
             name: name.to_string(),
@@ -86,7 +86,7 @@ impl ChildProc {
 
     /// Stops the child if it still runs (SIGTERM, grace, SIGKILL) and starts it again with the
     /// same program and arguments; output goes to `<name>.restart<N>.{stdout,stderr}.log`.
-    pub fn restart(&mut self) -> Result<Option<StopOutcome>, String> {
+    pub fn restart(&mut self) -> Result<Option<StopOutcome>, ChildError> {
         let how = self.stop();
         self.restarts += 1;
         let tag = format!("{}.restart{}", self.name, self.restarts);
@@ -184,19 +184,47 @@ fn start(
     program: &Path,
     args: &[String],
     dir: &Path,
-) -> Result<(Child, PathBuf, PathBuf), String> {
+) -> Result<(Child, PathBuf, PathBuf), ChildError> {
     let stdout = dir.join(format!("{name}.stdout.log"));
     let stderr = dir.join(format!("{name}.stderr.log"));
-    let out = File::create(&stdout).map_err(|e| format!("{}: {e}", stdout.display()))?;
-    let err = File::create(&stderr).map_err(|e| format!("{}: {e}", stderr.display()))?;
+    let log = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ChildError::Log { path, source }
+    };
+    let out = File::create(&stdout).map_err(log(&stdout))?;
+    let err = File::create(&stderr).map_err(log(&stderr))?;
     let child = Command::new(program)
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::from(out))
         .stderr(Stdio::from(err))
         .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", program.display()))?;
+        .map_err(|source| ChildError::Start {
+            program: program.to_path_buf(),
+            source,
+        })?;
     Ok((child, stdout, stderr))
+}
+
+/// Why a child process could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum ChildError {
+    /// Its log file could not be created.
+    #[error("{}: {source}", path.display())]
+    Log {
+        /// The log file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The program did not start.
+    #[error("cannot start {}: {source}", program.display())]
+    Start {
+        /// The program.
+        program: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
 }
 
 impl Drop for ChildProc {

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use lbrgrasp_shared::ipc::IpcError;
 
+use crate::rig::children::ChildError;
 use crate::rig::report::ReportError;
 use crate::robot::config_error::InvalidConfig;
 use crate::robot::MockError;
@@ -76,8 +77,8 @@ pub enum RigError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     /// A child process could not be started.
-    #[error("{0}")]
-    Child(String),
+    #[error(transparent)]
+    Child(#[from] ChildError),
     /// A scenario hook refused to go on before the children started.
     #[error("{0}")]
     Hook(String),

@@ -251,8 +251,7 @@ fn start_children(
         ],
         &spec.out_dir,
         CHILD_GRACE,
-    )
-    .map_err(RigError::Child)?;
+    )?;
     let planner = ChildProc::spawn(
         "planner",
         &prep.planner_bin,
@@ -265,8 +264,7 @@ fn start_children(
         ],
         &spec.out_dir,
         CHILD_GRACE,
-    )
-    .map_err(RigError::Child)?;
+    )?;
     Ok(Children {
         robot,
         bus,

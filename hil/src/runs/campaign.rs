@@ -94,14 +94,43 @@ pub fn summarise(r: &TrialResult) -> TrialSummary {
     s
 }
 
+/// Why a campaign could not run (a failed trial is counted, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    /// The campaign folder could not be created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A trial could not be set up (a missing binary or config fails every trial alike).
+    #[error("trial {trial} (plan index {index}): {source}")]
+    Trial {
+        /// The trial's number from 1.
+        trial: usize,
+        /// Its index in the campaign's plan.
+        index: usize,
+        /// Why.
+        source: crate::rig::RigError,
+    },
+    /// The summary could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::rig::report::ReportError),
+}
+
 /// Runs the campaign; `progress` gets one line per trial event and one result line per trial.
 pub fn run_campaign(
     paths: &RigPaths,
     spec: &CampaignSpec,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&str),
-) -> Result<CampaignResult, String> {
-    std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
+) -> Result<CampaignResult, CampaignError> {
+    std::fs::create_dir_all(&spec.dir).map_err(|source| CampaignError::Io {
+        path: spec.dir.clone(),
+        source,
+    })?;
     let mut trials = Vec::with_capacity(spec.trials);
     let mut results = Vec::with_capacity(spec.trials);
     for (n, i) in (spec.first..spec.first.saturating_add(spec.trials)).enumerate() {
@@ -156,12 +185,16 @@ pub fn run_campaign(
             }
             Err(e) => {
                 // A set-up error (missing binary or config) would fail every trial the same way.
-                return Err(format!("trial {} (plan index {i}): {e}", n + 1));
+                return Err(CampaignError::Trial {
+                    trial: n + 1,
+                    index: i,
+                    source: e,
+                });
             }
         }
     }
     let summary = CampaignSummary::from_trials(trials);
-    report::write_campaign(&summary, &spec.dir).map_err(|e| e.to_string())?;
+    report::write_campaign(&summary, &spec.dir)?;
     Ok(CampaignResult { summary, results })
 }
 

@@ -85,13 +85,16 @@ impl Limits {
 
     /// Reads `[supervisor] torque_limit` / `torque_rate_limit` from `controller.toml` in
     /// `config_dir`; missing keys take [`Limits::DEFAULT`].
-    pub fn from_config_dir(config_dir: &Path) -> Result<Self, String> {
+    pub fn from_config_dir(config_dir: &Path) -> Result<Self, LimitsError> {
         let p = config_dir.join("controller.toml");
         let mut l = Self::DEFAULT;
         let Ok(text) = std::fs::read_to_string(&p) else {
             return Ok(l);
         };
-        let t: toml::Table = text.parse().map_err(|e| format!("{}: {e}", p.display()))?;
+        let t: toml::Table = text.parse().map_err(|source| LimitsError::Toml {
+            path: p.clone(),
+            source,
+        })?;
         let sup = t.get("supervisor").and_then(toml::Value::as_table);
         for (key, dst) in [
             ("torque_limit", &mut l.torque_nm),
@@ -102,12 +105,35 @@ impl Limits {
                     .iter()
                     .filter_map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
                     .collect();
-                *dst = <[f64; 7]>::try_from(v.as_slice())
-                    .map_err(|_| format!("{}: supervisor.{key} needs 7 numbers", p.display()))?;
+                *dst = <[f64; 7]>::try_from(v.as_slice()).map_err(|_| LimitsError::Count {
+                    path: p.clone(),
+                    key,
+                })?;
             }
         }
         Ok(l)
     }
+}
+
+/// Why the torque limits could not be read from `controller.toml`.
+#[derive(Debug, thiserror::Error)]
+pub enum LimitsError {
+    /// Not TOML.
+    #[error("{}: {source}", path.display())]
+    Toml {
+        /// The file.
+        path: PathBuf,
+        /// The parse error.
+        source: toml::de::Error,
+    },
+    /// A limit without one number per joint.
+    #[error("{}: supervisor.{key} needs 7 numbers", path.display())]
+    Count {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+    },
 }
 
 /// Largest joint speed in rad/s.
@@ -333,7 +359,7 @@ pub fn run_hooked(
     let stop = AtomicBool::new(false);
     let limits = match Limits::from_config_dir(&opts.paths.config_dir) {
         Ok(l) => l,
-        Err(e) => return not_run(name, e),
+        Err(e) => return not_run(name, e.to_string()),
     };
     match run_trial_with(&opts.paths, &spec, &stop, progress, hook) {
         Err(e) => not_run(name, format!("rig could not start: {e}")),

@@ -28,7 +28,7 @@ use serde_json::{json, Value};
 
 pub use self::harness::{
     counts, judge, not_run, qd_max, run_hooked, spec, Base, Expect, FaultOptions, Hook, Limits,
-    RunFn, Scenario, ScenarioResult, MOVING_QD, REST_QD,
+    LimitsError, RunFn, Scenario, ScenarioResult, MOVING_QD, REST_QD,
 };
 pub use self::scenarios::{config_errors, datagrams};
 
@@ -37,19 +37,29 @@ pub fn scenarios() -> Vec<Scenario> {
     scenarios::all()
 }
 
+/// A scenario name that the campaign does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown scenario \"{name}\" (known: {known})")]
+pub struct UnknownScenario {
+    /// The name given.
+    pub name: String,
+    /// The known names, comma-separated.
+    pub known: String,
+}
+
 /// Runs the scenarios named in `only` (all when empty), in campaign order.
 pub fn run_campaign(
     opts: &FaultOptions,
     only: &[String],
     progress: &mut dyn FnMut(&str),
-) -> Result<Vec<ScenarioResult>, String> {
+) -> Result<Vec<ScenarioResult>, UnknownScenario> {
     let all = scenarios();
     let known: Vec<&str> = all.iter().map(|s| s.name).collect();
     if let Some(bad) = only.iter().find(|n| !known.contains(&n.as_str())) {
-        return Err(format!(
-            "unknown scenario \"{bad}\" (known: {})",
-            known.join(", ")
-        ));
+        return Err(UnknownScenario {
+            name: bad.clone(),
+            known: known.join(", "),
+        });
     }
     let mut out = Vec::new();
     for s in all

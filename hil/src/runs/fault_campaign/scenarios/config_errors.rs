@@ -227,7 +227,8 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
             .to_vec(),
         ),
     };
-    let mut child = ChildProc::spawn(c.name, &program, &args, dir, Duration::from_secs(1))?;
+    let mut child = ChildProc::spawn(c.name, &program, &args, dir, Duration::from_secs(1))
+        .map_err(|e| e.to_string())?;
     let code = child.wait_exit(REFUSAL_TIMEOUT);
     let stderr = std::fs::read_to_string(child.stderr_path()).unwrap_or_default();
     match code {
