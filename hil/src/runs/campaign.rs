@@ -113,7 +113,7 @@ pub enum CampaignError {
         /// Its index in the campaign's plan.
         index: usize,
         /// Why.
-        source: crate::rig::RigError,
+        source: Box<crate::rig::RigError>,
     },
     /// The summary could not be written.
     #[error(transparent)]
@@ -188,7 +188,7 @@ pub fn run_campaign(
                 return Err(CampaignError::Trial {
                     trial: n + 1,
                     index: i,
-                    source: e,
+                    source: Box::new(e),
                 });
             }
         }

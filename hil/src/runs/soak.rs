@@ -531,7 +531,7 @@ pub enum SoakError {
         /// The trial's number from 1.
         trial: usize,
         /// Why.
-        source: RigError,
+        source: Box<RigError>,
     },
     /// A file could not be written.
     #[error(transparent)]
@@ -629,11 +629,10 @@ fn run_one(
         quality_window_ms: spec.quality_window_ms,
     };
     let mut sub = |line: &str| progress(&format!("  {line}"));
-    let r =
-        rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|source| SoakError::Trial {
-            trial: i + 1,
-            source,
-        })?;
+    let r = rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|e| SoakError::Trial {
+        trial: i + 1,
+        source: Box::new(e),
+    })?;
     let mut st = soak_trial(i, &name, faults, &r, &out_dir);
     // The rig measured it over the trial.
     st.host_steal_ms = r.host_steal_ms;
