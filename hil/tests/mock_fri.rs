@@ -5,6 +5,8 @@
 //! ≈ 0.8 ms (unoptimised nalgebra), which leaves a 1 ms loop no slack on a loaded machine. The
 //! 1 ms period is measured by `keeps_its_period_generous_bounds` and, in release, by
 //! `lbr-hil mock-fri --send-period-ms 1 --duration-s 10`.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -12,7 +14,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use lbrgrasp_hil::fault::FaultConfig;
+use lbrgrasp_hil::robot::link_faults::FaultConfig;
 use lbrgrasp_hil::robot::recorder::Direction;
 use lbrgrasp_hil::robot::{AbortReason, MockFriConfig, MockRobot, MockRobotHandle, Mode};
 use lbrgrasp_shared::dynamics::{forward_dynamics, gravity};
@@ -160,6 +162,13 @@ fn auto_overlay() -> MockFriConfig {
 }
 
 const TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A robot on `cfg` with link `faults`, and a mirroring client.
+fn with_faults(mut cfg: MockFriConfig, faults: FaultConfig) -> (MockRobotHandle, Client) {
+    cfg.faults = faults;
+    let (robot, socket) = setup(cfg);
+    (robot, Client::spawn(socket, mirroring([0.0; 7]), None))
+}
 
 #[test]
 fn well_behaved_client_reaches_commanding_active() {
@@ -424,14 +433,12 @@ fn zero_stiffness_half_newton_metre_on_a7_accelerates_as_the_model_says() {
 #[test]
 fn heavy_loss_keeps_the_session_out_of_commanding() {
     let _g = serial();
-    let mut cfg = auto_overlay();
-    cfg.faults = FaultConfig {
+    let faults = FaultConfig {
         loss_pct: 30.0,
         seed: 3,
         ..FaultConfig::default()
     };
-    let (robot, socket) = setup(cfg);
-    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    let (robot, client) = with_faults(auto_overlay(), faults);
     std::thread::sleep(Duration::from_millis(600));
     let s = robot.state();
     assert_eq!(s.session, SessionState::MonitoringWait, "{s:?}");
@@ -451,15 +458,13 @@ fn heavy_loss_keeps_the_session_out_of_commanding() {
 #[test]
 fn corrupted_and_duplicated_datagrams_reach_the_client_as_such() {
     let _g = serial();
-    let mut cfg = base();
-    cfg.faults = FaultConfig {
+    let faults = FaultConfig {
         corrupt_pct: 20.0,
         duplicate_pct: 10.0,
         seed: 9,
         ..FaultConfig::default()
     };
-    let (robot, socket) = setup(cfg);
-    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    let (robot, client) = with_faults(base(), faults);
     std::thread::sleep(Duration::from_millis(500));
     let log = client.finish();
     let f = robot.fault_counters();
@@ -581,4 +586,79 @@ fn binary_rejects_unknown_config_keys_and_runs_for_a_duration() {
         Some(fri::ClientCommandMode::Position)
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `lbr-hil mock-fri` on its own against a client on `socket` that answers every state
+/// as the SDK does; returns the sessions the client saw and the binary's stdout.
+fn run_binary_alone(socket: UdpSocket, extra: &[&str], duration_s: &str) -> (ClientLog, String) {
+    let client_addr = socket.local_addr().expect("addr").to_string();
+    let client = Client::spawn(socket, mirroring([0.0; 7]), None);
+    // 2 ms: the debug binary's simulation has no slack at 1 ms on a loaded host (module docs).
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lbr-hil"))
+        .args([
+            "mock-fri",
+            "--listen",
+            "127.0.0.1:0",
+            "--client",
+            &client_addr,
+            "--send-period-ms",
+            "2",
+            "--mode",
+            "torque",
+            "--duration-s",
+            duration_s,
+        ])
+        .args(extra)
+        .output()
+        .expect("run lbr-hil");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        client.finish(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
+#[test]
+fn binary_alone_starts_the_overlay_once_the_connection_is_good() {
+    let _g = serial();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("bind client");
+    let (log, stdout) = run_binary_alone(socket, &[], "3");
+    assert!(
+        log.sessions.contains(&SessionState::MonitoringReady),
+        "{:?}",
+        log.sessions
+    );
+    assert!(
+        log.sessions.contains(&SessionState::CommandingWait),
+        "the overlay never started: {:?}",
+        log.sessions
+    );
+    assert!(
+        log.sessions.contains(&SessionState::CommandingActive),
+        "{:?}\n{stdout}",
+        log.sessions
+    );
+    assert!(!stdout.contains("commanding entries 0"), "{stdout}");
+}
+
+#[test]
+fn binary_waits_for_the_overlay_when_told_to() {
+    let _g = serial();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("bind client");
+    let (log, stdout) = run_binary_alone(socket, &["--wait-for-overlay"], "1.5");
+    assert!(
+        log.sessions.contains(&SessionState::MonitoringReady),
+        "{:?}",
+        log.sessions
+    );
+    assert!(
+        !log.sessions.contains(&SessionState::CommandingWait),
+        "{:?}",
+        log.sessions
+    );
+    assert!(stdout.contains("commanding entries 0"), "{stdout}");
 }

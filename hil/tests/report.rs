@@ -1,14 +1,14 @@
 //! Report: files written atomically, valid PNGs, CSV header and rows, markdown table, campaign
-//! JSON in issue 7's exact shape.
+//! JSON in its exact shape.
 
 use std::path::{Path, PathBuf};
 
-use lbrgrasp_hil::report::{
+use lbrgrasp_hil::rig::report::{
     csv_header, report_markdown, trace_csv, write_atomic, write_campaign, write_report,
     CampaignSummary, RunEvent, RunOutcome, RunRecord, Sample, Stats, TopViewOutline, TrialSummary,
     PLOT_FILES,
 };
-use lbrgrasp_hil::scene::SceneConfig;
+use lbrgrasp_hil::world::scene::SceneConfig;
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
 
@@ -212,7 +212,7 @@ fn atomic_write_replaces_whole_files_and_cleans_up_on_error() {
 }
 
 #[test]
-fn campaign_json_has_issue_7s_shape() {
+fn campaign_json_has_its_shape() {
     let ok = synthetic_run().trial_summary();
     let failed = TrialSummary {
         object: "scale".into(),

@@ -3,12 +3,15 @@
 //! the seed's 10 objects × 5 motions must be graspable and placeable through the stand-in's
 //! noise, dropouts and outliers with the default tolerances. This is the library-level sanity
 //! check of the rig's physics; the real campaign runs the planner and controller instead.
+// A test here is one scenario that reads best top to bottom, step after step.
+#![allow(clippy::too_many_lines)]
 
-use lbrgrasp_hil::gripper::{Gripper, GripperCommand, GripperEventKind};
-use lbrgrasp_hil::scene::{
-    symmetric_yaw_error, wrap_pi, yaw_of, MotionKind, ObjectKind, Scene, SceneFileConfig,
+use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
+use lbrgrasp_hil::world::scene::{
+    symmetric_yaw_error, wrap_pi, yaw_of, MotionKind, ObjectKind, Scene,
 };
-use lbrgrasp_hil::vision::{VisionConfig, VisionSim};
+use lbrgrasp_hil::world::vision::{VisionConfig, VisionSim};
+use lbrgrasp_hil::world::SceneFileConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 const DT: f64 = 0.002;

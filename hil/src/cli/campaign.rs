@@ -1,14 +1,13 @@
-//! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::campaign`]); progress per
-//! trial on stderr; issue 7's JSON on stdout with `--json`, the summary table otherwise. The
+//! `lbr-hil campaign`: N rig trials over objects × motions ([`crate::runs::campaign`]); progress per
+//! trial on stderr; the campaign JSON (`{"trials":[…],"success_rate":…}`) on stdout with `--json`, the summary table otherwise. The
 //! JSON and the table are also written to `<dir>/campaign.{json,md}`. Exit 0 when the campaign
 //! ran (whatever its success rate), 2 when it could not.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::campaign::{default_dir, run_campaign, CampaignSpec};
-use crate::cli::run::stop_flag;
-use crate::cli::RigArgs;
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
+use crate::runs::campaign::{default_dir, run_campaign, CampaignSpec};
 
 /// Arguments of `campaign`.
 #[derive(Debug, clap::Args)]
@@ -26,19 +25,15 @@ pub struct Args {
     /// Factor on every trial's object speed.
     #[arg(long, default_value_t = 1.0)]
     pub speed_scale: f64,
-    /// Print issue 7's JSON on stdout instead of the table.
+    /// Print the campaign JSON (every trial and the success rate) on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Campaign folder (default: target/hil/campaign-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest time in s of one trial.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
-    /// longer tolerates longer host stalls before the robot ends commanding.
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -48,7 +43,7 @@ pub struct Args {
 pub fn run(a: Args) -> ExitCode {
     if a.trials == 0
         || !(a.speed_scale.is_finite() && a.speed_scale >= 0.0)
-        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
+        || !a.trial.timeout_ok()
     {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);
@@ -65,12 +60,12 @@ pub fn run(a: Args) -> ExitCode {
         trials: a.trials,
         seed: a.seed,
         speed_scale: a.speed_scale,
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let started = std::time::Instant::now();

@@ -4,16 +4,14 @@
 //! `pub fn run(args: Args) -> ExitCode`, add `pub mod <name>;` and a variant to [`Command`], and
 //! one arm to [`run()`].
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::rig::RigPaths;
-
 pub mod campaign;
 pub mod faults;
 pub mod mock_fri;
+pub mod rig_args;
 pub mod run;
 pub mod soak;
 
@@ -29,44 +27,23 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Mock FRI robot: the robot side of KUKA FRI over UDP, with dynamics and fault injection.
+    /// Runs the mock KUKA robot on its own: the Sunrise side of FRI over UDP, with dynamics,
+    /// link faults and connection-quality judgement. It starts the overlay once the connection
+    /// is good (--wait-for-overlay: stays in MONITORING_READY) and prints period statistics at
+    /// the end.
     MockFri(mock_fri::Args),
-    /// One grasp-and-place trial on the full rig (real controller and planner processes).
+    /// Runs one grasp-and-place trial on the full rig (mock robot, scene, gripper and camera
+    /// here; the real controller and planner as child processes) and writes its report folder.
     Run(run::Args),
-    /// N rig trials over objects × motions; issue 7's JSON with --json.
+    /// Runs N rig trials over the ten objects × five motions and prints the success rate and a
+    /// table per trial (the campaign JSON with --json).
     Campaign(campaign::Args),
-    /// Issue 8's fault scenarios on the full rig; `{"scenarios":[…]}` with --json.
+    /// Runs the fault scenarios on the rig, one fault per trial, and judges whether the system
+    /// survived each (`{"scenarios":[…]}` with --json).
     Faults(faults::Args),
-    /// Grasp after grasp on the rig with random faults for --minutes; counts at the end.
+    /// Runs grasp after grasp on the rig with random link and vision faults for --minutes and
+    /// prints the counts (grasps, safety stops, session losses, crashes).
     Soak(soak::Args),
-}
-
-/// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
-/// `faults` and `soak` share.
-#[derive(Debug, Clone, clap::Args)]
-pub struct RigArgs {
-    /// SCHED_FIFO priority of the mock robot thread (0 = normal priority); below the
-    /// controller's default 80 so the controller preempts the robot, not the other way round.
-    #[arg(long, default_value_t = 70)]
-    pub robot_priority: i32,
-    /// Folder of lbr-controller and lbr-planner (default: next to this executable).
-    #[arg(long)]
-    pub bin_dir: Option<PathBuf>,
-    /// Folder of the configuration files (default: ./config).
-    #[arg(long)]
-    pub config_dir: Option<PathBuf>,
-}
-
-impl RigArgs {
-    /// The binaries and configuration files, checked to exist.
-    pub fn paths(&self) -> Result<RigPaths, String> {
-        RigPaths::locate(self.bin_dir.clone(), self.config_dir.clone())
-    }
-
-    /// The robot thread's SCHED_FIFO priority (`None`: normal priority).
-    pub fn robot_priority(&self) -> Option<i32> {
-        (self.robot_priority > 0).then_some(self.robot_priority)
-    }
 }
 
 /// Run the parsed command line.

@@ -4,13 +4,11 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
-use crate::campaign::yes;
-use crate::cli::RigArgs;
-use crate::rig::{run_trial, TrialSpec};
-use crate::scene::{MotionKind, ObjectKind};
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
+use crate::rig::{run_trial, TrialResult, TrialSpec};
+use crate::runs::campaign::yes;
+use crate::world::scene::{MotionKind, ObjectKind};
 
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
@@ -30,26 +28,12 @@ pub struct Args {
     /// Report folder (default: target/hil/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest trial time in s from the command to Done.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`);
-    /// longer tolerates longer host stalls before the robot ends commanding.
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
-}
-
-/// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children
-/// and writes what it has).
-pub fn stop_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
-    }
-    flag
 }
 
 /// Run id: `<object>-<motion>-s<seed>-<unix seconds>`.
@@ -82,9 +66,7 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0))
-        || !(a.timeout_s.is_finite() && a.timeout_s > 0.0)
-    {
+    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !a.trial.timeout_ok() {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }
@@ -106,10 +88,10 @@ pub fn run(a: Args) -> ExitCode {
         speed_mps: a.speed,
         speed_scale: 1.0,
         seed: a.seed,
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         out_dir: out,
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");
@@ -119,30 +101,10 @@ pub fn run(a: Args) -> ExitCode {
             ExitCode::from(2)
         }
         Ok(r) => {
-            let o = &r.record.outcome;
             if let Some(e) = &r.report_error {
                 eprintln!("lbr-hil run: {e}");
             }
-            let lat = crate::report::Stats::of(r.record.cycle_latency_s.iter().copied());
-            println!(
-                "RESULT grasped={} placed={} time_to_grasp={} replans={} \
-                 max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
-                 session_losses={} wall={:.1}s host_steal={} report={}{}",
-                yes(o.grasped),
-                yes(o.placed),
-                o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
-                o.replans,
-                r.record.max_tracking_error_rad(),
-                lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
-                r.robot.safety_stops,
-                r.session_losses,
-                r.wall_s,
-                r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
-                spec.out_dir.join("report.md").display(),
-                o.failure
-                    .as_deref()
-                    .map_or(String::new(), |f| format!(" failure=\"{f}\""))
-            );
+            print_result(&r, &spec);
             if r.succeeded() && r.report.is_some() {
                 ExitCode::SUCCESS
             } else {
@@ -150,4 +112,29 @@ pub fn run(a: Args) -> ExitCode {
             }
         }
     }
+}
+
+/// The `RESULT` line: outcome, replans, tracking, reply latency, safety, host and report.
+fn print_result(r: &TrialResult, spec: &TrialSpec) {
+    let o = &r.record.outcome;
+    let lat = crate::rig::report::Stats::of(r.record.cycle_latency_s.iter().copied());
+    println!(
+        "RESULT grasped={} placed={} time_to_grasp={} replans={} \
+         max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
+         session_losses={} wall={:.1}s host_steal={} report={}{}",
+        yes(o.grasped),
+        yes(o.placed),
+        o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
+        o.replans,
+        r.record.max_tracking_error_rad(),
+        lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
+        r.robot.safety_stops,
+        r.session_losses,
+        r.wall_s,
+        r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
+        spec.out_dir.join("report.md").display(),
+        o.failure
+            .as_deref()
+            .map_or(String::new(), |f| format!(" failure=\"{f}\""))
+    );
 }

@@ -1,5 +1,5 @@
 //! `lbr-hil soak --minutes M [--seed S] [--json] [--bin-dir D] [--config-dir C]`: grasp after
-//! grasp on the full rig with random faults per trial ([`crate::soak`]). Progress per trial on
+//! grasp on the full rig with random faults per trial ([`crate::runs::soak`]). Progress per trial on
 //! stderr; the counts on stdout (JSON with `--json`), also in `<dir>/soak.{json,txt}`. Exit 0
 //! when the soak ran healthy (no safety stop, no FRI session loss, no process crash; grasp
 //! failures are counted, not fatal), 1 when it did not, 2 when it could not run.
@@ -7,10 +7,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::run::stop_flag;
-use crate::cli::RigArgs;
-use crate::scene::MotionKind;
-use crate::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
+use crate::runs::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+use crate::world::scene::MotionKind;
 
 /// Arguments of `soak`.
 #[derive(Debug, clap::Args)]
@@ -39,12 +38,9 @@ pub struct Args {
     /// Soak folder (default: target/hil/soak-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Longest time in s of one trial.
-    #[arg(long, default_value_t = 90.0)]
-    pub timeout_s: f64,
-    /// Mock robot quality window in ms (default: config/hil.toml's `mock_fri.quality.window_ms`).
-    #[arg(long)]
-    pub quality_window_ms: Option<u32>,
+    /// Trial time limit and the robot's quality window.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -59,7 +55,7 @@ pub fn run(a: Args) -> ExitCode {
     if !(a.minutes.is_finite() && a.minutes > 0.0) {
         return usage("--minutes must be > 0");
     }
-    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) {
+    if !a.trial.timeout_ok() {
         return usage("--timeout-s must be > 0");
     }
     if !((0.0..=100.0).contains(&a.max_loss_pct) && a.max_jitter_ms.is_finite())
@@ -71,7 +67,7 @@ pub fn run(a: Args) -> ExitCode {
         return usage("--max-trials must be ≥ 1");
     }
     let motions = if a.motions.is_empty() {
-        crate::campaign::MOTION_ORDER.to_vec()
+        crate::runs::campaign::MOTION_ORDER.to_vec()
     } else {
         match a
             .motions
@@ -85,7 +81,7 @@ pub fn run(a: Args) -> ExitCode {
     };
     let paths = match a.rig.paths() {
         Ok(p) => p,
-        Err(e) => return usage(&e),
+        Err(e) => return usage(&e.to_string()),
     };
     let spec = SoakSpec {
         minutes: a.minutes,
@@ -97,17 +93,17 @@ pub fn run(a: Args) -> ExitCode {
             jitter_ms_max: a.max_jitter_ms,
             ..FaultRanges::default()
         },
-        timeout_s: a.timeout_s,
+        timeout_s: a.trial.timeout_s,
         dir: a
             .out
             .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
         robot_priority: a.rig.robot_priority(),
-        quality_window_ms: a.quality_window_ms,
+        quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| eprintln!("{line}");
     match run_soak(&paths, &spec, &stop, &mut progress) {
-        Err(e) => usage(&e),
+        Err(e) => usage(&e.to_string()),
         Ok(s) => {
             eprint!("{}", s.text());
             eprintln!("soak folder: {}", spec.dir.display());

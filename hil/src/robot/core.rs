@@ -2,7 +2,7 @@
 //! monitoring message of each cycle. Deterministic for a given sequence of (time, datagram)
 //! inputs, so it is tested directly; [`super::MockRobot`] wraps it with a socket and a clock.
 //!
-//! Session (docs/fri-protocol.md §4.1, issue 3):
+//! Session (docs/fri-protocol.md §4.1):
 //! - IDLE: nothing is sent (before `open_session`, after `close_session`).
 //! - MONITORING_WAIT → MONITORING_READY once quality has been ≥ GOOD for `ready_after_ms`;
 //!   back to WAIT as soon as quality < GOOD.
@@ -27,10 +27,11 @@ use lbrgrasp_shared::fri::{
 use lbrgrasp_shared::{JointVector, Model};
 
 use super::config::{MockFriConfig, Mode};
+use super::config_error::InvalidConfig;
 use super::quality::{
     is_sufficient, QualityEstimator, QualityReport, RunFollowUp, WindowBreakdown,
 };
-use crate::sim::{DriveInput, Friction, Sim, Torques};
+use crate::robot::dynamics::{DriveInput, Friction, Sim, Torques};
 
 /// Why a decoded command was rejected by the robot. `code()` is recorded as 1000 + code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,6 +106,44 @@ pub struct Counters {
     pub worst_window_follow_up: Option<RunFollowUp>,
 }
 
+impl Counters {
+    /// The counters in words, with the worst quality window and the one at a session loss.
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "{} monitoring messages sent, {} datagrams received ({} undecodable, {} commands \
+             rejected), COMMANDING_ACTIVE entered {} times and ended by itself {} times, {} \
+             safety stops",
+            self.sent,
+            self.received,
+            self.decode_errors,
+            self.invalid_commands,
+            self.commanding_entries,
+            self.commanding_aborts,
+            self.safety_stops
+        );
+        for (what, w, f) in [
+            (
+                "worst quality window",
+                self.worst_window,
+                self.worst_window_follow_up,
+            ),
+            (
+                "quality window at the last session loss",
+                self.last_quality_loss,
+                self.last_quality_loss_follow_up,
+            ),
+        ] {
+            if let Some(w) = w {
+                s.push_str(&format!("; {what}: {}", w.text()));
+                if let Some(f) = f {
+                    s.push_str(&format!(", then {}", f.text()));
+                }
+            }
+        }
+        s
+    }
+}
+
 /// How long after a session loss on quality the messages of its longest untimely run are
 /// looked at again (late replies have arrived by then; lost ones never will); at most half the
 /// quality window, so that the run is still in it.
@@ -130,7 +169,7 @@ pub enum Request {
     /// zero ends the contact. It shows in `externalTorque` as on the robot.
     SetContactForce([f64; 3]),
     /// Replace the fault settings.
-    SetFaults(crate::fault::FaultConfig),
+    SetFaults(crate::robot::link_faults::FaultConfig),
     /// Release a safety stop: the arm holds where it stopped.
     ClearSafetyStop,
     /// IDLE: stop sending.
@@ -246,11 +285,11 @@ pub struct RobotCore {
 
 impl RobotCore {
     /// Build from a validated config; `epoch_ns` = Unix time of sim time 0, in ns.
-    pub fn new(cfg: MockFriConfig, epoch_ns: u64) -> Result<Self, String> {
+    pub fn new(cfg: MockFriConfig, epoch_ns: u64) -> Result<Self, InvalidConfig> {
         cfg.validate()?;
         let base_model = match &cfg.dynamics.urdf {
             Some(path) => lbrgrasp_shared::urdf::load_file(path, "lbr_link_0", "lbr_link_ee")
-                .map_err(|e| format!("dynamics.urdf {path}: {e}"))?,
+                .map_err(|e| InvalidConfig(format!("dynamics.urdf {path}: {e}")))?,
             None => Model::iiwa14(),
         };
         let t = &cfg.dynamics;
@@ -859,6 +898,18 @@ mod tests {
         RobotCore::new(cfg, 1_700_000_000_000_000_000).expect("core")
     }
 
+    /// A core on the default configuration that a good client has brought to
+    /// COMMANDING_ACTIVE within 400 cycles (the overlay starts at once).
+    fn commanding() -> (RobotCore, Instant) {
+        let mut cfg = MockFriConfig::default();
+        cfg.session.auto_overlay_after_ms = Some(0);
+        let mut c = core(cfg);
+        let t0 = Instant::now();
+        run(&mut c, t0, 0, 400, good_client);
+        assert_eq!(c.session(), SessionState::CommandingActive);
+        (c, t0)
+    }
+
     /// Drive the core with a perfect in-process client for `n` cycles; the client's behaviour
     /// per monitoring message is `reply`.
     fn run(
@@ -936,12 +987,7 @@ mod tests {
 
     #[test]
     fn position_jump_rejected() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         run(&mut c, t0, 400, 2, |m, _| {
             let mut p = m.ipo_position.unwrap_or([0.0; 7]);
             p[0] += 0.1; // 0.1 rad in 1 ms ≫ 85 °/s
@@ -959,12 +1005,7 @@ mod tests {
 
     #[test]
     fn velocity_limit_gives_safety_stop() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         // 40 N·m on A7 (max) with zero stiffness spins A7 past 135 °/s quickly.
         run(&mut c, t0, 400, 300, |m, _| {
             Some(Command {
@@ -1035,12 +1076,7 @@ mod tests {
 
     #[test]
     fn a_session_loss_keeps_its_evidence() {
-        let mut cfg = MockFriConfig::default();
-        cfg.session.auto_overlay_after_ms = Some(0);
-        let mut c = core(cfg);
-        let t0 = Instant::now();
-        run(&mut c, t0, 0, 400, good_client);
-        assert_eq!(c.session(), SessionState::CommandingActive);
+        let (mut c, t0) = commanding();
         // A clean 300 ms of commanding with every 25th reply lost: the worst window is known.
         run(&mut c, t0, 400, 300, |m, k| {
             (k % 25 != 0).then(|| good_client(m, k)).flatten()

@@ -3,8 +3,9 @@
 //! [`MockRobot::spawn`] binds `listen` (port 0 allowed), and a thread then sends a monitoring
 //! message to `client` every send period (absolute deadlines, [`timing`]) and receives the
 //! client's commands in between. The robot logic is [`core::RobotCore`] (session state machine,
-//! validation, dynamics, docs/fri-protocol.md §4, §5, §8); link faults come from
-//! [`crate::fault`]; everything sent and received is in the [`recorder`]. The
+//! validation, docs/fri-protocol.md §4, §5, §8) with the arm's [`dynamics`] and the
+//! connection-[`quality`] judgement; link faults come from [`link_faults`], datagrams go through
+//! [`wire`], and everything sent and received is in the [`recorder`]. The
 //! [`MockRobotHandle`] reads state, requests overlay start/stop, sets a payload, changes faults,
 //! and stops the robot when dropped.
 //!
@@ -13,7 +14,10 @@
 //! only for deadlines, latency and the recorder's `host_ns`.
 
 pub mod config;
+pub mod config_error;
 pub mod core;
+pub mod dynamics;
+pub mod link_faults;
 pub mod quality;
 pub mod recorder;
 pub mod timing;
@@ -28,17 +32,18 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use lbrgrasp_shared::fri;
 
 pub use self::config::{HilConfig, MockFriConfig, Mode};
+use self::config_error::InvalidConfig;
 pub use self::core::{AbortReason, Counters, Invalid, Request, RobotCore, RobotState};
 use self::recorder::{Direction, Event, Recorder};
-use self::timing::PeriodStats;
-use crate::fault::{FaultCounters, FaultInjector};
+use self::timing::{FifoError, PeriodStats};
+use crate::robot::link_faults::{FaultCounters, FaultInjector};
 
 /// Errors of starting the mock robot.
 #[derive(Debug, thiserror::Error)]
 pub enum MockError {
     /// Invalid configuration.
     #[error("mock FRI config: {0}")]
-    Config(String),
+    Config(#[from] InvalidConfig),
     /// Socket set-up failed.
     #[error("mock FRI socket: {0}")]
     Io(#[from] std::io::Error),
@@ -58,7 +63,7 @@ struct Shared {
     /// Run time limit, if any.
     duration: Option<Duration>,
     /// Outcome of the SCHED_FIFO request (None if not requested).
-    rt: Mutex<Option<Result<(), String>>>,
+    rt: Mutex<Option<Result<(), FifoError>>>,
     finished: AtomicBool,
 }
 
@@ -95,21 +100,21 @@ impl MockRobot {
         cfg: MockFriConfig,
         duration: Option<Duration>,
     ) -> Result<MockRobotHandle, MockError> {
-        cfg.validate().map_err(MockError::Config)?;
+        cfg.validate()?;
         let listen: SocketAddr = cfg
             .listen
             .parse()
-            .map_err(|e| MockError::Config(format!("listen: {e}")))?;
+            .map_err(|e| InvalidConfig(format!("listen: {e}")))?;
         let client: SocketAddr = cfg
             .client
             .parse()
-            .map_err(|e| MockError::Config(format!("client: {e}")))?;
+            .map_err(|e| InvalidConfig(format!("client: {e}")))?;
         let socket = UdpSocket::bind(listen)?;
         let local = socket.local_addr()?;
         let epoch_ns = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64);
-        let core = RobotCore::new(cfg.clone(), epoch_ns).map_err(MockError::Config)?;
+        let core = RobotCore::new(cfg.clone(), epoch_ns)?;
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             requests: Mutex::new(Vec::new()),
@@ -191,7 +196,7 @@ impl MockRobotHandle {
     }
 
     /// Replace the link faults.
-    pub fn set_faults(&self, f: crate::fault::FaultConfig) {
+    pub fn set_faults(&self, f: crate::robot::link_faults::FaultConfig) {
         self.request(Request::SetFaults(f));
     }
 
@@ -236,8 +241,8 @@ impl MockRobotHandle {
 
     /// Outcome of the SCHED_FIFO request of `session.rt_priority` (None: not requested or the
     /// thread has not started yet).
-    pub fn rt_status(&self) -> Option<Result<(), String>> {
-        lock(&self.shared.rt).clone()
+    pub fn rt_status(&self) -> Option<Result<(), FifoError>> {
+        *lock(&self.shared.rt)
     }
 
     /// Whether the robot thread has ended (duration reached or stopped).
@@ -397,6 +402,40 @@ fn flush(
     }
 }
 
+/// The handle's requests, taken up when the lock is free (never waited for).
+fn take_requests(core: &mut RobotCore, faults: &mut FaultInjector, shared: &Shared) {
+    let now = Instant::now();
+    if let Some(mut requests) = try_lock(&shared.requests) {
+        for r in requests.drain(..) {
+            if let Request::SetFaults(f) = r {
+                faults.set_config(f);
+            }
+            core.request(&r, now);
+        }
+    }
+}
+
+/// Hands events, period statistics, state and fault counters to the handle where the lock is
+/// free (what is not taken now is kept for the next cycle).
+fn share(
+    shared: &Arc<Shared>,
+    core: &RobotCore,
+    faults: &FaultInjector,
+    pending: &mut Vec<Event>,
+    pending_stats: &mut Vec<(Instant, Instant)>,
+) {
+    publish_events(shared, pending);
+    if let Some(mut st) = try_lock(&shared.stats) {
+        pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
+    }
+    if let Some(mut st) = try_lock(&shared.state) {
+        *st = core.state();
+    }
+    if let Some(mut f) = try_lock(&shared.faults) {
+        *f = faults.counters;
+    }
+}
+
 fn run(
     mut core: RobotCore,
     socket: UdpSocket,
@@ -440,15 +479,7 @@ fn run(
             &mut pending,
             start,
         );
-        let now = Instant::now();
-        if let Some(mut requests) = try_lock(&shared.requests) {
-            for r in requests.drain(..) {
-                if let Request::SetFaults(f) = r {
-                    faults.set_config(f);
-                }
-                core.request(&r, now);
-            }
-        }
+        take_requests(&mut core, &mut faults, shared);
         if let Some(m) = core.tick(deadline) {
             if let Ok(n) = core.encode(&m, &mut out_buf) {
                 let bytes = out_buf.get(..n).unwrap_or_default();
@@ -457,6 +488,11 @@ fn run(
                 flush(&mut faults, &socket, client, &mut due);
                 core.on_sent(m.sequence_counter, sent_at);
                 pending_stats.push((deadline, sent_at));
+                let meta = Meta {
+                    seq: Some(m.sequence_counter),
+                    reflected: Some(m.reflected_sequence_counter),
+                    error_code: None,
+                };
                 record(
                     &mut pending,
                     &core,
@@ -464,24 +500,11 @@ fn run(
                     sent_at,
                     Direction::Sent,
                     bytes,
-                    Meta {
-                        seq: Some(m.sequence_counter),
-                        reflected: Some(m.reflected_sequence_counter),
-                        error_code: None,
-                    },
+                    meta,
                 );
             }
         }
-        publish_events(shared, &mut pending);
-        if let Some(mut st) = try_lock(&shared.stats) {
-            pending_stats.drain(..).for_each(|(d, at)| st.record(d, at));
-        }
-        if let Some(mut st) = try_lock(&shared.state) {
-            *st = core.state();
-        }
-        if let Some(mut f) = try_lock(&shared.faults) {
-            *f = faults.counters;
-        }
+        share(shared, &core, &faults, &mut pending, &mut pending_stats);
         // Next deadline; if the host overran by whole periods, skip them (no burst of
         // catch-up datagrams, as a real controller would not send one).
         k = k.wrapping_add(1);

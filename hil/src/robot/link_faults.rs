@@ -2,7 +2,7 @@
 //!
 //! Applied to datagrams the robot sends (monitoring) and, for loss, to datagrams it receives
 //! (commands). Every decision comes from one ChaCha8 stream seeded by [`FaultConfig::seed`], so a
-//! run is reproducible for a given seed and datagram sequence. Faults (issue 3): loss %,
+//! run is reproducible for a given seed and datagram sequence. Faults: loss %,
 //! delay + jitter, duplication, reordering, corrupted bytes, late start. Times here are host
 //! monotonic ([`std::time::Instant`]); they never enter the simulated robot clock.
 
@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+use crate::robot::config_error::InvalidConfig;
 
 /// Fault settings; all zero = a perfect link.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -57,7 +59,7 @@ impl Default for FaultConfig {
 
 impl FaultConfig {
     /// Check ranges: percentages in 0..=100, times ≥ 0 and finite.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         for (name, v) in [
             ("loss_pct", self.loss_pct),
             ("incoming_loss_pct", self.incoming_loss_pct),
@@ -66,7 +68,9 @@ impl FaultConfig {
             ("corrupt_pct", self.corrupt_pct),
         ] {
             if !(0.0..=100.0).contains(&v) {
-                return Err(format!("faults.{name} = {v} is not in 0..=100 %"));
+                return Err(InvalidConfig(format!(
+                    "faults.{name} = {v} is not in 0..=100 %"
+                )));
             }
         }
         for (name, v) in [
@@ -75,7 +79,9 @@ impl FaultConfig {
             ("late_start_ms", self.late_start_ms),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("faults.{name} = {v} must be finite and ≥ 0 ms"));
+                return Err(InvalidConfig(format!(
+                    "faults.{name} = {v} must be finite and ≥ 0 ms"
+                )));
             }
         }
         Ok(())
@@ -104,6 +110,17 @@ pub struct FaultCounters {
     pub reordered: u64,
     /// Datagrams with a flipped byte.
     pub corrupted: u64,
+}
+
+impl FaultCounters {
+    /// The counters in words.
+    pub fn text(&self) -> String {
+        format!(
+            "{} sent datagrams dropped, {} received dropped, {} duplicated, {} reordered, {} \
+             corrupted",
+            self.dropped, self.dropped_incoming, self.duplicated, self.reordered, self.corrupted
+        )
+    }
 }
 
 /// Applies [`FaultConfig`] to a stream of datagrams; owns the queue of delayed datagrams.

@@ -1,6 +1,6 @@
-//! Trial campaigns (issue 7 "lbr-hil campaign"): N rig trials over the seed's ten objects and
-//! the five motions, like the seed's 10 objects × 5 trials, summarised as issue 7's JSON
-//! ([`crate::report::CampaignSummary`]).
+//! Trial campaigns (`lbr-hil campaign`): N rig trials over the seed's ten objects and the five
+//! motions, like the seed's 10 objects × 5 trials, summarised as the campaign JSON
+//! ([`crate::rig::report::CampaignSummary`]).
 //!
 //! Trial `i = 10 a + b` uses object `b` and motion `(a + b) mod 5` of [`MOTION_ORDER`], so 50
 //! trials cover every object × motion pair exactly once, and any 10 consecutive trials cover all
@@ -10,9 +10,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use crate::report::{self, CampaignSummary, TrialSummary};
+use crate::rig::report::{self, CampaignSummary, TrialSummary};
 use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
-use crate::scene::{MotionKind, ObjectKind};
+use crate::world::scene::{MotionKind, ObjectKind};
 
 /// Motion order of the campaign: moving motions first, so short campaigns move.
 pub const MOTION_ORDER: [MotionKind; 5] = [
@@ -63,7 +63,7 @@ pub struct CampaignSpec {
 /// A campaign's per-trial results and its summary.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CampaignResult {
-    /// Issue 7's JSON content.
+    /// The campaign JSON's content.
     pub summary: CampaignSummary,
     /// Rig figures per trial (absent where the rig could not start the trial).
     pub results: Vec<Option<TrialResult>>,
@@ -78,7 +78,7 @@ pub fn trial_name(i: usize, object: ObjectKind, motion: MotionKind) -> String {
     )
 }
 
-/// The issue-7 summary of one trial, with the rig's own failures (safety stop, session loss)
+/// The campaign summary of one trial, with the rig's own failures (safety stop, session loss)
 /// overriding a success the record alone would show.
 pub fn summarise(r: &TrialResult) -> TrialSummary {
     let mut s = r.record.trial_summary();
@@ -94,14 +94,43 @@ pub fn summarise(r: &TrialResult) -> TrialSummary {
     s
 }
 
+/// Why a campaign could not run (a failed trial is counted, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    /// The campaign folder could not be created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A trial could not be set up (a missing binary or config fails every trial alike).
+    #[error("trial {trial} (plan index {index}): {source}")]
+    Trial {
+        /// The trial's number from 1.
+        trial: usize,
+        /// Its index in the campaign's plan.
+        index: usize,
+        /// Why.
+        source: Box<crate::rig::RigError>,
+    },
+    /// The summary could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::rig::report::ReportError),
+}
+
 /// Runs the campaign; `progress` gets one line per trial event and one result line per trial.
 pub fn run_campaign(
     paths: &RigPaths,
     spec: &CampaignSpec,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&str),
-) -> Result<CampaignResult, String> {
-    std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
+) -> Result<CampaignResult, CampaignError> {
+    std::fs::create_dir_all(&spec.dir).map_err(|source| CampaignError::Io {
+        path: spec.dir.clone(),
+        source,
+    })?;
     let mut trials = Vec::with_capacity(spec.trials);
     let mut results = Vec::with_capacity(spec.trials);
     for (n, i) in (spec.first..spec.first.saturating_add(spec.trials)).enumerate() {
@@ -156,12 +185,16 @@ pub fn run_campaign(
             }
             Err(e) => {
                 // A set-up error (missing binary or config) would fail every trial the same way.
-                return Err(format!("trial {} (plan index {i}): {e}", n + 1));
+                return Err(CampaignError::Trial {
+                    trial: n + 1,
+                    index: i,
+                    source: Box::new(e),
+                });
             }
         }
     }
     let summary = CampaignSummary::from_trials(trials);
-    report::write_campaign(&summary, &spec.dir).map_err(|e| e.to_string())?;
+    report::write_campaign(&summary, &spec.dir)?;
     Ok(CampaignResult { summary, results })
 }
 

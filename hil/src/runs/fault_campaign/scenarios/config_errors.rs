@@ -1,4 +1,4 @@
-//! Scenario 10 (issue 8): the binaries refuse to start on a broken configuration — a missing
+//! The config-errors scenario: the binaries refuse to start on a broken configuration — a missing
 //! file, a key with the wrong unit suffix, a value in the wrong type, a negative gain, an
 //! unknown key — with a non-zero exit code and a message that names the key (or the file).
 //!
@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use serde_json::{json, Map, Value};
 
-use super::{FaultOptions, ScenarioResult};
 use crate::rig::children::ChildProc;
+use crate::runs::fault_campaign::harness::{not_run, FaultOptions, ScenarioResult};
 
 /// Longest wait for a refusal.
 const REFUSAL_TIMEOUT: Duration = Duration::from_secs(10);
@@ -49,6 +49,13 @@ fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
 }
 
 fn cases() -> Vec<Case> {
+    let mut all = controller_cases();
+    all.extend(planner_and_robot_cases());
+    all
+}
+
+/// The controller's broken configurations.
+fn controller_cases() -> Vec<Case> {
     vec![
         Case {
             name: "controller_missing_file",
@@ -90,6 +97,12 @@ fn cases() -> Vec<Case> {
             }),
             names: "omgea",
         },
+    ]
+}
+
+/// The planner's and the mock robot's broken configurations.
+fn planner_and_robot_cases() -> Vec<Case> {
+    vec![
         Case {
             name: "planner_missing_file",
             bin: Bin::Planner,
@@ -169,7 +182,9 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
     let cfg = path.display().to_string();
     let (program, args): (PathBuf, Vec<String>) = match c.bin {
         Bin::Controller => (
-            opts.paths.binary("lbr-controller")?,
+            opts.paths
+                .binary("lbr-controller")
+                .map_err(|e| e.to_string())?,
             [
                 "--robot",
                 "127.0.0.1:9",
@@ -187,7 +202,9 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
             .to_vec(),
         ),
         Bin::Planner => (
-            opts.paths.binary("lbr-planner")?,
+            opts.paths
+                .binary("lbr-planner")
+                .map_err(|e| e.to_string())?,
             ["run", "--config", &cfg, "--prefix", "lbrhil-faults-cfg"]
                 .map(String::from)
                 .to_vec(),
@@ -210,7 +227,8 @@ fn run_case(opts: &FaultOptions, dir: &Path, c: &Case) -> Result<(Option<i32>, S
             .to_vec(),
         ),
     };
-    let mut child = ChildProc::spawn(c.name, &program, &args, dir, Duration::from_secs(1))?;
+    let mut child = ChildProc::spawn(c.name, &program, &args, dir, Duration::from_secs(1))
+        .map_err(|e| e.to_string())?;
     let code = child.wait_exit(REFUSAL_TIMEOUT);
     let stderr = std::fs::read_to_string(child.stderr_path()).unwrap_or_default();
     match code {
@@ -229,7 +247,7 @@ pub fn run(opts: &FaultOptions, progress: &mut dyn FnMut(&str)) -> ScenarioResul
     let dir = opts.out_dir.join("config-errors");
     let _ = std::fs::remove_dir_all(&dir);
     if let Err(e) = std::fs::create_dir_all(&dir) {
-        return super::not_run("config-errors", format!("{}: {e}", dir.display()));
+        return not_run("config-errors", format!("{}: {e}", dir.display()));
     }
     let mut problems = Vec::new();
     let mut per_case = Map::new();

@@ -1,42 +1,22 @@
-//! The fault campaign (issue 8, `lbr-hil faults`): each scenario is one rig trial
-//! ([`crate::rig::run_trial_with`]) with the real `lbr-controller` and `lbr-planner` processes,
-//! real UDP and real iceoryx2, its own IPC prefix and ports, and a [`TrialHook`] that injects the
-//! fault and records what follows. Scenario 10 (config errors) runs the binaries alone.
-//!
-//! "Survived" is decided from measured figures only ([`judge`]):
-//! - no safety stop of the mock robot;
-//! - commanded torque within the controller's `supervisor.torque_limit` and its rate within
-//!   `supervisor.torque_rate_limit`, both measured at the robot from the received commands
-//!   ([`crate::rig::TorqueFigures`]);
-//! - no FRI session loss unless the scenario is about it (then the loss must happen for the
-//!   documented reason);
-//! - the motion completes (grasped and placed) or the arm ends at rest (every |q̇| below
-//!   [`REST_QD`]) with the reason reported;
-//! - every process still responsive (it stopped on SIGTERM within the grace period) or
-//!   restarted, unless the scenario killed it;
-//! - the report written (atomically: no temporary file left in the report folder).
-//!
-//! Each scenario adds its own checks (listed in its `expected` text).
-//!
-//! Scenarios must not depend on the grasp succeeding: a planner Failed(reason) with the arm at
-//! rest is a survived fault.
-
-pub mod config_errors;
-pub mod datagrams;
-mod scenarios;
+//! What every fault scenario shares: options, the hook that injects a fault into a rig trial
+//! and observes it, the generic judgement of a trial, and the scenario's result.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+use iceoryx2::prelude::*;
+use lbrgrasp_shared::ipc::Svc;
 use lbrgrasp_shared::msg::{ControllerState, PlannerStatus, TaskStateCode};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
 
 use crate::rig::children::ChildProc;
-use crate::rig::{run_trial_with, HookCtx, RigPaths, RigSetup, TrialHook, TrialResult, TrialSpec};
+use crate::rig::{
+    run_trial_with, HookCtx, HookError, RigPaths, RigSetup, TrialHook, TrialResult, TrialSpec,
+};
 use crate::robot::RobotState;
-use crate::scene::{MotionKind, ObjectKind};
+use crate::world::scene::{MotionKind, ObjectKind};
 
 /// Joint speed in rad/s below which the arm counts as at rest (every joint).
 pub const REST_QD: f64 = 0.005;
@@ -79,17 +59,12 @@ pub type RunFn = fn(&FaultOptions, &mut dyn FnMut(&str)) -> ScenarioResult;
 pub struct Scenario {
     /// Name (`--only`).
     pub name: &'static str,
-    /// Issue 8 item number.
+    /// Number of the fault class the scenario belongs to (`item` in the JSON).
     pub item: u32,
     /// Expected behaviour (README table).
     pub expected: &'static str,
     /// Runs it.
     pub run: RunFn,
-}
-
-/// All scenarios in issue order.
-pub fn scenarios() -> Vec<Scenario> {
-    scenarios::all()
 }
 
 /// Torque limits of the run (from the controller configuration).
@@ -110,13 +85,16 @@ impl Limits {
 
     /// Reads `[supervisor] torque_limit` / `torque_rate_limit` from `controller.toml` in
     /// `config_dir`; missing keys take [`Limits::DEFAULT`].
-    pub fn from_config_dir(config_dir: &Path) -> Result<Self, String> {
+    pub fn from_config_dir(config_dir: &Path) -> Result<Self, LimitsError> {
         let p = config_dir.join("controller.toml");
         let mut l = Self::DEFAULT;
         let Ok(text) = std::fs::read_to_string(&p) else {
             return Ok(l);
         };
-        let t: toml::Table = text.parse().map_err(|e| format!("{}: {e}", p.display()))?;
+        let t: toml::Table = text.parse().map_err(|source| LimitsError::Toml {
+            path: p.clone(),
+            source,
+        })?;
         let sup = t.get("supervisor").and_then(toml::Value::as_table);
         for (key, dst) in [
             ("torque_limit", &mut l.torque_nm),
@@ -127,12 +105,35 @@ impl Limits {
                     .iter()
                     .filter_map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
                     .collect();
-                *dst = <[f64; 7]>::try_from(v.as_slice())
-                    .map_err(|_| format!("{}: supervisor.{key} needs 7 numbers", p.display()))?;
+                *dst = <[f64; 7]>::try_from(v.as_slice()).map_err(|_| LimitsError::Count {
+                    path: p.clone(),
+                    key,
+                })?;
             }
         }
         Ok(l)
     }
+}
+
+/// Why the torque limits could not be read from `controller.toml`.
+#[derive(Debug, thiserror::Error)]
+pub enum LimitsError {
+    /// Not TOML.
+    #[error("{}: {source}", path.display())]
+    Toml {
+        /// The file.
+        path: PathBuf,
+        /// The parse error.
+        source: toml::de::Error,
+    },
+    /// A limit without one number per joint.
+    #[error("{}: supervisor.{key} needs 7 numbers", path.display())]
+    Count {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: &'static str,
+    },
 }
 
 /// Largest joint speed in rad/s.
@@ -184,8 +185,7 @@ impl Base {
         }
         if let Some(s) = ctx.states.last() {
             self.state = Some((ctx.t_s, *s));
-            self.controller_fault =
-                (s.supervisor_flags & (1 << 31) != 0).then_some((s.supervisor_flags >> 16) & 0xFF);
+            self.controller_fault = s.fault_code().map(u32::from);
         }
         if let Some(s) = ctx.statuses.last() {
             self.status = Some((ctx.t_s, *s));
@@ -227,7 +227,7 @@ impl Base {
 }
 
 type SetupFn<'a> = Box<dyn FnMut(&mut RigSetup) + 'a>;
-type BeforeFn<'a> = Box<dyn FnMut(&str) -> Result<(), String> + 'a>;
+type BeforeFn<'a> = Box<dyn FnMut(&str) -> Result<(), HookError> + 'a>;
 type TickFn<'a> = Box<dyn FnMut(&mut Base, &mut HookCtx<'_>) -> Option<String> + 'a>;
 type AfterFn<'a> = Box<dyn FnMut(&mut Base, &ChildProc, &ChildProc) + 'a>;
 
@@ -266,7 +266,7 @@ impl<'a> Hook<'a> {
     }
 
     /// With a step before the children start.
-    pub fn with_before(mut self, f: impl FnMut(&str) -> Result<(), String> + 'a) -> Self {
+    pub fn with_before(mut self, f: impl FnMut(&str) -> Result<(), HookError> + 'a) -> Self {
         self.before = Box::new(f);
         self
     }
@@ -284,7 +284,7 @@ impl TrialHook for Hook<'_> {
         (self.setup)(setup);
     }
 
-    fn before_children(&mut self, prefix: &str) -> Result<(), String> {
+    fn before_children(&mut self, prefix: &str) -> Result<(), HookError> {
         (self.before)(prefix)
     }
 
@@ -359,7 +359,7 @@ pub fn run_hooked(
     let stop = AtomicBool::new(false);
     let limits = match Limits::from_config_dir(&opts.paths.config_dir) {
         Ok(l) => l,
-        Err(e) => return not_run(name, e),
+        Err(e) => return not_run(name, e.to_string()),
     };
     match run_trial_with(&opts.paths, &spec, &stop, progress, hook) {
         Err(e) => not_run(name, format!("rig could not start: {e}")),
@@ -384,7 +384,7 @@ fn ratio_max(v: &[f64; 7], lim: &[f64; 7]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn round(v: f64, digits: i32) -> f64 {
+pub(crate) fn round(v: f64, digits: i32) -> f64 {
     let f = 10f64.powi(digits);
     (v * f).round() / f
 }
@@ -410,6 +410,13 @@ fn leftover_temp_files(dir: &Path) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// The torque peaks of a trial against its limits (largest ratio over the joints).
+struct Ratios {
+    torque: f64,
+    rate: f64,
+    applied: f64,
+}
+
 /// Applies the generic criteria (module docs) to a trial plus the scenario's own problems.
 pub fn judge(
     name: &str,
@@ -419,101 +426,15 @@ pub fn judge(
     base: &Base,
     out_dir: &Path,
 ) -> ScenarioResult {
-    let mut problems = base.problems.clone();
     let tq = &r.torque;
-    let torque_ratio = ratio_max(&tq.peak_abs_nm, &limits.torque_nm);
-    let rate_ratio = ratio_max(&tq.peak_rate_nm_s, &limits.torque_rate_nm_s);
-    let applied_ratio = ratio_max(&tq.peak_applied_rate_nm_s, &limits.torque_rate_nm_s);
-    if !base.injected {
-        problems.push("the fault was never injected (the trial ended first)".into());
-    } else if !base.concluded {
-        problems.push("the scenario's measurements did not complete".into());
-    }
-    if r.safety_stop {
-        problems.push(format!("{} safety stop(s)", r.robot.safety_stops));
-    }
-    if tq.commands == 0 {
-        problems.push("no commanded torque recorded at the robot".into());
-    }
-    if torque_ratio > 1.0 + 1e-9 {
-        problems.push(format!("torque at {:.3} × its limit", torque_ratio));
-    }
-    if rate_ratio > 1.0 + 1e-6 {
-        problems.push(format!("torque rate at {:.3} × its limit", rate_ratio));
-    }
-    if r.session_losses > 0 && !expect.session_loss {
-        problems.push(format!("{} FRI session loss(es)", r.session_losses));
-    }
-    let completed = r.record.succeeded();
-    let final_qd = base.qd_max;
-    let at_rest = final_qd < REST_QD * 2.0;
+    let ratios = Ratios {
+        torque: ratio_max(&tq.peak_abs_nm, &limits.torque_nm),
+        rate: ratio_max(&tq.peak_rate_nm_s, &limits.torque_rate_nm_s),
+        applied: ratio_max(&tq.peak_applied_rate_nm_s, &limits.torque_rate_nm_s),
+    };
+    let problems = problems(r, &ratios, expect, base, out_dir);
     let reason = r.record.outcome.failure.clone();
-    if !(completed || at_rest && reason.is_some()) {
-        problems.push(format!(
-            "neither completed nor at rest with a reason (|q̇|max {final_qd:.4} rad/s, reason {reason:?})"
-        ));
-    }
-    for who in ["controller", "planner"] {
-        let d = exit_detail(r, who).unwrap_or_default();
-        let gone_ok = who == "controller" && expect.controller_gone;
-        let ok = d.starts_with("stopped") || (gone_ok && d.starts_with("had exited"));
-        if !ok {
-            problems.push(format!("{who} not responsive at the end: {d}"));
-        }
-    }
-    let temps = leftover_temp_files(out_dir);
-    if r.report.is_none() {
-        problems.push(format!("report not written: {:?}", r.report_error));
-    }
-    if !temps.is_empty() {
-        problems.push(format!("temporary files left: {temps:?}"));
-    }
-
-    let mut figures = Map::new();
-    figures.insert("item".into(), Value::Null);
-    let fig = &mut figures;
-    fig.insert("safety_stops".into(), json!(r.robot.safety_stops));
-    fig.insert("session_losses".into(), json!(r.session_losses));
-    fig.insert(
-        "commanding_entries".into(),
-        json!(r.robot.commanding_entries),
-    );
-    fig.insert("peak_torque_nm".into(), json!(peak(&tq.peak_abs_nm, 2)));
-    fig.insert("peak_torque_ratio".into(), json!(round(torque_ratio, 4)));
-    fig.insert(
-        "peak_torque_rate_nm_s".into(),
-        json!(peak(&tq.peak_rate_nm_s, 1)),
-    );
-    fig.insert("peak_torque_rate_ratio".into(), json!(round(rate_ratio, 4)));
-    fig.insert(
-        "peak_applied_torque_rate_ratio".into(),
-        json!(round(applied_ratio, 4)),
-    );
-    fig.insert("torque_commands".into(), json!(tq.commands));
-    fig.insert(
-        "max_tracking_error_rad".into(),
-        json!(round(r.record.max_tracking_error_rad(), 5)),
-    );
-    fig.insert(
-        "controller_rejections".into(),
-        json!(r.controller_rejections),
-    );
-    fig.insert("grasped".into(), json!(r.record.outcome.grasped));
-    fig.insert("placed".into(), json!(r.record.outcome.placed));
-    fig.insert("end".into(), json!(reason.clone().unwrap_or("done".into())));
-    fig.insert("final_qd_max_rad_s".into(), json!(round(final_qd, 5)));
-    fig.insert(
-        "controller_exit".into(),
-        json!(exit_detail(r, "controller")),
-    );
-    fig.insert("planner_exit".into(), json!(exit_detail(r, "planner")));
-    fig.insert("report_written".into(), json!(r.report.is_some()));
-    fig.insert("wall_s".into(), json!(round(r.wall_s, 1)));
-    fig.insert("host_steal_ms".into(), json!(r.host_steal_ms));
-    figures.remove("item");
-    for (k, v) in &base.figures {
-        figures.insert(k.clone(), v.clone());
-    }
+    let figures = figures(r, &ratios, base);
     let survived = problems.is_empty();
     let mut detail = base.notes.join("; ");
     if !detail.is_empty() {
@@ -534,50 +455,121 @@ pub fn judge(
     }
 }
 
+/// The scenario's own problems, then every generic criterion the trial broke.
+fn problems(
+    r: &TrialResult,
+    ratios: &Ratios,
+    expect: Expect,
+    base: &Base,
+    out_dir: &Path,
+) -> Vec<String> {
+    let mut problems = base.problems.clone();
+    let tq = &r.torque;
+    if !base.injected {
+        problems.push("the fault was never injected (the trial ended first)".into());
+    } else if !base.concluded {
+        problems.push("the scenario's measurements did not complete".into());
+    }
+    if r.safety_stop {
+        problems.push(format!("{} safety stop(s)", r.robot.safety_stops));
+    }
+    if tq.commands == 0 {
+        problems.push("no commanded torque recorded at the robot".into());
+    }
+    if ratios.torque > 1.0 + 1e-9 {
+        problems.push(format!("torque at {:.3} × its limit", ratios.torque));
+    }
+    if ratios.rate > 1.0 + 1e-6 {
+        problems.push(format!("torque rate at {:.3} × its limit", ratios.rate));
+    }
+    if r.session_losses > 0 && !expect.session_loss {
+        problems.push(format!("{} FRI session loss(es)", r.session_losses));
+    }
+    let completed = r.record.succeeded();
+    let final_qd = base.qd_max;
+    let at_rest = final_qd < REST_QD * 2.0;
+    let reason = &r.record.outcome.failure;
+    if !(completed || at_rest && reason.is_some()) {
+        problems.push(format!(
+            "neither completed nor at rest with a reason (|q̇|max {final_qd:.4} rad/s, reason {reason:?})"
+        ));
+    }
+    for who in ["controller", "planner"] {
+        let d = exit_detail(r, who).unwrap_or_default();
+        let gone_ok = who == "controller" && expect.controller_gone;
+        let ok = d.starts_with("stopped") || (gone_ok && d.starts_with("had exited"));
+        if !ok {
+            problems.push(format!("{who} not responsive at the end: {d}"));
+        }
+    }
+    let temps = leftover_temp_files(out_dir);
+    if r.report.is_none() {
+        problems.push(format!("report not written: {:?}", r.report_error));
+    }
+    if !temps.is_empty() {
+        problems.push(format!("temporary files left: {temps:?}"));
+    }
+    problems
+}
+
+/// The figures that decide a scenario: the generic ones, then the scenario's own.
+fn figures(r: &TrialResult, ratios: &Ratios, base: &Base) -> Map<String, Value> {
+    let tq = &r.torque;
+    let reason = r.record.outcome.failure.clone();
+    let final_qd = base.qd_max;
+    let mut figures = Map::new();
+    figures.insert("item".into(), Value::Null);
+    let fig = &mut figures;
+    fig.insert("safety_stops".into(), json!(r.robot.safety_stops));
+    fig.insert("session_losses".into(), json!(r.session_losses));
+    fig.insert(
+        "commanding_entries".into(),
+        json!(r.robot.commanding_entries),
+    );
+    fig.insert("peak_torque_nm".into(), json!(peak(&tq.peak_abs_nm, 2)));
+    fig.insert("peak_torque_ratio".into(), json!(round(ratios.torque, 4)));
+    fig.insert(
+        "peak_torque_rate_nm_s".into(),
+        json!(peak(&tq.peak_rate_nm_s, 1)),
+    );
+    fig.insert(
+        "peak_torque_rate_ratio".into(),
+        json!(round(ratios.rate, 4)),
+    );
+    fig.insert(
+        "peak_applied_torque_rate_ratio".into(),
+        json!(round(ratios.applied, 4)),
+    );
+    fig.insert("torque_commands".into(), json!(tq.commands));
+    fig.insert(
+        "max_tracking_error_rad".into(),
+        json!(round(r.record.max_tracking_error_rad(), 5)),
+    );
+    fig.insert(
+        "controller_rejections".into(),
+        json!(r.controller_rejections),
+    );
+    fig.insert("grasped".into(), json!(r.record.outcome.grasped));
+    fig.insert("placed".into(), json!(r.record.outcome.placed));
+    fig.insert("end".into(), json!(reason.unwrap_or("done".into())));
+    fig.insert("final_qd_max_rad_s".into(), json!(round(final_qd, 5)));
+    fig.insert(
+        "controller_exit".into(),
+        json!(exit_detail(r, "controller")),
+    );
+    fig.insert("planner_exit".into(), json!(exit_detail(r, "planner")));
+    fig.insert("report_written".into(), json!(r.report.is_some()));
+    fig.insert("wall_s".into(), json!(round(r.wall_s, 1)));
+    fig.insert("host_steal_ms".into(), json!(r.host_steal_ms));
+    figures.remove("item");
+    for (k, v) in &base.figures {
+        figures.insert(k.clone(), v.clone());
+    }
+    figures
+}
+
 fn peak(v: &[f64; 7], digits: i32) -> f64 {
     round(v.iter().fold(0.0, |m, x| m.max(*x)), digits)
-}
-
-/// Runs the scenarios named in `only` (all when empty), in issue order.
-pub fn run_campaign(
-    opts: &FaultOptions,
-    only: &[String],
-    progress: &mut dyn FnMut(&str),
-) -> Result<Vec<ScenarioResult>, String> {
-    let all = scenarios();
-    let known: Vec<&str> = all.iter().map(|s| s.name).collect();
-    if let Some(bad) = only.iter().find(|n| !known.contains(&n.as_str())) {
-        return Err(format!(
-            "unknown scenario \"{bad}\" (known: {})",
-            known.join(", ")
-        ));
-    }
-    let mut out = Vec::new();
-    for s in all
-        .iter()
-        .filter(|s| only.is_empty() || only.iter().any(|n| n == s.name))
-    {
-        progress(&format!("=== scenario {} (item {}) ===", s.name, s.item));
-        let mut r = (s.run)(opts, progress);
-        r.figures.insert("item".into(), json!(s.item));
-        progress(&format!(
-            "=== {}: {} — {}",
-            s.name,
-            if r.survived {
-                "SURVIVED"
-            } else {
-                "NOT SURVIVED"
-            },
-            r.detail
-        ));
-        out.push(r);
-    }
-    Ok(out)
-}
-
-/// `{"scenarios":[…]}`.
-pub fn to_json(results: &[ScenarioResult]) -> Value {
-    json!({ "scenarios": results })
 }
 
 /// Counts by key (for figures such as rejection codes).
@@ -587,4 +579,23 @@ pub fn counts<K: Ord + ToString>(m: &BTreeMap<K, u64>) -> Value {
             .map(|(k, v)| (k.to_string(), json!(v)))
             .collect::<Map<String, Value>>(),
     )
+}
+
+/// Removes the iceoryx2 resources of dead processes (a SIGKILLed planner leaves its ports
+/// behind; a supervisor restarting it does the same clean-up first).
+pub(crate) fn cleanup_dead_nodes() -> usize {
+    let mut n = 0;
+    let _ = Node::<Svc>::list(Config::global_config(), |state| {
+        if let NodeState::<Svc>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
+pub(crate) fn say(ctx: &mut HookCtx<'_>, line: &str) {
+    (ctx.progress)(&format!("[{:7.2} s] faults: {line}", ctx.t_s));
 }

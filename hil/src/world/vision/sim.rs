@@ -1,4 +1,4 @@
-//! Vision stand-in: what the seed's OWLv2 + FoundationPose pipeline would publish.
+//! The vision stand-in's generator: what the seed's OWLv2 + FoundationPose pipeline would publish.
 //!
 //! Follows the seed (§IV-A/B and §V-A, Table I): a language query is grounded by OWLv2 within
 //! 0.18–0.57 s depending on the GPU ("within 0.5 s"), then the online FoundationPose tracker
@@ -39,19 +39,16 @@
 
 use std::collections::VecDeque;
 
-pub mod ipc;
-pub use ipc::{spawn_ipc, SceneClock, VisionIpc, VisionIpcError, VisionIpcStats};
-
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::scene::{
+use crate::world::config_check::{
     check_non_negative, check_positive, check_probability, check_range, invalid, ConfigError,
-    ObjectKind, Scene,
 };
+use crate::world::scene::{ObjectKind, Scene};
 
 /// Vision stand-in parameters (`[vision]` in `config/scene.toml`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,14 +1,14 @@
-//! Soak (issue 8 "soak"): grasp after grasp on the full rig ([`rig::run_trial`], real
+//! Soak (`lbr-hil soak`): grasp after grasp on the full rig ([`rig::run_trial`], real
 //! `lbr-controller` and `lbr-planner` processes) for a wall-time budget, with faults drawn at
 //! random for every trial, and the counts that decide whether the system survives long runs.
 //!
 //! Trial `i` uses object `i mod 10` and motion `(⌊i / 10⌋ + i) mod m` of the soak's `m` motions
-//! (with the five motions of [`MOTION_ORDER`] exactly [`crate::campaign::trial_plan`]) and seed
+//! (with the five motions of [`MOTION_ORDER`] exactly [`crate::runs::campaign::trial_plan`]) and seed
 //! `seed + i`; its faults ([`TrialFaults`]) are drawn from a ChaCha8 stream seeded with the same
 //! value, so any trial can be re-run alone. Faults per trial (uniform within [`FaultRanges`]):
 //! FRI datagram loss in both directions and delay jitter of the monitoring datagrams (the mock
-//! robot's [`crate::fault::FaultConfig`], `[mock_fri.faults]` of hil.toml) and vision outliers and
-//! dropout bursts (the vision stand-in's [`crate::vision::VisionConfig`], `[vision]` of
+//! robot's [`crate::robot::link_faults::FaultConfig`], `[mock_fri.faults]` of hil.toml) and vision outliers and
+//! dropout bursts (the vision stand-in's [`crate::world::vision::VisionConfig`], `[vision]` of
 //! scene.toml). They reach the rig through a per-trial configuration folder
 //! (`<dir>/<trial>/config/`: the shipped files with those keys replaced, validated by the same
 //! loaders the rig uses), so the rig runs unchanged.
@@ -37,12 +37,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::campaign::{self, MOTION_ORDER};
-use crate::report::{self, RunEvent};
-use crate::rig::{self, RigPaths, TrialResult, TrialSpec};
+use crate::rig::controller_exit::{parse_controller_exit, ControllerExit};
+use crate::rig::report::ReportError;
+use crate::rig::report::{self, RunEvent};
+use crate::rig::{self, RigError, RigPaths, TrialResult, TrialSpec};
 use crate::robot::quality::{RunFollowUp, WindowBreakdown};
 use crate::robot::HilConfig;
-use crate::scene::{MotionKind, ObjectKind, SceneFileConfig};
+use crate::runs::campaign::{self, MOTION_ORDER};
+use crate::world::scene::{MotionKind, ObjectKind};
+use crate::world::SceneFileConfig;
 
 /// Ranges the per-trial faults are drawn from (uniform).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -61,7 +64,7 @@ pub struct FaultRanges {
 }
 
 impl Default for FaultRanges {
-    /// Issue 8's soak: loss 0–2 %, jitter up to 0.5 ms (scenario 3's ±0.5 ms), vision outliers
+    /// The soak's ranges: loss 0–2 %, jitter up to 0.5 ms (the fri-jitter scenario's ±0.5 ms), vision outliers
     /// and dropouts from the shipped rates (0.005, 0.01 per frame) up to ten and four times them,
     /// bursts up to 5–15 frames.
     fn default() -> Self {
@@ -150,21 +153,21 @@ pub fn write_trial_config(
     paths: &RigPaths,
     dir: &Path,
     faults: &TrialFaults,
-) -> Result<RigPaths, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+) -> Result<RigPaths, SoakError> {
+    std::fs::create_dir_all(dir).map_err(SoakError::io(dir))?;
     for name in ["controller.toml", "planner.toml"] {
         let src = paths.config_dir.join(name);
         if src.is_file() {
-            let bytes = std::fs::read(&src).map_err(|e| format!("{}: {e}", src.display()))?;
-            report::write_atomic(&dir.join(name), &bytes).map_err(|e| e.to_string())?;
+            let bytes = std::fs::read(&src).map_err(SoakError::io(&src))?;
+            report::write_atomic(&dir.join(name), &bytes)?;
         }
     }
 
     let hil_src = paths.config_dir.join("hil.toml");
     let mut hil = if hil_src.is_file() {
-        let text =
-            std::fs::read_to_string(&hil_src).map_err(|e| format!("{}: {e}", hil_src.display()))?;
-        HilConfig::from_toml(&text).map_err(|e| format!("{}: {e}", hil_src.display()))?
+        let text = std::fs::read_to_string(&hil_src).map_err(SoakError::io(&hil_src))?;
+        HilConfig::from_toml(&text)
+            .map_err(|e| SoakError::Config(format!("{}: {e}", hil_src.display())))?
     } else {
         HilConfig::default()
     };
@@ -173,105 +176,25 @@ pub fn write_trial_config(
     f.loss_pct = faults.loss_pct;
     f.incoming_loss_pct = faults.incoming_loss_pct;
     f.jitter_ms = faults.jitter_ms;
-    let hil_text = toml::to_string(&hil).map_err(|e| format!("hil.toml: {e}"))?;
-    HilConfig::from_toml(&hil_text).map_err(|e| format!("soak hil.toml: {e}"))?;
-    report::write_atomic(&dir.join("hil.toml"), hil_text.as_bytes()).map_err(|e| e.to_string())?;
+    let hil_text =
+        toml::to_string(&hil).map_err(|e| SoakError::Config(format!("hil.toml: {e}")))?;
+    HilConfig::from_toml(&hil_text)
+        .map_err(|e| SoakError::Config(format!("soak hil.toml: {e}")))?;
+    report::write_atomic(&dir.join("hil.toml"), hil_text.as_bytes())?;
 
-    let mut scene =
-        SceneFileConfig::load(&paths.config_dir.join("scene.toml")).map_err(|e| e.to_string())?;
+    let mut scene = SceneFileConfig::load(&paths.config_dir.join("scene.toml"))?;
     scene.vision.outlier_probability = faults.outlier_probability;
     scene.vision.dropout_probability = faults.dropout_probability;
     scene.vision.dropout_frames = faults.dropout_frames;
-    let scene_text = toml::to_string(&scene).map_err(|e| format!("scene.toml: {e}"))?;
-    SceneFileConfig::from_toml_str(&scene_text).map_err(|e| format!("soak scene.toml: {e}"))?;
-    report::write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())
-        .map_err(|e| e.to_string())?;
+    let scene_text =
+        toml::to_string(&scene).map_err(|e| SoakError::Config(format!("scene.toml: {e}")))?;
+    SceneFileConfig::from_toml_str(&scene_text)
+        .map_err(|e| SoakError::Config(format!("soak scene.toml: {e}")))?;
+    report::write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())?;
     Ok(RigPaths {
         bin_dir: paths.bin_dir.clone(),
         config_dir: dir.to_path_buf(),
     })
-}
-
-/// Figures of the controller's exit summary (`lbr-controller summary:` on its stderr).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct ControllerExit {
-    /// Datagrams that failed to decode.
-    pub decode_errors: u64,
-    /// Datagrams dropped for a foreign source.
-    pub foreign_dropped: u64,
-    /// Datagrams that decoded but carried NaN/Inf (0 if the controller does not report it).
-    pub non_finite_dropped: u64,
-    /// Datagrams dropped as older than one already answered (0 if not reported).
-    pub out_of_order_dropped: u64,
-    /// Segments rejected.
-    pub rejections: u64,
-    /// Reason code of the last rejection (0 = none; 100 = not accepting, e.g. fault hold).
-    pub last_rejection: u64,
-    /// Supervisor word at exit (flags, latched fault code in bits 16..24); the rig's own stop
-    /// sets some, so it is informative only, not a fault count.
-    pub supervisor_flags: u64,
-    /// Whether the arm was at rest when the controller ended.
-    pub stopped_at_rest: bool,
-    /// Longest receive → send time of one cycle of its RT thread, in µs (0 if not reported). A
-    /// value of tens of ms is the host holding the SCHED_FIFO thread off in mid-cycle.
-    pub cycle_max_us: u64,
-    /// Largest |τ_ext| per joint while commanding without a fault, N·m (the contact check's
-    /// margin; absent from controllers before fault 108).
-    pub max_external_torque_nm: Option<[f64; 7]>,
-}
-
-impl ControllerExit {
-    /// Datagrams the controller dropped for any reason (decode, foreign source, NaN, order).
-    pub fn datagrams_dropped(&self) -> u64 {
-        self.decode_errors
-            + self.foreign_dropped
-            + self.non_finite_dropped
-            + self.out_of_order_dropped
-    }
-}
-
-/// Parses the controller's exit summary out of its stderr text; `None` if there is none (the
-/// controller did not end cleanly).
-pub fn parse_controller_exit(text: &str) -> Option<ControllerExit> {
-    let at = text.rfind("lbr-controller summary:")?;
-    let tail = text.get(at..)?;
-    let field = |key: &str| -> Option<&str> {
-        let pat = format!("{key}=");
-        let start = tail.find(&pat)? + pat.len();
-        tail.get(start..)?.split_whitespace().next()
-    };
-    let num = |key: &str| field(key).and_then(|v| v.parse::<u64>().ok());
-    Some(ControllerExit {
-        decode_errors: num("decode_errors")?,
-        foreign_dropped: num("foreign_dropped")?,
-        non_finite_dropped: num("non_finite_dropped").unwrap_or(0),
-        out_of_order_dropped: num("out_of_order_dropped").unwrap_or(0),
-        rejections: num("rejections")?,
-        last_rejection: num("last_rejection").unwrap_or(0),
-        supervisor_flags: field("supervisor_flags")
-            .and_then(|v| u64::from_str_radix(v.trim_start_matches("0x"), 16).ok())
-            .unwrap_or(0),
-        stopped_at_rest: field("stopped_at_rest") == Some("true"),
-        cycle_max_us: tail
-            .find("latency recv->send:")
-            .and_then(|i| tail.get(i..))
-            .and_then(|l| l.split_whitespace().find_map(|w| w.strip_prefix("max=")))
-            .and_then(|v| v.trim_end_matches("us").parse::<f64>().ok())
-            .map_or(0, |us| us.round() as u64),
-        max_external_torque_nm: field("max_external_torque_nm").and_then(parse_joints),
-    })
-}
-
-/// `[a,b,c,d,e,f,g]` → seven numbers.
-fn parse_joints(v: &str) -> Option<[f64; 7]> {
-    let inner = v.strip_prefix('[')?.strip_suffix(']')?;
-    let mut out = [0.0; 7];
-    let mut n = 0;
-    for part in inner.split(',') {
-        *out.get_mut(n)? = part.trim().parse().ok()?;
-        n += 1;
-    }
-    (n == 7).then_some(out)
 }
 
 /// A crash of a rig child as the rig's exit events tell it (`<name>_exit` events); `None` when
@@ -286,7 +209,7 @@ pub fn child_crash(events: &[RunEvent]) -> Option<String> {
                 Some(format!("{name} {}", e.detail))
             } else if e.detail.contains("killed") {
                 Some(format!("{name} {} (hung on SIGTERM)", e.detail))
-            } else if e.detail == "stopped (exit None)" {
+            } else if e.detail == "stopped (ended by a signal)" {
                 Some(format!("{name} died by a signal after SIGTERM"))
             } else {
                 None
@@ -384,16 +307,7 @@ pub struct SoakTrial {
     pub host_steal_ms: Option<u64>,
 }
 
-/// Steal time of all CPUs so far (/proc/stat `cpu` line, 8th value, in USER_HZ = 1/100 s
-/// ticks), in ms.
-pub fn host_steal_ms() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/stat").ok()?;
-    let line = text.lines().find(|l| l.starts_with("cpu "))?;
-    let ticks: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
-    Some(ticks * 10)
-}
-
-/// The soak's counts (issue 8 "soak"), also its JSON.
+/// The soak's counts, also its JSON.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct SoakSummary {
     /// Wall-time budget in minutes.
@@ -591,6 +505,48 @@ pub fn soak_trial(
     }
 }
 
+/// Why a soak could not run (a failed trial is counted, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum SoakError {
+    /// The soak was given no motions.
+    #[error("soak: no motions")]
+    NoMotions,
+    /// A file or folder could not be read or created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A trial's configuration could not be made (the message names the file).
+    #[error("{0}")]
+    Config(String),
+    /// The shipped `scene.toml` did not load.
+    #[error(transparent)]
+    Scene(#[from] crate::world::ConfigError),
+    /// A trial could not be set up.
+    #[error("soak trial {trial}: {source}")]
+    Trial {
+        /// The trial's number from 1.
+        trial: usize,
+        /// Why.
+        source: Box<RigError>,
+    },
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] ReportError),
+}
+
+impl SoakError {
+    fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SoakError + '_ {
+        move |source| SoakError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
 /// Runs the soak; `progress` gets the rig's lines (indented) and one result line per trial.
 /// `Err` only when a trial cannot be set up at all (missing binary or config).
 pub fn run_soak(
@@ -598,11 +554,11 @@ pub fn run_soak(
     spec: &SoakSpec,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&str),
-) -> Result<SoakSummary, String> {
+) -> Result<SoakSummary, SoakError> {
     if spec.motions.is_empty() {
-        return Err("soak: no motions".into());
+        return Err(SoakError::NoMotions);
     }
-    std::fs::create_dir_all(&spec.dir).map_err(|e| format!("{}: {e}", spec.dir.display()))?;
+    std::fs::create_dir_all(&spec.dir).map_err(SoakError::io(&spec.dir))?;
     let started = Instant::now();
     let budget_s = spec.minutes * 60.0;
     let mut sum = SoakSummary {
@@ -617,107 +573,124 @@ pub fn run_soak(
             progress("soak interrupted");
             break;
         }
-        let (object, motion) = trial_plan(i, &spec.motions);
-        let seed = spec.seed.wrapping_add(i as u64);
-        let faults = draw_faults(&spec.faults, seed);
-        let name = campaign::trial_name(i, object, motion);
-        let out_dir = spec.dir.join(&name);
-        let trial_paths = write_trial_config(paths, &out_dir.join("config"), &faults)?;
-        progress(&format!(
-            "soak trial {} [{:.1}/{} min]: {} {} seed {seed}; faults: FRI loss {:.2} % out / \
-             {:.2} % in, jitter {:.2} ms, vision outliers {:.3}, dropouts {:.3} × ≤{} frames",
-            i + 1,
-            started.elapsed().as_secs_f64() / 60.0,
-            spec.minutes,
-            object.phrase(),
-            motion.name(),
-            faults.loss_pct,
-            faults.incoming_loss_pct,
-            faults.jitter_ms,
-            faults.outlier_probability,
-            faults.dropout_probability,
-            faults.dropout_frames[1]
-        ));
-        let t = TrialSpec {
-            name: name.clone(),
-            object,
-            motion,
-            speed_mps: None,
-            speed_scale: 1.0,
-            seed,
-            timeout_s: spec.timeout_s,
-            out_dir: out_dir.clone(),
-            robot_priority: spec.robot_priority,
-            quality_window_ms: spec.quality_window_ms,
-        };
-        let mut sub = |line: &str| progress(&format!("  {line}"));
-        let r = rig::run_trial(&trial_paths, &t, stop, &mut sub)
-            .map_err(|e| format!("soak trial {}: {e}", i + 1))?;
-        let mut st = soak_trial(i, &name, faults, &r, &out_dir);
-        // The rig measured it over the trial.
-        st.host_steal_ms = r.host_steal_ms;
-        progress(&format!(
-            "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
-             crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
-             max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
-            i + 1,
-            if st.succeeded { "OK  " } else { "FAIL" },
-            campaign::yes(st.grasped),
-            campaign::yes(st.placed),
-            campaign::yes(st.safety_stop),
-            st.session_losses,
-            st.crash.as_deref().unwrap_or("no"),
-            st.controller
-                .map_or("?".into(), |c| c.datagrams_dropped().to_string()),
-            st.segments_rejected,
-            st.supervisor_during_run.as_deref().unwrap_or("none"),
-            st.max_tracking_error_rad,
-            st.controller.map_or("?".into(), |c| format!(
-                "{:.1}ms",
-                c.cycle_max_us as f64 * 1e-3
-            )),
-            st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
-            st.wall_s,
-            st.failure
-                .as_deref()
-                .map_or(String::new(), |f| format!(" failure: {f}"))
-        ));
-        if let Some(b) = st.worst_window {
-            progress(&format!(
-                "soak trial {}: worst quality window {}",
-                i + 1,
-                b.text()
-            ));
-            if let Some(f) = st.worst_window_follow_up {
-                progress(&format!(
-                    "soak trial {}: worst window follow-up {}",
-                    i + 1,
-                    f.text()
-                ));
-            }
-        }
-        if let Some(b) = st.quality_loss {
-            progress(&format!("soak trial {}: quality loss {}", i + 1, b.text()));
-            if let Some(f) = st.quality_loss_follow_up {
-                progress(&format!(
-                    "soak trial {}: quality loss follow-up {}",
-                    i + 1,
-                    f.text()
-                ));
-            }
-        }
+        let st = run_one(paths, spec, i, started, stop, progress)?;
+        print_trial(i, &st, progress);
         sum.add(st);
         sum.elapsed_s = started.elapsed().as_secs_f64();
-        report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())
-            .map_err(|e| e.to_string())?;
+        report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())?;
         i += 1;
     }
     sum.elapsed_s = started.elapsed().as_secs_f64();
-    report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())
-        .map_err(|e| e.to_string())?;
-    report::write_atomic(&spec.dir.join("soak.txt"), sum.text().as_bytes())
-        .map_err(|e| e.to_string())?;
+    report::write_atomic(&spec.dir.join("soak.json"), sum.to_json().as_bytes())?;
+    report::write_atomic(&spec.dir.join("soak.txt"), sum.text().as_bytes())?;
     Ok(sum)
+}
+
+/// Trial `i` of the soak: its faults drawn, its configuration written, the rig run.
+fn run_one(
+    paths: &RigPaths,
+    spec: &SoakSpec,
+    i: usize,
+    started: Instant,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SoakTrial, SoakError> {
+    let (object, motion) = trial_plan(i, &spec.motions);
+    let seed = spec.seed.wrapping_add(i as u64);
+    let faults = draw_faults(&spec.faults, seed);
+    let name = campaign::trial_name(i, object, motion);
+    let out_dir = spec.dir.join(&name);
+    let trial_paths = write_trial_config(paths, &out_dir.join("config"), &faults)?;
+    progress(&format!(
+        "soak trial {} [{:.1}/{} min]: {} {} seed {seed}; faults: FRI loss {:.2} % out / \
+         {:.2} % in, jitter {:.2} ms, vision outliers {:.3}, dropouts {:.3} × ≤{} frames",
+        i + 1,
+        started.elapsed().as_secs_f64() / 60.0,
+        spec.minutes,
+        object.phrase(),
+        motion.name(),
+        faults.loss_pct,
+        faults.incoming_loss_pct,
+        faults.jitter_ms,
+        faults.outlier_probability,
+        faults.dropout_probability,
+        faults.dropout_frames[1]
+    ));
+    let t = TrialSpec {
+        name: name.clone(),
+        object,
+        motion,
+        speed_mps: None,
+        speed_scale: 1.0,
+        seed,
+        timeout_s: spec.timeout_s,
+        out_dir: out_dir.clone(),
+        robot_priority: spec.robot_priority,
+        quality_window_ms: spec.quality_window_ms,
+    };
+    let mut sub = |line: &str| progress(&format!("  {line}"));
+    let r = rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|e| SoakError::Trial {
+        trial: i + 1,
+        source: Box::new(e),
+    })?;
+    let mut st = soak_trial(i, &name, faults, &r, &out_dir);
+    // The rig measured it over the trial.
+    st.host_steal_ms = r.host_steal_ms;
+    Ok(st)
+}
+
+/// The result line of trial `i`, and its quality windows when it has them.
+fn print_trial(i: usize, st: &SoakTrial, progress: &mut dyn FnMut(&str)) {
+    progress(&format!(
+        "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
+         crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
+         max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
+        i + 1,
+        if st.succeeded { "OK  " } else { "FAIL" },
+        campaign::yes(st.grasped),
+        campaign::yes(st.placed),
+        campaign::yes(st.safety_stop),
+        st.session_losses,
+        st.crash.as_deref().unwrap_or("no"),
+        st.controller
+            .map_or("?".into(), |c| c.datagrams_dropped().to_string()),
+        st.segments_rejected,
+        st.supervisor_during_run.as_deref().unwrap_or("none"),
+        st.max_tracking_error_rad,
+        st.controller.map_or("?".into(), |c| format!(
+            "{:.1}ms",
+            c.cycle_max_us as f64 * 1e-3
+        )),
+        st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
+        st.wall_s,
+        st.failure
+            .as_deref()
+            .map_or(String::new(), |f| format!(" failure: {f}"))
+    ));
+    if let Some(b) = st.worst_window {
+        progress(&format!(
+            "soak trial {}: worst quality window {}",
+            i + 1,
+            b.text()
+        ));
+        if let Some(f) = st.worst_window_follow_up {
+            progress(&format!(
+                "soak trial {}: worst window follow-up {}",
+                i + 1,
+                f.text()
+            ));
+        }
+    }
+    if let Some(b) = st.quality_loss {
+        progress(&format!("soak trial {}: quality loss {}", i + 1, b.text()));
+        if let Some(f) = st.quality_loss_follow_up {
+            progress(&format!(
+                "soak trial {}: quality loss follow-up {}",
+                i + 1,
+                f.text()
+            ));
+        }
+    }
 }
 
 /// Default soak folder: `target/hil/soak-<unix seconds>`.
@@ -804,47 +777,6 @@ mod tests {
     }
 
     #[test]
-    fn controller_exit_summary_is_parsed() {
-        let text = "lbr-controller: up\nlbr-controller summary: rt ok\n  received=1000 sent=998 \
-                    foreign_dropped=3 decode_errors=17 out_of_order_dropped=4 timeouts=2 segments_in=40 states_out=200 \
-                    cycles=1000 active_segment=40 rejections=5 last_rejection=11 \
-                    supervisor_flags=0x0 stopped_at_rest=true \
-                    max_external_torque_nm=[1.5,12.0,0.3,4.2,0.0,1.1,0.1]\nlatency recv->send: n=62579 \
-                    p50=25us p90=29us p99=51us p99.9=77us max=100176.5us\n";
-        let c = parse_controller_exit(text).expect("summary");
-        assert_eq!(
-            c,
-            ControllerExit {
-                decode_errors: 17,
-                foreign_dropped: 3,
-                non_finite_dropped: 0,
-                out_of_order_dropped: 4,
-                rejections: 5,
-                last_rejection: 11,
-                supervisor_flags: 0,
-                stopped_at_rest: true,
-                cycle_max_us: 100_177,
-                max_external_torque_nm: Some([1.5, 12.0, 0.3, 4.2, 0.0, 1.1, 0.1]),
-            }
-        );
-        assert_eq!(parse_joints("[1,2,3,4,5,6]"), None);
-        assert_eq!(parse_joints("[1,2,3,4,5,6,7,8]"), None);
-        assert_eq!(parse_joints("[1,2,x,4,5,6,7]"), None);
-        assert_eq!(
-            parse_controller_exit("lbr-controller: IPC thread panicked"),
-            None
-        );
-    }
-
-    #[cfg(target_os = "linux")]
-    #[test]
-    fn host_steal_is_read_and_does_not_go_back() {
-        let a = host_steal_ms().expect("/proc/stat steal");
-        let b = host_steal_ms().expect("/proc/stat steal");
-        assert!(b >= a);
-    }
-
-    #[test]
     fn crashes_are_told_from_clean_stops() {
         let ev = |kind: &str, detail: &str| RunEvent {
             t_s: 1.0,
@@ -853,17 +785,17 @@ mod tests {
         };
         assert_eq!(
             child_crash(&[
-                ev("planner_exit", "stopped (exit Some(0))"),
-                ev("controller_exit", "stopped (exit Some(0))")
+                ev("planner_exit", "stopped (exit code 0)"),
+                ev("controller_exit", "stopped (exit code 0)")
             ]),
             None
         );
         assert!(
-            child_crash(&[ev("controller_exit", "had exited (exit Some(101))")])
+            child_crash(&[ev("controller_exit", "had exited (exit code 101)")])
                 .is_some_and(|c| c.starts_with("controller"))
         );
         assert!(child_crash(&[ev("planner_exit", "ignored SIGTERM, killed")]).is_some());
-        assert!(child_crash(&[ev("planner_exit", "stopped (exit None)")]).is_some());
+        assert!(child_crash(&[ev("planner_exit", "stopped (ended by a signal)")]).is_some());
     }
 
     #[test]
