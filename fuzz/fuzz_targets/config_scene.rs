@@ -5,7 +5,8 @@
 //! every object and motion, whose object poses are finite over the first seconds.
 #![no_main]
 
-use lbrgrasp_hil::scene::{MotionKind, ObjectKind, Scene, SceneFileConfig};
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene};
+use lbrgrasp_hil::world::SceneFileConfig;
 use libfuzzer_sys::fuzz_target;
 
 const MOTIONS: [MotionKind; 5] = [
