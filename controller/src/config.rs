@@ -10,6 +10,13 @@ use lbrgrasp_shared::Model;
 /// `config/controller.toml`, `[supervisor] external_torque_limit`).
 pub const EXTERNAL_TORQUE_LIMIT: Joints = [30.0, 30.0, 20.0, 20.0, 10.0, 10.0, 10.0];
 
+/// Default bound on the overlay torque, N·m per joint: half the datasheet torque (see
+/// `config/controller.toml`, `[supervisor] overlay_torque_limit`).
+pub const OVERLAY_TORQUE_LIMIT: Joints = [160.0, 160.0, 88.0, 88.0, 55.0, 20.0, 20.0];
+
+/// Largest default torque rate, N·m/s (libfranka's limit for a comparable arm).
+pub const MAX_DEFAULT_TORQUE_RATE: f64 = 1000.0;
+
 /// Everything the cycle needs besides the model.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerConfig {
@@ -69,13 +76,14 @@ fn positive(field: &'static str, xs: &[f64]) -> Result<(), ConfigError> {
 
 impl ControllerConfig {
     /// Defaults for the iiwa 14 R820: ω = 25 rad/s, ζ = 1, gravity compensated by the robot,
-    /// 100 Hz velocity filter, datasheet torque/velocity/position limits from the model, torque
-    /// rate 10 × limit per second (full range in 100 ms), 2° position margin, tracking bound
-    /// 0.05 rad, stale after 20 ms.
+    /// 100 Hz velocity filter, datasheet torque/velocity/position limits from the model, overlay
+    /// bound [`OVERLAY_TORQUE_LIMIT`], torque rate `min(1000 N·m/s, 10 × limit per second)`, 2°
+    /// position margin, tracking bound 0.05 rad, stale after 20 ms.
     pub fn iiwa14(model: &Model) -> Self {
         let torque: Joints = model.torque_limits().into();
         let mut rate = torque;
-        rate.iter_mut().for_each(|x| *x *= 10.0);
+        rate.iter_mut()
+            .for_each(|x| *x = (*x * 10.0).min(MAX_DEFAULT_TORQUE_RATE));
         Self {
             omega: [25.0; 7],
             zeta: 1.0,
@@ -89,6 +97,7 @@ impl ControllerConfig {
             rest_velocity: 1e-3,
             supervisor: SupervisorConfig {
                 torque_limit: torque,
+                overlay_torque_limit: OVERLAY_TORQUE_LIMIT,
                 torque_rate_limit: rate,
                 q_min: model.position_lower().into(),
                 q_max: model.position_upper().into(),
@@ -128,6 +137,7 @@ impl ControllerConfig {
         positive("stop.rest_velocity", &[self.rest_velocity])?;
         let s = &self.supervisor;
         positive("supervisor.torque_limit", &s.torque_limit)?;
+        positive("supervisor.overlay_torque_limit", &s.overlay_torque_limit)?;
         positive("supervisor.torque_rate_limit", &s.torque_rate_limit)?;
         positive("supervisor.velocity_limit", &s.velocity_limit)?;
         positive("supervisor.tracking_error_max", &[s.tracking_error_max])?;

@@ -10,7 +10,11 @@
 //! carries `q_d` as joint position and the computed torque; with the recommended zero joint
 //! impedance stiffness the position only feeds the robot's own monitoring.
 //!
-//! Cost: one decode (~1 µs), one RNEA (~1 µs), one encode (~0.1 µs) and a few hundred flops;
+//! The overlay torque is clipped to `min(overlay_torque_limit, torque_limit − |g(q)|)`, `g(q)`
+//! from the controller's model (the robot adds its own gravity torque in torque mode).
+//!
+//! Cost: one decode (~1 µs), one RNEA and one gravity pass (~1.5 µs), one encode (~0.1 µs) and
+//! a few hundred flops;
 //! never allocates, never panics (`tests/no_alloc.rs`, `benches/cycle.rs`).
 
 use crate::client::{FriClient, Setpoint};
@@ -21,13 +25,14 @@ use crate::supervisor::{flags, Fault, Supervisor};
 use crate::time::{RobotClock, RobotTime};
 use crate::velocity::VelocityEstimator;
 use crate::Joints;
+use lbrgrasp_shared::dynamics::gravity;
 use lbrgrasp_shared::fri::{
     decode_monitoring, encode_command, ClientCommandMode, FriError, Monitoring, SessionState,
 };
 use lbrgrasp_shared::msg::{supervisor_flags, ControllerState};
 use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::{Reference, Segment};
-use lbrgrasp_shared::Model;
+use lbrgrasp_shared::{JointVector, Model};
 
 /// Why a cycle produced no reply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,6 +84,8 @@ pub struct Controller {
     clock: RobotClock,
     velocity: VelocityEstimator,
     law: ComputedTorque,
+    /// The model with gravity when the robot adds its own gravity torque (for the overlay clip).
+    robot_gravity: Option<Model>,
     supervisor: Supervisor,
     refs: ReferenceManager,
     client: FriClient,
@@ -108,6 +115,7 @@ impl Controller {
             velocity: VelocityEstimator::new(cfg.velocity_cutoff_hz),
             law: ComputedTorque::new(model, gains, !cfg.gravity_compensated_by_robot)
                 .with_feedback_inertia(cfg.feedback_inertia),
+            robot_gravity: cfg.gravity_compensated_by_robot.then_some(*model),
             supervisor: Supervisor::new(cfg.supervisor),
             refs: ReferenceManager::new(cfg.segment_limits, cfg.splice),
             client: FriClient::default(),
@@ -288,6 +296,10 @@ impl Controller {
         let mut r = self.supervise(m, now, dt_s, qd);
         let mut torque = [0.0; 7];
         if m.client_command_mode == Some(ClientCommandMode::Torque) {
+            if let Some(model) = &self.robot_gravity {
+                let g: Joints = gravity(model, &JointVector::from(self.q)).into();
+                self.supervisor.set_gravity_torque(&g);
+            }
             let mut tau = self.law.torque(&self.q, qd, &r);
             if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
                 self.refs.hold_at(now, &self.q);

@@ -4,8 +4,10 @@
 //! within the joint limits minus a margin, estimated velocity within the limits, tracking error
 //! `|q − q_d|` within its bound, the robot's external-torque estimate (FRI
 //! `monitorData.externalTorque`, measured minus model torque) against per-joint contact limits
-//! held for a debounce time, and the commanded torque against the per-joint datasheet limits
-//! (fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m).
+//! held for a debounce time, and the commanded torque against its clip: in FRI torque mode the
+//! robot adds its own gravity torque `g(q)` to the overlay, so the overlay may use only
+//! `min(overlay_torque_limit, torque_limit − |g(q)|)` per joint (datasheet limits,
+//! fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m; `g(q)` from the controller's model).
 //!
 //! The contact check is what stops the arm pushing on a person or an obstacle: the tracking
 //! bound alone lets computed torque at ω = 25 rad/s push with about `M_22 ω² · 0.05 rad` ≈
@@ -34,8 +36,12 @@ use lbrgrasp_shared::reason::Reason;
 /// Supervisor limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SupervisorConfig {
-    /// Joint torque limits in N·m (symmetric).
+    /// Joint torque limits in N·m (symmetric): what each joint can give (datasheet).
     pub torque_limit: Joints,
+    /// Configured bound on the overlay torque in N·m (symmetric). The overlay is clipped to
+    /// `min(overlay_torque_limit, torque_limit − |g(q)|)` per joint when the robot adds its
+    /// own gravity torque (see [`Supervisor::set_gravity_torque`]).
+    pub overlay_torque_limit: Joints,
     /// Joint torque-rate limits in N·m/s (symmetric).
     pub torque_rate_limit: Joints,
     /// Lower joint position limits in rad.
@@ -143,6 +149,8 @@ pub struct Supervisor {
     fault: Option<Fault>,
     flags: u32,
     last_tau: Option<Joints>,
+    /// This cycle's torque clip per joint, N·m (see [`set_gravity_torque`](Self::set_gravity_torque)).
+    clip: Joints,
     /// Time each joint's `|τ_ext|` has been over its limit without a break, s.
     external_over_s: Joints,
 }
@@ -155,8 +163,39 @@ impl Supervisor {
             fault: None,
             flags: 0,
             last_tau: None,
+            clip: Self::clip_without_gravity(&cfg),
             external_over_s: [0.0; 7],
         }
+    }
+
+    /// `min(overlay_torque_limit, torque_limit)`: the clip when the robot adds no torque.
+    fn clip_without_gravity(cfg: &SupervisorConfig) -> Joints {
+        let mut c = cfg.overlay_torque_limit;
+        for (x, lim) in c.iter_mut().zip(cfg.torque_limit.iter()) {
+            *x = x.min(*lim);
+        }
+        c
+    }
+
+    /// Sets this cycle's torque clip from the gravity torque `g` (N·m) the robot adds on top of
+    /// the overlay (FRI torque mode): `min(overlay_torque_limit, torque_limit − |g|)`, at least
+    /// 0; a non-finite `g` gives 0 on that joint. Call before [`filter_torque`](Self::filter_torque).
+    pub fn set_gravity_torque(&mut self, g: &Joints) {
+        let c = &self.cfg;
+        let rows = c.overlay_torque_limit.iter().zip(c.torque_limit.iter());
+        for ((clip, gi), (bound, lim)) in self.clip.iter_mut().zip(g.iter()).zip(rows) {
+            let room = lim - gi.abs();
+            *clip = if room.is_finite() {
+                bound.min(room).max(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// This cycle's torque clip per joint, N·m.
+    pub fn torque_clip(&self) -> &Joints {
+        &self.clip
     }
 
     /// The limits.
@@ -290,8 +329,8 @@ impl Supervisor {
     }
 
     /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → zero and
-    /// fault; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond the torque
-    /// limit is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
+    /// fault; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond this cycle's
+    /// [`torque_clip`](Self::torque_clip) is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
     pub fn filter_torque(&mut self, tau: &mut Joints, dt_s: f64) -> Option<Fault> {
         if !tau.iter().all(|x| x.is_finite()) {
             *tau = [0.0; 7];
@@ -299,7 +338,7 @@ impl Supervisor {
             return self.trip(f).then_some(f);
         }
         let mut new = None;
-        let limits = self.cfg.torque_limit;
+        let limits = self.clip;
         for (i, (t, lim)) in tau.iter_mut().zip(limits.iter()).enumerate() {
             if t.abs() > *lim {
                 *t = t.clamp(-lim, *lim);
@@ -347,6 +386,7 @@ mod tests {
     fn cfg() -> SupervisorConfig {
         SupervisorConfig {
             torque_limit: LIMIT,
+            overlay_torque_limit: LIMIT,
             torque_rate_limit: [1000.0; 7],
             q_min: [-1.0; 7],
             q_max: [1.0; 7],

@@ -126,6 +126,8 @@ pub struct Stop {
 pub struct Supervisor {
     /// Torque limits in N·m.
     pub torque_limit: Option<Joints>,
+    /// Bound on the overlay torque in N·m.
+    pub overlay_torque_limit: Option<Joints>,
     /// Torque-rate limits in N·m/s.
     pub torque_rate_limit: Option<Joints>,
     /// Margin inside the joint limits in degrees.
@@ -279,6 +281,9 @@ impl File {
         if let Some(v) = s.torque_limit {
             c.supervisor.torque_limit = v;
         }
+        if let Some(v) = s.overlay_torque_limit {
+            c.supervisor.overlay_torque_limit = v;
+        }
         if let Some(v) = s.torque_rate_limit {
             c.supervisor.torque_rate_limit = v;
         }
@@ -383,6 +388,10 @@ mod shipped_file {
         assert_eq!(
             s.controller.supervisor.torque_rate_limit,
             d.supervisor.torque_rate_limit
+        );
+        assert_eq!(
+            s.controller.supervisor.overlay_torque_limit,
+            d.supervisor.overlay_torque_limit
         );
         assert_eq!(
             s.controller.segment_limits.qdd_max,

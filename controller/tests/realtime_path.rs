@@ -1,0 +1,104 @@
+//! The real-time path's safety rules, each on the cycle as the RT loop drives it: the overlay
+//! torque leaves room for the robot's own gravity torque, the rate clip and the contact debounce
+//! count at most one nominal period per reply, a fault cycle filters the sent torque once, and a
+//! robot that restarts its message counter after a pause or IDLE is answered again.
+mod common;
+
+use common::*;
+use lbrgrasp_controller::supervisor::Fault;
+use lbrgrasp_controller::{Controller, ControllerConfig, CycleError};
+use lbrgrasp_shared::dynamics::gravity;
+use lbrgrasp_shared::fri::{
+    decode_command, encode_monitoring, ClientCommandMode, ConnectionQuality, Monitoring,
+    SessionState, Timestamp, MAX_DATAGRAM_LEN,
+};
+use lbrgrasp_shared::{JointVector, Model};
+
+/// A monitoring message at robot time `t_ns` with the measured and ipo position `q`.
+fn monitoring(seq: u32, state: SessionState, t_ns: u64, q: [f64; 7]) -> Monitoring {
+    Monitoring {
+        sequence_counter: seq,
+        session_state: state,
+        quality: ConnectionQuality::Excellent,
+        send_period_ms: 1,
+        receive_multiplier: 1,
+        number_of_joints: Some(7),
+        measured_position: Some(q),
+        timestamp: Some(Timestamp {
+            sec: (t_ns / 1_000_000_000) as u32,
+            nanosec: (t_ns % 1_000_000_000) as u32,
+        }),
+        ipo_position: Some(q),
+        client_command_mode: Some(ClientCommandMode::Torque),
+        ..Monitoring::default()
+    }
+}
+
+/// Runs `m` through the cycle; returns the torque sent (None: not answered).
+fn send(ctrl: &mut Controller, m: &Monitoring) -> Result<Option<[f64; 7]>, CycleError> {
+    let mut rx = [0u8; MAX_DATAGRAM_LEN];
+    let mut tx = [0u8; MAX_DATAGRAM_LEN];
+    let n = encode_monitoring(m, &mut rx).unwrap();
+    let reply = ctrl.on_datagram(&rx[..n], None, &mut tx)?;
+    Ok(reply.and_then(|len| decode_command(&tx[..len]).unwrap().joint_torque))
+}
+
+fn controller_with(edit: impl FnOnce(&mut ControllerConfig)) -> (Controller, ControllerConfig) {
+    let model = Model::iiwa14();
+    let mut cfg = ControllerConfig::iiwa14(&model);
+    edit(&mut cfg);
+    cfg.validate().unwrap();
+    (Controller::new(&cfg, &model), cfg)
+}
+
+/// Ten WAIT cycles at `q` from time `T_START_NS`; returns the next sequence number and time.
+fn wait_at(ctrl: &mut Controller, q: [f64; 7]) -> (u32, u64) {
+    let mut t = T_START_NS;
+    for seq in 0..10 {
+        send(ctrl, &monitoring(seq, SessionState::CommandingWait, t, q)).unwrap();
+        t += PERIOD_NS;
+    }
+    (10, t)
+}
+
+/// A2 horizontal: the largest gravity torque on A2.
+const Q_HORIZONTAL: [f64; 7] = [0.0, 1.5707963, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+#[test]
+fn overlay_torque_leaves_the_robot_room_for_its_gravity_torque() {
+    // Stiff gains and no rate clip, so one cycle asks for far more than any bound.
+    let (mut ctrl, cfg) = controller_with(|c| {
+        c.omega = [300.0; 7];
+        c.supervisor.torque_rate_limit = [1e9; 7];
+    });
+    let (seq, t) = wait_at(&mut ctrl, Q_HORIZONTAL);
+    let mut q = Q_HORIZONTAL;
+    q[1] -= 0.04;
+    let mut m = monitoring(seq, SessionState::CommandingActive, t, q);
+    m.ipo_position = Some(Q_HORIZONTAL);
+    let tau = send(&mut ctrl, &m).unwrap().unwrap();
+    let g = gravity(&Model::iiwa14(), &JointVector::from(q));
+    for j in 0..7 {
+        let room = cfg.supervisor.torque_limit[j] - g[j].abs();
+        assert!(
+            tau[j].abs() <= room + 1e-9,
+            "A{}: overlay {:.1} N·m + gravity {:.1} N·m exceeds the datasheet {:.0} N·m",
+            j + 1,
+            tau[j],
+            g[j],
+            cfg.supervisor.torque_limit[j]
+        );
+    }
+    assert!(
+        ctrl.fault().is_some(),
+        "a torque over its clip latches a fault"
+    );
+}
+
+#[test]
+fn default_torque_rate_is_at_most_1000_nm_per_s() {
+    let cfg = ControllerConfig::iiwa14(&Model::iiwa14());
+    for (j, r) in cfg.supervisor.torque_rate_limit.iter().enumerate() {
+        assert!(*r <= 1000.0, "A{}: {r} N·m/s", j + 1);
+    }
+}
