@@ -207,14 +207,23 @@ impl Controller {
         Ok(reply)
     }
 
-    /// Advances the robot clock for `m`; returns the time and the cycle length in s.
+    /// Advances the robot clock for `m`; returns the time and the step the rate clip and the
+    /// contact debounce count for this cycle, in s: the robot-clock step, at most one nominal
+    /// reply period (`sendPeriod × receiveMultiplier`). After a gap (the clock accepts steps up
+    /// to `clock.max_step_ms`) one reply may then change the torque by one period's worth only,
+    /// and one cycle over a contact limit counts as one period of contact.
     fn advance_clock(&mut self, m: &Monitoring) -> (RobotTime, f64) {
         let now = self.clock.update(
             m.timestamp.map(|t| t.as_nanos()),
             m.send_period_ms,
             self.cfg.max_clock_step_ns,
         );
-        let dt_s = self.last_t.map_or(1e-3, |t| now.seconds_since(t));
+        let nominal_s =
+            f64::from(m.send_period_ms.max(1)) * 1e-3 * f64::from(m.receive_multiplier.max(1));
+        let dt_s = self
+            .last_t
+            .map_or(1e-3, |t| now.seconds_since(t))
+            .min(nominal_s);
         self.last_t = Some(now);
         (now, dt_s)
     }

@@ -102,3 +102,63 @@ fn default_torque_rate_is_at_most_1000_nm_per_s() {
         assert!(*r <= 1000.0, "A{}: {r} N·m/s", j + 1);
     }
 }
+
+#[test]
+fn rate_clip_after_a_robot_clock_gap_allows_one_nominal_step() {
+    let (mut ctrl, cfg) = controller_with(|c| c.omega = [60.0; 7]);
+    // The arm sits 0.02 rad off the robot's interpolator on A1 (no velocity), so the hold
+    // asks for a large torque that the rate clip spreads over many replies.
+    let mut q = Q0;
+    q[0] += 0.02;
+    let (mut seq, mut t) = (0, T_START_NS);
+    for _ in 0..10 {
+        let mut m = monitoring(seq, SessionState::CommandingWait, t, q);
+        m.ipo_position = Some(Q0);
+        send(&mut ctrl, &m).unwrap();
+        seq += 1;
+        t += PERIOD_NS;
+    }
+    let mut last = [0.0; 7];
+    // One normal cycle, then one 15 ms after it (under clock.max_step_ms: a real step).
+    for gap in [0, 14 * PERIOD_NS] {
+        t += gap;
+        let mut m = monitoring(seq, SessionState::CommandingActive, t, q);
+        m.ipo_position = Some(Q0);
+        let tau = send(&mut ctrl, &m).unwrap().unwrap();
+        for j in 0..7 {
+            let step = cfg.supervisor.torque_rate_limit[j] * 1e-3;
+            assert!(
+                (tau[j] - last[j]).abs() <= step + 1e-9,
+                "A{}: {:.2} N·m in one reply, rate clip allows {step:.2}",
+                j + 1,
+                tau[j] - last[j]
+            );
+        }
+        last = tau;
+        seq += 1;
+        t += PERIOD_NS;
+    }
+    assert_eq!(ctrl.fault(), None);
+}
+
+#[test]
+fn contact_debounce_after_a_robot_clock_gap_counts_one_nominal_step() {
+    let (mut ctrl, cfg) = controller_with(|_| {});
+    let (mut seq, mut t) = wait_at(&mut ctrl, Q0);
+    let debounce_cycles = (cfg.supervisor.external_torque_debounce_s * 1e3).round() as u32;
+    let mut over = [0.0; 7];
+    over[1] = cfg.supervisor.external_torque_limit[1] + 5.0;
+    // Over the limit from the first ACTIVE cycle, which comes 15 ms after the last WAIT one.
+    t += 14 * PERIOD_NS;
+    for k in 0..debounce_cycles {
+        let mut m = monitoring(seq, SessionState::CommandingActive, t, Q0);
+        m.external_torque = Some(over);
+        send(&mut ctrl, &m).unwrap();
+        if k + 1 < debounce_cycles {
+            assert_eq!(ctrl.fault(), None, "contact fault after {} replies", k + 1);
+        }
+        seq += 1;
+        t += if k == 0 { 15 * PERIOD_NS } else { PERIOD_NS };
+    }
+    assert_eq!(ctrl.fault(), Some(Fault::ExternalTorque { joint: 1 }));
+}
