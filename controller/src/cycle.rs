@@ -310,12 +310,14 @@ impl Controller {
                 self.supervisor.set_gravity_torque(&g);
             }
             let mut tau = self.law.torque(&self.q, qd, &r);
-            if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
+            // A torque that latches a fault is not sent: the hold's torque is, filtered once
+            // (clip and rate clip against the torque sent last).
+            if self.supervisor.check_torque(&tau).is_some() {
                 self.refs.hold_at(now, &self.q);
                 r = self.refs.reference(now);
                 tau = self.law.torque(&self.q, qd, &r);
-                let _ = self.supervisor.filter_torque(&mut tau, dt_s);
             }
+            let _ = self.supervisor.filter_torque(&mut tau, dt_s);
             torque = tau;
         }
         // The joint position goes to the robot, which checks every step against its

@@ -331,22 +331,17 @@ impl Supervisor {
     /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → zero and
     /// fault; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond this cycle's
     /// [`torque_clip`](Self::torque_clip) is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
+    /// Call once per cycle, on the torque that is sent: it is the origin of the next rate clip.
     pub fn filter_torque(&mut self, tau: &mut Joints, dt_s: f64) -> Option<Fault> {
+        let new = self.check_torque(tau);
         if !tau.iter().all(|x| x.is_finite()) {
             *tau = [0.0; 7];
-            let f = Fault::NonFinite;
-            return self.trip(f).then_some(f);
+            self.last_tau = Some(*tau);
+            return new;
         }
-        let mut new = None;
-        let limits = self.clip;
-        for (i, (t, lim)) in tau.iter_mut().zip(limits.iter()).enumerate() {
-            if t.abs() > *lim {
-                *t = t.clamp(-lim, *lim);
-                let f = Fault::TorqueLimit { joint: joint(i) };
-                if self.trip(f) {
-                    new = Some(f);
-                }
-            }
+        for (t, lim) in tau.iter_mut().zip(self.clip.iter()) {
+            // min/max rather than clamp: no panic path even for a bad clip.
+            *t = t.max(-lim).min(*lim);
         }
         if let Some(last) = self.last_tau {
             let dt = if dt_s.is_finite() && dt_s > 0.0 {
@@ -367,6 +362,27 @@ impl Supervisor {
             }
         }
         self.last_tau = Some(*tau);
+        new
+    }
+
+    /// Checks a torque (N·m) against this cycle's clip without filtering it: a non-finite value
+    /// latches [`Fault::NonFinite`], a value beyond the clip [`Fault::TorqueLimit`]. Returns a
+    /// newly latched fault, so the cycle can switch to the hold before filtering what it sends.
+    pub fn check_torque(&mut self, tau: &Joints) -> Option<Fault> {
+        if !tau.iter().all(|x| x.is_finite()) {
+            let f = Fault::NonFinite;
+            return self.trip(f).then_some(f);
+        }
+        let mut new = None;
+        let clip = self.clip;
+        for (i, (t, lim)) in tau.iter().zip(clip.iter()).enumerate() {
+            if t.abs() > *lim {
+                let f = Fault::TorqueLimit { joint: joint(i) };
+                if self.trip(f) {
+                    new = Some(f);
+                }
+            }
+        }
         new
     }
 

@@ -162,3 +162,39 @@ fn contact_debounce_after_a_robot_clock_gap_counts_one_nominal_step() {
     }
     assert_eq!(ctrl.fault(), Some(Fault::ExternalTorque { joint: 1 }));
 }
+
+#[test]
+fn fault_cycle_rate_clips_the_sent_torque_once() {
+    let (mut ctrl, cfg) = controller_with(|c| c.omega = [400.0; 7]);
+    // The arm moves at 0.5 rad/s on A2 through WAIT (the hold follows the ipo position), so the
+    // first ACTIVE cycle brakes hard enough to exceed the torque bound and latch a fault.
+    let mut q = Q0;
+    let mut t = T_START_NS;
+    let mut seq = 0;
+    for _ in 0..30 {
+        send(
+            &mut ctrl,
+            &monitoring(seq, SessionState::CommandingWait, t, q),
+        )
+        .unwrap();
+        q[1] += 0.5e-3;
+        t += PERIOD_NS;
+        seq += 1;
+    }
+    let tau = send(
+        &mut ctrl,
+        &monitoring(seq, SessionState::CommandingActive, t, q),
+    )
+    .unwrap()
+    .unwrap();
+    assert!(matches!(ctrl.fault(), Some(Fault::TorqueLimit { .. })));
+    for j in 0..7 {
+        let step = cfg.supervisor.torque_rate_limit[j] * 1e-3;
+        assert!(
+            tau[j].abs() <= step + 1e-9,
+            "A{}: {:.2} N·m after zero, rate clip allows {step:.2}",
+            j + 1,
+            tau[j]
+        );
+    }
+}
