@@ -27,7 +27,9 @@
 //! velocity and acceleration; the law then gives `u = −K_v q̇ − K_d (q − q_hold)`), drops any
 //! segment, refuses new ones, and reports [`Fault::code`] until the next COMMANDING_WAIT re-arms
 //! it. Torque is always clipped to the limits and its rate to `torque_rate_limit` (the rate clip
-//! is a warning flag, not a fault, so a hold can still brake smoothly). Nothing here panics or
+//! is a warning flag, not a fault, so a hold can still brake smoothly); a non-finite torque
+//! latches [`Fault::NonFinite`] and the cycle sends the hold's torque instead, reached under the
+//! rate clip like any other (zero is the target if that too is non-finite). Nothing here panics or
 //! allocates.
 
 use crate::Joints;
@@ -328,16 +330,16 @@ impl Supervisor {
         found
     }
 
-    /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → zero and
-    /// fault; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond this cycle's
+    /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → fault
+    /// and zero as the target, reached under the rate clip; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond this cycle's
     /// [`torque_clip`](Self::torque_clip) is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
     /// Call once per cycle, on the torque that is sent: it is the origin of the next rate clip.
     pub fn filter_torque(&mut self, tau: &mut Joints, dt_s: f64) -> Option<Fault> {
         let new = self.check_torque(tau);
         if !tau.iter().all(|x| x.is_finite()) {
+            // Towards zero, under the rate clip below: a moving arm is braked by the next
+            // cycles' damped hold, not left with a torque step.
             *tau = [0.0; 7];
-            self.last_tau = Some(*tau);
-            return new;
         }
         for (t, lim) in tau.iter_mut().zip(self.clip.iter()) {
             // min/max rather than clamp: no panic path even for a bad clip.
@@ -547,6 +549,20 @@ mod tests {
         let mut tau = with_joint(f64::INFINITY, 0);
         assert_eq!(s.filter_torque(&mut tau, 1e-3), None, "already latched");
         assert_eq!(tau, [0.0; 7]);
+    }
+
+    #[test]
+    fn non_finite_torque_ramps_to_zero_under_the_rate_clip() {
+        let mut s = Supervisor::new(cfg());
+        // The arm was braking with 4 N·m on A1; the law then gives NaN.
+        s.reset_rate(with_joint(4.0, 0));
+        let mut tau = with_joint(f64::NAN, 0);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), Some(Fault::NonFinite));
+        // 1000 N·m/s over 1 ms: 1 N·m less, not a jump to zero.
+        assert!((tau[0] - 3.0).abs() < 1e-12, "{tau:?}");
+        let mut tau = [f64::INFINITY; 7];
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None, "already latched");
+        assert!((tau[0] - 2.0).abs() < 1e-12, "{tau:?}");
     }
 
     #[test]
