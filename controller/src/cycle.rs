@@ -51,7 +51,9 @@ pub enum CycleError {
 }
 
 /// How far back (messages) a `sequenceCounter` still counts as reordered; a larger step back
-/// is a robot that restarted its counter and is accepted.
+/// is a robot that restarted its counter and is accepted. The window starts afresh after a
+/// receive timeout and with every IDLE message (a restarted robot may begin near its old
+/// counter).
 pub const REORDER_WINDOW: u32 = 1000;
 
 impl CycleError {
@@ -160,14 +162,20 @@ impl Controller {
             self.non_finite_inputs += 1;
             return Err(CycleError::NonFinite);
         }
-        if let Some(last) = self.last_sequence {
-            let back = last.wrapping_sub(m.sequence_counter);
-            if back < REORDER_WINDOW {
-                self.out_of_order_inputs += 1;
-                return Err(CycleError::OutOfOrder);
+        if m.session_state == SessionState::Idle {
+            // The robot (re)starts its session: its counter may start anywhere, and IDLE is
+            // never answered, so there is nothing to reorder against.
+            self.last_sequence = None;
+        } else {
+            if let Some(last) = self.last_sequence {
+                let back = last.wrapping_sub(m.sequence_counter);
+                if back < REORDER_WINDOW {
+                    self.out_of_order_inputs += 1;
+                    return Err(CycleError::OutOfOrder);
+                }
             }
+            self.last_sequence = Some(m.sequence_counter);
         }
-        self.last_sequence = Some(m.sequence_counter);
         self.on_monitoring(&m, segment, tx)
     }
 
@@ -408,9 +416,11 @@ impl Controller {
     }
 
     /// Called by the RT loop when no datagram arrived for `supervisor.stale_timeout_ns`: latches
-    /// [`Fault::StaleInput`] if the session was commanding. Nothing is sent (the robot only gets
+    /// [`Fault::StaleInput`] if the session was commanding and starts the reorder window afresh
+    /// (the robot may come back with a restarted counter). Nothing is sent (the robot only gets
     /// answers).
     pub fn on_receive_timeout(&mut self) {
+        self.last_sequence = None;
         if matches!(
             self.client.last_state(),
             SessionState::CommandingActive | SessionState::CommandingWait

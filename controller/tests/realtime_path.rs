@@ -198,3 +198,38 @@ fn fault_cycle_rate_clips_the_sent_torque_once() {
         );
     }
 }
+
+#[test]
+fn restarted_counter_is_answered_after_a_receive_timeout() {
+    let (mut ctrl, _) = controller();
+    let mut t = T_START_NS;
+    for seq in 500..520 {
+        send(
+            &mut ctrl,
+            &monitoring(seq, SessionState::MonitoringReady, t, Q0),
+        )
+        .unwrap();
+        t += PERIOD_NS;
+    }
+    ctrl.on_receive_timeout();
+    let m = monitoring(3, SessionState::MonitoringReady, t, Q0);
+    assert_eq!(send(&mut ctrl, &m).map(|_| ()), Ok(()));
+}
+
+#[test]
+fn restarted_counter_is_answered_after_idle() {
+    let (mut ctrl, _) = controller();
+    let mut t = T_START_NS;
+    for seq in 500..520 {
+        send(
+            &mut ctrl,
+            &monitoring(seq, SessionState::MonitoringReady, t, Q0),
+        )
+        .unwrap();
+        t += PERIOD_NS;
+    }
+    // The robot restarts: IDLE with a fresh counter, then monitoring again.
+    send(&mut ctrl, &monitoring(0, SessionState::Idle, t, Q0)).unwrap();
+    let m = monitoring(1, SessionState::MonitoringReady, t + PERIOD_NS, Q0);
+    assert_eq!(send(&mut ctrl, &m).map(|_| ()), Ok(()));
+}
