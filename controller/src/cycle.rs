@@ -432,7 +432,9 @@ impl Controller {
     }
 
     /// SIGINT/SIGTERM: switch to a damped hold at the current measured pose and refuse new
-    /// segments; [`is_at_rest`](Self::is_at_rest) tells when it is safe to exit.
+    /// segments. The RT loop keeps holding and answering until the robot leaves
+    /// COMMANDING_ACTIVE ([`session_state`](Self::session_state)); [`is_at_rest`](Self::is_at_rest)
+    /// tells whether the arm was at rest then.
     pub fn request_stop(&mut self) {
         if !self.stopping {
             self.stopping = true;
@@ -440,6 +442,11 @@ impl Controller {
             let now = self.clock.now();
             self.refs.hold_at(now, &self.q);
         }
+    }
+
+    /// The session state of the last message handled (IDLE before the first).
+    pub fn session_state(&self) -> SessionState {
+        self.client.last_state()
     }
 
     /// True when not commanding, or every estimated joint speed is below `rest_velocity`.

@@ -15,8 +15,9 @@ use std::sync::Arc;
 /// Answers the robot's FRI messages with computed torque along the trajectory segments the
 /// planner publishes, and publishes its state. Runs from any directory: the robot model is
 /// built in (the iiwa 14 R820 kinematics, inertials and datasheet limits) and the default
-/// configuration is embedded. On SIGINT/SIGTERM it holds the arm, waits for rest and prints
-/// its exit summary as one JSON line on stderr.
+/// configuration is embedded. On SIGINT/SIGTERM it holds the arm and keeps answering until the
+/// robot leaves COMMANDING_ACTIVE (at most stop.timeout_s), then prints its exit summary as one
+/// JSON line on stderr.
 #[derive(Parser, Debug)]
 #[command(version, after_help = DEFAULTS_HELP)]
 struct Args {
@@ -95,6 +96,17 @@ fn real_main(args: &Args) -> Result<i32, Box<dyn std::error::Error>> {
         opts.bind, opts.robot, settings.prefix
     );
     let summary = run(&opts, &settings, stop)?;
+    if summary.stop_timed_out {
+        eprintln!(
+            "lbr-controller: the robot was still in COMMANDING_ACTIVE {} s after the stop \
+             request (stop.timeout_s); exiting anyway",
+            settings.stop_timeout_s
+        );
+    }
     eprint!("{}", summary.report());
-    Ok(if summary.stopped_at_rest { 0 } else { 1 })
+    Ok(if summary.stopped_at_rest && !summary.stop_timed_out {
+        0
+    } else {
+        1
+    })
 }

@@ -210,8 +210,8 @@ fn controller_binary_against_mock_robot() {
             .unwrap();
     }
 
-    // 5. A second segment, and SIGTERM in the middle of it: damped stop to rest, clean exit,
-    // latency histogram printed.
+    // 5. A second segment, and SIGTERM in the middle of it: damped stop to rest, the overlay
+    // ended by the robot, clean exit, latency histogram printed.
     let x1 = Sample {
         q: end.q_d,
         ..Sample::default()
@@ -229,6 +229,10 @@ fn controller_binary_against_mock_robot() {
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(child.0.id() as i32, libc::SIGTERM) };
     let t = Instant::now();
+    // The controller holds and answers until the robot leaves COMMANDING_ACTIVE: the robot
+    // application ends the overlay once the arm has come to rest.
+    std::thread::sleep(Duration::from_millis(1000));
+    robot.stop_overlay();
     let status = loop {
         if let Some(st) = child.0.try_wait().unwrap() {
             break st;

@@ -1,15 +1,17 @@
 //! Wiring of `lbr-controller`: helper threads first (normal priority), then the RT thread
 //! (SCHED_FIFO, mlockall, pinned, pre-faulted stack) running receive → [`Controller`] → send with
-//! no allocation, no lock, no logging and no iceoryx2 call. SIGINT/SIGTERM request a damped stop;
-//! the loop exits once the arm is at rest (or after `stop.timeout_s`) and the summary, including
-//! the recv → send latency histogram, is returned to `main` for printing.
+//! no allocation, no lock, no logging and no iceoryx2 call. SIGINT/SIGTERM request a damped stop:
+//! the loop keeps holding and answering until the robot leaves COMMANDING_ACTIVE (the robot
+//! application ends the overlay), and only as a last resort exits with the robot still
+//! commanding after `stop.timeout_s` ([`Summary::stop_timed_out`], logged by `main`). The
+//! summary, including the recv → send latency histogram, is returned to `main` for printing.
 
 use super::config::Settings;
 use super::ipc::{self, IpcCounters, IpcThreadError, STATE_RING};
 use super::rt::{self, RtError, RtMode, RtReport};
 use super::socket::{FriSocket, Received};
 use crate::{Controller, ControllerConfig, CycleError};
-use lbrgrasp_shared::fri::MAX_DATAGRAM_LEN;
+use lbrgrasp_shared::fri::{SessionState, MAX_DATAGRAM_LEN};
 use lbrgrasp_shared::msg::{ControllerState, SegmentMsg};
 use lbrgrasp_shared::slot::{Reader, Slot, Writer};
 use lbrgrasp_shared::summary::{ExitSummary, Latency};
@@ -150,6 +152,8 @@ pub struct Summary {
     pub last_state: ControllerState,
     /// Whether the arm was at rest when the loop ended.
     pub stopped_at_rest: bool,
+    /// The loop ended after `stop.timeout_s` with the robot still in COMMANDING_ACTIVE.
+    pub stop_timed_out: bool,
     /// Segments received over IPC.
     pub segments_in: u64,
     /// State samples published.
@@ -243,7 +247,8 @@ type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
 type StateConsumer = heapless::spsc::Consumer<'static, ControllerState>;
 type Helpers = Vec<std::thread::JoinHandle<Result<(), IpcThreadError>>>;
 
-/// Runs the controller until SIGINT/SIGTERM (`stop` set) and the arm is at rest.
+/// Runs the controller until SIGINT/SIGTERM (`stop` set) and the robot has left
+/// COMMANDING_ACTIVE (or `stop.timeout_s` after the signal).
 pub fn run(
     opts: &Options,
     settings: &Settings,
@@ -411,6 +416,7 @@ struct LoopState {
     timeouts: u64,
     dropped_states: u64,
     missed: u64,
+    stop_timed_out: bool,
 }
 
 impl RtLoop {
@@ -434,6 +440,7 @@ impl RtLoop {
             timeouts: 0,
             dropped_states: 0,
             missed: 0,
+            stop_timed_out: false,
         };
         let mut stop_since: Option<Instant> = None;
         loop {
@@ -442,7 +449,11 @@ impl RtLoop {
                 stop_since = Some(Instant::now());
             }
             if let Some(t) = stop_since {
-                if ctrl.is_at_rest() || t.elapsed() > self.stop_timeout {
+                if ctrl.session_state() != SessionState::CommandingActive {
+                    break;
+                }
+                if t.elapsed() > self.stop_timeout {
+                    n.stop_timed_out = true;
                     break;
                 }
             }
@@ -527,6 +538,7 @@ impl RtLoop {
             late_wakeups: self.sock.late_wakeups(),
             last_state: *ctrl.state(),
             stopped_at_rest: ctrl.is_at_rest(),
+            stop_timed_out: n.stop_timed_out,
             segments_in: 0,
             states_out: 0,
             max_external_torque: *ctrl.max_external_torque(),
