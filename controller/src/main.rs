@@ -31,13 +31,16 @@ struct Args {
     /// Local IP to bind.
     #[arg(long, default_value = "0.0.0.0")]
     bind: IpAddr,
-    /// Real-time set-up: require (exit if not permitted), try (warn), off.
+    /// Real-time set-up: require (needs --cpu; exit if any step is not permitted), try (warn),
+    /// off. It locks memory, holds /dev/cpu_dma_latency at 0 while running, pins the RT thread to
+    /// --cpu and runs it SCHED_FIFO.
     #[arg(long, default_value = "try")]
     rt: RtMode,
     /// SCHED_FIFO priority of the RT thread (1..=98).
     #[arg(long, default_value_t = 80)]
     priority: i32,
-    /// CPU core to pin the RT thread to.
+    /// CPU core to pin the RT thread to (only that thread; the process and its helper threads
+    /// stay on the CPUs they were started on).
     #[arg(long)]
     cpu: Option<usize>,
     /// Configuration file (TOML); replaces the embedded default configuration

@@ -183,3 +183,60 @@ fn sigterm_keeps_answering_until_the_robot_leaves_commanding_active() {
     let summary = ExitSummary::parse(&stderr(&mut ctl)).unwrap();
     assert!(summary.stopped_at_rest);
 }
+
+#[test]
+fn rt_require_refuses_to_start_without_cpu() {
+    let mut ctl = controller(0, &["--rt", "require"]);
+    let status = wait_exit(&mut ctl, Duration::from_secs(10)).expect("exits at once");
+    assert!(!status.success());
+    let text = stderr(&mut ctl);
+    assert!(text.contains("--cpu"), "{text}");
+}
+
+#[test]
+fn exit_summary_says_whether_dma_latency_is_held() {
+    let mut ctl = controller(0, &["--rt", "try"]);
+    std::thread::sleep(Duration::from_millis(300));
+    sigterm(&ctl);
+    wait_exit(&mut ctl, Duration::from_secs(10)).expect("exits when not commanding");
+    let summary = ExitSummary::parse(&stderr(&mut ctl)).unwrap();
+    assert!(summary.rt.contains("cpu_dma_latency"), "{}", summary.rt);
+}
+
+/// The CPUs of a systemd CPU list such as `0 2-3` or `0,2`.
+fn cpu_list(text: &str) -> Vec<usize> {
+    let mut cpus = Vec::new();
+    for part in text.split([' ', ',']).filter(|p| !p.is_empty()) {
+        match part.split_once('-') {
+            Some((a, b)) => cpus.extend(a.parse::<usize>().unwrap()..=b.parse().unwrap()),
+            None => cpus.push(part.parse().unwrap()),
+        }
+    }
+    cpus
+}
+
+#[test]
+fn unit_file_keeps_helper_threads_off_the_rt_core() {
+    let unit = include_str!("../../deploy/lbr-controller.service");
+    let affinity = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("CPUAffinity="))
+        .expect("the unit sets CPUAffinity");
+    let exec = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("ExecStart="))
+        .expect("ExecStart");
+    let args: Vec<&str> = exec.split_whitespace().collect();
+    let cpu = args
+        .windows(2)
+        .find(|w| w[0] == "--cpu")
+        .map(|w| w[1].parse::<usize>().unwrap())
+        .expect("--cpu for the RT thread");
+    assert!(args.windows(2).any(|w| w == ["--rt", "require"]));
+    let housekeeping = cpu_list(affinity);
+    assert!(!housekeeping.is_empty());
+    assert!(
+        !housekeeping.contains(&cpu),
+        "CPUAffinity={affinity} puts the helper threads on the RT core {cpu}"
+    );
+}

@@ -1,12 +1,20 @@
-//! Real-time set-up (realtime-and-ipc.md §2; DESIGN.md "RT set-up"): `mlockall`, SCHED_FIFO for
-//! the calling thread only, optional CPU affinity, pre-faulted stack.
+//! Real-time set-up (DESIGN.md "RT set-up"): `mlockall`, `/dev/cpu_dma_latency` held at 0 for
+//! the whole run (no deep C-states), SCHED_FIFO for the calling thread only, CPU affinity of that
+//! thread only (the process and its helper threads stay on the housekeeping cores the unit file
+//! gives them), pre-faulted stack.
 //!
-//! `--rt require` refuses to start when any step is not permitted; `try` warns and carries on
-//! (e.g. without CAP_SYS_NICE / RLIMIT_RTPRIO on a development VM); `off` does nothing.
+//! `--rt require` refuses to start without `--cpu` or when any step is not permitted; `try`
+//! warns and carries on (e.g. without CAP_SYS_NICE / RLIMIT_RTPRIO on a development VM); `off`
+//! does nothing.
 #![allow(unsafe_code)]
 #![deny(clippy::undocumented_unsafe_blocks)]
 
 use std::fmt;
+use std::io::Write as _;
+use std::path::Path;
+
+/// The PM QoS file whose open handle keeps every CPU out of deep idle states while it holds 0.
+pub const DMA_LATENCY_PATH: &str = "/dev/cpu_dma_latency";
 
 /// How hard to insist on real-time scheduling.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -40,6 +48,9 @@ pub enum RtError {
     /// `--priority` outside 1..=98.
     #[error("--priority must be in 1..=98 (below 99), not {0}")]
     Priority(i32),
+    /// `--rt require` without `--cpu`: the RT thread must have its isolated core.
+    #[error("--rt require needs --cpu (the isolated core of the RT thread)")]
+    CpuRequired,
     /// A step failed under `--rt require`.
     #[error("--rt require: {step} failed: {source}")]
     Required {
@@ -59,6 +70,8 @@ pub struct RtReport {
     pub fifo_priority: Option<i32>,
     /// CPU the thread is pinned to.
     pub cpu: Option<usize>,
+    /// `/dev/cpu_dma_latency` is held at 0.
+    pub dma_latency_held: bool,
     /// Steps that failed under `try`.
     pub warnings: Vec<String>,
 }
@@ -67,11 +80,12 @@ impl fmt::Display for RtReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "rt: mlockall={} fifo={} cpu={}",
+            "rt: mlockall={} fifo={} cpu={} cpu_dma_latency={}",
             self.memory_locked,
             self.fifo_priority
                 .map_or("no".to_string(), |p| p.to_string()),
-            self.cpu.map_or("any".to_string(), |c| c.to_string())
+            self.cpu.map_or("any".to_string(), |c| c.to_string()),
+            if self.dma_latency_held { "0" } else { "no" }
         )?;
         for w in &self.warnings {
             write!(f, "; warning: {w}")?;
@@ -95,6 +109,43 @@ fn outcome(
         Err(e) => {
             report.warnings.push(format!("{what}: {e}"));
             Ok(false)
+        }
+    }
+}
+
+/// Checks the options before any set-up: `--rt require` needs `--cpu`.
+pub fn check_options(mode: RtMode, cpu: Option<usize>) -> Result<(), RtError> {
+    if mode == RtMode::Require && cpu.is_none() {
+        return Err(RtError::CpuRequired);
+    }
+    Ok(())
+}
+
+/// Opens `path` (normally [`DMA_LATENCY_PATH`]) and writes a 0 µs latency request (an `i32`);
+/// the request holds while the returned file stays open, so keep it for the whole run. A
+/// missing or unwritable file is a warning under `try` and an error under `require`; `off`
+/// does nothing.
+pub fn hold_dma_latency(
+    mode: RtMode,
+    path: &Path,
+    report: &mut RtReport,
+) -> Result<Option<std::fs::File>, RtError> {
+    if mode == RtMode::Off {
+        return Ok(None);
+    }
+    let held = std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|()| f));
+    let what = format!("hold {} at 0", path.display());
+    match held {
+        Ok(f) => {
+            report.dma_latency_held = true;
+            Ok(Some(f))
+        }
+        Err(e) => {
+            outcome(mode, report, &what, Err(e))?;
+            Ok(None)
         }
     }
 }
@@ -184,6 +235,47 @@ fn pin(cpu: usize) -> std::io::Result<()> {
 /// Bytes of stack touched up front so the RT loop never page-faults on its stack (with
 /// `MCL_FUTURE` the pages then stay resident).
 pub const PREFAULT_STACK_BYTES: usize = 256 * 1024;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rt_require_needs_a_cpu() {
+        assert!(matches!(
+            check_options(RtMode::Require, None),
+            Err(RtError::CpuRequired)
+        ));
+        assert!(check_options(RtMode::Require, Some(1)).is_ok());
+        assert!(check_options(RtMode::Try, None).is_ok());
+    }
+
+    #[test]
+    fn dma_latency_is_held_at_zero_while_the_file_is_open() {
+        let path = std::env::temp_dir().join(format!("lbr-dma-latency-{}", std::process::id()));
+        std::fs::write(&path, b"").unwrap();
+        let mut report = RtReport::default();
+        let held = hold_dma_latency(RtMode::Require, &path, &mut report).unwrap();
+        assert!(held.is_some() && report.dma_latency_held);
+        assert_eq!(std::fs::read(&path).unwrap(), 0i32.to_ne_bytes());
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn missing_dma_latency_file_warns_under_try_and_fails_under_require() {
+        let path = Path::new("/nonexistent/cpu_dma_latency");
+        let mut report = RtReport::default();
+        assert!(hold_dma_latency(RtMode::Try, path, &mut report)
+            .unwrap()
+            .is_none());
+        assert_eq!(report.warnings.len(), 1);
+        assert!(!report.dma_latency_held);
+        assert!(hold_dma_latency(RtMode::Require, path, &mut report).is_err());
+        assert!(hold_dma_latency(RtMode::Off, path, &mut report)
+            .unwrap()
+            .is_none());
+    }
+}
 
 #[inline(never)]
 fn prefault_stack() {

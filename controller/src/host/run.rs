@@ -210,7 +210,8 @@ impl Summary {
 /// Why the controller could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The real-time set-up was refused (`--rt require`, a bad priority).
+    /// The real-time set-up was refused (`--rt require` without `--cpu` or a step not
+    /// permitted, a bad priority).
     #[error(transparent)]
     Rt(#[from] RtError),
     /// The FRI socket could not be bound.
@@ -254,8 +255,15 @@ pub fn run(
     settings: &Settings,
     stop: Arc<AtomicBool>,
 ) -> Result<Summary, RunError> {
+    rt::check_options(opts.rt, opts.cpu)?;
     let mut report = RtReport::default();
     rt::lock_memory(opts.rt, &mut report)?;
+    // Held (the file open) until this function returns, i.e. while the RT loop runs.
+    let _dma_latency = rt::hold_dma_latency(
+        opts.rt,
+        std::path::Path::new(rt::DMA_LATENCY_PATH),
+        &mut report,
+    )?;
     let stale = Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns);
     let sock = FriSocket::bind(opts.bind, opts.robot, stale).map_err(|source| RunError::Bind {
         addr: opts.bind,
