@@ -35,7 +35,7 @@ impl Robot {
         let ctl = UdpSocket::bind("127.0.0.1:0").unwrap();
         let port = ctl.local_addr().unwrap().port();
         drop(ctl);
-        sock.set_read_timeout(Some(Duration::from_micros(900)))
+        sock.set_read_timeout(Some(Duration::from_micros(500)))
             .unwrap();
         let state = Arc::new(AtomicU8::new(state_code(SessionState::MonitoringReady)));
         let replies = Arc::new(AtomicU64::new(0));
@@ -46,7 +46,13 @@ impl Robot {
             let mut rx = [0u8; MAX_DATAGRAM_LEN];
             let mut seq = 0u32;
             let t0 = 1_700_000_000_000_000_000u64;
+            let start = Instant::now();
             while !d.load(Ordering::Relaxed) {
+                // One message per ms, paced by the wall clock (not by the replies).
+                let due = start + Duration::from_millis(u64::from(seq));
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
                 let state = SessionState::from_wire(i32::from(s.load(Ordering::Relaxed)))
                     .unwrap_or(SessionState::MonitoringReady);
                 let t = t0 + u64::from(seq) * 1_000_000;
@@ -201,6 +207,32 @@ fn exit_summary_says_whether_dma_latency_is_held() {
     wait_exit(&mut ctl, Duration::from_secs(10)).expect("exits when not commanding");
     let summary = ExitSummary::parse(&stderr(&mut ctl)).unwrap();
     assert!(summary.rt.contains("cpu_dma_latency"), "{}", summary.rt);
+}
+
+#[test]
+fn reply_latency_counts_from_the_kernel_receive_time() {
+    let robot = Robot::start();
+    let mut ctl = controller(robot.port, &["--rt", "off"]);
+    wait_for("replies", Duration::from_secs(10), || robot.replies() > 50);
+    // The controller does not run for 100 ms while about 100 datagrams arrive: their replies
+    // are late by up to that (a quarter of all replies are 2 ms late or more, the histogram's
+    // overflow bin), and the histogram must say so. Timed from the return of the receive call they would all look
+    // prompt, but for the one the process was stopped in.
+    let pid = i32::try_from(ctl.0.id()).unwrap();
+    // SAFETY: kill(2) on our own child, not yet reaped.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGSTOP) }, 0);
+    std::thread::sleep(Duration::from_millis(100));
+    // SAFETY: as above.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGCONT) }, 0);
+    std::thread::sleep(Duration::from_millis(200));
+    sigterm(&ctl);
+    wait_exit(&mut ctl, Duration::from_secs(10)).expect("exits when not commanding");
+    let summary = ExitSummary::parse(&stderr(&mut ctl)).unwrap();
+    assert!(
+        summary.latency.p99_ns >= 2_000_000,
+        "reply latency p99 {} µs after a 100 ms stall",
+        summary.latency.p99_ns / 1000
+    );
 }
 
 /// The CPUs of a systemd CPU list such as `0 2-3` or `0,2`.

@@ -130,7 +130,8 @@ impl Histogram {
 pub struct Summary {
     /// RT set-up outcome.
     pub rt: RtReport,
-    /// recv → send latency.
+    /// recv → send latency, from the kernel's receive time stamp where there is one (the
+    /// thread's wake-up included), else from the return of the receive call.
     pub latency: Histogram,
     /// Datagrams from the robot.
     pub received: u64,
@@ -512,7 +513,12 @@ impl RtLoop {
             if self.sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
                 n.sent += 1;
             }
-            let ns = t_rx.elapsed().as_nanos() as u64;
+            // From the kernel's receive time (wake-up latency included), else from the return
+            // of recvmsg.
+            let ns = self
+                .sock
+                .since_receive_ns()
+                .unwrap_or_else(|| t_rx.elapsed().as_nanos() as u64);
             n.hist.record(ns);
             if ns > 1_000_000 {
                 n.missed += 1;
