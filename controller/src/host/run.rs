@@ -245,7 +245,8 @@ pub enum RunError {
     RtPanicked,
 }
 
-type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
+/// The RT loop's end of the state ring (the publisher thread holds the other).
+pub type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
 type StateConsumer = heapless::spsc::Consumer<'static, ControllerState>;
 type Helpers = Vec<std::thread::JoinHandle<Result<(), IpcThreadError>>>;
 
@@ -288,17 +289,16 @@ pub fn run(
     } else {
         start_helpers(settings, writer, consumer, &helpers_stop, &counters)?
     };
-    let rt_loop = RtLoop {
-        opts: opts.clone(),
-        cfg: settings.controller,
-        stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
+    let mut rt_loop = RtLoop::new(
+        opts,
+        settings,
         sock,
         reader,
         producer,
-        report,
         stop,
-        counters: counters.clone(),
-    };
+        counters.clone(),
+    );
+    rt_loop.report = report;
     let result = spawn_rt(rt_loop)?
         .join()
         .map_err(|_| RunError::RtPanicked)?;
@@ -401,8 +401,10 @@ fn spawn_rt(
         })
 }
 
-/// Everything the RT thread owns.
-struct RtLoop {
+/// Everything the RT thread owns. [`run`] builds it; tests build it with [`RtLoop::new`] and
+/// drive it with [`RtLoop::start`] and [`RunningLoop::step`] (on the calling thread, without the
+/// RT set-up).
+pub struct RtLoop {
     opts: Options,
     cfg: ControllerConfig,
     stop_timeout: Duration,
@@ -412,6 +414,67 @@ struct RtLoop {
     report: RtReport,
     stop: Arc<AtomicBool>,
     counters: Arc<IpcCounters>,
+}
+
+/// The RT loop between datagrams: [`step`](Self::step) is one pass of it.
+pub struct RunningLoop {
+    rt: RtLoop,
+    ctrl: Box<Controller>,
+    rx: Box<[u8; MAX_DATAGRAM_LEN]>,
+    n: LoopState,
+    stop_since: Option<Instant>,
+}
+
+impl RunningLoop {
+    /// One pass: takes a stop request, then one receive (a datagram → cycle, reply, state
+    /// sample; a timeout → the cycle's timeout handling). Returns false when the loop is done:
+    /// stopping and the robot no longer in COMMANDING_ACTIVE, or `stop.timeout_s` after the
+    /// request. Never allocates, never locks.
+    pub fn step(&mut self) -> Result<bool, RunError> {
+        let Self {
+            rt,
+            ctrl,
+            rx,
+            n,
+            stop_since,
+        } = self;
+        if rt.stop.load(Ordering::Relaxed) && stop_since.is_none() {
+            ctrl.request_stop();
+            *stop_since = Some(Instant::now());
+        }
+        if let Some(t) = stop_since {
+            if ctrl.session_state() != SessionState::CommandingActive {
+                return Ok(false);
+            }
+            if t.elapsed() > rt.stop_timeout {
+                n.stop_timed_out = true;
+                return Ok(false);
+            }
+        }
+        let (len, src) = match rt.sock.recv(&mut rx[..]) {
+            Ok(Received::Datagram(len, src)) => (len, src),
+            Ok(Received::Timeout) => {
+                n.timeouts += 1;
+                ctrl.on_receive_timeout();
+                return Ok(true);
+            }
+            Err(e) => return Err(RunError::Receive(e)),
+        };
+        let t_rx = Instant::now();
+        n.received += 1;
+        rt.handle(ctrl, n, rx.get(..len).unwrap_or(&[]), src, t_rx);
+        Ok(true)
+    }
+
+    /// The summary of the run so far.
+    pub fn summary(&self) -> Summary {
+        self.rt.summary(&self.ctrl, &self.n)
+    }
+
+    /// Ends the loop: its summary.
+    pub fn finish(self) -> Summary {
+        self.summary()
+    }
 }
 
 /// What the RT loop keeps between datagrams.
@@ -429,6 +492,30 @@ struct LoopState {
 }
 
 impl RtLoop {
+    /// The loop for `settings` on `sock`, taking segments from `reader` and giving state
+    /// samples to `producer`; `stop` requests the damped stop.
+    pub fn new(
+        opts: &Options,
+        settings: &Settings,
+        sock: FriSocket,
+        reader: Reader<'static, SegmentMsg>,
+        producer: StateProducer,
+        stop: Arc<AtomicBool>,
+        counters: Arc<IpcCounters>,
+    ) -> Self {
+        Self {
+            opts: opts.clone(),
+            cfg: settings.controller,
+            stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
+            sock,
+            reader,
+            producer,
+            report: RtReport::default(),
+            stop,
+            counters,
+        }
+    }
+
     /// The RT thread body: RT set-up, then receive → cycle → send until stopped and at rest.
     fn run(mut self) -> Result<Summary, RunError> {
         rt::make_current_thread_rt(
@@ -437,52 +524,33 @@ impl RtLoop {
             self.opts.cpu,
             &mut self.report,
         )?;
+        let mut running = self.start();
+        while running.step()? {}
+        Ok(running.finish())
+    }
+
+    /// Allocates what the loop needs (the controller, the buffers, the histogram); after this
+    /// [`RunningLoop::step`] never allocates.
+    pub fn start(self) -> RunningLoop {
         let model = Model::iiwa14();
-        let mut ctrl = Box::new(Controller::new(&self.cfg, &model));
-        let mut rx = [0u8; MAX_DATAGRAM_LEN];
-        let mut n = LoopState {
-            tx: [0u8; MAX_DATAGRAM_LEN],
-            hist: Box::new(Histogram::default()),
-            held: None,
-            received: 0,
-            sent: 0,
-            timeouts: 0,
-            dropped_states: 0,
-            missed: 0,
-            stop_timed_out: false,
-        };
-        let mut stop_since: Option<Instant> = None;
-        loop {
-            if self.stop.load(Ordering::Relaxed) && stop_since.is_none() {
-                ctrl.request_stop();
-                stop_since = Some(Instant::now());
-            }
-            if let Some(t) = stop_since {
-                if ctrl.session_state() != SessionState::CommandingActive {
-                    break;
-                }
-                if t.elapsed() > self.stop_timeout {
-                    n.stop_timed_out = true;
-                    break;
-                }
-            }
-            let (len, src) = match self.sock.recv(&mut rx) {
-                Ok(Received::Datagram(len, src)) => (len, src),
-                Ok(Received::Timeout) => {
-                    n.timeouts += 1;
-                    ctrl.on_receive_timeout();
-                    continue;
-                }
-                Err(e) => return Err(RunError::Receive(e)),
-            };
-            let t_rx = Instant::now();
-            n.received += 1;
-            self.handle(&mut ctrl, &mut n, rx.get(..len).unwrap_or(&[]), src, t_rx);
+        let ctrl = Box::new(Controller::new(&self.cfg, &model));
+        RunningLoop {
+            rt: self,
+            ctrl,
+            rx: Box::new([0u8; MAX_DATAGRAM_LEN]),
+            n: LoopState {
+                tx: [0u8; MAX_DATAGRAM_LEN],
+                hist: Box::new(Histogram::default()),
+                held: None,
+                received: 0,
+                sent: 0,
+                timeouts: 0,
+                dropped_states: 0,
+                missed: 0,
+                stop_timed_out: false,
+            },
+            stop_since: None,
         }
-        self.counters
-            .states_dropped
-            .store(n.dropped_states, Ordering::Relaxed);
-        Ok(self.summary(&ctrl, &n))
     }
 
     /// One received datagram: offer the held segment, run the cycle, send the reply, publish
@@ -539,6 +607,9 @@ impl RtLoop {
     }
 
     fn summary(&self, ctrl: &Controller, n: &LoopState) -> Summary {
+        self.counters
+            .states_dropped
+            .store(n.dropped_states, Ordering::Relaxed);
         Summary {
             rt: self.report.clone(),
             latency: (*n.hist).clone(),
