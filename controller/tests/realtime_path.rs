@@ -62,7 +62,7 @@ fn wait_at(ctrl: &mut Controller, q: [f64; 7]) -> (u32, u64) {
 }
 
 /// A2 horizontal: the largest gravity torque on A2.
-const Q_HORIZONTAL: [f64; 7] = [0.0, 1.5707963, 0.0, 0.0, 0.0, 0.0, 0.0];
+const Q_HORIZONTAL: [f64; 7] = [0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 #[test]
 fn overlay_torque_leaves_the_robot_room_for_its_gravity_torque() {
@@ -188,13 +188,12 @@ fn fault_cycle_rate_clips_the_sent_torque_once() {
     .unwrap()
     .unwrap();
     assert!(matches!(ctrl.fault(), Some(Fault::TorqueLimit { .. })));
-    for j in 0..7 {
-        let step = cfg.supervisor.torque_rate_limit[j] * 1e-3;
+    for (j, (t, rate)) in tau.iter().zip(cfg.supervisor.torque_rate_limit).enumerate() {
+        let step = rate * 1e-3;
         assert!(
-            tau[j].abs() <= step + 1e-9,
-            "A{}: {:.2} N·m after zero, rate clip allows {step:.2}",
-            j + 1,
-            tau[j]
+            t.abs() <= step + 1e-9,
+            "A{}: {t:.2} N·m after zero, rate clip allows {step:.2}",
+            j + 1
         );
     }
 }

@@ -236,6 +236,19 @@ fn pin(cpu: usize) -> std::io::Result<()> {
 /// `MCL_FUTURE` the pages then stay resident).
 pub const PREFAULT_STACK_BYTES: usize = 256 * 1024;
 
+#[inline(never)]
+fn prefault_stack() {
+    let mut buf = [0u8; PREFAULT_STACK_BYTES];
+    // Volatile writes, one per page, so the optimiser cannot drop the touch.
+    for i in (0..PREFAULT_STACK_BYTES).step_by(4096) {
+        if let Some(b) = buf.get_mut(i) {
+            // SAFETY: `b` is a valid, aligned, exclusive reference into `buf`.
+            unsafe { std::ptr::write_volatile(b, 1) };
+        }
+    }
+    std::hint::black_box(&buf);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -275,17 +288,4 @@ mod tests {
             .unwrap()
             .is_none());
     }
-}
-
-#[inline(never)]
-fn prefault_stack() {
-    let mut buf = [0u8; PREFAULT_STACK_BYTES];
-    // Volatile writes, one per page, so the optimiser cannot drop the touch.
-    for i in (0..PREFAULT_STACK_BYTES).step_by(4096) {
-        if let Some(b) = buf.get_mut(i) {
-            // SAFETY: `b` is a valid, aligned, exclusive reference into `buf`.
-            unsafe { std::ptr::write_volatile(b, 1) };
-        }
-    }
-    std::hint::black_box(&buf);
 }
