@@ -10,7 +10,11 @@
 //! carries `q_d` as joint position and the computed torque; with the recommended zero joint
 //! impedance stiffness the position only feeds the robot's own monitoring.
 //!
-//! Cost: one decode (~1 µs), one RNEA (~1 µs), one encode (~0.1 µs) and a few hundred flops;
+//! The overlay torque is clipped to `min(overlay_torque_limit, torque_limit − |g(q)|)`, `g(q)`
+//! from the controller's model (the robot adds its own gravity torque in torque mode).
+//!
+//! Cost: one decode (~1 µs), one RNEA and one gravity pass (~1.5 µs), one encode (~0.1 µs) and
+//! a few hundred flops;
 //! never allocates, never panics (`tests/no_alloc.rs`, `benches/cycle.rs`).
 
 use crate::client::{FriClient, Setpoint};
@@ -21,13 +25,14 @@ use crate::supervisor::{flags, Fault, Supervisor};
 use crate::time::{RobotClock, RobotTime};
 use crate::velocity::VelocityEstimator;
 use crate::Joints;
+use lbrgrasp_shared::dynamics::gravity;
 use lbrgrasp_shared::fri::{
     decode_monitoring, encode_command, ClientCommandMode, FriError, Monitoring, SessionState,
 };
 use lbrgrasp_shared::msg::{supervisor_flags, ControllerState};
 use lbrgrasp_shared::reason::Reason;
 use lbrgrasp_shared::traj::{Reference, Segment};
-use lbrgrasp_shared::Model;
+use lbrgrasp_shared::{JointVector, Model};
 
 /// Why a cycle produced no reply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -46,7 +51,9 @@ pub enum CycleError {
 }
 
 /// How far back (messages) a `sequenceCounter` still counts as reordered; a larger step back
-/// is a robot that restarted its counter and is accepted.
+/// is a robot that restarted its counter and is accepted. The window starts afresh after a
+/// receive timeout and with every IDLE message (a restarted robot may begin near its old
+/// counter).
 pub const REORDER_WINDOW: u32 = 1000;
 
 impl CycleError {
@@ -79,6 +86,8 @@ pub struct Controller {
     clock: RobotClock,
     velocity: VelocityEstimator,
     law: ComputedTorque,
+    /// The model with gravity when the robot adds its own gravity torque (for the overlay clip).
+    robot_gravity: Option<Model>,
     supervisor: Supervisor,
     refs: ReferenceManager,
     client: FriClient,
@@ -108,6 +117,7 @@ impl Controller {
             velocity: VelocityEstimator::new(cfg.velocity_cutoff_hz),
             law: ComputedTorque::new(model, gains, !cfg.gravity_compensated_by_robot)
                 .with_feedback_inertia(cfg.feedback_inertia),
+            robot_gravity: cfg.gravity_compensated_by_robot.then_some(*model),
             supervisor: Supervisor::new(cfg.supervisor),
             refs: ReferenceManager::new(cfg.segment_limits, cfg.splice),
             client: FriClient::default(),
@@ -152,14 +162,20 @@ impl Controller {
             self.non_finite_inputs += 1;
             return Err(CycleError::NonFinite);
         }
-        if let Some(last) = self.last_sequence {
-            let back = last.wrapping_sub(m.sequence_counter);
-            if back < REORDER_WINDOW {
-                self.out_of_order_inputs += 1;
-                return Err(CycleError::OutOfOrder);
+        if m.session_state == SessionState::Idle {
+            // The robot (re)starts its session: its counter may start anywhere, and IDLE is
+            // never answered, so there is nothing to reorder against.
+            self.last_sequence = None;
+        } else {
+            if let Some(last) = self.last_sequence {
+                let back = last.wrapping_sub(m.sequence_counter);
+                if back < REORDER_WINDOW {
+                    self.out_of_order_inputs += 1;
+                    return Err(CycleError::OutOfOrder);
+                }
             }
+            self.last_sequence = Some(m.sequence_counter);
         }
-        self.last_sequence = Some(m.sequence_counter);
         self.on_monitoring(&m, segment, tx)
     }
 
@@ -199,14 +215,23 @@ impl Controller {
         Ok(reply)
     }
 
-    /// Advances the robot clock for `m`; returns the time and the cycle length in s.
+    /// Advances the robot clock for `m`; returns the time and the step the rate clip and the
+    /// contact debounce count for this cycle, in s: the robot-clock step, at most one nominal
+    /// reply period (`sendPeriod × receiveMultiplier`). After a gap (the clock accepts steps up
+    /// to `clock.max_step_ms`) one reply may then change the torque by one period's worth only,
+    /// and one cycle over a contact limit counts as one period of contact.
     fn advance_clock(&mut self, m: &Monitoring) -> (RobotTime, f64) {
         let now = self.clock.update(
             m.timestamp.map(|t| t.as_nanos()),
             m.send_period_ms,
             self.cfg.max_clock_step_ns,
         );
-        let dt_s = self.last_t.map_or(1e-3, |t| now.seconds_since(t));
+        let nominal_s =
+            f64::from(m.send_period_ms.max(1)) * 1e-3 * f64::from(m.receive_multiplier.max(1));
+        let dt_s = self
+            .last_t
+            .map_or(1e-3, |t| now.seconds_since(t))
+            .min(nominal_s);
         self.last_t = Some(now);
         (now, dt_s)
     }
@@ -288,13 +313,19 @@ impl Controller {
         let mut r = self.supervise(m, now, dt_s, qd);
         let mut torque = [0.0; 7];
         if m.client_command_mode == Some(ClientCommandMode::Torque) {
+            if let Some(model) = &self.robot_gravity {
+                let g: Joints = gravity(model, &JointVector::from(self.q)).into();
+                self.supervisor.set_gravity_torque(&g);
+            }
             let mut tau = self.law.torque(&self.q, qd, &r);
-            if self.supervisor.filter_torque(&mut tau, dt_s).is_some() {
+            // A torque that latches a fault is not sent: the hold's torque is, filtered once
+            // (clip and rate clip against the torque sent last).
+            if self.supervisor.check_torque(&tau).is_some() {
                 self.refs.hold_at(now, &self.q);
                 r = self.refs.reference(now);
                 tau = self.law.torque(&self.q, qd, &r);
-                let _ = self.supervisor.filter_torque(&mut tau, dt_s);
             }
+            let _ = self.supervisor.filter_torque(&mut tau, dt_s);
             torque = tau;
         }
         // The joint position goes to the robot, which checks every step against its
@@ -385,9 +416,11 @@ impl Controller {
     }
 
     /// Called by the RT loop when no datagram arrived for `supervisor.stale_timeout_ns`: latches
-    /// [`Fault::StaleInput`] if the session was commanding. Nothing is sent (the robot only gets
+    /// [`Fault::StaleInput`] if the session was commanding and starts the reorder window afresh
+    /// (the robot may come back with a restarted counter). Nothing is sent (the robot only gets
     /// answers).
     pub fn on_receive_timeout(&mut self) {
+        self.last_sequence = None;
         if matches!(
             self.client.last_state(),
             SessionState::CommandingActive | SessionState::CommandingWait
@@ -399,7 +432,9 @@ impl Controller {
     }
 
     /// SIGINT/SIGTERM: switch to a damped hold at the current measured pose and refuse new
-    /// segments; [`is_at_rest`](Self::is_at_rest) tells when it is safe to exit.
+    /// segments. The RT loop keeps holding and answering until the robot leaves
+    /// COMMANDING_ACTIVE ([`session_state`](Self::session_state)); [`is_at_rest`](Self::is_at_rest)
+    /// tells whether the arm was at rest then.
     pub fn request_stop(&mut self) {
         if !self.stopping {
             self.stopping = true;
@@ -407,6 +442,11 @@ impl Controller {
             let now = self.clock.now();
             self.refs.hold_at(now, &self.q);
         }
+    }
+
+    /// The session state of the last message handled (IDLE before the first).
+    pub fn session_state(&self) -> SessionState {
+        self.client.last_state()
     }
 
     /// True when not commanding, or every estimated joint speed is below `rest_velocity`.

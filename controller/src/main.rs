@@ -15,8 +15,9 @@ use std::sync::Arc;
 /// Answers the robot's FRI messages with computed torque along the trajectory segments the
 /// planner publishes, and publishes its state. Runs from any directory: the robot model is
 /// built in (the iiwa 14 R820 kinematics, inertials and datasheet limits) and the default
-/// configuration is embedded. On SIGINT/SIGTERM it holds the arm, waits for rest and prints
-/// its exit summary as one JSON line on stderr.
+/// configuration is embedded. On SIGINT/SIGTERM it holds the arm and keeps answering until the
+/// robot leaves COMMANDING_ACTIVE (at most stop.timeout_s), then prints its exit summary as one
+/// JSON line on stderr.
 #[derive(Parser, Debug)]
 #[command(version, after_help = DEFAULTS_HELP)]
 struct Args {
@@ -30,13 +31,16 @@ struct Args {
     /// Local IP to bind.
     #[arg(long, default_value = "0.0.0.0")]
     bind: IpAddr,
-    /// Real-time set-up: require (exit if not permitted), try (warn), off.
+    /// Real-time set-up: require (needs --cpu; exit if any step is not permitted), try (warn),
+    /// off. It locks memory, holds /dev/cpu_dma_latency at 0 while running, pins the RT thread to
+    /// --cpu and runs it SCHED_FIFO.
     #[arg(long, default_value = "try")]
     rt: RtMode,
     /// SCHED_FIFO priority of the RT thread (1..=98).
     #[arg(long, default_value_t = 80)]
     priority: i32,
-    /// CPU core to pin the RT thread to.
+    /// CPU core to pin the RT thread to (only that thread; the process and its helper threads
+    /// stay on the CPUs they were started on).
     #[arg(long)]
     cpu: Option<usize>,
     /// Configuration file (TOML); replaces the embedded default configuration
@@ -95,6 +99,17 @@ fn real_main(args: &Args) -> Result<i32, Box<dyn std::error::Error>> {
         opts.bind, opts.robot, settings.prefix
     );
     let summary = run(&opts, &settings, stop)?;
+    if summary.stop_timed_out {
+        eprintln!(
+            "lbr-controller: the robot was still in COMMANDING_ACTIVE {} s after the stop \
+             request (stop.timeout_s); exiting anyway",
+            settings.stop_timeout_s
+        );
+    }
     eprint!("{}", summary.report());
-    Ok(if summary.stopped_at_rest { 0 } else { 1 })
+    Ok(if summary.stopped_at_rest && !summary.stop_timed_out {
+        0
+    } else {
+        1
+    })
 }

@@ -4,8 +4,10 @@
 //! within the joint limits minus a margin, estimated velocity within the limits, tracking error
 //! `|q − q_d|` within its bound, the robot's external-torque estimate (FRI
 //! `monitorData.externalTorque`, measured minus model torque) against per-joint contact limits
-//! held for a debounce time, and the commanded torque against the per-joint datasheet limits
-//! (fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m).
+//! held for a debounce time, and the commanded torque against its clip: in FRI torque mode the
+//! robot adds its own gravity torque `g(q)` to the overlay, so the overlay may use only
+//! `min(overlay_torque_limit, torque_limit − |g(q)|)` per joint (datasheet limits,
+//! fri-protocol.md §5: 320, 320, 176, 176, 110, 40, 40 N·m; `g(q)` from the controller's model).
 //!
 //! The contact check is what stops the arm pushing on a person or an obstacle: the tracking
 //! bound alone lets computed torque at ω = 25 rad/s push with about `M_22 ω² · 0.05 rad` ≈
@@ -25,7 +27,9 @@
 //! velocity and acceleration; the law then gives `u = −K_v q̇ − K_d (q − q_hold)`), drops any
 //! segment, refuses new ones, and reports [`Fault::code`] until the next COMMANDING_WAIT re-arms
 //! it. Torque is always clipped to the limits and its rate to `torque_rate_limit` (the rate clip
-//! is a warning flag, not a fault, so a hold can still brake smoothly). Nothing here panics or
+//! is a warning flag, not a fault, so a hold can still brake smoothly); a non-finite torque
+//! latches [`Fault::NonFinite`] and the cycle sends the hold's torque instead, reached under the
+//! rate clip like any other (zero is the target if that too is non-finite). Nothing here panics or
 //! allocates.
 
 use crate::Joints;
@@ -34,8 +38,12 @@ use lbrgrasp_shared::reason::Reason;
 /// Supervisor limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SupervisorConfig {
-    /// Joint torque limits in N·m (symmetric).
+    /// Joint torque limits in N·m (symmetric): what each joint can give (datasheet).
     pub torque_limit: Joints,
+    /// Configured bound on the overlay torque in N·m (symmetric). The overlay is clipped to
+    /// `min(overlay_torque_limit, torque_limit − |g(q)|)` per joint when the robot adds its
+    /// own gravity torque (see [`Supervisor::set_gravity_torque`]).
+    pub overlay_torque_limit: Joints,
     /// Joint torque-rate limits in N·m/s (symmetric).
     pub torque_rate_limit: Joints,
     /// Lower joint position limits in rad.
@@ -143,6 +151,8 @@ pub struct Supervisor {
     fault: Option<Fault>,
     flags: u32,
     last_tau: Option<Joints>,
+    /// This cycle's torque clip per joint, N·m (see [`set_gravity_torque`](Self::set_gravity_torque)).
+    clip: Joints,
     /// Time each joint's `|τ_ext|` has been over its limit without a break, s.
     external_over_s: Joints,
 }
@@ -155,8 +165,39 @@ impl Supervisor {
             fault: None,
             flags: 0,
             last_tau: None,
+            clip: Self::clip_without_gravity(&cfg),
             external_over_s: [0.0; 7],
         }
+    }
+
+    /// `min(overlay_torque_limit, torque_limit)`: the clip when the robot adds no torque.
+    fn clip_without_gravity(cfg: &SupervisorConfig) -> Joints {
+        let mut c = cfg.overlay_torque_limit;
+        for (x, lim) in c.iter_mut().zip(cfg.torque_limit.iter()) {
+            *x = x.min(*lim);
+        }
+        c
+    }
+
+    /// Sets this cycle's torque clip from the gravity torque `g` (N·m) the robot adds on top of
+    /// the overlay (FRI torque mode): `min(overlay_torque_limit, torque_limit − |g|)`, at least
+    /// 0; a non-finite `g` gives 0 on that joint. Call before [`filter_torque`](Self::filter_torque).
+    pub fn set_gravity_torque(&mut self, g: &Joints) {
+        let c = &self.cfg;
+        let rows = c.overlay_torque_limit.iter().zip(c.torque_limit.iter());
+        for ((clip, gi), (bound, lim)) in self.clip.iter_mut().zip(g.iter()).zip(rows) {
+            let room = lim - gi.abs();
+            *clip = if room.is_finite() {
+                bound.min(room).max(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// This cycle's torque clip per joint, N·m.
+    pub fn torque_clip(&self) -> &Joints {
+        &self.clip
     }
 
     /// The limits.
@@ -289,25 +330,20 @@ impl Supervisor {
         found
     }
 
-    /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → zero and
-    /// fault; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond the torque
-    /// limit is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
+    /// Filters the commanded torque in place (N·m) for a cycle of `dt_s` s: non-finite → fault
+    /// and zero as the target, reached under the rate clip; rate clip to `torque_rate_limit · dt` (warning flag); a value beyond this cycle's
+    /// [`torque_clip`](Self::torque_clip) is clipped and latches [`Fault::TorqueLimit`]. Returns a newly latched fault, if any.
+    /// Call once per cycle, on the torque that is sent: it is the origin of the next rate clip.
     pub fn filter_torque(&mut self, tau: &mut Joints, dt_s: f64) -> Option<Fault> {
+        let new = self.check_torque(tau);
         if !tau.iter().all(|x| x.is_finite()) {
+            // Towards zero, under the rate clip below: a moving arm is braked by the next
+            // cycles' damped hold, not left with a torque step.
             *tau = [0.0; 7];
-            let f = Fault::NonFinite;
-            return self.trip(f).then_some(f);
         }
-        let mut new = None;
-        let limits = self.cfg.torque_limit;
-        for (i, (t, lim)) in tau.iter_mut().zip(limits.iter()).enumerate() {
-            if t.abs() > *lim {
-                *t = t.clamp(-lim, *lim);
-                let f = Fault::TorqueLimit { joint: joint(i) };
-                if self.trip(f) {
-                    new = Some(f);
-                }
-            }
+        for (t, lim) in tau.iter_mut().zip(self.clip.iter()) {
+            // min/max rather than clamp: no panic path even for a bad clip.
+            *t = t.max(-lim).min(*lim);
         }
         if let Some(last) = self.last_tau {
             let dt = if dt_s.is_finite() && dt_s > 0.0 {
@@ -331,6 +367,27 @@ impl Supervisor {
         new
     }
 
+    /// Checks a torque (N·m) against this cycle's clip without filtering it: a non-finite value
+    /// latches [`Fault::NonFinite`], a value beyond the clip [`Fault::TorqueLimit`]. Returns a
+    /// newly latched fault, so the cycle can switch to the hold before filtering what it sends.
+    pub fn check_torque(&mut self, tau: &Joints) -> Option<Fault> {
+        if !tau.iter().all(|x| x.is_finite()) {
+            let f = Fault::NonFinite;
+            return self.trip(f).then_some(f);
+        }
+        let mut new = None;
+        let clip = self.clip;
+        for (i, (t, lim)) in tau.iter().zip(clip.iter()).enumerate() {
+            if t.abs() > *lim {
+                let f = Fault::TorqueLimit { joint: joint(i) };
+                if self.trip(f) {
+                    new = Some(f);
+                }
+            }
+        }
+        new
+    }
+
     /// Forgets the last torque (the next filtered torque is not rate-limited against it), e.g.
     /// when commanding starts from zero torque.
     pub fn reset_rate(&mut self, tau: Joints) {
@@ -347,6 +404,7 @@ mod tests {
     fn cfg() -> SupervisorConfig {
         SupervisorConfig {
             torque_limit: LIMIT,
+            overlay_torque_limit: LIMIT,
             torque_rate_limit: [1000.0; 7],
             q_min: [-1.0; 7],
             q_max: [1.0; 7],
@@ -491,6 +549,20 @@ mod tests {
         let mut tau = with_joint(f64::INFINITY, 0);
         assert_eq!(s.filter_torque(&mut tau, 1e-3), None, "already latched");
         assert_eq!(tau, [0.0; 7]);
+    }
+
+    #[test]
+    fn non_finite_torque_ramps_to_zero_under_the_rate_clip() {
+        let mut s = Supervisor::new(cfg());
+        // The arm was braking with 4 N·m on A1; the law then gives NaN.
+        s.reset_rate(with_joint(4.0, 0));
+        let mut tau = with_joint(f64::NAN, 0);
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), Some(Fault::NonFinite));
+        // 1000 N·m/s over 1 ms: 1 N·m less, not a jump to zero.
+        assert!((tau[0] - 3.0).abs() < 1e-12, "{tau:?}");
+        let mut tau = [f64::INFINITY; 7];
+        assert_eq!(s.filter_torque(&mut tau, 1e-3), None, "already latched");
+        assert!((tau[0] - 2.0).abs() < 1e-12, "{tau:?}");
     }
 
     #[test]

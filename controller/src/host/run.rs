@@ -1,15 +1,17 @@
 //! Wiring of `lbr-controller`: helper threads first (normal priority), then the RT thread
 //! (SCHED_FIFO, mlockall, pinned, pre-faulted stack) running receive → [`Controller`] → send with
-//! no allocation, no lock, no logging and no iceoryx2 call. SIGINT/SIGTERM request a damped stop;
-//! the loop exits once the arm is at rest (or after `stop.timeout_s`) and the summary, including
-//! the recv → send latency histogram, is returned to `main` for printing.
+//! no allocation, no lock, no logging and no iceoryx2 call. SIGINT/SIGTERM request a damped stop:
+//! the loop keeps holding and answering until the robot leaves COMMANDING_ACTIVE (the robot
+//! application ends the overlay), and only as a last resort exits with the robot still
+//! commanding after `stop.timeout_s` ([`Summary::stop_timed_out`], logged by `main`). The
+//! summary, including the recv → send latency histogram, is returned to `main` for printing.
 
 use super::config::Settings;
 use super::ipc::{self, IpcCounters, IpcThreadError, STATE_RING};
 use super::rt::{self, RtError, RtMode, RtReport};
 use super::socket::{FriSocket, Received};
 use crate::{Controller, ControllerConfig, CycleError};
-use lbrgrasp_shared::fri::MAX_DATAGRAM_LEN;
+use lbrgrasp_shared::fri::{SessionState, MAX_DATAGRAM_LEN};
 use lbrgrasp_shared::msg::{ControllerState, SegmentMsg};
 use lbrgrasp_shared::slot::{Reader, Slot, Writer};
 use lbrgrasp_shared::summary::{ExitSummary, Latency};
@@ -128,7 +130,8 @@ impl Histogram {
 pub struct Summary {
     /// RT set-up outcome.
     pub rt: RtReport,
-    /// recv → send latency.
+    /// recv → send latency, from the kernel's receive time stamp where there is one (the
+    /// thread's wake-up included), else from the return of the receive call.
     pub latency: Histogram,
     /// Datagrams from the robot.
     pub received: u64,
@@ -150,6 +153,8 @@ pub struct Summary {
     pub last_state: ControllerState,
     /// Whether the arm was at rest when the loop ended.
     pub stopped_at_rest: bool,
+    /// The loop ended after `stop.timeout_s` with the robot still in COMMANDING_ACTIVE.
+    pub stop_timed_out: bool,
     /// Segments received over IPC.
     pub segments_in: u64,
     /// State samples published.
@@ -206,7 +211,8 @@ impl Summary {
 /// Why the controller could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The real-time set-up was refused (`--rt require`, a bad priority).
+    /// The real-time set-up was refused (`--rt require` without `--cpu` or a step not
+    /// permitted, a bad priority).
     #[error(transparent)]
     Rt(#[from] RtError),
     /// The FRI socket could not be bound.
@@ -239,18 +245,27 @@ pub enum RunError {
     RtPanicked,
 }
 
-type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
+/// The RT loop's end of the state ring (the publisher thread holds the other).
+pub type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
 type StateConsumer = heapless::spsc::Consumer<'static, ControllerState>;
 type Helpers = Vec<std::thread::JoinHandle<Result<(), IpcThreadError>>>;
 
-/// Runs the controller until SIGINT/SIGTERM (`stop` set) and the arm is at rest.
+/// Runs the controller until SIGINT/SIGTERM (`stop` set) and the robot has left
+/// COMMANDING_ACTIVE (or `stop.timeout_s` after the signal).
 pub fn run(
     opts: &Options,
     settings: &Settings,
     stop: Arc<AtomicBool>,
 ) -> Result<Summary, RunError> {
+    rt::check_options(opts.rt, opts.cpu)?;
     let mut report = RtReport::default();
     rt::lock_memory(opts.rt, &mut report)?;
+    // Held (the file open) until this function returns, i.e. while the RT loop runs.
+    let _dma_latency = rt::hold_dma_latency(
+        opts.rt,
+        std::path::Path::new(rt::DMA_LATENCY_PATH),
+        &mut report,
+    )?;
     let stale = Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns);
     let sock = FriSocket::bind(opts.bind, opts.robot, stale).map_err(|source| RunError::Bind {
         addr: opts.bind,
@@ -274,17 +289,16 @@ pub fn run(
     } else {
         start_helpers(settings, writer, consumer, &helpers_stop, &counters)?
     };
-    let rt_loop = RtLoop {
-        opts: opts.clone(),
-        cfg: settings.controller,
-        stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
+    let mut rt_loop = RtLoop::new(
+        opts,
+        settings,
         sock,
         reader,
         producer,
-        report,
         stop,
-        counters: counters.clone(),
-    };
+        counters.clone(),
+    );
+    rt_loop.report = report;
     let result = spawn_rt(rt_loop)?
         .join()
         .map_err(|_| RunError::RtPanicked)?;
@@ -387,8 +401,10 @@ fn spawn_rt(
         })
 }
 
-/// Everything the RT thread owns.
-struct RtLoop {
+/// Everything the RT thread owns. [`run`] builds it; tests build it with [`RtLoop::new`] and
+/// drive it with [`RtLoop::start`] and [`RunningLoop::step`] (on the calling thread, without the
+/// RT set-up).
+pub struct RtLoop {
     opts: Options,
     cfg: ControllerConfig,
     stop_timeout: Duration,
@@ -398,6 +414,67 @@ struct RtLoop {
     report: RtReport,
     stop: Arc<AtomicBool>,
     counters: Arc<IpcCounters>,
+}
+
+/// The RT loop between datagrams: [`step`](Self::step) is one pass of it.
+pub struct RunningLoop {
+    rt: RtLoop,
+    ctrl: Box<Controller>,
+    rx: Box<[u8; MAX_DATAGRAM_LEN]>,
+    n: LoopState,
+    stop_since: Option<Instant>,
+}
+
+impl RunningLoop {
+    /// One pass: takes a stop request, then one receive (a datagram → cycle, reply, state
+    /// sample; a timeout → the cycle's timeout handling). Returns false when the loop is done:
+    /// stopping and the robot no longer in COMMANDING_ACTIVE, or `stop.timeout_s` after the
+    /// request. Never allocates, never locks.
+    pub fn step(&mut self) -> Result<bool, RunError> {
+        let Self {
+            rt,
+            ctrl,
+            rx,
+            n,
+            stop_since,
+        } = self;
+        if rt.stop.load(Ordering::Relaxed) && stop_since.is_none() {
+            ctrl.request_stop();
+            *stop_since = Some(Instant::now());
+        }
+        if let Some(t) = stop_since {
+            if ctrl.session_state() != SessionState::CommandingActive {
+                return Ok(false);
+            }
+            if t.elapsed() > rt.stop_timeout {
+                n.stop_timed_out = true;
+                return Ok(false);
+            }
+        }
+        let (len, src) = match rt.sock.recv(&mut rx[..]) {
+            Ok(Received::Datagram(len, src)) => (len, src),
+            Ok(Received::Timeout) => {
+                n.timeouts += 1;
+                ctrl.on_receive_timeout();
+                return Ok(true);
+            }
+            Err(e) => return Err(RunError::Receive(e)),
+        };
+        let t_rx = Instant::now();
+        n.received += 1;
+        rt.handle(ctrl, n, rx.get(..len).unwrap_or(&[]), src, t_rx);
+        Ok(true)
+    }
+
+    /// The summary of the run so far.
+    pub fn summary(&self) -> Summary {
+        self.rt.summary(&self.ctrl, &self.n)
+    }
+
+    /// Ends the loop: its summary.
+    pub fn finish(self) -> Summary {
+        self.summary()
+    }
 }
 
 /// What the RT loop keeps between datagrams.
@@ -411,9 +488,34 @@ struct LoopState {
     timeouts: u64,
     dropped_states: u64,
     missed: u64,
+    stop_timed_out: bool,
 }
 
 impl RtLoop {
+    /// The loop for `settings` on `sock`, taking segments from `reader` and giving state
+    /// samples to `producer`; `stop` requests the damped stop.
+    pub fn new(
+        opts: &Options,
+        settings: &Settings,
+        sock: FriSocket,
+        reader: Reader<'static, SegmentMsg>,
+        producer: StateProducer,
+        stop: Arc<AtomicBool>,
+        counters: Arc<IpcCounters>,
+    ) -> Self {
+        Self {
+            opts: opts.clone(),
+            cfg: settings.controller,
+            stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
+            sock,
+            reader,
+            producer,
+            report: RtReport::default(),
+            stop,
+            counters,
+        }
+    }
+
     /// The RT thread body: RT set-up, then receive → cycle → send until stopped and at rest.
     fn run(mut self) -> Result<Summary, RunError> {
         rt::make_current_thread_rt(
@@ -422,47 +524,33 @@ impl RtLoop {
             self.opts.cpu,
             &mut self.report,
         )?;
+        let mut running = self.start();
+        while running.step()? {}
+        Ok(running.finish())
+    }
+
+    /// Allocates what the loop needs (the controller, the buffers, the histogram); after this
+    /// [`RunningLoop::step`] never allocates.
+    pub fn start(self) -> RunningLoop {
         let model = Model::iiwa14();
-        let mut ctrl = Box::new(Controller::new(&self.cfg, &model));
-        let mut rx = [0u8; MAX_DATAGRAM_LEN];
-        let mut n = LoopState {
-            tx: [0u8; MAX_DATAGRAM_LEN],
-            hist: Box::new(Histogram::default()),
-            held: None,
-            received: 0,
-            sent: 0,
-            timeouts: 0,
-            dropped_states: 0,
-            missed: 0,
-        };
-        let mut stop_since: Option<Instant> = None;
-        loop {
-            if self.stop.load(Ordering::Relaxed) && stop_since.is_none() {
-                ctrl.request_stop();
-                stop_since = Some(Instant::now());
-            }
-            if let Some(t) = stop_since {
-                if ctrl.is_at_rest() || t.elapsed() > self.stop_timeout {
-                    break;
-                }
-            }
-            let (len, src) = match self.sock.recv(&mut rx) {
-                Ok(Received::Datagram(len, src)) => (len, src),
-                Ok(Received::Timeout) => {
-                    n.timeouts += 1;
-                    ctrl.on_receive_timeout();
-                    continue;
-                }
-                Err(e) => return Err(RunError::Receive(e)),
-            };
-            let t_rx = Instant::now();
-            n.received += 1;
-            self.handle(&mut ctrl, &mut n, rx.get(..len).unwrap_or(&[]), src, t_rx);
+        let ctrl = Box::new(Controller::new(&self.cfg, &model));
+        RunningLoop {
+            rt: self,
+            ctrl,
+            rx: Box::new([0u8; MAX_DATAGRAM_LEN]),
+            n: LoopState {
+                tx: [0u8; MAX_DATAGRAM_LEN],
+                hist: Box::new(Histogram::default()),
+                held: None,
+                received: 0,
+                sent: 0,
+                timeouts: 0,
+                dropped_states: 0,
+                missed: 0,
+                stop_timed_out: false,
+            },
+            stop_since: None,
         }
-        self.counters
-            .states_dropped
-            .store(n.dropped_states, Ordering::Relaxed);
-        Ok(self.summary(&ctrl, &n))
     }
 
     /// One received datagram: offer the held segment, run the cycle, send the reply, publish
@@ -493,7 +581,12 @@ impl RtLoop {
             if self.sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
                 n.sent += 1;
             }
-            let ns = t_rx.elapsed().as_nanos() as u64;
+            // From the kernel's receive time (wake-up latency included), else from the return
+            // of recvmsg.
+            let ns = self
+                .sock
+                .since_receive_ns()
+                .unwrap_or_else(|| t_rx.elapsed().as_nanos() as u64);
             n.hist.record(ns);
             if ns > 1_000_000 {
                 n.missed += 1;
@@ -514,6 +607,9 @@ impl RtLoop {
     }
 
     fn summary(&self, ctrl: &Controller, n: &LoopState) -> Summary {
+        self.counters
+            .states_dropped
+            .store(n.dropped_states, Ordering::Relaxed);
         Summary {
             rt: self.report.clone(),
             latency: (*n.hist).clone(),
@@ -527,6 +623,7 @@ impl RtLoop {
             late_wakeups: self.sock.late_wakeups(),
             last_state: *ctrl.state(),
             stopped_at_rest: ctrl.is_at_rest(),
+            stop_timed_out: n.stop_timed_out,
             segments_in: 0,
             states_out: 0,
             max_external_torque: *ctrl.max_external_torque(),
