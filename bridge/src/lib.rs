@@ -4,6 +4,12 @@
 //! [`ros2`] holds the wire format (CDR, message types, RIHS01 type hashes, rmw_zenoh key
 //! expressions, liveliness tokens and attachments). Decoders take untrusted bytes: they return
 //! typed errors and never panic.
+//!
+//! The `lbr-bridge` process is built from the rest: [`config`] (the file and the listen
+//! policy), [`services`] (the only iceoryx2 services it opens), [`telemetry`] and [`inbound`]
+//! (the conversions each way, with every check an incoming sample must pass), [`clock`]
+//! (monotonic time to UTC and back), [`zenoh_ros`] and [`session`] (ROS 2 endpoints on a zenoh
+//! session), [`access`] (zenoh access control), [`counters`] and [`bridge`] (the loop).
 #![cfg_attr(
     not(test),
     deny(
@@ -14,4 +20,14 @@
     )
 )]
 
+pub mod access;
+pub mod bridge;
+pub mod clock;
+pub mod config;
+pub mod counters;
+pub mod inbound;
 pub mod ros2;
+pub mod services;
+pub mod session;
+pub mod telemetry;
+pub mod zenoh_ros;

@@ -64,7 +64,8 @@ fn is_identifier(s: &str) -> bool {
 }
 
 /// True for `/a/b/c` whose parts are identifiers, and for `/` when `allow_root`.
-fn is_absolute_name(s: &str, allow_root: bool) -> bool {
+#[must_use]
+pub fn is_absolute_name(s: &str, allow_root: bool) -> bool {
     if s == "/" {
         return allow_root;
     }
