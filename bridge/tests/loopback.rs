@@ -228,3 +228,57 @@ fn bad_detections_are_counted_and_never_forwarded() {
         assert_eq!(s.payload().position, [0.5, 0.1, 0.05]);
     }
 }
+
+/// Prints the zenoh → iceoryx2 hop of a detection on loopback (put to `vision/object_pose`
+/// sample), p50 and p99 over 500 one-at-a-time detections. A measurement, not a check: run
+/// with `--ignored --nocapture`.
+#[test]
+#[ignore = "a measurement; prints figures and asserts none"]
+fn detection_hop_latency() {
+    let port = common::free_port();
+    let _bridge = Running::start(config("latency", port));
+    let z = session(port);
+    let det_pub = z.declare_publisher(DETECTIONS_KEY).wait().unwrap();
+    let ipc = node(None).unwrap();
+    let p = prefix("latency");
+    let query_svc = open_service::<VisionQuery>(&ipc, &p, &SERVICE_VISION_QUERY).unwrap();
+    let query_pub = query_svc.publisher().unwrap();
+    query_pub
+        .send_copy(VisionQuery::track(1, "orange drill").unwrap())
+        .unwrap();
+    let pose_svc = open_service::<ObjectPose>(&ipc, &p, &SERVICE_OBJECT_POSE).unwrap();
+    let poses = pose_svc.subscriber().unwrap();
+    wait_for("a first pose", || {
+        det_pub
+            .put(encode(&detections(0.5, utc_now())))
+            .wait()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        poses.receive().unwrap().map(|_| ())
+    });
+    while poses.receive().unwrap().is_some() {}
+    let mut hops: Vec<u64> = (0..500)
+        .map(|_| {
+            let t0 = MonoNs::now();
+            det_pub
+                .put(encode(&detections(0.5, utc_now())))
+                .wait()
+                .unwrap();
+            // Polled every 50 us: the figure includes the bridge's own 1 ms loop, not the test's.
+            while poses.receive().unwrap().is_none() {
+                assert!(MonoNs::now().secs_since(t0) < common::PATIENCE.as_secs_f64());
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            MonoNs::now().as_nanos() - t0.as_nanos()
+        })
+        .collect();
+    hops.sort_unstable();
+    let at = |q: f64| hops[((hops.len() - 1) as f64 * q).round() as usize] as f64 * 1e-3;
+    eprintln!(
+        "detection put -> vision/object_pose over loopback zenoh: p50 {:.0} us, p99 {:.0} us, max {:.0} us ({} samples)",
+        at(0.5),
+        at(0.99),
+        at(1.0),
+        hops.len()
+    );
+}
