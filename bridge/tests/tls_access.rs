@@ -3,7 +3,8 @@
 //!
 //! A peer without a certificate, or with one from another CA, gets nothing in and nothing out;
 //! an authenticated peer reads telemetry; only the operator's certificate may send commands
-//! and only the vision host's may publish detections. Negative checks are made over the window
+//! and only the vision host's may publish detections; a plain TCP peer on loopback reads
+//! telemetry but may not command (`local_may_command = false`). Negative checks are made over the window
 //! in which the positive controls succeed (a wait for events, never a fixed time).
 
 mod common;
@@ -181,10 +182,11 @@ fn peer(dir: &Path, port: u16, cert: Option<&str>) -> zenoh::Session {
     zenoh::open(c).wait().unwrap()
 }
 
-fn bridge_config(dir: &Path, port: u16) -> BridgeConfig {
+fn bridge_config(dir: &Path, port: u16, local_port: u16) -> BridgeConfig {
     let p = |f: &str| dir.join(f).to_string_lossy().into_owned();
     BridgeConfig::from_toml(&format!(
-        "prefix = \"{}\"\n[zenoh]\nlisten = [\"tls/127.0.0.1:{port}\"]\n\
+        "prefix = \"{}\"\n[zenoh]\n\
+         listen = [\"tls/127.0.0.1:{port}\", \"tcp/127.0.0.1:{local_port}\"]\n\
          [tls]\nroot_ca_certificate = \"{}\"\ncertificate = \"{}\"\nprivate_key = \"{}\"\n\
          mutual = true\n[access]\nenabled = true\nlocal_may_command = false\n\
          [limits]\nstatus_line_period_s = 0.0\n",
@@ -234,8 +236,8 @@ fn command(text: &str) -> Vec<u8> {
 #[test]
 fn only_the_right_certificates_get_in_and_strangers_get_nothing() {
     let Some(dir) = certificates() else { return };
-    let port = common::free_port();
-    let _bridge = Running::start(bridge_config(&dir, port));
+    let (port, local_port) = (common::free_port(), common::free_port());
+    let _bridge = Running::start(bridge_config(&dir, port, local_port));
     let ipc = node(None).unwrap();
     let pre = prefix("tls");
     let state_svc = open_service::<ControllerState>(&ipc, &pre, &SERVICE_CONTROLLER_STATE).unwrap();
@@ -258,10 +260,14 @@ fn only_the_right_certificates_get_in_and_strangers_get_nothing() {
     let operator = peer(&dir, port, Some("operator"));
     let vision = peer(&dir, port, Some("vision"));
     let operator_states = operator.declare_subscriber(JOINT_STATES).wait().unwrap();
+    // A plain TCP peer on loopback: reads telemetry, may not command (local_may_command off).
+    let local = common::session(local_port);
+    let local_states = local.declare_subscriber(JOINT_STATES).wait().unwrap();
 
     // Positive controls: the operator reads joint states and its command arrives; the vision
     // host's detection arrives. Meanwhile everybody else tries too.
     let (mut got_state, mut got_command, mut got_pose) = (false, false, false);
+    let mut got_local_state = false;
     let mut texts = Vec::new();
     let mut pose_x = Vec::new();
     wait_for(
@@ -293,6 +299,7 @@ fn only_the_right_certificates_get_in_and_strangers_get_nothing() {
             }
             std::thread::sleep(Duration::from_millis(20));
             got_state |= operator_states.try_recv().ok().flatten().is_some();
+            got_local_state |= local_states.try_recv().ok().flatten().is_some();
             while let Some(c) = commands.receive().unwrap() {
                 texts.push(c.payload().validate().unwrap().to_owned());
                 got_command = true;
@@ -301,7 +308,7 @@ fn only_the_right_certificates_get_in_and_strangers_get_nothing() {
                 pose_x.push(p.payload().position[0]);
                 got_pose = true;
             }
-            (got_state && got_command && got_pose).then_some(())
+            (got_state && got_local_state && got_command && got_pose).then_some(())
         },
     );
     assert!(texts.iter().all(|t| t == "operator command"), "{texts:?}");
