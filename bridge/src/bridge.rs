@@ -98,6 +98,17 @@ fn publisher<T: Payload>(
     Ok(Port { port, _service: s })
 }
 
+/// The next sample waiting on `sub`; a failed receive is counted and ends the drain.
+fn next<T: Payload>(sub: &Subscriber<Svc, T, ()>, counters: &Counters) -> Option<T> {
+    match sub.receive() {
+        Ok(sample) => sample.map(|s| *s.payload()),
+        Err(_) => {
+            counters.error();
+            None
+        }
+    }
+}
+
 /// The iceoryx2 side.
 struct Local {
     state: Port<ControllerState, Subscriber<Svc, ControllerState, ()>>,
@@ -262,15 +273,7 @@ impl Bridge {
 
     fn states_out(&mut self) {
         let period_ns = (1e9 / self.cfg.ros.joint_state_hz).round().max(1.0) as u64;
-        loop {
-            let s = match self.local.state.port.receive() {
-                Ok(Some(sample)) => *sample.payload(),
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.error();
-                    break;
-                }
-            };
+        while let Some(s) = next(&self.local.state.port, &self.counters) {
             if s.validate().is_err() {
                 self.counters.invalid_local();
                 continue;
@@ -291,15 +294,7 @@ impl Bridge {
     }
 
     fn statuses_out(&mut self) {
-        loop {
-            let s = match self.local.status.port.receive() {
-                Ok(Some(sample)) => *sample.payload(),
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.error();
-                    break;
-                }
-            };
+        while let Some(s) = next(&self.local.status.port, &self.counters) {
             let (c, r) = (&self.counters, &mut self.remote);
             if s.in_reply_to == 0 {
                 match telemetry::status_json(&s) {
@@ -333,22 +328,12 @@ impl Bridge {
     }
 
     fn queries_out(&mut self, now: MonoNs) {
-        loop {
-            match self.local.query.port.receive() {
-                Ok(Some(sample)) => {
-                    let q = *sample.payload();
-                    if q.validate().is_ok() {
-                        self.query = Some(q);
-                        self.query_sent = None;
-                    } else {
-                        self.counters.invalid_local();
-                    }
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.error();
-                    break;
-                }
+        while let Some(q) = next(&self.local.query.port, &self.counters) {
+            if q.validate().is_ok() {
+                self.query = Some(q);
+                self.query_sent = None;
+            } else {
+                self.counters.invalid_local();
             }
         }
         let due = self

@@ -6,18 +6,13 @@ mod common;
 
 use std::time::Duration;
 
-use common::{config, prefix, session, wait_for, Running};
+use common::{config, detections, prefix, session, utc_now, wait_for, Running};
 use lbrgrasp_bridge::counters::{In, Out};
 use lbrgrasp_bridge::inbound::DropReason;
 use lbrgrasp_bridge::ros2::attachment::Attachment;
 use lbrgrasp_bridge::ros2::cdr::Limits;
-use lbrgrasp_bridge::ros2::msg::builtin_interfaces::Time;
-use lbrgrasp_bridge::ros2::msg::geometry_msgs::{Point, Pose, PoseWithCovariance, Quaternion};
 use lbrgrasp_bridge::ros2::msg::sensor_msgs::JointState;
-use lbrgrasp_bridge::ros2::msg::std_msgs::{Header, StringMsg};
-use lbrgrasp_bridge::ros2::msg::vision_msgs::{
-    Detection3D, Detection3DArray, ObjectHypothesis, ObjectHypothesisWithPose,
-};
+use lbrgrasp_bridge::ros2::msg::std_msgs::StringMsg;
 use lbrgrasp_bridge::ros2::msg::{decode, encode};
 use lbrgrasp_shared::ipc::{node, open_service};
 use lbrgrasp_shared::msg::{
@@ -131,39 +126,6 @@ fn a_command_on_zenoh_reaches_the_planner_and_its_answer_comes_back() {
         a.data
     );
     assert!(a.data.contains("searching for orange drill"), "{}", a.data);
-}
-
-fn detections(x: f64, stamp: Time) -> Detection3DArray {
-    Detection3DArray {
-        header: Header {
-            stamp,
-            frame_id: "lbr_link_0".into(),
-        },
-        detections: vec![Detection3D {
-            results: vec![ObjectHypothesisWithPose {
-                hypothesis: ObjectHypothesis {
-                    class_id: "orange drill".into(),
-                    score: 0.8,
-                },
-                pose: PoseWithCovariance {
-                    pose: Pose {
-                        position: Point { x, y: 0.1, z: 0.05 },
-                        orientation: Quaternion::default(),
-                    },
-                    covariance: [0.0; 36],
-                },
-            }],
-            ..Detection3D::default()
-        }],
-    }
-}
-
-fn utc_now() -> Time {
-    let ns = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    Time::from_nanos(i64::try_from(ns).unwrap()).unwrap()
 }
 
 #[test]

@@ -15,13 +15,8 @@ use std::time::Duration;
 
 use common::{prefix, wait_for, Running};
 use lbrgrasp_bridge::config::BridgeConfig;
-use lbrgrasp_bridge::ros2::msg::builtin_interfaces::Time;
 use lbrgrasp_bridge::ros2::msg::encode;
-use lbrgrasp_bridge::ros2::msg::geometry_msgs::{Point, Pose, PoseWithCovariance, Quaternion};
-use lbrgrasp_bridge::ros2::msg::std_msgs::{Header, StringMsg};
-use lbrgrasp_bridge::ros2::msg::vision_msgs::{
-    Detection3D, Detection3DArray, ObjectHypothesis, ObjectHypothesisWithPose,
-};
+use lbrgrasp_bridge::ros2::msg::std_msgs::StringMsg;
 use lbrgrasp_shared::ipc::{node, open_service};
 use lbrgrasp_shared::msg::{
     ControllerState, ObjectPose, PlannerCommand, VisionQuery, SERVICE_CONTROLLER_STATE,
@@ -200,33 +195,7 @@ fn bridge_config(dir: &Path, port: u16, local_port: u16) -> BridgeConfig {
 
 /// A detection of the orange drill at `x` m (who sent it shows in `x`).
 fn detection(x: f64) -> Vec<u8> {
-    let ns = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let stamp = Time::from_nanos(i64::try_from(ns).unwrap()).unwrap();
-    encode(&Detection3DArray {
-        header: Header {
-            stamp,
-            frame_id: "lbr_link_0".into(),
-        },
-        detections: vec![Detection3D {
-            results: vec![ObjectHypothesisWithPose {
-                hypothesis: ObjectHypothesis {
-                    class_id: "orange drill".into(),
-                    score: 0.9,
-                },
-                pose: PoseWithCovariance {
-                    pose: Pose {
-                        position: Point { x, y: 0.0, z: 0.1 },
-                        orientation: Quaternion::default(),
-                    },
-                    covariance: [0.0; 36],
-                },
-            }],
-            ..Detection3D::default()
-        }],
-    })
+    encode(&common::detections(x, common::utc_now()))
 }
 
 fn command(text: &str) -> Vec<u8> {

@@ -12,6 +12,12 @@ use std::time::{Duration, Instant};
 use lbrgrasp_bridge::bridge::Bridge;
 use lbrgrasp_bridge::config::BridgeConfig;
 use lbrgrasp_bridge::counters::Counters;
+use lbrgrasp_bridge::ros2::msg::builtin_interfaces::Time;
+use lbrgrasp_bridge::ros2::msg::geometry_msgs::{Point, Pose, PoseWithCovariance, Quaternion};
+use lbrgrasp_bridge::ros2::msg::std_msgs::Header;
+use lbrgrasp_bridge::ros2::msg::vision_msgs::{
+    Detection3D, Detection3DArray, ObjectHypothesis, ObjectHypothesisWithPose,
+};
 use zenoh::Wait;
 
 /// How long any test waits for an event before it fails: generous, the machine may be loaded.
@@ -97,4 +103,39 @@ pub fn wait_for<T>(what: &str, mut step: impl FnMut() -> Option<T>) -> T {
         std::thread::sleep(Duration::from_millis(5));
     }
     panic!("gave up waiting for {what}");
+}
+
+/// One detection of the orange drill at `(x, 0.1, 0.05)` m in the base frame, score 0.8.
+pub fn detections(x: f64, stamp: Time) -> Detection3DArray {
+    Detection3DArray {
+        header: Header {
+            stamp,
+            frame_id: "lbr_link_0".into(),
+        },
+        detections: vec![Detection3D {
+            results: vec![ObjectHypothesisWithPose {
+                hypothesis: ObjectHypothesis {
+                    class_id: "orange drill".into(),
+                    score: 0.8,
+                },
+                pose: PoseWithCovariance {
+                    pose: Pose {
+                        position: Point { x, y: 0.1, z: 0.05 },
+                        orientation: Quaternion::default(),
+                    },
+                    covariance: [0.0; 36],
+                },
+            }],
+            ..Detection3D::default()
+        }],
+    }
+}
+
+/// The system clock now as a ROS 2 stamp.
+pub fn utc_now() -> Time {
+    let ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos();
+    Time::from_nanos(i64::try_from(ns).unwrap()).unwrap()
 }
