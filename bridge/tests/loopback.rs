@@ -11,6 +11,7 @@ use lbrgrasp_bridge::counters::{In, Out};
 use lbrgrasp_bridge::inbound::DropReason;
 use lbrgrasp_bridge::ros2::attachment::Attachment;
 use lbrgrasp_bridge::ros2::cdr::Limits;
+use lbrgrasp_bridge::ros2::msg::geometry_msgs::PoseStamped;
 use lbrgrasp_bridge::ros2::msg::sensor_msgs::JointState;
 use lbrgrasp_bridge::ros2::msg::std_msgs::StringMsg;
 use lbrgrasp_bridge::ros2::msg::{decode, encode};
@@ -40,6 +41,7 @@ fn joint_states_from_the_controller_reach_a_zenoh_subscriber() {
     let bridge = Running::start(config("joints", port));
     let z = session(port);
     let sub = z.declare_subscriber(JOINT_STATES_KEY).wait().unwrap();
+    let poses = z.declare_subscriber("0/lbr/tcp_pose/**").wait().unwrap();
     let ipc = node(None).unwrap();
     let state_svc =
         open_service::<ControllerState>(&ipc, &prefix("joints"), &SERVICE_CONTROLLER_STATE)
@@ -64,6 +66,19 @@ fn joint_states_from_the_controller_reach_a_zenoh_subscriber() {
     assert!(js.header.stamp.sec > 1_600_000_000, "{:?}", js.header);
     let att = Attachment::decode(&sample.attachment().unwrap().to_bytes()).unwrap();
     assert!(att.sequence_number >= 1);
+    // The TCP pose of the same states, by forward kinematics, in the base frame.
+    let pose = wait_for("a TCP pose on zenoh", || {
+        poses.recv_timeout(Duration::from_millis(20)).ok().flatten()
+    });
+    assert!(pose
+        .key_expr()
+        .as_str()
+        .contains("geometry_msgs::msg::dds_::PoseStamped_"));
+    let pose: PoseStamped = decode(&pose.payload().to_bytes(), Limits::DEFAULT).unwrap();
+    assert_eq!(pose.header.frame_id, "lbr_link_0");
+    let o = pose.pose.orientation;
+    assert!((o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w - 1.0).abs() < 1e-9);
+    assert!(pose.pose.position.z > 0.5, "{:?}", pose.pose);
     assert!(bridge.counters.sent_count(Out::JointStates) >= 1);
     // The ROS 2 graph sees the publisher.
     let replies = z.liveliness().get("@ros2_lv/0/**").wait().unwrap();
