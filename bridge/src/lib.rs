@@ -10,6 +10,7 @@
 //! (the conversions each way, with every check an incoming sample must pass), [`clock`]
 //! (monotonic time to UTC and back), [`zenoh_ros`] and [`session`] (ROS 2 endpoints on a zenoh
 //! session), [`access`] (zenoh access control), [`counters`] and [`bridge`] (the loop).
+//! `zenoh_ros`, `session` and `bridge` need the `zenoh` feature, as does the binary.
 #![cfg_attr(
     not(test),
     deny(
@@ -21,6 +22,7 @@
 )]
 
 pub mod access;
+#[cfg(feature = "zenoh")]
 pub mod bridge;
 pub mod clock;
 pub mod config;
@@ -28,6 +30,8 @@ pub mod counters;
 pub mod inbound;
 pub mod ros2;
 pub mod services;
+#[cfg(feature = "zenoh")]
 pub mod session;
 pub mod telemetry;
+#[cfg(feature = "zenoh")]
 pub mod zenoh_ros;
