@@ -4,7 +4,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 NOSTD_TARGET := thumbv7em-none-eabihf
 
-.PHONY: all setup demo test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup
+.PHONY: all setup demo test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge
 
 all: test
 
@@ -70,6 +70,13 @@ unit: setup
 	$(CARGO) test --workspace
 
 test: fmt-check clippy nostd unit
+
+# The lbr-bridge process (zenoh side, `zenoh` feature of lbrgrasp-bridge): clippy and its loopback,
+# TLS/access-control and input tests. `make test` covers the bridge's wire format and conversions
+# without building zenoh; this target builds zenoh (a long first build).
+test-bridge: setup
+	$(CARGO) clippy -p lbrgrasp-bridge --all-targets --features zenoh -- -D warnings
+	$(CARGO) test -p lbrgrasp-bridge --features zenoh
 
 bench: setup
 	$(CARGO) bench --workspace
