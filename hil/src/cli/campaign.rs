@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
-use crate::runs::campaign::{default_dir, run_campaign, CampaignSpec};
+use crate::cli::rig_args::{out_dir, stop_flag, TrialArgs};
+use crate::runs::campaign::{run_campaign, CampaignSpec};
 
 /// Arguments of `campaign`.
 #[derive(Debug, clap::Args)]
@@ -31,12 +31,9 @@ pub struct Args {
     /// Campaign folder (default: target/hil/campaign-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trial time limit and the robot's quality window.
+    /// Trial time limit, the robot's quality window, binaries, configuration, robot thread.
     #[command(flatten)]
     pub trial: TrialArgs,
-    /// Binaries, configuration, robot thread.
-    #[command(flatten)]
-    pub rig: RigArgs,
 }
 
 /// Runs `lbr-hil campaign`.
@@ -48,7 +45,7 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);
     }
-    let paths = match a.rig.paths() {
+    let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("lbr-hil campaign: {e}");
@@ -61,10 +58,8 @@ pub fn run(a: Args) -> ExitCode {
         seed: a.seed,
         speed_scale: a.speed_scale,
         timeout_s: a.trial.timeout_s,
-        dir: a
-            .out
-            .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
-        robot_priority: a.rig.robot_priority(),
+        dir: out_dir(a.out, "campaign"),
+        robot_priority: a.trial.rig.robot_priority(),
         quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();

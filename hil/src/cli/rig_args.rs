@@ -35,7 +35,7 @@ impl RigArgs {
     }
 }
 
-/// The trial settings `run`, `campaign` and `soak` share.
+/// The trial settings and the rig arguments `run`, `campaign` and `soak` share.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrialArgs {
     /// Longest time in s of one trial, from the command to Done.
@@ -45,6 +45,9 @@ pub struct TrialArgs {
     /// longer tolerates longer host stalls before the robot ends commanding.
     #[arg(long)]
     pub quality_window_ms: Option<u32>,
+    /// Binaries, configuration, robot thread.
+    #[command(flatten)]
+    pub rig: RigArgs,
 }
 
 impl TrialArgs {
@@ -52,6 +55,18 @@ impl TrialArgs {
     pub fn timeout_ok(&self) -> bool {
         self.timeout_s.is_finite() && self.timeout_s > 0.0
     }
+}
+
+/// Seconds since the Unix epoch (0 before it): the stamp in default report folder names.
+pub fn unix_secs() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+/// The `--out` folder, or `target/hil/<kind>-<unix seconds>` without one.
+pub fn out_dir(out: Option<PathBuf>, kind: &str) -> PathBuf {
+    out.unwrap_or_else(|| PathBuf::from("target/hil").join(format!("{kind}-{}", unix_secs())))
 }
 
 /// Installs SIGINT/SIGTERM handlers that set the returned flag (the rig then stops its children

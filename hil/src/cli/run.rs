@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
+use crate::cli::rig_args::{stop_flag, unix_secs, TrialArgs};
 use crate::rig::{run_trial, TrialResult, TrialSpec};
 use crate::runs::campaign::yes;
 use crate::world::scene::{MotionKind, ObjectKind};
@@ -28,19 +28,14 @@ pub struct Args {
     /// Report folder (default: target/hil/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trial time limit and the robot's quality window.
+    /// Trial time limit, the robot's quality window, binaries, configuration, robot thread.
     #[command(flatten)]
     pub trial: TrialArgs,
-    /// Binaries, configuration, robot thread.
-    #[command(flatten)]
-    pub rig: RigArgs,
 }
 
 /// Run id: `<object>-<motion>-s<seed>-<unix seconds>`.
 fn run_id(object: ObjectKind, motion: MotionKind, seed: u64) -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+    let secs = unix_secs();
     format!(
         "{}-{}-s{seed}-{secs}",
         object.phrase().replace(' ', "-"),
@@ -70,7 +65,7 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }
-    let paths = match a.rig.paths() {
+    let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("lbr-hil run: {e}");
@@ -90,7 +85,7 @@ pub fn run(a: Args) -> ExitCode {
         seed: a.seed,
         timeout_s: a.trial.timeout_s,
         out_dir: out,
-        robot_priority: a.rig.robot_priority(),
+        robot_priority: a.trial.rig.robot_priority(),
         quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();

@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, RigArgs, TrialArgs};
-use crate::runs::soak::{default_dir, run_soak, FaultRanges, SoakSpec};
+use crate::cli::rig_args::{out_dir, stop_flag, TrialArgs};
+use crate::runs::soak::{run_soak, FaultRanges, SoakSpec};
 use crate::world::scene::MotionKind;
 
 /// Arguments of `soak`.
@@ -38,12 +38,9 @@ pub struct Args {
     /// Soak folder (default: target/hil/soak-<unix seconds>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trial time limit and the robot's quality window.
+    /// Trial time limit, the robot's quality window, binaries, configuration, robot thread.
     #[command(flatten)]
     pub trial: TrialArgs,
-    /// Binaries, configuration, robot thread.
-    #[command(flatten)]
-    pub rig: RigArgs,
 }
 
 /// Runs `lbr-hil soak`.
@@ -79,7 +76,7 @@ pub fn run(a: Args) -> ExitCode {
             Err(e) => return usage(&format!("--motions: {e}")),
         }
     };
-    let paths = match a.rig.paths() {
+    let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => return usage(&e.to_string()),
     };
@@ -94,10 +91,8 @@ pub fn run(a: Args) -> ExitCode {
             ..FaultRanges::default()
         },
         timeout_s: a.trial.timeout_s,
-        dir: a
-            .out
-            .unwrap_or_else(|| default_dir(&PathBuf::from("target/hil"))),
-        robot_priority: a.rig.robot_priority(),
+        dir: out_dir(a.out, "soak"),
+        robot_priority: a.trial.rig.robot_priority(),
         quality_window_ms: a.trial.quality_window_ms,
     };
     let stop = stop_flag();

@@ -76,18 +76,11 @@ mod tests {
 
     #[test]
     fn controller_exit_summary_is_parsed() {
+        // Only the figures the rig reads; the rest of the summary is shared::summary's to test.
         let summary = ExitSummary {
-            rt: "ok".into(),
-            received: 1000,
-            sent: 998,
             foreign_dropped: 3,
             decode_errors: 17,
             out_of_order_dropped: 4,
-            timeouts: 2,
-            segments_in: 40,
-            states_out: 200,
-            cycles: 1000,
-            active_segment: 40,
             rejections: 5,
             last_rejection: u32::from(Reason::SegmentLate.code()),
             supervisor_flags: 0,

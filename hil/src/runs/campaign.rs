@@ -7,7 +7,7 @@
 //! ten objects and every motion twice. Trial `i` has seed `seed + i`, so a campaign is
 //! reproducible and any single trial can be re-run with `lbr-hil run … --seed`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
 use crate::rig::report::{self, CampaignSummary, TrialSummary};
@@ -205,14 +205,6 @@ pub fn yes(b: bool) -> &'static str {
     } else {
         "no"
     }
-}
-
-/// Default campaign folder: `target/hil/campaign-<unix seconds>`.
-pub fn default_dir(root: &Path) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    root.join(format!("campaign-{secs}"))
 }
 
 #[cfg(test)]

@@ -693,14 +693,6 @@ fn print_trial(i: usize, st: &SoakTrial, progress: &mut dyn FnMut(&str)) {
     }
 }
 
-/// Default soak folder: `target/hil/soak-<unix seconds>`.
-pub fn default_dir(root: &Path) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    root.join(format!("soak-{secs}"))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
