@@ -4,42 +4,9 @@
 //! Run: `cargo bench -p lbrgrasp-shared --bench fri`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use lbrgrasp_shared::fri::{
-    self, frame27, ClientCommandMode, Command, ConnectionQuality, ControlMode, DriveState,
-    Monitoring, OperationMode, OverlayType, SafetyState, SessionState, Timestamp,
-};
+use lbrgrasp_shared::fri::testing::full_monitoring;
+use lbrgrasp_shared::fri::{self, frame27, Command};
 use std::hint::black_box;
-
-/// The 468-byte monitoring message of docs/fri-protocol.md §2.8.
-fn full_monitoring() -> Monitoring {
-    let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];
-    Monitoring {
-        sequence_counter: 1000,
-        reflected_sequence_counter: 999,
-        session_state: SessionState::CommandingActive,
-        quality: ConnectionQuality::Excellent,
-        send_period_ms: 1,
-        receive_multiplier: 1,
-        number_of_joints: Some(7),
-        safety_state: Some(SafetyState::NormalOperation),
-        drive_state: Some([DriveState::Active; 7]),
-        operation_mode: Some(OperationMode::Automatic),
-        control_mode: Some(ControlMode::JointImpedance),
-        measured_position: Some(q),
-        measured_torque: Some(q),
-        commanded_position: Some(q),
-        commanded_torque: Some(q),
-        external_torque: Some(q),
-        timestamp: Some(Timestamp {
-            sec: 1_700_000_000,
-            nanosec: 123_456_789,
-        }),
-        ipo_position: Some(q),
-        client_command_mode: Some(ClientCommandMode::Torque),
-        overlay_type: Some(OverlayType::Joint),
-        tracking_performance: Some(1.0),
-    }
-}
 
 fn bench(c: &mut Criterion) {
     let m = full_monitoring();

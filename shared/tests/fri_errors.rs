@@ -1,6 +1,7 @@
 //! Every decoder error case of `shared::fri`, and the interop leniencies (packed joint arrays,
 //! unknown fields) that decoders must accept.
 
+use lbrgrasp_shared::fri::testing::push_varint;
 use lbrgrasp_shared::fri::{
     self, frame27, Command, ConnectionQuality, FriError, Monitoring, SessionState,
     COMMAND_MESSAGE_ID, MAX_DATAGRAM_LEN, MONITORING_MESSAGE_ID,
@@ -12,32 +13,20 @@ fn hex(s: &str) -> Vec<u8> {
         .collect()
 }
 
-fn varint(mut v: u64, out: &mut Vec<u8>) {
-    loop {
-        let b = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(b);
-            return;
-        }
-        out.push(b | 0x80);
-    }
-}
-
 fn field_len(tag: u8, body: &[u8]) -> Vec<u8> {
     let mut v = vec![tag];
-    varint(body.len() as u64, &mut v);
+    push_varint(&mut v, body.len() as u64);
     v.extend_from_slice(body);
     v
 }
 
 fn header(id: u32, seq: u32, refl: u32) -> Vec<u8> {
     let mut h = vec![0x08];
-    varint(id.into(), &mut h);
+    push_varint(&mut h, id.into());
     h.push(0x10);
-    varint(seq.into(), &mut h);
+    push_varint(&mut h, seq.into());
     h.push(0x18);
-    varint(refl.into(), &mut h);
+    push_varint(&mut h, refl.into());
     field_len(0x0a, &h)
 }
 

@@ -1,10 +1,8 @@
 //! Golden vectors of docs/fri-protocol.md §2.8 (produced with the KUKA SDK's own nanopb encoder),
 //! copied here as figures: each encodes byte for byte and decodes back.
 
-use lbrgrasp_shared::fri::{
-    self, frame27, ClientCommandMode, Command, ConnectionQuality, ControlMode, DriveState,
-    Monitoring, OperationMode, OverlayType, SafetyState, SessionState, Timestamp,
-};
+use lbrgrasp_shared::fri::testing::full_monitoring;
+use lbrgrasp_shared::fri::{self, frame27, Command, ConnectionQuality, Monitoring, SessionState};
 
 /// q_i = 0.1·(i+1) computed in floating point, as the SDK vectors were (§10 pitfall 6).
 fn q_golden() -> [f64; 7] {
@@ -104,40 +102,6 @@ fn wrench_only_command_is_packed() {
     }
     assert_eq!(encode_checked(|b| fri::encode_command(&c, b)), golden);
     assert_eq!(fri::decode_command(&golden), Ok(c));
-}
-
-/// The full 1.15 monitoring message of §2.8/§2.5 (468 B): robotInfo with 7 drive states, five
-/// joint arrays, timestamp, connectionInfo with period and multiplier, ipoData with position,
-/// mode, overlay and tracking performance.
-pub fn full_monitoring() -> Monitoring {
-    let q = q_golden();
-    Monitoring {
-        sequence_counter: 1000,
-        reflected_sequence_counter: 999,
-        session_state: SessionState::CommandingActive,
-        quality: ConnectionQuality::Excellent,
-        send_period_ms: 1,
-        receive_multiplier: 1,
-        number_of_joints: Some(7),
-        safety_state: Some(SafetyState::NormalOperation),
-        drive_state: Some([DriveState::Active; 7]),
-        operation_mode: Some(OperationMode::Automatic),
-        control_mode: Some(ControlMode::JointImpedance),
-        measured_position: Some(q),
-        measured_torque: Some(q.map(|x| 10.0 * x)),
-        commanded_position: Some(q),
-        commanded_torque: Some(q.map(|x| -x)),
-        external_torque: Some(q.map(|x| 0.5 * x)),
-        // 5-byte and 4-byte varints, like the SDK vector (monitorData len 338).
-        timestamp: Some(Timestamp {
-            sec: 1_700_000_000,
-            nanosec: 123_456_789,
-        }),
-        ipo_position: Some(q),
-        client_command_mode: Some(ClientCommandMode::Torque),
-        overlay_type: Some(OverlayType::Joint),
-        tracking_performance: Some(1.0),
-    }
 }
 
 #[test]

@@ -46,6 +46,8 @@
 mod pb;
 
 pub mod frame27;
+#[cfg(feature = "std")]
+pub mod testing;
 
 use micropb::{MessageDecode, MessageEncode, PbDecoder, PbEncoder, PbWrite};
 

@@ -5,6 +5,7 @@
 //!
 //! Field numbers follow the reconstructed schema of docs/fri-protocol.md §2.6.
 
+use lbrgrasp_shared::fri::testing::{push_len_field, push_varint_field};
 use lbrgrasp_shared::fri::{
     encode_monitoring, ClientCommandMode, ConnectionQuality, Monitoring, SessionState, Timestamp,
     MAX_DATAGRAM_LEN,
@@ -78,54 +79,29 @@ fn encoded(m: &Monitoring) -> Vec<u8> {
     buf.get(..n).unwrap_or_default().to_vec()
 }
 
-fn varint(out: &mut Vec<u8>, mut v: u64) {
-    loop {
-        let b = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(b);
-            return;
-        }
-        out.push(b | 0x80);
-    }
-}
-
-/// Appends field `field` as a length-delimited submessage.
-fn sub(out: &mut Vec<u8>, field: u32, body: &[u8]) {
-    varint(out, u64::from(field) << 3 | 2);
-    varint(out, body.len() as u64);
-    out.extend_from_slice(body);
-}
-
-/// Appends field `field` as a varint.
-fn uint(out: &mut Vec<u8>, field: u32, v: u64) {
-    varint(out, u64::from(field) << 3);
-    varint(out, v);
-}
-
 /// A monitoring message with 6 measured joint values, written field by field (the project's
 /// encoder cannot produce it: its arrays have 7 elements).
 fn six_joints(q: [f64; 7], seq: u32) -> Vec<u8> {
     let mut header = Vec::new();
-    uint(&mut header, 1, 0x245142);
-    uint(&mut header, 2, u64::from(seq));
-    uint(&mut header, 3, 0);
+    push_varint_field(&mut header, 1, 0x245142);
+    push_varint_field(&mut header, 2, u64::from(seq));
+    push_varint_field(&mut header, 3, 0);
     let mut joints = Vec::new();
     for v in q.iter().take(6) {
         joints.push(1 << 3 | 1); // field 1, 64-bit
         joints.extend_from_slice(&v.to_le_bytes());
     }
     let mut monitor = Vec::new();
-    sub(&mut monitor, 1, &joints);
+    push_len_field(&mut monitor, 1, &joints);
     let mut conn = Vec::new();
-    uint(&mut conn, 1, 4);
-    uint(&mut conn, 2, 3);
-    uint(&mut conn, 3, 1);
-    uint(&mut conn, 4, 1);
+    push_varint_field(&mut conn, 1, 4);
+    push_varint_field(&mut conn, 2, 3);
+    push_varint_field(&mut conn, 3, 1);
+    push_varint_field(&mut conn, 4, 1);
     let mut out = Vec::new();
-    sub(&mut out, 1, &header);
-    sub(&mut out, 3, &monitor);
-    sub(&mut out, 4, &conn);
+    push_len_field(&mut out, 1, &header);
+    push_len_field(&mut out, 3, &monitor);
+    push_len_field(&mut out, 4, &conn);
     out
 }
 
@@ -162,7 +138,7 @@ pub fn make(g: Garbage, q: [f64; 7], seq: u32, rng: &mut impl Rng) -> Vec<u8> {
             // An unknown length-delimited field (14) first, then the message: the whole is
             // longer than any FRI datagram, and a receiver's buffer cuts it inside the padding.
             let mut out = Vec::new();
-            sub(&mut out, 14, &vec![0u8; MAX_DATAGRAM_LEN + 500]);
+            push_len_field(&mut out, 14, &vec![0u8; MAX_DATAGRAM_LEN + 500]);
             out.extend_from_slice(&encoded(&template(q, seq)));
             out
         }
