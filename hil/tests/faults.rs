@@ -4,7 +4,7 @@
 //! the controller SIGTERM / SIGKILL trials and the whole campaign. Each test runs its scenarios
 //! through `--only`, so every scenario also runs alone.
 
-use lbrgrasp_tests::{release_binaries, repo_root};
+use lbrgrasp_tests::{release_binaries, repo_root, run_hil_json};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -36,23 +36,8 @@ fn faults(bin: &Path, only: &[&str]) -> (Vec<serde_json::Value>, String, Option<
         profile_dir()
             .join("faults-e2e")
             .join(format!("{}-{}", only.join("+"), std::process::id()));
-    let mut cmd = Command::new(bin.join("lbr-hil"));
-    cmd.current_dir(repo_root()).args(["faults", "--json"]);
-    for o in only {
-        cmd.args(["--only", o]);
-    }
-    let out = cmd
-        .arg("--out")
-        .arg(&out_dir)
-        .arg("--bin-dir")
-        .arg(bin)
-        .arg("--config-dir")
-        .arg(repo_root().join("config"))
-        .output()
-        .expect("lbr-hil runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("faults JSON does not parse ({e}); stderr:\n{stderr}"));
+    let args: Vec<&str> = only.iter().flat_map(|o| ["--only", o]).collect();
+    let (out, stderr, json) = run_hil_json(&bin.join("lbr-hil"), "faults", &args, bin, &out_dir);
     let list = json["scenarios"]
         .as_array()
         .cloned()

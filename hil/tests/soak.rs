@@ -9,6 +9,7 @@
 // A test here is one scenario that reads best top to bottom, step after step.
 #![allow(clippy::too_many_lines)]
 
+use lbrgrasp_tests::run_hil_json;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -74,6 +75,14 @@ fn soak(args: &[&str], out_dir: Option<&Path>) -> Output {
     cmd.output().expect("lbr-hil runs")
 }
 
+/// A soak on the rig binaries in `bin` with the shipped configuration and a 500 ms quality
+/// window: its output, stderr and JSON counts.
+fn rig_soak(bin: &Path, args: &[&str], out_dir: &Path) -> (Output, String, serde_json::Value) {
+    let args = [args, &["--quality-window-ms", "500"]].concat();
+    let exe = Path::new(env!("CARGO_BIN_EXE_lbr-hil"));
+    run_hil_json(exe, "soak", &args, bin, out_dir)
+}
+
 #[test]
 fn soak_refuses_bad_arguments_with_a_message() {
     let out = soak(&["--minutes", "0"], None);
@@ -98,36 +107,21 @@ fn one_static_trial_soak_is_healthy_and_counted() {
     let bin = rig_binaries();
     let out_dir = std::env::temp_dir().join(format!("lbrhil-soak-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out_dir);
-    let bin_s = bin.display().to_string();
-    let cfg = repo_root().join("config").display().to_string();
     let run = || {
         let _ = std::fs::remove_dir_all(&out_dir);
-        let out = soak(
-            &[
-                "--minutes",
-                "0.01",
-                "--max-trials",
-                "1",
-                "--motions",
-                "static",
-                "--seed",
-                "3",
-                "--json",
-                "--timeout-s",
-                "90",
-                "--quality-window-ms",
-                "500",
-                "--bin-dir",
-                &bin_s,
-                "--config-dir",
-                &cfg,
-            ],
-            Some(&out_dir),
-        );
-        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-            .unwrap_or_else(|e| panic!("soak JSON does not parse ({e}); stderr:\n{stderr}"));
-        (out, stderr, json)
+        let args = [
+            "--minutes",
+            "0.01",
+            "--max-trials",
+            "1",
+            "--motions",
+            "static",
+            "--seed",
+            "3",
+            "--timeout-s",
+            "90",
+        ];
+        rig_soak(&bin, &args, &out_dir)
     };
     // A VM whose hypervisor takes the CPUs away for long enough starves every thread, the mock
     // robot's and the controller's alike, and the mock's quality check then ends commanding, as
@@ -196,25 +190,7 @@ fn one_static_trial_soak_is_healthy_and_counted() {
 fn five_minute_soak_over_all_motions_is_healthy() {
     let bin = rig_binaries();
     let out_dir = std::env::temp_dir().join(format!("lbrhil-soak5-{}", std::process::id()));
-    let bin_s = bin.display().to_string();
-    let cfg = repo_root().join("config").display().to_string();
-    let out = soak(
-        &[
-            "--minutes",
-            "5",
-            "--json",
-            "--quality-window-ms",
-            "500",
-            "--bin-dir",
-            &bin_s,
-            "--config-dir",
-            &cfg,
-        ],
-        Some(&out_dir),
-    );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("soak JSON does not parse ({e}); stderr:\n{stderr}"));
+    let (out, _, json) = rig_soak(&bin, &["--minutes", "5"], &out_dir);
     assert!(json["trials"].as_u64().is_some_and(|n| n >= 3), "{json}");
     assert!(
         out.status.success(),

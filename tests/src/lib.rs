@@ -8,7 +8,7 @@
 //! and the mock robot run a 1 kHz loop that a debug build does not keep up with reliably.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 /// The target folder of this test run: the test executable lives in
 /// `<target>/<profile>/deps/`.
@@ -26,6 +26,35 @@ pub fn repo_root() -> PathBuf {
         .parent()
         .map(Path::to_path_buf)
         .expect("tests/ sits in the workspace root")
+}
+
+/// Runs `<exe> <sub> <args…> --json` from the repository root on the rig binaries in `bin` with
+/// the shipped configuration, its reports in `out_dir`: the output, its stderr, and its stdout
+/// as JSON. Panics with the stderr when stdout is not JSON.
+pub fn run_hil_json(
+    exe: &Path,
+    sub: &str,
+    args: &[&str],
+    bin: &Path,
+    out_dir: &Path,
+) -> (Output, String, serde_json::Value) {
+    let out = Command::new(exe)
+        .current_dir(repo_root())
+        .arg(sub)
+        .args(args)
+        .arg("--json")
+        .arg("--out")
+        .arg(out_dir)
+        .arg("--bin-dir")
+        .arg(bin)
+        .arg("--config-dir")
+        .arg(repo_root().join("config"))
+        .output()
+        .expect("lbr-hil runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{sub} JSON does not parse ({e}); stderr:\n{stderr}"));
+    (out, stderr, json)
 }
 
 /// Builds the three rig binaries in release into [`target_dir`] and returns

@@ -11,10 +11,8 @@
 // A test here is one scenario that reads best top to bottom, step after step.
 #![allow(clippy::too_many_lines)]
 
-use std::process::Command;
-
 use lbrgrasp_tests::{
-    lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
+    lost_to_host_stall, release_binaries, run_hil_json, target_dir, HOST_STALL_ATTEMPTS,
 };
 
 #[test]
@@ -24,35 +22,23 @@ fn short_campaign_grasps_and_places_every_object() {
         let out_dir = target_dir()
             .join("hil-e2e")
             .join(format!("campaign-{}-{attempt}", std::process::id()));
-        let out = Command::new(bin.join("lbr-hil"))
-            .current_dir(repo_root())
-            .args([
-                "campaign",
-                "--first",
-                "3",
-                "--trials",
-                "3",
-                "--seed",
-                "1",
-                "--json",
-                "--timeout-s",
-                "60",
-            ])
+        let args = [
+            "--first",
+            "3",
+            "--trials",
+            "3",
+            "--seed",
+            "1",
+            "--timeout-s",
+            "60",
             // A 500 ms quality window: a shared CI host stalls for tens of ms now and then,
             // which would end commanding with the 100 ms default and test the host, not the
             // software.
-            .args(["--quality-window-ms", "500"])
-            .arg("--out")
-            .arg(&out_dir)
-            .arg("--bin-dir")
-            .arg(&bin)
-            .arg("--config-dir")
-            .arg(repo_root().join("config"))
-            .output()
-            .expect("lbr-hil runs");
-        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        let json: serde_json::Value = serde_json::from_slice(&out.stdout)
-            .unwrap_or_else(|e| panic!("campaign JSON does not parse ({e}); stderr:\n{stderr}"));
+            "--quality-window-ms",
+            "500",
+        ];
+        let (out, stderr, json) =
+            run_hil_json(&bin.join("lbr-hil"), "campaign", &args, &bin, &out_dir);
         (out_dir, out, stderr, json)
     };
     // Failed trials that a starved VM explains (session loss, start-up timeout, stale-input
