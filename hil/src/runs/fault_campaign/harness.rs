@@ -599,3 +599,43 @@ pub(crate) fn cleanup_dead_nodes() -> usize {
 pub(crate) fn say(ctx: &mut HookCtx<'_>, line: &str) {
     (ctx.progress)(&format!("[{:7.2} s] faults: {line}", ctx.t_s));
 }
+
+/// A child process of the rig that a scenario stalls.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum RigChild {
+    /// `lbr-controller`.
+    Controller,
+    /// `lbr-planner`.
+    Planner,
+}
+
+/// Stops `child` with SIGSTOP: marks the fault injected, says so, and returns the time in s it
+/// was stopped; `None` (nothing injected) when the signal could not be sent.
+pub(crate) fn freeze(b: &mut Base, ctx: &mut HookCtx<'_>, child: RigChild) -> Option<f64> {
+    let (sent, line) = match child {
+        RigChild::Controller => (ctx.controller.signal(libc::SIGSTOP), "controller SIGSTOP"),
+        RigChild::Planner => (ctx.planner.signal(libc::SIGSTOP), "planner SIGSTOP"),
+    };
+    if !sent {
+        return None;
+    }
+    b.injected = true;
+    say(ctx, line);
+    Some(ctx.t_s)
+}
+
+/// Resumes `child` with SIGCONT, says so and returns the time in s.
+pub(crate) fn thaw(ctx: &mut HookCtx<'_>, child: RigChild) -> f64 {
+    let line = match child {
+        RigChild::Controller => {
+            ctx.controller.signal(libc::SIGCONT);
+            "controller SIGCONT"
+        }
+        RigChild::Planner => {
+            ctx.planner.signal(libc::SIGCONT);
+            "planner SIGCONT"
+        }
+    };
+    say(ctx, line);
+    ctx.t_s
+}

@@ -5,7 +5,8 @@ use lbrgrasp_shared::fri::SessionState;
 use crate::rig::HookCtx;
 use crate::robot::RobotState;
 use crate::runs::fault_campaign::harness::{
-    round, run_hooked, say, Base, Expect, FaultOptions, Hook, ScenarioResult,
+    freeze, round, run_hooked, say, thaw, Base, Expect, FaultOptions, Hook, RigChild,
+    ScenarioResult,
 };
 
 pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
@@ -18,10 +19,8 @@ pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Sce
         match phase {
             0 if b.mid_approach(0.3) => {
                 entries = s.counters.commanding_entries;
-                if ctx.controller.signal(libc::SIGSTOP) {
-                    b.injected = true;
-                    t_stop = ctx.t_s;
-                    say(ctx, "controller SIGSTOP");
+                if let Some(t) = freeze(b, ctx, RigChild::Controller) {
+                    t_stop = t;
                     phase = 1;
                 }
             }
@@ -30,9 +29,7 @@ pub(super) fn controller_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Sce
                     t_left = Some(ctx.t_s - t_stop);
                 }
                 if ctx.t_s >= t_stop + 0.1 {
-                    ctx.controller.signal(libc::SIGCONT);
-                    t_cont = ctx.t_s;
-                    say(ctx, "controller SIGCONT");
+                    t_cont = thaw(ctx, RigChild::Controller);
                     phase = 2;
                 }
             }

@@ -8,8 +8,8 @@ use serde_json::json;
 use lbrgrasp_shared::msg::supervisor_flags;
 
 use crate::runs::fault_campaign::harness::{
-    cleanup_dead_nodes, counts, round, run_hooked, say, Base, Expect, FaultOptions, Hook,
-    ScenarioResult, REST_QD,
+    cleanup_dead_nodes, counts, freeze, round, run_hooked, say, thaw, Base, Expect, FaultOptions,
+    Hook, RigChild, ScenarioResult, REST_QD,
 };
 
 pub(super) fn planner_kill(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> ScenarioResult {
@@ -106,10 +106,8 @@ pub(super) fn planner_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenar
         match phase {
             0 if b.mid_approach(0.3) => {
                 rej_before = last_rej;
-                if ctx.planner.signal(libc::SIGSTOP) {
-                    b.injected = true;
-                    t_stop = ctx.t_s;
-                    say(ctx, "planner SIGSTOP");
+                if let Some(t) = freeze(b, ctx, RigChild::Planner) {
+                    t_stop = t;
                     phase = 1;
                 }
             }
@@ -118,9 +116,7 @@ pub(super) fn planner_stall(o: &FaultOptions, p: &mut dyn FnMut(&str)) -> Scenar
                     rest_during_stall.get_or_insert(ctx.t_s - t_stop);
                 }
                 if ctx.t_s >= t_stop + 1.0 {
-                    ctx.planner.signal(libc::SIGCONT);
-                    t_cont = ctx.t_s;
-                    say(ctx, "planner SIGCONT");
+                    t_cont = thaw(ctx, RigChild::Planner);
                     phase = 2;
                 }
             }
