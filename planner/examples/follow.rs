@@ -111,16 +111,7 @@ fn follow_step(
     let x = pl.next_initial_state();
     let (q, qd) = (JointVector::from(x.q), JointVector::from(x.qd));
     let now = MonoNs((t * 1e9) as u64);
-    let input = TaskInput {
-        now,
-        object: Some(&est),
-        fresh: true,
-        q,
-        at_goal: false,
-        q_ref: q,
-        qd_ref: qd,
-        gripper: None,
-    };
+    let input = TaskInput::fresh_sighting(now, &est, q, qd);
     let out = task.step(kin, &input);
     if out.gripper.is_some() {
         println!("t {t:.1}: close ({})", task.note());

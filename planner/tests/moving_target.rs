@@ -198,16 +198,7 @@ fn closes_within(object: impl Fn(f64) -> PoseEstimate, seconds: f64) -> Option<(
         let est = object(t);
         let x = pl.next_initial_state();
         let (q, qd) = (JointVector::from(x.q), JointVector::from(x.qd));
-        let input = TaskInput {
-            now: MonoNs((t * 1e9) as u64),
-            object: Some(&est),
-            fresh: true,
-            q,
-            at_goal: false,
-            q_ref: q,
-            qd_ref: qd,
-            gripper: None,
-        };
+        let input = TaskInput::fresh_sighting(MonoNs((t * 1e9) as u64), &est, q, qd);
         let out = task.step(&mut k, &input);
         if let Some(GripperAction::Close { .. }) = out.gripper {
             return Some((t, task.state().clone()));

@@ -288,6 +288,29 @@ pub struct TaskInput<'a> {
     pub gripper: Option<GripperFeedback>,
 }
 
+impl<'a> TaskInput<'a> {
+    /// A step on a fresh sighting of `object` while the arm follows its plan: the next plan
+    /// starts from `q`, the controller's reference is at `q` with velocity `qd`, no goal reached,
+    /// no gripper feedback.
+    pub fn fresh_sighting(
+        now: MonoNs,
+        object: &'a PoseEstimate,
+        q: JointVector,
+        qd: JointVector,
+    ) -> Self {
+        TaskInput {
+            now,
+            object: Some(object),
+            fresh: true,
+            q,
+            at_goal: false,
+            q_ref: q,
+            qd_ref: qd,
+            gripper: None,
+        }
+    }
+}
+
 /// The gripper driver's report on the task's latest gripper command (`gripper/state`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GripperFeedback {
