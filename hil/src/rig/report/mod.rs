@@ -19,6 +19,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::chart::MeshStyle;
 use plotters::coord::cartesian::Cartesian2d;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -755,6 +756,50 @@ fn no_data(area: &Area<'_>) -> Result<(), String> {
 
 const MAX_POINTS: usize = 4000;
 
+/// A captioned chart over `x` × `y` filling `area`, in the layout of the single-chart plots.
+fn captioned_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    caption_size: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<TopChart<'a, 'b>, String> {
+    ChartBuilder::on(area)
+        .caption(caption, (FONT, caption_size))
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| e.to_string())
+}
+
+/// Draws the mesh of a single-chart plot with its axis descriptions; `style` sets the rest
+/// (label formatters).
+fn draw_mesh<'b>(
+    chart: &mut TopChart<'_, 'b>,
+    x_desc: &str,
+    y_desc: &str,
+    style: impl FnOnce(&mut MeshStyle<'_, '_, RangedCoordf64, RangedCoordf64, BitMapBackend<'b>>),
+) -> Result<(), String> {
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20));
+    style(&mut mesh);
+    mesh.draw().map_err(|e| e.to_string())
+}
+
+/// A position tick label in m ([`tick`]).
+fn tick_label(v: &f64) -> String {
+    tick(*v)
+}
+
+/// A count label.
+fn count_label(c: &f64) -> String {
+    format!("{c:.0}")
+}
+
 fn plot_q(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
     let samples = &record.samples;
     draw_png(path, (1400, 1800), |root| {
@@ -812,21 +857,14 @@ fn plot_tracking(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
         }
         let t = finite_range(samples.iter().map(|x| x.t_s));
         let (_, hi) = finite_range(samples.iter().map(|x| 1e3 * x.tracking_error_rad()));
-        let mut chart = ChartBuilder::on(root)
-            .caption("Tracking error max_i |q_i - q_d,i|", (FONT, 30))
-            .margin(12)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d(t.0..t.1, 0.0..hi.max(1e-3))
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("tracking error (mrad)")
-            .label_style((FONT, 18))
-            .axis_desc_style((FONT, 20))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let mut chart = captioned_chart(
+            root,
+            "Tracking error max_i |q_i - q_d,i|",
+            30,
+            t.0..t.1,
+            0.0..hi.max(1e-3),
+        )?;
+        draw_mesh(&mut chart, "t (s)", "tracking error (mrad)", |_| {})?;
         chart
             .draw_series(LineSeries::new(
                 decimate(samples, MAX_POINTS)
@@ -847,26 +885,22 @@ fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
         }
         let (half, cx, cy) = top_view_square(record);
         // Plot with base y to the left as seen from above the robot: horizontal axis is -y.
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Top view: TCP path (blue) and object path (orange)",
-                (FONT, 28),
-            )
-            .margin(12)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d((cy + half)..(cy - half), (cx - half)..(cx + half))
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("base y (m), left is +y")
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .y_desc("base x (m), forward")
-            .label_style((FONT, 18))
-            .axis_desc_style((FONT, 20))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let mut chart = captioned_chart(
+            root,
+            "Top view: TCP path (blue) and object path (orange)",
+            28,
+            (cy + half)..(cy - half),
+            (cx - half)..(cx + half),
+        )?;
+        draw_mesh(
+            &mut chart,
+            "base y (m), left is +y",
+            "base x (m), forward",
+            |m| {
+                m.x_label_formatter(&tick_label)
+                    .y_label_formatter(&tick_label);
+            },
+        )?;
         if let Some(o) = record.outline {
             draw_outline(&mut chart, o)?;
         }
@@ -1033,22 +1067,11 @@ fn plot_histogram(
             ),
             None => title.to_string(),
         };
-        let mut chart = ChartBuilder::on(root)
-            .caption(caption, (FONT, 26))
-            .margin(12)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d(lo..hi, 0.0..(f64::from(top) * 1.1))
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc(format!("{} ({unit})", title.to_lowercase()))
-            .y_desc("count")
-            .y_label_formatter(&|c| format!("{c:.0}"))
-            .label_style((FONT, 18))
-            .axis_desc_style((FONT, 20))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let mut chart = captioned_chart(root, &caption, 26, lo..hi, 0.0..(f64::from(top) * 1.1))?;
+        let x_desc = format!("{} ({unit})", title.to_lowercase());
+        draw_mesh(&mut chart, &x_desc, "count", |m| {
+            m.y_label_formatter(&count_label);
+        })?;
         chart
             .draw_series(counts.iter().enumerate().map(|(k, &c)| {
                 let x0 = lo + width * k as f64;
