@@ -849,12 +849,24 @@ fn plot_q(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
     })
 }
 
-fn plot_tracking(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
-    let samples = &record.samples;
-    draw_png(path, (1400, 700), |root| {
+/// [`draw_png`] of a plot over `samples`: "no data" when there are none.
+fn draw_samples_png(
+    path: &Path,
+    size: (u32, u32),
+    samples: &[Sample],
+    draw: impl FnOnce(&Area<'_>, &[Sample]) -> Result<(), String>,
+) -> Result<(), ReportError> {
+    draw_png(path, size, |root| {
         if samples.is_empty() {
-            return no_data(root);
+            no_data(root)
+        } else {
+            draw(root, samples)
         }
+    })
+}
+
+fn plot_tracking(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
+    draw_samples_png(path, (1400, 700), &record.samples, |root, samples| {
         let t = finite_range(samples.iter().map(|x| x.t_s));
         let (_, hi) = finite_range(samples.iter().map(|x| 1e3 * x.tracking_error_rad()));
         let mut chart = captioned_chart(
@@ -878,11 +890,7 @@ fn plot_tracking(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
 }
 
 fn plot_path(record: &RunRecord, path: &Path) -> Result<(), ReportError> {
-    let samples = &record.samples;
-    draw_png(path, (1000, 1000), |root| {
-        if samples.is_empty() {
-            return no_data(root);
-        }
+    draw_samples_png(path, (1000, 1000), &record.samples, |root, samples| {
         let (half, cx, cy) = top_view_square(record);
         // Plot with base y to the left as seen from above the robot: horizontal axis is -y.
         let mut chart = captioned_chart(
