@@ -96,31 +96,24 @@ struct Sim {
     stats: Vec<Stat>,
 }
 
-fn trial(
-    planner_toml: &Path,
-    scene_cfg: &SceneFileConfig,
-    kind: ObjectKind,
-    motion: MotionKind,
-    seed: u64,
-    tune: &Tune,
-) -> Outcome {
-    let mut sim = Sim::new(planner_toml, scene_cfg, kind, motion, seed, tune);
-    let mut t = 0.0;
-    while t < 90.0 {
-        t += DT_S;
-        if let Some(o) = sim.step(t, tune) {
-            return o;
+impl Sim {
+    /// Steps the trial to its outcome, or to the 90 s time limit.
+    fn run(mut self, tune: &Tune) -> Outcome {
+        let mut t = 0.0;
+        while t < 90.0 {
+            t += DT_S;
+            if let Some(o) = self.step(t, tune) {
+                return o;
+            }
+        }
+        summary(&mut self.stats);
+        Outcome {
+            grasped: false,
+            t_s: t,
+            why: format!("timeout in {}", self.last_state),
         }
     }
-    summary(&mut sim.stats);
-    Outcome {
-        grasped: false,
-        t_s: t,
-        why: format!("timeout in {}", sim.last_state),
-    }
-}
 
-impl Sim {
     /// The planner core on the shipped configuration (with the tuning applied) in simulated
     /// time, the scene, the vision stand-in and the gripper; the grasp command sent.
     fn new(
@@ -588,7 +581,7 @@ fn main() {
             continue;
         }
         let s = seed.wrapping_add(i as u64);
-        let mut o = trial(&planner_toml, &scene_cfg, kind, motion, s, &tune);
+        let mut o = Sim::new(&planner_toml, &scene_cfg, kind, motion, s, &tune).run(&tune);
         if let Some(f) = VisionSim::new(scene_cfg.vision, s).detection_failure() {
             o.why.push_str(&format!(" (vision stand-in: {f})"));
         }
