@@ -5,8 +5,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use lbrgrasp_controller::{Controller, ControllerConfig};
 use lbrgrasp_shared::fri::{
-    encode_monitoring, ClientCommandMode, ConnectionQuality, ControlMode, DriveState, Monitoring,
-    OperationMode, OverlayType, SafetyState, SessionState, Timestamp, MAX_DATAGRAM_LEN,
+    encode_monitoring, testing, Monitoring, SessionState, MAX_DATAGRAM_LEN,
 };
 use lbrgrasp_shared::traj::{Sample, Segment};
 use lbrgrasp_shared::Model;
@@ -14,33 +13,22 @@ use std::hint::black_box;
 
 const Q0: [f64; 7] = [0.3, -0.5, 0.7, 1.0, -0.4, 0.8, -0.2];
 
+/// The full 468-byte message at cycle `k`, joints at `q`.
 fn monitoring(k: u64, state: SessionState, q: [f64; 7]) -> Monitoring {
     let t = 1_700_000_000_000_000_000u64 + k * 1_000_000;
+    let torque_mode = testing::torque_monitoring(k as u32, state, t, q);
     Monitoring {
-        sequence_counter: k as u32,
+        sequence_counter: torque_mode.sequence_counter,
         reflected_sequence_counter: k as u32,
         session_state: state,
-        quality: ConnectionQuality::Excellent,
-        send_period_ms: 1,
-        receive_multiplier: 1,
-        number_of_joints: Some(7),
-        safety_state: Some(SafetyState::NormalOperation),
-        drive_state: Some([DriveState::Active; 7]),
-        operation_mode: Some(OperationMode::Automatic),
-        control_mode: Some(ControlMode::JointImpedance),
         measured_position: Some(q),
         measured_torque: Some([1.0; 7]),
         commanded_position: Some(q),
         commanded_torque: Some([0.5; 7]),
         external_torque: Some([0.1; 7]),
-        timestamp: Some(Timestamp {
-            sec: (t / 1_000_000_000) as u32,
-            nanosec: (t % 1_000_000_000) as u32,
-        }),
+        timestamp: torque_mode.timestamp,
         ipo_position: Some(q),
-        client_command_mode: Some(ClientCommandMode::Torque),
-        overlay_type: Some(OverlayType::Joint),
-        tracking_performance: Some(1.0),
+        ..testing::full_monitoring()
     }
 }
 

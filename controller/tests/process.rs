@@ -2,10 +2,8 @@
 //! SIGTERM holds and answers until the robot leaves COMMANDING_ACTIVE, `--rt require` insists on
 //! `--cpu`, the exit summary says whether `/dev/cpu_dma_latency` is held, and the systemd unit
 //! keeps every thread but the RT thread off the isolated core.
-use lbrgrasp_shared::fri::{
-    encode_monitoring, ClientCommandMode, ConnectionQuality, Monitoring, SessionState, Timestamp,
-    MAX_DATAGRAM_LEN,
-};
+use lbrgrasp_shared::fri::testing::torque_monitoring;
+use lbrgrasp_shared::fri::{encode_monitoring, SessionState, MAX_DATAGRAM_LEN};
 use lbrgrasp_shared::summary::ExitSummary;
 use std::io::Read;
 use std::net::UdpSocket;
@@ -56,22 +54,7 @@ impl Robot {
                 let state = SessionState::from_wire(i32::from(s.load(Ordering::Relaxed)))
                     .unwrap_or(SessionState::MonitoringReady);
                 let t = t0 + u64::from(seq) * 1_000_000;
-                let m = Monitoring {
-                    sequence_counter: seq,
-                    session_state: state,
-                    quality: ConnectionQuality::Excellent,
-                    send_period_ms: 1,
-                    receive_multiplier: 1,
-                    number_of_joints: Some(7),
-                    measured_position: Some(Q),
-                    ipo_position: Some(Q),
-                    timestamp: Some(Timestamp {
-                        sec: (t / 1_000_000_000) as u32,
-                        nanosec: (t % 1_000_000_000) as u32,
-                    }),
-                    client_command_mode: Some(ClientCommandMode::Torque),
-                    ..Monitoring::default()
-                };
+                let m = torque_monitoring(seq, state, t, Q);
                 let n = encode_monitoring(&m, &mut buf).unwrap();
                 let _ = sock.send_to(&buf[..n], ("127.0.0.1", port));
                 if sock.recv(&mut rx).is_ok() {

@@ -16,22 +16,7 @@ use lbrgrasp_shared::{JointVector, Model};
 
 /// A monitoring message at robot time `t_ns` with the measured and ipo position `q`.
 fn monitoring(seq: u32, state: SessionState, t_ns: u64, q: [f64; 7]) -> Monitoring {
-    Monitoring {
-        sequence_counter: seq,
-        session_state: state,
-        quality: ConnectionQuality::Excellent,
-        send_period_ms: 1,
-        receive_multiplier: 1,
-        number_of_joints: Some(7),
-        measured_position: Some(q),
-        timestamp: Some(Timestamp {
-            sec: (t_ns / 1_000_000_000) as u32,
-            nanosec: (t_ns % 1_000_000_000) as u32,
-        }),
-        ipo_position: Some(q),
-        client_command_mode: Some(ClientCommandMode::Torque),
-        ..Monitoring::default()
-    }
+    lbrgrasp_shared::fri::testing::torque_monitoring(seq, state, t_ns, q)
 }
 
 /// Runs `m` through the cycle; returns the torque sent (None: not answered).

@@ -24,6 +24,8 @@ pub mod fri;
 pub mod ipc;
 pub mod model;
 pub mod msg;
+#[cfg(feature = "std")]
+pub mod net;
 pub mod reason;
 pub mod slot;
 #[cfg(feature = "std")]

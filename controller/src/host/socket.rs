@@ -64,7 +64,7 @@ impl FriSocket {
         let sock = UdpSocket::bind(bind)?;
         sock.set_read_timeout(Some(timeout))?;
         // Without the option there are simply no stamps (the latency falls back, module doc).
-        let _ = enable_timestamps(&sock);
+        let _ = lbrgrasp_shared::net::enable_rx_timestamps(&sock);
         Ok(Self {
             sock,
             robot,
@@ -181,26 +181,6 @@ impl FriSocket {
         let now = SystemTime::now().duration_since(UNIX_EPOCH).ok()?;
         let now_ns = u64::try_from(now.as_nanos()).ok()?;
         Some(now_ns.saturating_sub(stamp))
-    }
-}
-
-/// Turns on `SO_TIMESTAMPNS` (kernel receive time stamps in ns).
-fn enable_timestamps(sock: &UdpSocket) -> io::Result<()> {
-    let on: libc::c_int = 1;
-    // SAFETY: a valid socket fd; `on` is a live c_int and its size is passed.
-    let rc = unsafe {
-        libc::setsockopt(
-            sock.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_TIMESTAMPNS,
-            (&raw const on).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(io::Error::last_os_error())
     }
 }
 

@@ -43,34 +43,8 @@ pub fn wire_time(fetched: Instant, age: Option<Duration>) -> (Instant, bool) {
     }
 }
 
-/// Asks the kernel to stamp every datagram received on `sock`.
-#[cfg(target_os = "linux")]
-pub fn enable_timestamps(sock: &UdpSocket) -> io::Result<()> {
-    use std::os::fd::AsRawFd;
-    let on: libc::c_int = 1;
-    // SAFETY: the fd is a valid open socket owned by `sock`; `on` is a valid c_int that
-    // outlives the call and its size is passed.
-    let rc = unsafe {
-        libc::setsockopt(
-            sock.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_TIMESTAMPNS,
-            std::ptr::from_ref(&on).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(io::Error::last_os_error())
-    }
-}
-
-/// Kernel time stamps are only implemented for Linux.
-#[cfg(not(target_os = "linux"))]
-pub fn enable_timestamps(_sock: &UdpSocket) -> io::Result<()> {
-    Err(io::Error::other("SO_TIMESTAMPNS is Linux only"))
-}
+/// Asks the kernel to stamp every datagram received on `sock` (`SO_TIMESTAMPNS`).
+pub use lbrgrasp_shared::net::enable_rx_timestamps as enable_timestamps;
 
 #[cfg(target_os = "linux")]
 fn realtime_now() -> Option<Duration> {

@@ -8,6 +8,28 @@ use super::{
 };
 use std::vec::Vec;
 
+/// A torque-mode monitoring message with what the controller reads every cycle: sequence `seq`,
+/// `state`, excellent quality, 1 ms period, 7 joints measured and interpolated at `q` (rad),
+/// time stamp `t_ns` (ns since the Unix epoch); everything else absent.
+pub fn torque_monitoring(seq: u32, state: SessionState, t_ns: u64, q: [f64; 7]) -> Monitoring {
+    Monitoring {
+        sequence_counter: seq,
+        session_state: state,
+        quality: ConnectionQuality::Excellent,
+        send_period_ms: 1,
+        receive_multiplier: 1,
+        number_of_joints: Some(7),
+        measured_position: Some(q),
+        timestamp: Some(Timestamp {
+            sec: (t_ns / 1_000_000_000) as u32,
+            nanosec: (t_ns % 1_000_000_000) as u32,
+        }),
+        ipo_position: Some(q),
+        client_command_mode: Some(ClientCommandMode::Torque),
+        ..Monitoring::default()
+    }
+}
+
 /// The full 1.15 monitoring message of §2.8/§2.5 (468 B): robotInfo with 7 drive states, five
 /// joint arrays, timestamp, connectionInfo with period and multiplier, ipoData with position,
 /// mode, overlay and tracking performance. Joint `i` is at `0.1 · (i + 1)` rad.

@@ -55,22 +55,8 @@ impl Garbage {
 
 /// A plausible COMMANDING_ACTIVE monitoring message at joint positions `q` (rad).
 fn template(q: [f64; 7], seq: u32) -> Monitoring {
-    Monitoring {
-        sequence_counter: seq,
-        session_state: SessionState::CommandingActive,
-        quality: ConnectionQuality::Excellent,
-        send_period_ms: 1,
-        receive_multiplier: 1,
-        number_of_joints: Some(7),
-        measured_position: Some(q),
-        timestamp: Some(Timestamp {
-            sec: 1_800_000_000,
-            nanosec: 0,
-        }),
-        ipo_position: Some(q),
-        client_command_mode: Some(ClientCommandMode::Torque),
-        ..Monitoring::default()
-    }
+    let t_ns = 1_800_000_000 * 1_000_000_000;
+    lbrgrasp_shared::fri::testing::torque_monitoring(seq, SessionState::CommandingActive, t_ns, q)
 }
 
 fn encoded(m: &Monitoring) -> Vec<u8> {
