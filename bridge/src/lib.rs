@@ -11,14 +11,12 @@
 //! (monotonic time to UTC and back), [`zenoh_ros`] and [`session`] (ROS 2 endpoints on a zenoh
 //! session), [`access`] (zenoh access control), [`counters`] and [`bridge`] (the loop).
 //! `zenoh_ros`, `session` and `bridge` need the `zenoh` feature, as does the binary.
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::indexing_slicing
-    )
+// No panics outside tests (clippy.toml exempts test code).
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
 )]
 
 pub mod access;

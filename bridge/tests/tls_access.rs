@@ -44,28 +44,39 @@ fn openssl(dir: &Path, args: &[&str]) {
     );
 }
 
+/// `openssl req` with a new P-256 key in `key` and the request (or, with `-x509`, the
+/// certificate) in `out`, subject `subj`.
+fn new_key_request(dir: &Path, mode: &[&str], key: &str, out: &str, subj: &str, ext: &[&str]) {
+    let mut args = vec!["req"];
+    args.extend_from_slice(mode);
+    args.extend_from_slice(&[
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+        "-keyout",
+        key,
+        "-out",
+        out,
+        "-subj",
+        subj,
+    ]);
+    args.extend_from_slice(ext);
+    openssl(dir, &args);
+}
+
 /// A CA `name` (`name.pem`, `name.key`) in `dir`.
 fn make_ca(dir: &Path, name: &str) {
     let (pem, key) = (format!("{name}.pem"), format!("{name}.key"));
     let subj = format!("/CN={name}");
-    openssl(
+    new_key_request(
         dir,
+        &["-x509", "-days", "2"],
+        &key,
+        &pem,
+        &subj,
         &[
-            "req",
-            "-x509",
-            "-newkey",
-            "ec",
-            "-pkeyopt",
-            "ec_paramgen_curve:prime256v1",
-            "-nodes",
-            "-keyout",
-            &key,
-            "-out",
-            &pem,
-            "-days",
-            "2",
-            "-subj",
-            &subj,
             "-addext",
             "basicConstraints=critical,CA:TRUE",
             "-addext",
@@ -89,23 +100,7 @@ fn make_cert(dir: &Path, ca: &str, cn: &str, file: &str) {
         format!("{file}.pem"),
     );
     let subj = format!("/CN={cn}");
-    openssl(
-        dir,
-        &[
-            "req",
-            "-newkey",
-            "ec",
-            "-pkeyopt",
-            "ec_paramgen_curve:prime256v1",
-            "-nodes",
-            "-keyout",
-            &key,
-            "-out",
-            &csr,
-            "-subj",
-            &subj,
-        ],
-    );
+    new_key_request(dir, &[], &key, &csr, &subj, &[]);
     let (ca_pem, ca_key) = (format!("{ca}.pem"), format!("{ca}.key"));
     let ext = ext.to_string_lossy().into_owned();
     openssl(

@@ -8,14 +8,12 @@
 //! (tests: `tests/no_alloc.rs`; cost: `benches/cycle.rs`). The binary `lbr-controller` adds the
 //! socket, RT set-up, IPC threads and configuration (feature `std`).
 #![cfg_attr(not(feature = "std"), no_std)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::indexing_slicing
-    )
+// No panics outside tests (clippy.toml exempts test code).
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
 )]
 
 pub mod client;

@@ -165,13 +165,18 @@ fn controller_binary_against_mock_robot() {
         .iter()
         .map(|p| core::array::from_fn(|j| p * 30.0 * (1.0 - 0.1 * j as f64)))
         .collect();
-    let x0 = Sample {
-        q: last.q_d,
-        ..Sample::default()
+    // A segment `id` of `jerks` from rest at `q`, starting at `t0`.
+    let publish = |id: u64, q: [f64; 7], t0: u64| -> Segment {
+        let x0 = Sample {
+            q,
+            ..Sample::default()
+        };
+        let seg = Segment::integrate(id, t0, 100_000_000, &x0, &jerks).unwrap();
+        seg_pub.send_copy(SegmentMsg { segment: seg }).unwrap();
+        seg
     };
     let t0 = last.t_ns + 200_000_000;
-    let seg = Segment::integrate(1, t0, 100_000_000, &x0, &jerks).unwrap();
-    seg_pub.send_copy(SegmentMsg { segment: seg }).unwrap();
+    let seg = publish(1, last.q_d, t0);
     let run = collect(&state_sub, Duration::from_millis(1200));
     let (mut sq, mut n, mut moved) = (0.0, 0usize, 0.0f64);
     for s in run
@@ -183,7 +188,7 @@ fn controller_binary_against_mock_robot() {
         for j in 0..7 {
             sq += (s.q[j] - r.q[j]).powi(2);
             n += 1;
-            moved = moved.max((r.q[j] - x0.q[j]).abs());
+            moved = moved.max((r.q[j] - last.q_d[j]).abs());
         }
     }
     assert!(n > 100 * 7, "samples during the segment: {}", n / 7);
@@ -212,13 +217,8 @@ fn controller_binary_against_mock_robot() {
 
     // 5. A second segment, and SIGTERM in the middle of it: damped stop to rest, the overlay
     // ended by the robot, clean exit, latency histogram printed.
-    let x1 = Sample {
-        q: end.q_d,
-        ..Sample::default()
-    };
     let t1 = end.t_ns + 150_000_000;
-    let seg2 = Segment::integrate(2, t1, 100_000_000, &x1, &jerks).unwrap();
-    seg_pub.send_copy(SegmentMsg { segment: seg2 }).unwrap();
+    publish(2, end.q_d, t1);
     let mid = collect(&state_sub, Duration::from_millis(400));
     let moving = mid
         .iter()

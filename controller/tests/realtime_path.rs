@@ -9,8 +9,7 @@ use lbrgrasp_controller::supervisor::Fault;
 use lbrgrasp_controller::{Controller, ControllerConfig, CycleError};
 use lbrgrasp_shared::dynamics::gravity;
 use lbrgrasp_shared::fri::{
-    decode_command, encode_monitoring, ClientCommandMode, ConnectionQuality, Monitoring,
-    SessionState, Timestamp, MAX_DATAGRAM_LEN,
+    decode_command, encode_monitoring, Monitoring, SessionState, MAX_DATAGRAM_LEN,
 };
 use lbrgrasp_shared::{JointVector, Model};
 
@@ -183,18 +182,20 @@ fn fault_cycle_rate_clips_the_sent_torque_once() {
     }
 }
 
+/// Twenty monitoring messages with counters 500..520; returns the next time stamp.
+fn counter_near_500(ctrl: &mut Controller) -> u64 {
+    let mut t = T_START_NS;
+    for seq in 500..520 {
+        send(ctrl, &monitoring(seq, SessionState::MonitoringReady, t, Q0)).unwrap();
+        t += PERIOD_NS;
+    }
+    t
+}
+
 #[test]
 fn restarted_counter_is_answered_after_a_receive_timeout() {
     let (mut ctrl, _) = controller();
-    let mut t = T_START_NS;
-    for seq in 500..520 {
-        send(
-            &mut ctrl,
-            &monitoring(seq, SessionState::MonitoringReady, t, Q0),
-        )
-        .unwrap();
-        t += PERIOD_NS;
-    }
+    let t = counter_near_500(&mut ctrl);
     ctrl.on_receive_timeout();
     let m = monitoring(3, SessionState::MonitoringReady, t, Q0);
     assert_eq!(send(&mut ctrl, &m).map(|_| ()), Ok(()));
@@ -203,15 +204,7 @@ fn restarted_counter_is_answered_after_a_receive_timeout() {
 #[test]
 fn restarted_counter_is_answered_after_idle() {
     let (mut ctrl, _) = controller();
-    let mut t = T_START_NS;
-    for seq in 500..520 {
-        send(
-            &mut ctrl,
-            &monitoring(seq, SessionState::MonitoringReady, t, Q0),
-        )
-        .unwrap();
-        t += PERIOD_NS;
-    }
+    let t = counter_near_500(&mut ctrl);
     // The robot restarts: IDLE with a fresh counter, then monitoring again.
     send(&mut ctrl, &monitoring(0, SessionState::Idle, t, Q0)).unwrap();
     let m = monitoring(1, SessionState::MonitoringReady, t + PERIOD_NS, Q0);

@@ -8,14 +8,12 @@
 //! feature adds iceoryx2 `ZeroCopySend` for the IPC payloads and the node and service set-up
 //! ([`ipc`]).
 #![cfg_attr(not(feature = "std"), no_std)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::indexing_slicing
-    )
+// No panics outside tests (clippy.toml exempts test code).
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
 )]
 
 pub mod dynamics;

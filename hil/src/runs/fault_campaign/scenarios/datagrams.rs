@@ -6,10 +6,7 @@
 //! Field numbers follow the reconstructed schema of docs/fri-protocol.md §2.6.
 
 use lbrgrasp_shared::fri::testing::{push_len_field, push_varint_field};
-use lbrgrasp_shared::fri::{
-    encode_monitoring, ClientCommandMode, ConnectionQuality, Monitoring, SessionState, Timestamp,
-    MAX_DATAGRAM_LEN,
-};
+use lbrgrasp_shared::fri::{encode_monitoring, Monitoring, SessionState, MAX_DATAGRAM_LEN};
 use rand::Rng;
 
 /// One kind of bad datagram.
