@@ -2,9 +2,10 @@
 //!
 //! `#![no_std]`, no `alloc`: the robot model ([`model`]) and its dynamics, trajectory segments
 //! ([`traj`]), the FRI codec ([`fri`]), the IPC payloads ([`msg`]), the reasons for segment
-//! rejections and faults ([`reason`]), the two clocks ([`time`]) and a lock-free slot
-//! ([`slot`]). The `std` feature adds the URDF loader ([`urdf`]) with the embedded default
-//! model, the host clock reading and the controller's exit summary ([`summary`]); the `ipc`
+//! rejections and faults ([`reason`]), the two clocks ([`time`]), a lock-free slot ([`slot`])
+//! and the test rig's lockstep clock protocol ([`lockstep`]). The `std` feature adds the URDF
+//! loader ([`urdf`]) with the embedded default model, the host clock reading, the lockstep
+//! participant's socket and the controller's exit summary ([`summary`]); the `ipc`
 //! feature adds iceoryx2 `ZeroCopySend` for the IPC payloads and the node and service set-up
 //! ([`ipc`]).
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -20,6 +21,7 @@ pub mod dynamics;
 pub mod fri;
 #[cfg(feature = "ipc")]
 pub mod ipc;
+pub mod lockstep;
 pub mod model;
 pub mod msg;
 #[cfg(feature = "std")]
