@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-use crate::rig::{RigError, RigPaths};
+use crate::rig::{Clock, RigError, RigPaths};
 
 /// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
 /// `faults` and `soak` share.
@@ -45,6 +45,10 @@ pub struct TrialArgs {
     /// longer tolerates longer host stalls before the robot ends commanding.
     #[arg(long)]
     pub quality_window_ms: Option<u32>,
+    /// The clock: `realtime` (every process on the wall clock, as on the cell) or `lockstep`
+    /// (simulated time conducted by the mock robot: deterministic, as fast as the host allows).
+    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    pub clock: Clock,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,

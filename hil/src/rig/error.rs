@@ -14,6 +14,9 @@ use crate::world::ConfigError;
 /// A rig set-up problem that makes the trial meaningless.
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
+    /// The lockstep hub could not start.
+    #[error("lockstep hub: {0}")]
+    Lockstep(String),
     /// The current executable, from which the binaries are found, cannot be located.
     #[error("cannot locate the current executable: {0}")]
     CurrentExe(std::io::Error),

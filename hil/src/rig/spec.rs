@@ -8,6 +8,30 @@ use crate::robot::Counters;
 use crate::world::scene::{MotionKind, ObjectKind};
 use crate::world::vision::VisionIpcStats;
 
+/// Which clock a trial runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// The wall clock: every process keeps its own time, as on the real cell (latency, the
+    /// quality window and fault behaviour are real; results depend on the host's timing).
+    #[default]
+    Realtime,
+    /// Simulated time conducted by the mock robot: the same binaries, sockets and services,
+    /// each process woken at its simulated times; results depend on the seed alone, and the run
+    /// is as fast as the host allows.
+    Lockstep,
+}
+
+impl Clock {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Realtime => "realtime",
+            Self::Lockstep => "lockstep",
+        }
+    }
+}
+
 /// One trial to run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrialSpec {
@@ -32,6 +56,8 @@ pub struct TrialSpec {
     /// Override of the mock robot's quality window in ms (`None` = `config/hil.toml`). A longer
     /// window tolerates longer host stalls before the robot ends commanding on quality.
     pub quality_window_ms: Option<u32>,
+    /// The clock the trial runs on.
+    pub clock: Clock,
 }
 
 /// Figures of one trial beyond the [`RunRecord`].
@@ -65,6 +91,15 @@ pub struct TrialResult {
     /// summary), N·m: how close the trial came to the contact limits. `None` if the controller
     /// did not end with a summary.
     pub max_external_torque_nm: Option<[f64; 7]>,
+    /// The clock the trial ran on.
+    pub clock: Clock,
+    /// Simulated (lockstep) or elapsed (real time) trial time from the command to the end, s.
+    pub sim_s: f64,
+    /// Lockstep: answers not received within the wall-clock bound (the robot's and the hub's);
+    /// 0 means the run was deterministic. Always 0 in real time.
+    pub lockstep_stalls: u64,
+    /// Lockstep: what the hub did, in words (empty in real time).
+    pub lockstep_hub: String,
     /// Commanded torques as the mock robot received them (only with
     /// [`RigSetup::record_torque`]; all zero otherwise).
     pub torque: TorqueFigures,

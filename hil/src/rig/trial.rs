@@ -21,9 +21,11 @@ use crate::rig::report::{self, RunEvent, RunRecord};
 use crate::rig::run_configs::{
     free_udp_port, ipc_prefix, robot_config, write_run_configs, RunConfigs,
 };
-use crate::rig::spec::{TrialResult, TrialSpec};
+use crate::rig::hub::Hub;
+use crate::rig::spec::{Clock, TrialResult, TrialSpec};
 use crate::rig::torque::TorqueTracker;
-use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo};
+use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo, WORLD_PERIOD};
+use crate::robot::lockstep::{LockstepClock, Pacer, Participant, Phase, TimeSource};
 use crate::robot::{MockFriConfig, MockRobot, MockRobotHandle, RobotState};
 use crate::world::gripper::Gripper;
 use crate::world::scene::{ObjectMotion, Scene};
@@ -200,12 +202,48 @@ fn new_trial(
     trial
 }
 
-/// The mock robot, the rig's IPC ports and the two child processes.
+/// The mock robot, the rig's IPC ports and the two child processes; in lockstep also the hub
+/// that wakes the children and the world loop's membership of the robot's clock.
 struct Children {
     robot: MockRobotHandle,
     bus: RigBus,
     controller: ChildProc,
     planner: ChildProc,
+    hub: Option<Hub>,
+    world: Option<Participant>,
+}
+
+/// Starts the mock robot on the trial's clock: in lockstep as the conductor of a new clock,
+/// with the world loop's membership (joined first, so it has its turns from the first cycle)
+/// and the hub (whose address the children get).
+fn spawn_robot(
+    prep: &Prepared,
+    spec: &TrialSpec,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(MockRobotHandle, Option<Hub>, Option<Participant>), RigError> {
+    match spec.clock {
+        Clock::Realtime => Ok((
+            spawn_robot_rt(prep.setup.robot.clone(), spec.robot_priority, trial, progress)?,
+            None,
+            None,
+        )),
+        Clock::Lockstep => {
+            let clock = LockstepClock::new();
+            let robot = MockRobot::spawn_lockstep(prep.setup.robot.clone(), None, Arc::clone(&clock))?;
+            let world = clock.join("world", Phase::BeforeSend, 0);
+            let hub = Hub::spawn(&clock).map_err(|e| RigError::Lockstep(e.to_string()))?;
+            trial.event(
+                progress,
+                "rig",
+                format!(
+                    "lockstep clock: the mock robot conducts simulated time; hub at {}",
+                    hub.addr()
+                ),
+            );
+            Ok((robot, Some(hub), Some(world)))
+        }
+    }
 }
 
 /// Starts the mock robot, opens the rig's ports, then starts the controller (pointed at the
@@ -217,12 +255,11 @@ fn start_children(
     trial: &mut Trial,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Children, RigError> {
-    let robot = spawn_robot_rt(
-        prep.setup.robot.clone(),
-        spec.robot_priority,
-        trial,
-        progress,
-    )?;
+    let (robot, hub, world) = spawn_robot(prep, spec, trial, progress)?;
+    let lockstep: Vec<String> = hub
+        .as_ref()
+        .map(|h| vec!["--lockstep".into(), h.addr().to_string()])
+        .unwrap_or_default();
     let bus = RigBus::open(&prep.prefix)?;
     hook.before_children(&prep.prefix)
         .map_err(|HookError(why)| RigError::Hook(why))?;
@@ -248,7 +285,10 @@ fn start_children(
             prep.cfgs.controller_toml.display().to_string(),
             "--ipc-prefix".into(),
             prep.prefix.clone(),
-        ],
+        ]
+        .into_iter()
+        .chain(lockstep.iter().cloned())
+        .collect::<Vec<_>>(),
         &spec.out_dir,
         CHILD_GRACE,
     )?;
@@ -261,7 +301,10 @@ fn start_children(
             prep.cfgs.planner_toml.display().to_string(),
             "--prefix".into(),
             prep.prefix.clone(),
-        ],
+        ]
+        .into_iter()
+        .chain(lockstep)
+        .collect::<Vec<_>>(),
         &spec.out_dir,
         CHILD_GRACE,
     )?;
@@ -270,6 +313,8 @@ fn start_children(
         bus,
         controller,
         planner,
+        hub,
+        world,
     })
 }
 
@@ -292,17 +337,42 @@ fn run_world(
     // of ms (priority inversion). So it runs FIFO too, just below the robot; the children are
     // already started (they would inherit it) and the vision thread is spawned at normal
     // priority.
-    let world_priority = spec.robot_priority.map(|p| (p - 10).max(1));
+    // In lockstep nothing has a deadline: every thread at normal priority.
+    let world_priority = spec
+        .robot_priority
+        .filter(|_| spec.clock == Clock::Realtime)
+        .map(|p| (p - 10).max(1));
     let world_fifo = world_priority.is_some_and(|p| set_thread_fifo(Some(p)));
     let Children {
         robot,
         bus,
         controller,
         planner,
+        hub,
+        world,
     } = kids;
+    let source = robot
+        .lockstep_clock()
+        .map_or(TimeSource::Host, |c| TimeSource::Lockstep(Arc::clone(c)));
+    let mut pacer = match world.take() {
+        Some(member) => Pacer::lockstep(member, WORLD_PERIOD),
+        None => Pacer::wall(WORLD_PERIOD),
+    };
     let mut vision = None;
     let mut injected = None;
-    let end = match startup(robot, bus, &mut [&mut *controller, &mut *planner], stop) {
+    let up = startup(
+        robot,
+        bus,
+        &mut [&mut *controller, &mut *planner],
+        stop,
+        &mut pacer,
+        &source,
+    )
+    .map_err(|why| match hub.as_ref().and_then(|h| h.stats().error) {
+        Some(e) => format!("{why} (lockstep: {e})"),
+        None => why,
+    });
+    let end = match up {
         Err(why) => End::Failed(why),
         Ok(()) => {
             trial.event(
@@ -310,8 +380,8 @@ fn run_world(
                 "rig",
                 "COMMANDING_ACTIVE, controller and planner up".into(),
             );
-            let clock = SceneClock::start_now();
-            trial.scene_clock = Some(clock);
+            let clock = SceneClock::start(source);
+            trial.scene_clock = Some(clock.clone());
             let spawned = start_vision(
                 prep,
                 spec,
@@ -344,6 +414,7 @@ fn run_world(
                                 [127, 0, 0, 1],
                                 prep.controller_port,
                             )),
+                            pacer: &mut pacer,
                         },
                         trial,
                         progress,
@@ -352,6 +423,8 @@ fn run_world(
             }
         }
     };
+    // The world loop is over: in lockstep it leaves the clock here, so time goes on without it.
+    drop(pacer);
     if world_fifo {
         set_thread_fifo(None);
     }
@@ -424,6 +497,11 @@ fn stop_all(
     let vision_stats = vision
         .map(|v| v.stop().unwrap_or_default())
         .unwrap_or_default();
+    // Lockstep: no more wake-ups, and no more waiting for a controller that is being stopped.
+    if let Some(h) = kids.hub.as_mut() {
+        h.stop();
+    }
+    robot.release_controller();
     for c in [&mut kids.planner, &mut kids.controller] {
         let how = c.stop();
         let detail = match how {
@@ -504,7 +582,7 @@ fn judge(trial: &mut Trial, end: End, stopped: &Stopped, injected: Option<Detect
 fn finish(
     mut trial: Trial,
     spec: &TrialSpec,
-    kids: Children,
+    mut kids: Children,
     stopped: Stopped,
     wall: Instant,
     steal_at_start: Option<u64>,
@@ -524,6 +602,19 @@ fn finish(
             kids.bus.counters.text()
         ),
     });
+    let sim_s = trial.t();
+    let hub = kids.hub.as_mut().map(Hub::stop);
+    if let Some(h) = &hub {
+        trial.record.events.push(RunEvent {
+            t_s: trial.t(),
+            kind: "rig".into(),
+            detail: format!(
+                "lockstep: hub {}; robot waits past the bound {}",
+                h.text(),
+                kids.robot.lockstep_stalls()
+            ),
+        });
+    }
     let (report, report_error) = match report::write_report(&trial.record, &spec.out_dir) {
         Ok(f) => (Some(f), None),
         Err(e) => (None, Some(e.to_string())),
@@ -547,6 +638,10 @@ fn finish(
             .zip(host_steal_ms())
             .map(|(a, b)| b.saturating_sub(a)),
         torque: trial.torque.figures,
+        clock: spec.clock,
+        sim_s,
+        lockstep_stalls: kids.robot.lockstep_stalls() + hub.as_ref().map_or(0, |h| h.stalls),
+        lockstep_hub: hub.map(|h| h.text()).unwrap_or_default(),
     }
 }
 
@@ -597,47 +692,77 @@ fn spawn_robot_rt(
     robot
 }
 
-/// Brings the FRI session to COMMANDING_ACTIVE and waits until both children talk.
+/// What start-up has seen so far.
+#[derive(Default)]
+struct Seen {
+    overlay_requested: bool,
+    state: bool,
+    status: bool,
+}
+
+/// Brings the FRI session to COMMANDING_ACTIVE and waits until both children talk, one look per
+/// pass of `pacer` (in lockstep: one per world-loop turn, so everything it does happens at the
+/// same simulated time on every run); the time limit is on `source`.
 fn startup(
     robot: &MockRobotHandle,
     bus: &mut RigBus,
     children: &mut [&mut ChildProc],
     stop: &AtomicBool,
+    pacer: &mut Pacer,
+    source: &TimeSource,
 ) -> Result<(), String> {
-    let deadline = Instant::now() + STARTUP_TIMEOUT;
-    let mut overlay_requested = false;
-    let mut have_state = false;
-    let mut have_status = false;
+    let t0 = source.now_ns();
+    let mut seen = Seen::default();
     loop {
-        if let Some(why) = first_exit(children) {
-            return Err(format!("during start-up: {why}"));
+        if !pacer.begin() {
+            return Err("the lockstep clock stopped during start-up".into());
         }
-        if stop.load(Ordering::Acquire) {
-            return Err("interrupted during start-up".into());
+        let elapsed = Duration::from_nanos(source.now_ns().saturating_sub(t0));
+        let r = startup_look(robot, bus, children, stop, &mut seen, elapsed);
+        pacer.end();
+        if let Some(r) = r {
+            return r;
         }
-        let s = robot.state();
-        if s.session == SessionState::MonitoringReady && !overlay_requested {
-            robot.start_overlay();
-            overlay_requested = true;
-        }
-        have_state |= bus.next_state().is_some();
-        while bus.next_status().is_some() {
-            have_status = true;
-        }
-        if s.session == SessionState::CommandingActive && have_state && have_status {
-            return Ok(());
-        }
-        if Instant::now() > deadline {
-            return Err(format!(
-                "start-up timeout after {} s: session {:?}, quality {:?}, controller state {}, \
-                 planner status {}",
-                STARTUP_TIMEOUT.as_secs(),
-                s.session,
-                s.quality.quality,
-                if have_state { "seen" } else { "never seen" },
-                if have_status { "seen" } else { "never seen" },
-            ));
-        }
-        std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+/// One look of [`startup`]: `Some` when it is over.
+fn startup_look(
+    robot: &MockRobotHandle,
+    bus: &mut RigBus,
+    children: &mut [&mut ChildProc],
+    stop: &AtomicBool,
+    seen: &mut Seen,
+    elapsed: Duration,
+) -> Option<Result<(), String>> {
+    if let Some(why) = first_exit(children) {
+        return Some(Err(format!("during start-up: {why}")));
+    }
+    if stop.load(Ordering::Acquire) {
+        return Some(Err("interrupted during start-up".into()));
+    }
+    let s = robot.state();
+    if s.session == SessionState::MonitoringReady && !seen.overlay_requested {
+        robot.start_overlay();
+        seen.overlay_requested = true;
+    }
+    seen.state |= bus.next_state().is_some();
+    while bus.next_status().is_some() {
+        seen.status = true;
+    }
+    if s.session == SessionState::CommandingActive && seen.state && seen.status {
+        return Some(Ok(()));
+    }
+    if elapsed > STARTUP_TIMEOUT {
+        return Some(Err(format!(
+            "start-up timeout after {} s: session {:?}, quality {:?}, controller state {}, \
+             planner status {}",
+            STARTUP_TIMEOUT.as_secs(),
+            s.session,
+            s.quality.quality,
+            if seen.state { "seen" } else { "never seen" },
+            if seen.status { "seen" } else { "never seen" },
+        )));
+    }
+    None
 }

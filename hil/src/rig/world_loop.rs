@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use lbrgrasp_shared::fri::{SafetyState, SessionState};
 use lbrgrasp_shared::msg::{self, FailureCode, PlannerCommand, TaskStateCode};
@@ -18,6 +18,7 @@ use crate::rig::children::{first_exit, ChildProc};
 use crate::rig::hook::{HookCtx, RigSetup, TrialHook};
 use crate::rig::report::{RunEvent, RunRecord, Sample};
 use crate::rig::torque::TorqueTracker;
+use crate::robot::lockstep::Pacer;
 use crate::robot::recorder::Direction;
 use crate::robot::{MockRobotHandle, RobotState};
 use crate::world::gripper::{Gripper, GripperCommand, GripperEventKind, Payload};
@@ -62,7 +63,7 @@ pub(crate) struct Trial {
 impl Trial {
     /// Scene time in s (0 before the scene clock starts).
     pub(crate) fn t(&self) -> f64 {
-        self.scene_clock.map_or(0.0, |c| c.now_s())
+        self.scene_clock.as_ref().map_or(0.0, SceneClock::now_s)
     }
 
     /// Logs an event to the progress sink and the record.
@@ -99,6 +100,8 @@ pub(crate) struct WorldIo<'a> {
     pub(crate) hook: &'a mut dyn TrialHook,
     pub(crate) setup: &'a RigSetup,
     pub(crate) controller_addr: std::net::SocketAddr,
+    /// The loop's period: [`WORLD_PERIOD`] of wall time, or of simulated time in lockstep.
+    pub(crate) pacer: &'a mut Pacer,
 }
 
 fn tcp_pose(model: &Model, flange_t_tcp: &Isometry3<f64>, q: &[f64; 7]) -> Isometry3<f64> {
@@ -152,9 +155,9 @@ struct LoopState {
     planner_end: Option<End>,
 }
 
-/// Runs the world every [`WORLD_PERIOD`] until the trial ends: the command, the rig's checks,
-/// the controller's states, the gripper at the TCP, the planner's statuses and the scenario
-/// hook, and the trace.
+/// Runs the world every [`WORLD_PERIOD`] (of wall time, or of simulated time in lockstep: one
+/// turn per period) until the trial ends: the command, the rig's checks, the controller's
+/// states, the gripper at the TCP, the planner's statuses and the scenario hook, and the trace.
 pub(crate) fn world_loop(
     io: &mut WorldIo<'_>,
     trial: &mut Trial,
@@ -178,32 +181,44 @@ pub(crate) fn world_loop(
         commanding_entries: io.robot.state().counters.commanding_entries,
         planner_end: None,
     };
-    let mut next_tick = Instant::now();
     loop {
-        next_tick += WORLD_PERIOD;
-        let t = trial.t();
-        if let Some(end) = send_command(io, trial, progress, &mut ls, command, &text, t) {
-            return end;
+        if !io.pacer.begin() {
+            return End::Failed("the lockstep clock stopped".into());
         }
-        let s: RobotState = io.robot.state();
-        if let Some(end) = rig_checks(io, trial, &s, ls.commanding_entries, t) {
+        let end = world_step(io, trial, progress, &mut ls, command, &text);
+        io.pacer.end();
+        if let Some(end) = end {
             return end;
-        }
-        let states = read_states(io, trial, progress);
-        // The gripper: commands from the planner, physics at the TCP.
-        let tcp = tcp_pose(io.model, &io.flange_t_tcp, &s.q);
-        let object_m = drive_gripper(io, trial, progress, &mut ls, t, &tcp);
-        if let Some(end) = follow_planner(io, trial, progress, &mut ls, t, &s, &states) {
-            return end;
-        }
-        record_trace(io, trial, &mut ls, t, &s, &tcp, object_m);
-        let now = Instant::now();
-        if next_tick > now {
-            std::thread::sleep(next_tick - now);
-        } else {
-            next_tick = now;
         }
     }
+}
+
+/// One pass of the world loop at scene time `trial.t()`; `Some` ends the trial.
+fn world_step(
+    io: &mut WorldIo<'_>,
+    trial: &mut Trial,
+    progress: &mut dyn FnMut(&str),
+    ls: &mut LoopState,
+    command: PlannerCommand,
+    text: &str,
+) -> Option<End> {
+    let t = trial.t();
+    if let Some(end) = send_command(io, trial, progress, ls, command, text, t) {
+        return Some(end);
+    }
+    let s: RobotState = io.robot.state();
+    if let Some(end) = rig_checks(io, trial, &s, ls.commanding_entries, t) {
+        return Some(end);
+    }
+    let states = read_states(io, trial, progress);
+    // The gripper: commands from the planner, physics at the TCP.
+    let tcp = tcp_pose(io.model, &io.flange_t_tcp, &s.q);
+    let object_m = drive_gripper(io, trial, progress, ls, t, &tcp);
+    if let Some(end) = follow_planner(io, trial, progress, ls, t, &s, &states) {
+        return Some(end);
+    }
+    record_trace(io, trial, ls, t, &s, &tcp, object_m);
+    None
 }
 
 /// Sends the grasp command until the planner has subscribed to it.

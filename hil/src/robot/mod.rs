@@ -12,19 +12,27 @@
 //! Time domains: the robot clock is simulated time (`sim_time_ns`, advanced by exactly one send
 //! period per cycle, and the source of `monitorData.timestamp`); host time ([`Instant`]) is used
 //! only for deadlines, latency and the recorder's `host_ns`.
+//!
+//! Two clocks: [`MockRobot::spawn`] keeps real time (a send every period by the wall clock, for
+//! latency, quality-window and fault behaviour); [`MockRobot::spawn_lockstep`] makes the robot
+//! the conductor of a [`lockstep::LockstepClock`]: simulated time advances when the controller
+//! has answered and every participant has had its turn, as fast as the host allows
+//! ([`conductor`]).
 
+mod conductor;
 pub mod config;
 pub mod config_error;
 pub mod core;
 pub mod dynamics;
 pub mod link_faults;
+pub mod lockstep;
 pub mod quality;
 pub mod recorder;
 pub mod timing;
 pub mod wire;
 
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -65,6 +73,11 @@ struct Shared {
     /// Outcome of the SCHED_FIFO request (None if not requested).
     rt: Mutex<Option<Result<(), FifoError>>>,
     finished: AtomicBool,
+    /// Lockstep: replies not received within the conductor's wall-clock bound.
+    lockstep_stalls: AtomicU64,
+    /// Lockstep: the controller may go; no more waiting for replies (see
+    /// [`MockRobotHandle::release_controller`]).
+    released: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -100,6 +113,34 @@ impl MockRobot {
         cfg: MockFriConfig,
         duration: Option<Duration>,
     ) -> Result<MockRobotHandle, MockError> {
+        Self::spawn_with(cfg, duration, None)
+    }
+
+    /// The robot as the conductor of `clock` (lockstep): it waits until the clock is opened,
+    /// then runs in simulated time; `duration` is simulated. FRI time stamps start at
+    /// [`LOCKSTEP_EPOCH_NS`](lbrgrasp_shared::lockstep::LOCKSTEP_EPOCH_NS), so two runs send the
+    /// same bytes. Corrupting link faults are refused (see [`conductor`]).
+    pub fn spawn_lockstep(
+        cfg: MockFriConfig,
+        duration: Option<Duration>,
+        clock: Arc<lockstep::LockstepClock>,
+    ) -> Result<MockRobotHandle, MockError> {
+        if cfg.faults.corrupt_pct > 0.0 {
+            return Err(InvalidConfig(
+                "faults.corrupt_pct must be 0 in lockstep (the controller does not answer a \
+                 corrupted datagram, and the robot would wait for it)"
+                    .into(),
+            )
+            .into());
+        }
+        Self::spawn_with(cfg, duration, Some(clock))
+    }
+
+    fn spawn_with(
+        cfg: MockFriConfig,
+        duration: Option<Duration>,
+        clock: Option<Arc<lockstep::LockstepClock>>,
+    ) -> Result<MockRobotHandle, MockError> {
         cfg.validate()?;
         let listen: SocketAddr = cfg
             .listen
@@ -111,9 +152,13 @@ impl MockRobot {
             .map_err(|e| InvalidConfig(format!("client: {e}")))?;
         let socket = UdpSocket::bind(listen)?;
         let local = socket.local_addr()?;
-        let epoch_ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
+        let epoch_ns = if clock.is_some() {
+            lbrgrasp_shared::lockstep::LOCKSTEP_EPOCH_NS
+        } else {
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64)
+        };
         let core = RobotCore::new(cfg.clone(), epoch_ns)?;
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
@@ -128,19 +173,24 @@ impl MockRobot {
             duration,
             finished: AtomicBool::new(false),
             rt: Mutex::new(None),
+            lockstep_stalls: AtomicU64::new(0),
+            released: AtomicBool::new(false),
         });
         let faults = FaultInjector::new(cfg.faults);
         let sh = Arc::clone(&shared);
+        let conducted = clock.clone();
         let thread = std::thread::Builder::new()
             .name("mock-fri".into())
-            .spawn(move || {
-                run(core, socket, client, faults, &sh);
+            .spawn(move || match conducted {
+                Some(c) => conductor::run(core, socket, client, faults, &sh, &c),
+                None => run(core, socket, client, faults, &sh),
             })?;
         Ok(MockRobotHandle {
             shared,
             thread: Some(thread),
             local,
             client,
+            clock,
         })
     }
 }
@@ -152,9 +202,28 @@ pub struct MockRobotHandle {
     thread: Option<JoinHandle<()>>,
     local: SocketAddr,
     client: SocketAddr,
+    clock: Option<Arc<lockstep::LockstepClock>>,
 }
 
 impl MockRobotHandle {
+    /// The lockstep clock this robot conducts (`None` in real time).
+    pub fn lockstep_clock(&self) -> Option<&Arc<lockstep::LockstepClock>> {
+        self.clock.as_ref()
+    }
+
+    /// Lockstep: stop waiting for the controller's replies (it is about to be stopped); the
+    /// robot then sends one datagram per period of wall time, like a real robot, until stopped.
+    /// No effect in real time.
+    pub fn release_controller(&self) {
+        self.shared.released.store(true, Ordering::Release);
+    }
+
+    /// Lockstep: how often the controller did not answer within the conductor's wall-clock
+    /// bound (0 in a deterministic run; always 0 in real time).
+    pub fn lockstep_stalls(&self) -> u64 {
+        self.shared.lockstep_stalls.load(Ordering::Relaxed)
+    }
+
     /// Address the robot sends from and receives on.
     pub fn local_addr(&self) -> SocketAddr {
         self.local
@@ -261,6 +330,9 @@ impl MockRobotHandle {
     /// Stop the robot and wait for its thread.
     pub fn stop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
+        if let Some(c) = &self.clock {
+            c.stop();
+        }
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }

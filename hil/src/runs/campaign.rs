@@ -58,6 +58,8 @@ pub struct CampaignSpec {
     pub robot_priority: Option<i32>,
     /// Override of the mock robot's quality window in ms.
     pub quality_window_ms: Option<u32>,
+    /// The clock of every trial.
+    pub clock: crate::rig::Clock,
 }
 
 /// A campaign's per-trial results and its summary.
@@ -151,6 +153,7 @@ pub fn run_campaign(
             out_dir: spec.dir.join(&name),
             robot_priority: spec.robot_priority,
             quality_window_ms: spec.quality_window_ms,
+            clock: spec.clock,
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",

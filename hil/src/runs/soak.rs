@@ -446,6 +446,8 @@ pub struct SoakSpec {
     pub robot_priority: Option<i32>,
     /// Override of the mock robot's quality window in ms.
     pub quality_window_ms: Option<u32>,
+    /// The clock of every trial.
+    pub clock: crate::rig::Clock,
 }
 
 /// The soak figures of one rig trial.
@@ -627,6 +629,7 @@ fn run_one(
         out_dir: out_dir.clone(),
         robot_priority: spec.robot_priority,
         quality_window_ms: spec.quality_window_ms,
+        clock: spec.clock,
     };
     let mut sub = |line: &str| progress(&format!("  {line}"));
     let r = rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|e| SoakError::Trial {

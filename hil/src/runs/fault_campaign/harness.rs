@@ -342,6 +342,7 @@ pub fn spec(opts: &FaultOptions, name: &str, timeout_s: f64) -> TrialSpec {
         out_dir: opts.out_dir.join(name),
         robot_priority: opts.robot_priority,
         quality_window_ms: opts.quality_window_ms,
+        clock: crate::rig::Clock::Realtime,
     }
 }
 

@@ -18,29 +18,42 @@ use lbrgrasp_shared::ipc::{node, open_service, IpcError};
 use lbrgrasp_shared::msg::{
     ObjectPose, Phrase, VisionQuery, SERVICE_OBJECT_POSE, SERVICE_VISION_QUERY,
 };
-use lbrgrasp_shared::time::MonoNs;
 
+use crate::robot::lockstep::{Pacer, Phase, TimeSource};
 use crate::world::scene::Scene;
 use crate::world::vision::sim::{PoseObservation, QueryOutcome, VisionSim};
 
-/// Maps scene time (s since the trial start) onto CLOCK_MONOTONIC (ns) of this host.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Maps scene time (s since the trial start) onto CLOCK_MONOTONIC (ns) of this host, or in
+/// lockstep onto the lockstep time domain (`shared::lockstep`).
+#[derive(Debug, Clone)]
 pub struct SceneClock {
-    /// CLOCK_MONOTONIC in ns at scene time 0.
+    /// CLOCK_MONOTONIC (lockstep: lockstep time) in ns at scene time 0.
     pub origin_ns: u64,
+    source: TimeSource,
 }
 
 impl SceneClock {
-    /// Scene time 0 is now.
+    /// Scene time 0 is now (host clock).
     pub fn start_now() -> Self {
+        Self::start(TimeSource::Host)
+    }
+
+    /// Scene time 0 is now on `source`.
+    pub fn start(source: TimeSource) -> Self {
         Self {
-            origin_ns: MonoNs::now().as_nanos(),
+            origin_ns: source.now_ns(),
+            source,
         }
+    }
+
+    /// The clock scene time follows.
+    pub fn source(&self) -> &TimeSource {
+        &self.source
     }
 
     /// Current scene time in s.
     pub fn now_s(&self) -> f64 {
-        MonoNs::now().as_nanos().saturating_sub(self.origin_ns) as f64 * 1e-9
+        self.source.now_ns().saturating_sub(self.origin_ns) as f64 * 1e-9
     }
 
     /// CLOCK_MONOTONIC in ns of scene time `t_s` (s); negative times clamp to the origin.
@@ -154,9 +167,15 @@ pub fn spawn_ipc(
     let (ready_tx, ready_rx) = mpsc::sync_channel::<Result<(), VisionIpcError>>(1);
     let prefix = prefix.to_string();
     let stop_w = Arc::clone(&stop);
+    // In lockstep the stand-in takes a turn every POLL of simulated time, joined here (during
+    // the caller's own turn), so its first turn is the next cycle on every run.
+    let pacer = match clock.source().lockstep() {
+        Some(c) => Pacer::lockstep(c.join("vision", Phase::BeforeSend, c.now_ns()), POLL),
+        None => Pacer::wall(POLL),
+    };
     let thread = std::thread::Builder::new()
         .name("vision-ipc".into())
-        .spawn(move || worker(&prefix, sim, &scene, clock, &stop_w, &ready_tx))
+        .spawn(move || worker(&prefix, sim, &scene, &clock, pacer, &stop_w, &ready_tx))
         .map_err(|e| VisionIpcError::Thread(e.to_string()))?;
     let ready = ready_rx
         .recv()
@@ -181,7 +200,8 @@ fn worker(
     prefix: &str,
     mut sim: VisionSim,
     scene: &Mutex<Scene>,
-    clock: SceneClock,
+    clock: &SceneClock,
+    mut pacer: Pacer,
     stop: &AtomicBool,
     ready: &mpsc::SyncSender<Result<(), VisionIpcError>>,
 ) -> VisionIpcStats {
@@ -205,7 +225,7 @@ fn worker(
         }
     };
     // Acquire pairs with the Release store in `stop_and_join`.
-    while !stop.load(Ordering::Acquire) {
+    while pacer.begin() && !stop.load(Ordering::Acquire) {
         let now = clock.now_s();
         let guard = scene.lock().unwrap_or_else(|p| p.into_inner());
         loop {
@@ -238,7 +258,7 @@ fn worker(
             }
         }
         while let Some(o) = sim.poll(now, &guard) {
-            let pose = to_object_pose(&o, &clock);
+            let pose = to_object_pose(&o, clock);
             if pose.validate().is_err() {
                 stats.invalid_poses += 1;
                 continue;
@@ -249,7 +269,7 @@ fn worker(
             }
         }
         drop(guard);
-        std::thread::sleep(POLL);
+        pacer.end();
     }
     stats
 }
