@@ -16,12 +16,12 @@ use crate::rig::controller_exit::parse_controller_exit;
 use crate::rig::error::RigError;
 use crate::rig::hook::{HookError, NoHook, RigSetup, TrialHook};
 use crate::rig::host::host_steal_ms;
+use crate::rig::hub::Hub;
 use crate::rig::paths::RigPaths;
 use crate::rig::report::{self, RunEvent, RunRecord};
 use crate::rig::run_configs::{
     free_udp_port, ipc_prefix, robot_config, write_run_configs, RunConfigs,
 };
-use crate::rig::hub::Hub;
 use crate::rig::spec::{Clock, TrialResult, TrialSpec};
 use crate::rig::torque::TorqueTracker;
 use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo, WORLD_PERIOD};
@@ -224,13 +224,19 @@ fn spawn_robot(
 ) -> Result<(MockRobotHandle, Option<Hub>, Option<Participant>), RigError> {
     match spec.clock {
         Clock::Realtime => Ok((
-            spawn_robot_rt(prep.setup.robot.clone(), spec.robot_priority, trial, progress)?,
+            spawn_robot_rt(
+                prep.setup.robot.clone(),
+                spec.robot_priority,
+                trial,
+                progress,
+            )?,
             None,
             None,
         )),
         Clock::Lockstep => {
             let clock = LockstepClock::new();
-            let robot = MockRobot::spawn_lockstep(prep.setup.robot.clone(), None, Arc::clone(&clock))?;
+            let robot =
+                MockRobot::spawn_lockstep(prep.setup.robot.clone(), None, Arc::clone(&clock))?;
             let world = clock.join("world", Phase::BeforeSend, 0);
             let hub = Hub::spawn(&clock).map_err(|e| RigError::Lockstep(e.to_string()))?;
             trial.event(

@@ -135,7 +135,10 @@ impl Conductor<'_> {
             let Ok(m) = fri::decode_monitoring(&d) else {
                 continue;
             };
-            if self.newest_sent.is_none_or(|n| newer(m.sequence_counter, n)) {
+            if self
+                .newest_sent
+                .is_none_or(|n| newer(m.sequence_counter, n))
+            {
                 self.newest_sent = Some(m.sequence_counter);
                 expect = Some(m.sequence_counter);
             }
@@ -208,7 +211,7 @@ impl Conductor<'_> {
 }
 
 /// The lockstep loop of the robot thread; ends on stop, at the duration (simulated), or when the
-/// clock stops.
+/// clock stops, and then stops the clock.
 pub(super) fn run(
     core: RobotCore,
     socket: UdpSocket,
@@ -252,5 +255,7 @@ pub(super) fn run(
         }
     }
     c.share();
+    // No more simulated time: release every participant still waiting for a turn.
+    clock.stop();
     shared.finished.store(true, Ordering::Release);
 }

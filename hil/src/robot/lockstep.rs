@@ -85,7 +85,12 @@ impl LockstepClock {
     /// Joins as a participant whose first turn is at simulated ns `first_due_ns` (since the robot
     /// started) or the first cycle after it. Joining during another participant's turn is
     /// deterministic: the newcomer's first turn is in a later cycle.
-    pub fn join(self: &Arc<Self>, name: &'static str, phase: Phase, first_due_ns: u64) -> Participant {
+    pub fn join(
+        self: &Arc<Self>,
+        name: &'static str,
+        phase: Phase,
+        first_due_ns: u64,
+    ) -> Participant {
         let mut g = self.lock();
         let id = g.next_id;
         g.next_id += 1;
