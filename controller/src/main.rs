@@ -1,5 +1,9 @@
 //! `lbr-controller`: argument parsing and wiring only; the logic lives in the library
 //! (`lbrgrasp_controller::host` for the host side, the no_std core for the cycle).
+//!
+//! `--lockstep <ADDR>` is for the HIL test rig only, never on a real robot: the controller then
+//! takes simulated time from the rig (`lbrgrasp_controller::host::lockstep`) and says so in one
+//! start-up line on stderr.
 use clap::Parser;
 use lbrgrasp_controller::host::config::{File, DEFAULT_CONFIG_SOURCE};
 use lbrgrasp_controller::host::rt::RtMode;
@@ -53,6 +57,25 @@ struct Args {
     /// Run without iceoryx2 (hold only; for FRI-side tests).
     #[arg(long)]
     no_ipc: bool,
+    /// For the HIL test rig only, never on a real robot: run on the rig's simulated clock, whose
+    /// lockstep UDP socket is at ADDR (loopback only). The FRI receive timeout becomes a 5 s
+    /// wall-clock bound (simulated time stands still while the rig waits, and one datagram is
+    /// one send period of it), and one IPC thread answers the rig's ticks: segments into the
+    /// slot, the state of that tick, then done.
+    #[arg(long, value_name = "ADDR", value_parser = loopback_addr, conflicts_with = "no_ipc")]
+    lockstep: Option<SocketAddr>,
+}
+
+/// A socket address on loopback (the lockstep rig runs on this host).
+fn loopback_addr(s: &str) -> Result<SocketAddr, String> {
+    let a: SocketAddr = s.parse().map_err(|e| format!("{e}"))?;
+    if a.ip().is_loopback() {
+        Ok(a)
+    } else {
+        Err(format!(
+            "{a} is not a loopback address (lockstep is for the test rig on this host)"
+        ))
+    }
 }
 
 fn main() {
@@ -89,6 +112,7 @@ fn real_main(args: &Args) -> Result<i32, Box<dyn std::error::Error>> {
         priority: args.priority,
         cpu: args.cpu,
         no_ipc: args.no_ipc,
+        lockstep: args.lockstep,
     };
     let source = args.config.as_ref().map_or_else(
         || DEFAULT_CONFIG_SOURCE.to_string(),
@@ -98,6 +122,12 @@ fn real_main(args: &Args) -> Result<i32, Box<dyn std::error::Error>> {
         "lbr-controller: listening on {} for robot {} (prefix {}, configuration {source})",
         opts.bind, opts.robot, settings.prefix
     );
+    if let Some(rig) = opts.lockstep {
+        eprintln!(
+            "lbr-controller: LOCKSTEP clock: simulated time from the test rig at {rig} (never on \
+             a real robot)"
+        );
+    }
     let summary = run(&opts, &settings, stop)?;
     if summary.stop_timed_out {
         eprintln!(

@@ -2,8 +2,8 @@
 //! state machine → slot take → segment admission → interpolate → computed torque → supervisor →
 //! encode) under a counting global allocator, and a sibling check that the counter counts. The
 //! real RT loop allocates nothing either: socket receive and send over loopback UDP, kernel time
-//! stamps, the latency histogram, the state ring, receive timeouts, a fault and its damped hold,
-//! the stop request, each pass counted.
+//! stamps, the latency histogram, the state ring (or the lockstep state slot), receive timeouts,
+//! a fault and its damped hold, the stop request, each pass counted.
 //!
 //! The counter is per thread (a `const` thread-local, which itself never allocates) so the test
 //! harness's other threads cannot disturb it.
@@ -13,7 +13,7 @@ use std::cell::Cell;
 use lbrgrasp_controller::host::config::File;
 use lbrgrasp_controller::host::ipc::{IpcCounters, STATE_RING};
 use lbrgrasp_controller::host::rt::RtMode;
-use lbrgrasp_controller::host::run::{Options, RtLoop};
+use lbrgrasp_controller::host::run::{Options, RtLoop, StateSink};
 use lbrgrasp_controller::host::socket::FriSocket;
 use lbrgrasp_controller::{Controller, ControllerConfig};
 use lbrgrasp_shared::fri::{
@@ -257,6 +257,16 @@ fn script_robot(
 
 #[test]
 fn rt_loop_allocates_nothing_over_loopback_udp() {
+    rt_loop_over_loopback_udp(false);
+}
+
+/// The same with the lockstep thread's latest-value state slot in place of the ring.
+#[test]
+fn rt_loop_with_the_lockstep_state_slot_allocates_nothing() {
+    rt_loop_over_loopback_udp(true);
+}
+
+fn rt_loop_over_loopback_udp(latest: bool) {
     let settings = File::load(None).unwrap().resolve(&Model::iiwa14()).unwrap();
     let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let stale = Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns);
@@ -267,6 +277,13 @@ fn rt_loop_allocates_nothing_over_loopback_udp() {
     let ring: &'static mut heapless::spsc::Queue<ControllerState, STATE_RING> =
         Box::leak(Box::new(heapless::spsc::Queue::new()));
     let (producer, mut consumer) = ring.split();
+    let state_slot = Box::leak(Box::new(Slot::new(ControllerState::default())));
+    let (state_writer, mut state_reader) = state_slot.split();
+    let sink = if latest {
+        StateSink::Latest(state_writer)
+    } else {
+        StateSink::Ring(producer)
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let opts = Options {
         robot: any,
@@ -275,17 +292,10 @@ fn rt_loop_allocates_nothing_over_loopback_udp() {
         priority: 80,
         cpu: None,
         no_ipc: true,
+        lockstep: None,
     };
     let counters = Arc::new(IpcCounters::default());
-    let rt_loop = RtLoop::new(
-        &opts,
-        &settings,
-        sock,
-        reader,
-        producer,
-        stop.clone(),
-        counters,
-    );
+    let rt_loop = RtLoop::new(&opts, &settings, sock, reader, sink, stop.clone(), counters);
     let robot_sock = UdpSocket::bind(any).unwrap();
     robot_sock
         .set_read_timeout(Some(Duration::from_micros(800)))
@@ -303,6 +313,11 @@ fn rt_loop_allocates_nothing_over_loopback_udp() {
             }
             // The publisher's end of the ring, drained here so the ring never fills.
             while let Some(s) = consumer.dequeue() {
+                flags |= s.supervisor_flags;
+                states += 1;
+            }
+            // The lockstep thread's end of the slot, taken on every pass here.
+            if let Some(s) = state_reader.take() {
                 flags |= s.supervisor_flags;
                 states += 1;
             }

@@ -3,9 +3,11 @@
 //! thread reads; the *publisher* drains the RT thread's lock-free ring of state samples and
 //! publishes the newest on `controller/state` every `state_period_ms`. Both run at normal
 //! priority, are spawned before the RT thread, and own their iceoryx2 node and ports (ipc ports
-//! are single-threaded). The RT thread never touches iceoryx2.
+//! are single-threaded). The RT thread never touches iceoryx2. In lockstep (the test rig's
+//! `--lockstep`) one thread of [`super::lockstep`] does the work of both at the rig's ticks.
 
-use lbrgrasp_shared::ipc::{self as shm, open_service, IpcError};
+use lbrgrasp_shared::ipc::{self as shm, open_service, IpcError, Svc};
+use lbrgrasp_shared::lockstep::ParticipantError;
 use lbrgrasp_shared::msg::{
     ControllerState, SegmentMsg, SERVICE_CONTROLLER_STATE, SERVICE_SEGMENT,
 };
@@ -40,6 +42,35 @@ pub enum IpcThreadError {
     /// Publishing a state sample failed.
     #[error("state publish: {0:?}")]
     Send(iceoryx2::port::SendError),
+    /// The lockstep socket could not be set up (the rig's address is not on loopback, or the
+    /// socket could not be bound or send its hello).
+    #[error(transparent)]
+    Lockstep(#[from] ParticipantError),
+    /// Talking to the lockstep rig failed.
+    #[error("lockstep {op}: {source}")]
+    LockstepIo {
+        /// What was being done (`receive a tick`, `hello`, `done`, `bye`).
+        op: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// Moves every segment waiting on `sub` into the slot (the newest wins there; the RT thread
+/// validates it) and counts it in [`IpcCounters::segments_in`]; returns how many were moved.
+pub fn drain_segments(
+    sub: &iceoryx2::port::subscriber::Subscriber<Svc, SegmentMsg, ()>,
+    writer: &mut Writer<'static, SegmentMsg>,
+    counters: &IpcCounters,
+) -> Result<u64, IpcThreadError> {
+    let mut moved = 0;
+    while let Some(sample) = sub.receive().map_err(IpcThreadError::Receive)? {
+        // Copied straight into the back buffer.
+        writer.publish(sample.payload());
+        counters.segments_in.fetch_add(1, Ordering::Relaxed);
+        moved += 1;
+    }
+    Ok(moved)
 }
 
 /// Bridge thread body: `controller/segment` → slot, polling every 1 ms until `stop`. `ready` is
@@ -56,18 +87,7 @@ pub fn run_bridge(
     let sub = svc.subscriber()?;
     ready.store(true, Ordering::Release);
     while !stop.load(Ordering::Acquire) {
-        loop {
-            match sub.receive() {
-                Ok(Some(sample)) => {
-                    // Copied straight into the back buffer; the RT thread validates it.
-                    let seg = sample.payload();
-                    writer.publish(seg);
-                    counters.segments_in.fetch_add(1, Ordering::Relaxed);
-                }
-                Ok(None) => break,
-                Err(e) => return Err(IpcThreadError::Receive(e)),
-            }
-        }
+        drain_segments(&sub, &mut writer, &counters)?;
         std::thread::sleep(Duration::from_millis(1));
     }
     Ok(())

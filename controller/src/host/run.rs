@@ -5,9 +5,14 @@
 //! application ends the overlay), and only as a last resort exits with the robot still
 //! commanding after `stop.timeout_s` ([`Summary::stop_timed_out`], logged by `main`). The
 //! summary, including the recv → send latency histogram, is returned to `main` for printing.
+//!
+//! With [`Options::lockstep`] (the HIL rig's `--lockstep`, never on a real robot) the receive
+//! timeout is [`LOCKSTEP_RECEIVE_TIMEOUT`] and one lockstep IPC thread replaces the bridge and the
+//! publisher ([`super::lockstep`]); the RT cycle is the same.
 
 use super::config::Settings;
 use super::ipc::{self, IpcCounters, IpcThreadError, STATE_RING};
+use super::lockstep::{self, LockstepPorts, LOCKSTEP_RECEIVE_TIMEOUT};
 use super::rt::{self, RtError, RtMode, RtReport};
 use super::socket::{FriSocket, Received};
 use crate::{Controller, ControllerConfig, CycleError};
@@ -38,6 +43,50 @@ pub struct Options {
     pub cpu: Option<usize>,
     /// Run without iceoryx2 (no segments, no state publishing), for tests of the FRI side only.
     pub no_ipc: bool,
+    /// The test rig's lockstep address (loopback): simulated time from the rig instead of the
+    /// wall clock ([`super::lockstep`]). For the HIL rig only, never on a real robot.
+    pub lockstep: Option<SocketAddr>,
+}
+
+impl Options {
+    /// Which clock the run follows.
+    pub const fn clock(&self) -> Clock {
+        if self.lockstep.is_some() {
+            Clock::Lockstep
+        } else {
+            Clock::Realtime
+        }
+    }
+
+    /// The FRI receive timeout: the stale-input bound of `settings`, or in lockstep
+    /// [`LOCKSTEP_RECEIVE_TIMEOUT`].
+    pub fn receive_timeout(&self, settings: &Settings) -> Duration {
+        match self.clock() {
+            Clock::Realtime => {
+                Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns)
+            }
+            Clock::Lockstep => LOCKSTEP_RECEIVE_TIMEOUT,
+        }
+    }
+}
+
+/// The clock a run follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Clock {
+    /// The robot's datagrams in real time (every deployment).
+    Realtime,
+    /// Simulated time from the test rig (`--lockstep`).
+    Lockstep,
+}
+
+impl Clock {
+    /// Lower-case name for the report.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Realtime => "realtime",
+            Self::Lockstep => "lockstep",
+        }
+    }
 }
 
 /// Latency histogram with 1 µs bins up to 2 ms plus an overflow bin; fixed size, no allocation
@@ -162,6 +211,8 @@ pub struct Summary {
     /// Largest |τ_ext| per joint while commanding without a fault, N·m
     /// ([`Controller::max_external_torque`](crate::cycle::Controller::max_external_torque)).
     pub max_external_torque: [f64; 7],
+    /// The clock the run followed.
+    pub clock: Clock,
 }
 
 impl Summary {
@@ -198,10 +249,11 @@ impl Summary {
         }
     }
 
-    /// Text for stderr: the latency histogram for people, then the exit summary line
-    /// ([`ExitSummary::to_line`]) last.
+    /// Text for stderr: the latency histogram for people and the clock of the run, then the
+    /// exit summary line ([`ExitSummary::to_line`]) last.
     pub fn report(&self) -> String {
         let mut out = self.latency.report("latency recv->send");
+        let _ = writeln!(out, "clock: {}", self.clock.name());
         out.push_str(&self.exit_summary().to_line());
         out.push('\n');
         out
@@ -248,6 +300,37 @@ pub enum RunError {
 /// The RT loop's end of the state ring (the publisher thread holds the other).
 pub type StateProducer = heapless::spsc::Producer<'static, ControllerState>;
 type StateConsumer = heapless::spsc::Consumer<'static, ControllerState>;
+
+/// Where the RT loop puts the state sample of each datagram. Both are wait-free and never
+/// allocate.
+pub enum StateSink {
+    /// The ring the publisher thread drains every `state_period_ms` (a full ring drops the new
+    /// sample, counted).
+    Ring(StateProducer),
+    /// The latest-value slot the lockstep thread takes at each tick: the newest sample always
+    /// replaces the one before, however many cycles lie between two ticks.
+    Latest(Writer<'static, ControllerState>),
+}
+
+impl From<StateProducer> for StateSink {
+    fn from(p: StateProducer) -> Self {
+        Self::Ring(p)
+    }
+}
+
+impl StateSink {
+    /// Hands over `s`; false if it was dropped (ring full).
+    fn put(&mut self, s: ControllerState) -> bool {
+        match self {
+            Self::Ring(p) => p.enqueue(s).is_ok(),
+            Self::Latest(w) => {
+                w.publish(&s);
+                true
+            }
+        }
+    }
+}
+
 type Helpers = Vec<std::thread::JoinHandle<Result<(), IpcThreadError>>>;
 
 /// Runs the controller until SIGINT/SIGTERM (`stop` set) and the robot has left
@@ -266,38 +349,44 @@ pub fn run(
         std::path::Path::new(rt::DMA_LATENCY_PATH),
         &mut report,
     )?;
-    let stale = Duration::from_nanos(settings.controller.supervisor.stale_timeout_ns);
-    let sock = FriSocket::bind(opts.bind, opts.robot, stale).map_err(|source| RunError::Bind {
-        addr: opts.bind,
-        source,
-    })?;
+    let timeout = opts.receive_timeout(settings);
+    let sock =
+        FriSocket::bind(opts.bind, opts.robot, timeout).map_err(|source| RunError::Bind {
+            addr: opts.bind,
+            source,
+        })?;
 
     // Lock-free plumbing, allocated once and leaked: it must outlive every thread.
     let slot: &'static mut Slot<SegmentMsg> = Box::leak(Box::new(Slot::new(SegmentMsg::default())));
     let (writer, reader) = slot.split();
-    let ring: &'static mut heapless::spsc::Queue<ControllerState, STATE_RING> =
-        Box::leak(Box::new(heapless::spsc::Queue::new()));
-    let (producer, consumer) = ring.split();
     let counters = Arc::new(IpcCounters::default());
     let helpers_stop = Arc::new(AtomicBool::new(false));
 
     // Helper threads first, at normal priority.
-    let helpers = if opts.no_ipc {
-        // No IPC: nothing writes the slot or reads the ring (the RT loop then holds only).
-        let _ = (writer, consumer);
-        Vec::new()
-    } else {
-        start_helpers(settings, writer, consumer, &helpers_stop, &counters)?
+    let (helpers, states) = match (opts.no_ipc, opts.lockstep) {
+        (true, _) => {
+            // No IPC: nothing writes the slot or reads the ring (the RT loop then holds only).
+            let _ = writer;
+            (Vec::new(), StateSink::Ring(leak_ring().0))
+        }
+        (false, None) => {
+            let (producer, consumer) = leak_ring();
+            let h = start_helpers(settings, writer, consumer, &helpers_stop, &counters)?;
+            (h, StateSink::Ring(producer))
+        }
+        (false, Some(rig)) => {
+            let state_slot: &'static mut Slot<ControllerState> =
+                Box::leak(Box::new(Slot::new(ControllerState::default())));
+            let (state_writer, state_reader) = state_slot.split();
+            let ports = LockstepPorts {
+                segments: writer,
+                states: state_reader,
+            };
+            let h = start_lockstep(rig, settings, ports, &helpers_stop, &counters)?;
+            (h, StateSink::Latest(state_writer))
+        }
     };
-    let mut rt_loop = RtLoop::new(
-        opts,
-        settings,
-        sock,
-        reader,
-        producer,
-        stop,
-        counters.clone(),
-    );
+    let mut rt_loop = RtLoop::new(opts, settings, sock, reader, states, stop, counters.clone());
     rt_loop.report = report;
     let result = spawn_rt(rt_loop)?
         .join()
@@ -307,6 +396,29 @@ pub fn run(
     summary.segments_in = counters.segments_in.load(Ordering::Relaxed);
     summary.states_out = counters.states_out.load(Ordering::Relaxed);
     Ok(summary)
+}
+
+/// The RT → publisher ring, allocated once and leaked (it must outlive every thread).
+fn leak_ring() -> (StateProducer, StateConsumer) {
+    let ring: &'static mut heapless::spsc::Queue<ControllerState, STATE_RING> =
+        Box::leak(Box::new(heapless::spsc::Queue::new()));
+    ring.split()
+}
+
+/// Spawns one helper thread (normal priority, inheriting the process's CPUs) and records its
+/// ready flag.
+fn spawn_helper(
+    helpers: &mut Helpers,
+    name: &'static str,
+    thread: &'static str,
+    body: impl FnOnce() -> Result<(), IpcThreadError> + Send + 'static,
+) -> Result<(), RunError> {
+    let h = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(body)
+        .map_err(|source| RunError::Spawn { thread, source })?;
+    helpers.push(h);
+    Ok(())
 }
 
 /// Spawns the bridge and the state publisher and waits until both have their ports.
@@ -320,43 +432,60 @@ fn start_helpers(
     let bridge_ready = Arc::new(AtomicBool::new(false));
     let pub_ready = Arc::new(AtomicBool::new(false));
     let mut helpers = Vec::new();
-    {
-        let (p, s, r, c) = (
-            settings.prefix.clone(),
-            helpers_stop.clone(),
-            bridge_ready.clone(),
-            counters.clone(),
-        );
-        helpers.push(
-            std::thread::Builder::new()
-                .name("ipc-bridge".into())
-                .spawn(move || ipc::run_bridge(p, writer, s, r, c))
-                .map_err(|source| RunError::Spawn {
-                    thread: "bridge",
-                    source,
-                })?,
-        );
-    }
-    {
-        let (p, s, r, c) = (
-            settings.prefix.clone(),
-            helpers_stop.clone(),
-            pub_ready.clone(),
-            counters.clone(),
-        );
-        let period = Duration::from_secs_f64(settings.state_period_ms * 1e-3);
-        helpers.push(
-            std::thread::Builder::new()
-                .name("state-pub".into())
-                .spawn(move || ipc::run_publisher(p, consumer, period, s, r, c))
-                .map_err(|source| RunError::Spawn {
-                    thread: "publisher",
-                    source,
-                })?,
-        );
-    }
+    let (p, s, r, c) = (
+        settings.prefix.clone(),
+        helpers_stop.clone(),
+        bridge_ready.clone(),
+        counters.clone(),
+    );
+    spawn_helper(&mut helpers, "ipc-bridge", "bridge", move || {
+        ipc::run_bridge(p, writer, s, r, c)
+    })?;
+    let (p, s, r, c) = (
+        settings.prefix.clone(),
+        helpers_stop.clone(),
+        pub_ready.clone(),
+        counters.clone(),
+    );
+    let period = Duration::from_secs_f64(settings.state_period_ms * 1e-3);
+    spawn_helper(&mut helpers, "state-pub", "publisher", move || {
+        ipc::run_publisher(p, consumer, period, s, r, c)
+    })?;
+    wait_ready(helpers, &[bridge_ready, pub_ready], helpers_stop)
+}
+
+/// Spawns the lockstep IPC thread (in place of the bridge and the publisher) and waits until it
+/// has its ports and has said hello to the rig.
+fn start_lockstep(
+    rig: SocketAddr,
+    settings: &Settings,
+    ports: LockstepPorts,
+    helpers_stop: &Arc<AtomicBool>,
+    counters: &Arc<IpcCounters>,
+) -> Result<Helpers, RunError> {
+    let ready = Arc::new(AtomicBool::new(false));
+    let mut helpers = Vec::new();
+    let (p, s, r, c) = (
+        settings.prefix.clone(),
+        helpers_stop.clone(),
+        ready.clone(),
+        counters.clone(),
+    );
+    spawn_helper(&mut helpers, "ipc-lockstep", "lockstep", move || {
+        lockstep::run_lockstep(rig, p, ports, s, r, c)
+    })?;
+    wait_ready(helpers, &[ready], helpers_stop)
+}
+
+/// Waits until every flag of `ready` is set; if a helper ends first or 10 s pass, stops them
+/// all and returns the first helper's error (or [`RunError::IpcNotReady`]).
+fn wait_ready(
+    helpers: Helpers,
+    ready: &[Arc<AtomicBool>],
+    helpers_stop: &AtomicBool,
+) -> Result<Helpers, RunError> {
     let t = Instant::now();
-    while !(bridge_ready.load(Ordering::Acquire) && pub_ready.load(Ordering::Acquire)) {
+    while !ready.iter().all(|r| r.load(Ordering::Acquire)) {
         if helpers.iter().any(|h| h.is_finished()) || t.elapsed() > Duration::from_secs(10) {
             helpers_stop.store(true, Ordering::Release);
             for h in helpers {
@@ -410,7 +539,7 @@ pub struct RtLoop {
     stop_timeout: Duration,
     sock: FriSocket,
     reader: Reader<'static, SegmentMsg>,
-    producer: StateProducer,
+    states: StateSink,
     report: RtReport,
     stop: Arc<AtomicBool>,
     counters: Arc<IpcCounters>,
@@ -493,13 +622,14 @@ struct LoopState {
 
 impl RtLoop {
     /// The loop for `settings` on `sock`, taking segments from `reader` and giving state
-    /// samples to `producer`; `stop` requests the damped stop.
+    /// samples to `states` (a [`StateProducer`] or a [`StateSink`]); `stop` requests the damped
+    /// stop.
     pub fn new(
         opts: &Options,
         settings: &Settings,
         sock: FriSocket,
         reader: Reader<'static, SegmentMsg>,
-        producer: StateProducer,
+        states: impl Into<StateSink>,
         stop: Arc<AtomicBool>,
         counters: Arc<IpcCounters>,
     ) -> Self {
@@ -509,7 +639,7 @@ impl RtLoop {
             stop_timeout: Duration::from_secs_f64(settings.stop_timeout_s),
             sock,
             reader,
-            producer,
+            states: states.into(),
             report: RtReport::default(),
             stop,
             counters,
@@ -553,8 +683,8 @@ impl RtLoop {
         }
     }
 
-    /// One received datagram: offer the held segment, run the cycle, send the reply, publish
-    /// the state sample.
+    /// One received datagram: offer the held segment, run the cycle, hand over the state
+    /// sample, send the reply, record the latency.
     fn handle(
         &mut self,
         ctrl: &mut Controller,
@@ -577,6 +707,22 @@ impl RtLoop {
         ) {
             *held = None;
         }
+        // The state sample goes out before the reply: once the robot has the reply, the
+        // sample of this cycle is with the IPC side (in lockstep the rig may tick right after
+        // it). The latency of this reply is recorded after the send, so the sample carries the
+        // cycle statistics up to the previous cycle.
+        let mut s = *ctrl.state();
+        s.monotonic_ns = MonoNs::now().as_nanos();
+        s.cycle_p50_ns = if n.received.is_multiple_of(1000) || s.cycle_p50_ns == 0 {
+            n.hist.quantile_ns(0.5)
+        } else {
+            s.cycle_p50_ns
+        };
+        s.cycle_max_ns = n.hist.max_ns();
+        s.missed_cycles = n.missed;
+        if !self.states.put(s) {
+            n.dropped_states += 1;
+        }
         if let Ok(Some(len)) = reply {
             if self.sock.send(tx.get(..len).unwrap_or(&[]), src).is_ok() {
                 n.sent += 1;
@@ -591,18 +737,6 @@ impl RtLoop {
             if ns > 1_000_000 {
                 n.missed += 1;
             }
-        }
-        let mut s = *ctrl.state();
-        s.monotonic_ns = MonoNs::now().as_nanos();
-        s.cycle_p50_ns = if n.received.is_multiple_of(1000) || s.cycle_p50_ns == 0 {
-            n.hist.quantile_ns(0.5)
-        } else {
-            s.cycle_p50_ns
-        };
-        s.cycle_max_ns = n.hist.max_ns();
-        s.missed_cycles = n.missed;
-        if self.producer.enqueue(s).is_err() {
-            n.dropped_states += 1;
         }
     }
 
@@ -627,6 +761,7 @@ impl RtLoop {
             segments_in: 0,
             states_out: 0,
             max_external_torque: *ctrl.max_external_torque(),
+            clock: self.opts.clock(),
         }
     }
 }
