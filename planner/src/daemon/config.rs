@@ -1,5 +1,5 @@
 //! The daemon's configuration: the whole `config/planner.toml` (daemon timing, filter, task,
-//! TCP, places), its defaults and its validation.
+//! TCP, places, the test rig's lockstep clock), its defaults and its validation.
 
 use crate::filter::{FilterConfig, PoseFilter};
 use crate::ipc::Prefix;
@@ -105,6 +105,125 @@ impl Default for TcpConfig {
     }
 }
 
+/// The daemon loop in the test rig's lockstep clock (config section `[lockstep]`; used only by
+/// `lbr-planner run --lockstep`, see [`crate::daemon::run_lockstep`]). Times are simulated time.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LockstepConfig {
+    /// Period in s of the daemon loop in simulated time (the real loop polls every
+    /// `daemon.poll_s`). Adds at most this much to the pose → plan latency; a longer one makes
+    /// lockstep faster.
+    #[serde(default = "default_lockstep_tick_s")]
+    pub tick_s: f64,
+    /// Simulated time in s that a tick which ran the optimiser takes: its outputs are published
+    /// this much later, and the lateness check counts it as the solve's duration.
+    #[serde(default = "default_lockstep_solve_s")]
+    pub solve_s: f64,
+}
+
+fn default_lockstep_tick_s() -> f64 {
+    0.002
+}
+
+fn default_lockstep_solve_s() -> f64 {
+    0.010
+}
+
+impl Default for LockstepConfig {
+    fn default() -> Self {
+        Self {
+            tick_s: default_lockstep_tick_s(),
+            solve_s: default_lockstep_solve_s(),
+        }
+    }
+}
+
+impl LockstepConfig {
+    /// [`Self::tick_s`] in ns (validated: positive and below the replanning period).
+    pub fn tick_ns(&self) -> u64 {
+        secs_to_ns(self.tick_s)
+    }
+
+    /// [`Self::solve_s`] in ns (validated: positive and below the replanning period).
+    pub fn solve_ns(&self) -> u64 {
+        secs_to_ns(self.solve_s)
+    }
+
+    /// Checks both times against the replanning period and the publish lead (s).
+    pub fn validate(
+        &self,
+        replan_period_s: f64,
+        publish_lead_s: f64,
+    ) -> Result<(), LockstepConfigError> {
+        let t = self.tick_s;
+        if !(t.is_finite() && t > 0.0) {
+            return Err(LockstepConfigError::TickNotPositive(t));
+        }
+        if t >= replan_period_s {
+            return Err(LockstepConfigError::TickNotBelowPeriod {
+                tick_s: t,
+                replan_period_s,
+            });
+        }
+        let s = self.solve_s;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(LockstepConfigError::SolveNotPositive(s));
+        }
+        let budget_s = replan_period_s - publish_lead_s;
+        if s >= budget_s {
+            return Err(LockstepConfigError::SolveBeyondBudget {
+                solve_s: s,
+                budget_s,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Whole ns of a validated, positive time in s (rounded; saturates far beyond any period).
+fn secs_to_ns(s: f64) -> u64 {
+    let ns = (s * 1e9).round();
+    if ns >= u64::MAX as f64 {
+        u64::MAX
+    } else if ns > 0.0 {
+        ns as u64
+    } else {
+        0
+    }
+}
+
+/// An invalid `[lockstep]` section.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum LockstepConfigError {
+    /// `tick_s` is not a positive number of seconds.
+    #[error("lockstep.tick_s = {0} must be a positive number of s")]
+    TickNotPositive(f64),
+    /// `tick_s` is not below the replanning period.
+    #[error(
+        "lockstep.tick_s = {tick_s} s must be below daemon.replan_period_s = {replan_period_s} s"
+    )]
+    TickNotBelowPeriod {
+        /// The configured loop period in s.
+        tick_s: f64,
+        /// `daemon.replan_period_s`.
+        replan_period_s: f64,
+    },
+    /// `solve_s` is not a positive number of seconds.
+    #[error("lockstep.solve_s = {0} must be a positive number of s")]
+    SolveNotPositive(f64),
+    /// `solve_s` leaves no time to publish a segment before its t0: every advance would be late.
+    #[error(
+        "lockstep.solve_s = {solve_s} s must be below daemon.replan_period_s - publish_lead_s = \
+         {budget_s} s"
+    )]
+    SolveBeyondBudget {
+        /// The configured solve time in s.
+        solve_s: f64,
+        /// `daemon.replan_period_s - daemon.publish_lead_s` in s.
+        budget_s: f64,
+    },
+}
+
 /// The repository's `config/planner.toml`, built in ([`PlannerConfig::embedded`]).
 pub const EMBEDDED_TOML: &str = include_str!("../../../config/planner.toml");
 
@@ -127,6 +246,9 @@ pub struct PlannerConfig {
     /// TCP.
     #[serde(default)]
     pub tcp: TcpConfig,
+    /// The test rig's lockstep clock (only with `lbr-planner run --lockstep`).
+    #[serde(default)]
+    pub lockstep: LockstepConfig,
     /// Name of the place used when the command names none.
     pub default_place: String,
     /// Named places ("box", "tray", …).
@@ -157,6 +279,9 @@ pub enum ConfigError {
     /// A `[task]` value is out of range.
     #[error("config: {0}")]
     Task(#[from] crate::task::TaskConfigError),
+    /// A `[lockstep]` value is out of range.
+    #[error("config: {0}")]
+    Lockstep(#[from] LockstepConfigError),
 }
 
 impl PlannerConfig {
@@ -241,6 +366,8 @@ impl PlannerConfig {
         }
         PoseFilter::new(self.filter).map_err(|e| ConfigError::Invalid(e.to_string()))?;
         self.task.validate()?;
+        self.lockstep
+            .validate(d.replan_period_s, d.publish_lead_s)?;
         if !self.places.contains_key(&self.default_place) {
             return Err(ConfigError::Invalid(format!(
                 "default_place \"{}\" is not in [places]",

@@ -20,21 +20,27 @@
 //!   active plan's own sample.
 //!
 //! [`Core`] is the whole logic without IPC (unit-testable with fakes); [`run`] wires it to
-//! iceoryx2 through [`crate::ipc`].
+//! iceoryx2 through [`crate::ipc`] on the host clock; [`run_lockstep`] does the same in the test
+//! rig's simulated clock (`lbr-planner run --lockstep`, never on a real robot).
 //!
 //! Layout: `config` (the whole `config/planner.toml`, built in as [`EMBEDDED_TOML`]), `core` (the
 //! logic: its inputs in `core::inputs`, the planning cycle in `core::schedule`), `ports` (the
-//! iceoryx2 ports and [`run`]), `adapters` (the analytic IK as [`crate::task::Kinematics`] and
+//! iceoryx2 ports and [`run`]), `lockstep` ([`run_lockstep`]), `adapters` (the analytic IK as [`crate::task::Kinematics`] and
 //! MP-TrajOpt as [`Optimizer`]).
 
 mod adapters;
 mod config;
 mod core;
+mod lockstep;
 mod ports;
 
 pub use self::core::{Core, Counters, Outbox};
 pub use adapters::{AnalyticIk, AnalyticIkError, MpcOptimizer};
-pub use config::{ConfigError, DaemonConfig, PlannerConfig, TcpConfig, EMBEDDED_TOML};
+pub use config::{
+    ConfigError, DaemonConfig, LockstepConfig, LockstepConfigError, PlannerConfig, TcpConfig,
+    EMBEDDED_TOML,
+};
+pub use lockstep::{run_lockstep, LockstepRunError};
 pub use ports::{run, Ports};
 
 use lbrgrasp_shared::model::JointVector;

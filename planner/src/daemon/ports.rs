@@ -37,7 +37,31 @@ impl Ports {
         })
     }
 
-    fn publish(&self, out: &mut Outbox) -> Result<(), IpcError> {
+    /// Hands every waiting input to `core`, received at host time `now`: controller states,
+    /// commands (their replies go to `out`), poses, gripper states.
+    pub(super) fn drain<O: Optimizer, K: Kinematics>(
+        &self,
+        core: &mut Core<O, K>,
+        now: MonoNs,
+        out: &mut Outbox,
+    ) -> Result<(), IpcError> {
+        while let Some(s) = self.state.recv()? {
+            core.on_controller_state(&s, now);
+        }
+        while let Some(c) = self.command.recv()? {
+            core.on_command(&c, now, out);
+        }
+        while let Some(p) = self.pose.recv()? {
+            core.on_pose(&p);
+        }
+        while let Some(g) = self.gripper_state.recv()? {
+            core.on_gripper_state(&g);
+        }
+        Ok(())
+    }
+
+    /// Publishes and empties `out` (segment, query, gripper command, statuses).
+    pub(super) fn publish(&self, out: &mut Outbox) -> Result<(), IpcError> {
         // Late joiners of the history services (query, status, segment, gripper).
         self.query.update_connections()?;
         self.status.update_connections()?;
@@ -69,19 +93,7 @@ pub fn run<O: Optimizer, K: Kinematics>(
     let poll = Duration::from_secs_f64(core.config().daemon.poll_s);
     let mut out = Outbox::default();
     while !stop(core) {
-        let now = MonoNs::now();
-        while let Some(s) = ports.state.recv()? {
-            core.on_controller_state(&s, now);
-        }
-        while let Some(c) = ports.command.recv()? {
-            core.on_command(&c, now, &mut out);
-        }
-        while let Some(p) = ports.pose.recv()? {
-            core.on_pose(&p);
-        }
-        while let Some(g) = ports.gripper_state.recv()? {
-            core.on_gripper_state(&g);
-        }
+        ports.drain(core, MonoNs::now(), &mut out)?;
         // The tick right after the poses: a re-target is planned and published in this pass.
         core.tick(MonoNs::now(), &mut out);
         ports.publish(&mut out)?;

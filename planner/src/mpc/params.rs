@@ -127,7 +127,8 @@ impl Params {
             return Err(MpcError::Params("threads must be in 1..=8"));
         }
         if !(self.solver.max_iter > 0
-            && pos(self.solver.time_limit_s)
+            // +∞: no wall-clock limit (results independent of the host; iterations still capped).
+            && self.solver.time_limit_s > 0.0
             && pos(self.solver.tol_gap)
             && pos(self.solver.tol_feas))
         {

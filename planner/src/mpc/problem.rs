@@ -400,7 +400,8 @@ pub(crate) fn joint_values(s: Structure, x: &[f64], j: usize) -> Vec<[f64; 4]> {
 pub struct SolverSettings {
     /// Interior-point iteration cap.
     pub max_iter: u32,
-    /// Wall-clock cap per solve in s.
+    /// Wall-clock cap per solve in s; `f64::INFINITY` = none (the test rig's lockstep clock:
+    /// a result that depends on the host's speed would make a run irreproducible).
     pub time_limit_s: f64,
     /// Clarabel `tol_gap_abs` = `tol_gap_rel`.
     pub tol_gap: f64,

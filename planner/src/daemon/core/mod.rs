@@ -50,6 +50,17 @@ pub struct Counters {
     pub controller_rejections: u64,
     /// Queries sent again because no pose came (`daemon.vision_requery_s`).
     pub requeries: u64,
+    /// Optimiser steps run (successful or not): a tick that raised it ran the optimiser.
+    pub solves: u64,
+}
+
+/// How long a solve takes in the lateness check.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum SolveClock {
+    /// The wall time spent in the tick so far (the daemon on a real robot).
+    Wall,
+    /// A fixed simulated time in ns per optimiser step (0 in the offline trials).
+    Simulated(u64),
 }
 
 /// The pending segment (published, not yet active).
@@ -107,9 +118,9 @@ pub struct Core<O: Optimizer, K: Kinematics> {
     fresh_pose: bool,
     /// When the current tick started (wall clock, for the lateness check).
     tick_started: std::time::Instant,
-    /// Whether the wall time spent in a tick counts in the lateness check (see
-    /// [`Core::set_simulated_time`]).
-    wall_time_counts: bool,
+    /// What a solve costs in the lateness check: the wall time spent in the tick, or a fixed
+    /// simulated time (see [`Core::set_simulated_time`], [`Core::set_simulated_solve_time`]).
+    solve_clock: SolveClock,
     goal_capture: u64,
     segment_capture: u64,
     counters: Counters,
@@ -180,7 +191,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             untracked_since: None,
             fresh_pose: false,
             tick_started: std::time::Instant::now(),
-            wall_time_counts: true,
+            solve_clock: SolveClock::Wall,
             goal_capture: 0,
             segment_capture: 0,
             counters: Counters::default(),
@@ -197,7 +208,15 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// run depends only on its inputs, not on how fast the host solves. The daemon never calls
     /// it; there a segment that would arrive after its t0 must be dropped.
     pub fn set_simulated_time(&mut self) {
-        self.wall_time_counts = false;
+        self.solve_clock = SolveClock::Simulated(0);
+    }
+
+    /// For the test rig's lockstep clock (`lbr-planner run --lockstep`): `now` is simulated
+    /// time, the wall time spent in a tick no longer counts in the lateness check, and a tick
+    /// that ran the optimiser counts `solve_ns` instead (the caller publishes that tick's
+    /// outputs that much later in simulated time). Never on a real robot.
+    pub fn set_simulated_solve_time(&mut self, solve_ns: u64) {
+        self.solve_clock = SolveClock::Simulated(solve_ns);
     }
 
     /// The configuration it runs with.

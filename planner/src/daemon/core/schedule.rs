@@ -1,7 +1,7 @@
 //! The planning cycle: one tick supervises the controller and the task, and plans, re-solves
 //! or re-bases the next segment on the controller's clock.
 
-use super::{gripper_msg, Core, Outbox, Pending};
+use super::{gripper_msg, Core, Outbox, Pending, SolveClock};
 use crate::daemon::{Optimizer, RobotTime, StepOut};
 use crate::filter::MonoNs;
 use crate::task::{FailReason, GripperFeedback, Kinematics, TaskInput};
@@ -160,13 +160,14 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         let started_at = self.tick_started;
         let t0 = self.opt.next_t0();
         let result = self.opt.step();
+        self.counters.solves += 1;
         // A segment that would reach the controller after (or too close to) its t0 is rejected
         // there; never publish one. `lead / 2` leaves room for the IPC hop.
-        // `now` plus the wall time spent since: the same clock in the daemon and in tests.
-        let spent = if self.wall_time_counts {
-            u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX)
-        } else {
-            0
+        // `now` plus the wall time spent since: the same clock in the daemon and in tests; in
+        // simulated time the solve's simulated duration instead.
+        let spent = match self.solve_clock {
+            SolveClock::Wall => u64::try_from(started_at.elapsed().as_nanos()).unwrap_or(u64::MAX),
+            SolveClock::Simulated(ns) => ns,
         };
         let late = self
             .robot_now(MonoNs(now.0.saturating_add(spent)))
