@@ -4,7 +4,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 NOSTD_TARGET := thumbv7em-none-eabihf
 
-.PHONY: all setup demo test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge
+.PHONY: all setup demo demo-realtime test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge e2e-realtime
 
 all: test
 
@@ -25,22 +25,40 @@ RIG_BINS := -p lbrgrasp-controller -p lbrgrasp-planner -p lbrgrasp-hil
 
 # One grasp-and-place trial on the full rig (real controller + planner processes) with an object
 # on a linear conveyor; ends with a RESULT line and leaves target/hil/<run>/report.md with plots.
+# Lockstep: simulated time conducted by the mock robot, so the grasp is the same on every run and
+# on any host, and faster than real time.
+demo: setup
+	$(CARGO) build --release $(RIG_BINS)
+	$(TARGET_DIR)/release/lbr-hil run --object "orange drill" --motion linear --seed 1 \
+		--clock lockstep --bin-dir $(TARGET_DIR)/release --config-dir config
+
+# The same trial on the wall clock, as on the cell: real reply latencies and quality window.
 # The 500 ms quality window keeps a shared 2-core VM's occasional 20-30 ms stalls from ending the
 # FRI session (the mock robot's default is 100 ms; KUKA's own thresholds are not public).
 HIL_QUALITY_WINDOW_MS ?= 500
-demo: setup
+demo-realtime: setup
 	$(CARGO) build --release $(RIG_BINS)
 	$(TARGET_DIR)/release/lbr-hil run --object "orange drill" --motion linear --seed 1 \
 		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release --config-dir config
 
+# Tests whose verdict is the host's timing (kept out of `make test`): the short campaign on the
+# wall clock, the mock robot's period, the pose-to-segment latency of the real solver.
+e2e-realtime: setup
+	$(CARGO) build --release $(RIG_BINS)
+	$(CARGO) test --release -p lbrgrasp-tests --test hil_realtime -- --ignored
+	$(CARGO) test --release -p lbrgrasp-hil --test mock_fri -- --ignored
+	$(CARGO) test --release -p lbrgrasp-hil --lib -- --ignored robot::timing
+	$(CARGO) test --release -p lbrgrasp-planner --test daemon -- --include-ignored
+
 # The seed's 10 objects x 5 motions on the rig. The campaign JSON (one object per trial, and the
 # success rate) goes to target/hil/campaign.json; the per-trial reports and the summary table
-# (campaign.md) to target/hil/campaign-50/.
+# (campaign.md) to target/hil/campaign-50/. CLOCK=realtime runs it on the wall clock.
+CLOCK ?= lockstep
 campaign: setup
 	$(CARGO) build --release $(RIG_BINS)
 	@mkdir -p target/hil
 	$(TARGET_DIR)/release/lbr-hil campaign --trials 50 --seed 1 --json --out target/hil/campaign-50 \
-		--quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release \
+		--clock $(CLOCK) --quality-window-ms $(HIL_QUALITY_WINDOW_MS) --bin-dir $(TARGET_DIR)/release \
 		--config-dir config > target/hil/campaign.json
 	@cat target/hil/campaign-50/campaign.md
 

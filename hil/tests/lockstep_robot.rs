@@ -70,9 +70,11 @@ fn client(sock: UdpSocket, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec
 
 fn run_once() -> Run {
     let client_sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let mut cfg = MockFriConfig::default();
-    cfg.listen = "127.0.0.1:0".into();
-    cfg.client = client_sock.local_addr().unwrap().to_string();
+    let mut cfg = MockFriConfig {
+        listen: "127.0.0.1:0".into(),
+        client: client_sock.local_addr().unwrap().to_string(),
+        ..MockFriConfig::default()
+    };
     cfg.session.auto_overlay_after_ms = Some(0);
     let clock = LockstepClock::new();
     let robot =

@@ -500,6 +500,7 @@ fn late_start_delays_the_first_datagram() {
 }
 
 #[test]
+#[ignore = "judges the wall-clock period: make e2e-realtime"]
 fn keeps_its_period_generous_bounds() {
     let _g = serial();
     let (robot, socket) = setup(MockFriConfig::default());

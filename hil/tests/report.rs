@@ -226,6 +226,10 @@ fn campaign_json_has_its_shape() {
         failure: Some("grasp missed: relative speed 0.09 m/s".into()),
         host_steal_ms: Some(30),
         max_external_torque_nm: None,
+        clock: None,
+        sim_s: None,
+        wall_s: None,
+        lockstep_stalls: None,
     };
     let c = CampaignSummary::from_trials(vec![ok.clone(), failed.clone(), ok.clone(), ok]);
     assert_eq!(c.success_rate, 0.75);

@@ -120,26 +120,13 @@ fn one_static_trial_soak_is_healthy_and_counted() {
             "3",
             "--timeout-s",
             "90",
+            "--clock",
+            "lockstep",
         ];
         rig_soak(&bin, &args, &out_dir)
     };
-    // A VM whose hypervisor takes the CPUs away for long enough starves every thread, the mock
-    // robot's and the controller's alike, and the mock's quality check then ends commanding, as
-    // a real robot would (seen in `make test` on a fresh machine: 390–3780 ms of steal in single
-    // 20 s trials). Such a loss tests the host, not the rig: the trial runs again, at most three
-    // times in all, and only then (the rule of `lbrgrasp_tests::lost_to_host_stall`). A loss
-    // without steal fails at once.
-    let (mut out, mut stderr, mut json) = run();
-    for _ in 1..3 {
-        let steal_ms = json["per_trial"][0]["host_steal_ms"].as_u64().unwrap_or(0);
-        if !(json["session_losses"] == 1 && json["safety_stops"] == 0 && steal_ms >= 200) {
-            break;
-        }
-        eprintln!(
-            "session lost with {steal_ms} ms of hypervisor steal in the trial; running once more:\n{stderr}"
-        );
-        (out, stderr, json) = run();
-    }
+    // Lockstep: the verdict does not depend on how the host runs.
+    let (out, stderr, json) = run();
     assert_eq!(json["trials"], 1, "one trial; stderr:\n{stderr}");
     assert_eq!(json["safety_stops"], 0, "stderr:\n{stderr}");
     assert_eq!(json["session_losses"], 0, "stderr:\n{stderr}");

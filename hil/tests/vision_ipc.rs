@@ -41,8 +41,13 @@ fn answers_known_phrases_and_ignores_unknown_ones() {
         ..VisionConfig::default()
     };
     let clock = SceneClock::start_now();
-    let vision = spawn_ipc(&prefix, VisionSim::new(vcfg, 3), Arc::clone(&scene), clock)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let vision = spawn_ipc(
+        &prefix,
+        VisionSim::new(vcfg, 3),
+        Arc::clone(&scene),
+        clock.clone(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
 
     let node = NodeBuilder::new()
         .create::<ipc::Service>()

@@ -447,6 +447,7 @@ fn real_mpc_chain_is_continuous_and_retargets_within_one_period() {
 }
 
 #[test]
+#[ignore = "judges pose → segment latency on the wall clock: make e2e-realtime"]
 fn resolve_path_keeps_the_chain_continuous_with_low_latency() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let p = prefix("resolve");

@@ -7,21 +7,36 @@
 //! The three trials are the campaign's trials 3–5: green block moved once mid-approach, plier
 //! at rest, scissors on the linear conveyor. (Not trials 0–2, conveyor, turntable and hand: a
 //! hand-held grasp takes 5–75 s and one in 30 has run out of time.)
-//! Runtime ≈ 1 min after the release build.
+//! The campaign runs in lockstep (simulated time conducted by the mock robot), twice: the two
+//! JSON outputs must agree in everything but their wall-clock fields. Runtime ≈ 20 s after the
+//! release build.
 // A test here is one scenario that reads best top to bottom, step after step.
 #![allow(clippy::too_many_lines)]
 
-use lbrgrasp_tests::{
-    lost_to_host_stall, release_binaries, run_hil_json, target_dir, HOST_STALL_ATTEMPTS,
-};
+use lbrgrasp_tests::{release_binaries, run_hil_json, target_dir};
+
+/// The JSON of a campaign without its wall-clock fields (`wall_s`, `host_steal_ms`): what
+/// depends on the seed and the configuration alone.
+fn without_wall_clock(mut json: serde_json::Value) -> serde_json::Value {
+    if let Some(o) = json.as_object_mut() {
+        o.remove("wall_s");
+    }
+    for t in json["trials"].as_array_mut().into_iter().flatten() {
+        if let Some(o) = t.as_object_mut() {
+            o.remove("wall_s");
+            o.remove("host_steal_ms");
+        }
+    }
+    json
+}
 
 #[test]
 fn short_campaign_grasps_and_places_every_object() {
     let bin = release_binaries();
-    let run = |attempt: usize| {
+    let run = |n: usize| {
         let out_dir = target_dir()
             .join("hil-e2e")
-            .join(format!("campaign-{}-{attempt}", std::process::id()));
+            .join(format!("campaign-{}-{n}", std::process::id()));
         let args = [
             "--first",
             "3",
@@ -31,45 +46,15 @@ fn short_campaign_grasps_and_places_every_object() {
             "1",
             "--timeout-s",
             "60",
-            // A 500 ms quality window: a shared CI host stalls for tens of ms now and then,
-            // which would end commanding with the 100 ms default and test the host, not the
-            // software.
-            "--quality-window-ms",
-            "500",
+            // Simulated time: no verdict here depends on how fast or how steadily the host runs.
+            "--clock",
+            "lockstep",
         ];
         let (out, stderr, json) =
             run_hil_json(&bin.join("lbr-hil"), "campaign", &args, &bin, &out_dir);
         (out_dir, out, stderr, json)
     };
-    // Failed trials that a starved VM explains (session loss, start-up timeout, stale-input
-    // fault, each with measured hypervisor steal): the campaign runs again, at most
-    // HOST_STALL_ATTEMPTS times; any other failure fails at once.
-    let stalled = |json: &serde_json::Value| {
-        let failed: Vec<_> = json["trials"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter(|t| !t["failure"].is_null())
-            .collect();
-        !failed.is_empty()
-            && failed.iter().all(|t| {
-                lost_to_host_stall(
-                    t["failure"].as_str().unwrap_or_default(),
-                    t["host_steal_ms"].as_u64(),
-                )
-            })
-    };
-    let (mut out_dir, mut out, mut stderr, mut json) = run(1);
-    for attempt in 2..=HOST_STALL_ATTEMPTS {
-        if !stalled(&json) {
-            break;
-        }
-        eprintln!(
-            "trials lost to host stalls (attempt {}); running the campaign again:\n{stderr}",
-            attempt - 1
-        );
-        (out_dir, out, stderr, json) = run(attempt);
-    }
+    let (out_dir, out, stderr, json) = run(1);
     assert!(out.status.success(), "lbr-hil campaign failed:\n{stderr}");
     let trials = json["trials"].as_array().expect("trials array");
     assert_eq!(trials.len(), 3, "three trials; stderr:\n{stderr}");
@@ -114,4 +99,16 @@ fn short_campaign_grasps_and_places_every_object() {
         out_dir.display()
     );
     assert!(out_dir.join("campaign.json").is_file());
+    // Lockstep: no answer was waited for past its bound, and a second run is the same.
+    for t in trials {
+        assert_eq!(t["clock"], "lockstep");
+        assert_eq!(t["lockstep_stalls"], 0, "{t}");
+    }
+    let (_, out2, stderr2, json2) = run(2);
+    assert!(out2.status.success(), "second campaign failed:\n{stderr2}");
+    assert_eq!(
+        without_wall_clock(json.clone()),
+        without_wall_clock(json2),
+        "two lockstep runs of the same seed differ"
+    );
 }

@@ -3,43 +3,32 @@
 //! down on a hand). The controller must latch fault 108 before the push reaches 55 N, hold
 //! without driving on into the push, and end the task with the fault; no safety stop, no
 //! session loss. With the check off (limits of 1000 N·m) the arm drives 0.2 m on through the
-//! push and completes the task, which this test also shows. Runtime ≈ 10 s after the release
-//! build.
+//! push and completes the task, which this test also shows. Both run in lockstep (simulated
+//! time: the verdict does not depend on the host). Runtime ≈ 10 s after the release build.
 
 use std::path::Path;
 use std::process::Command;
 
 use lbrgrasp_shared::reason::Reason;
-use lbrgrasp_tests::{
-    config_copy, lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
-};
+use lbrgrasp_tests::{config_copy, release_binaries, repo_root, target_dir};
 
 fn contact(bin: &Path, config: &Path, out: &Path) -> (serde_json::Value, String) {
-    let mut last = None;
-    for _ in 0..HOST_STALL_ATTEMPTS {
-        let o = Command::new(bin.join("lbr-hil"))
-            .current_dir(repo_root())
-            .args(["faults", "--only", "contact", "--json", "--out"])
-            .arg(out)
-            .arg("--bin-dir")
-            .arg(bin)
-            .arg("--config-dir")
-            .arg(config)
-            .output()
-            .expect("lbr-hil runs");
-        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
-        let json: serde_json::Value = serde_json::from_slice(&o.stdout)
-            .unwrap_or_else(|e| panic!("faults JSON does not parse ({e}); stderr:\n{stderr}"));
-        let s = json["scenarios"][0].clone();
-        let lost = s["session_losses"].as_u64().unwrap_or(0) > 0;
-        let steal = s["host_steal_ms"].as_u64();
-        if !(lost && lost_to_host_stall("FRI session lost", steal)) {
-            return (s, stderr);
-        }
-        eprintln!("contact scenario lost its session to a host stall; again:\n{stderr}");
-        last = Some((s, stderr));
-    }
-    last.expect("at least one attempt")
+    let o = Command::new(bin.join("lbr-hil"))
+        .current_dir(repo_root())
+        .args([
+            "faults", "--only", "contact", "--clock", "lockstep", "--json", "--out",
+        ])
+        .arg(out)
+        .arg("--bin-dir")
+        .arg(bin)
+        .arg("--config-dir")
+        .arg(config)
+        .output()
+        .expect("lbr-hil runs");
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("faults JSON does not parse ({e}); stderr:\n{stderr}"));
+    (json["scenarios"][0].clone(), stderr)
 }
 
 #[test]

@@ -4,16 +4,14 @@
 //! by 3–8 cm and turned by up to 0.6 rad (twice the shipped `segmentation_yaw_rad`, see below).
 //! The planner must still follow the moving object and replan, every grasp closes next to the
 //! block or turned against it (beyond the 0.2 rad yaw tolerance), and the trial ends in a named
-//! failure: no safety stop, no session loss, the seeded failure in the reason. Runtime ≈ 15 s
-//! after the release build.
+//! failure: no safety stop, no session loss, the seeded failure in the reason. In lockstep
+//! (simulated time). Runtime ≈ 10 s after the release build.
 // A test here is one scenario that reads best top to bottom, step after step.
 #![allow(clippy::too_many_lines)]
 
 use std::process::Command;
 
-use lbrgrasp_tests::{
-    config_copy, lost_to_host_stall, release_binaries, repo_root, target_dir, HOST_STALL_ATTEMPTS,
-};
+use lbrgrasp_tests::{config_copy, release_binaries, repo_root, target_dir};
 
 #[test]
 fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
@@ -53,8 +51,8 @@ fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
                 "1",
                 "--timeout-s",
                 "40",
-                "--quality-window-ms",
-                "500",
+                "--clock",
+                "lockstep",
             ])
             .arg("--out")
             .arg(dir.join("run"))
@@ -71,26 +69,7 @@ fn a_segmentation_error_is_replanned_towards_and_named_in_the_failure() {
             .find(|l| l.starts_with("RESULT "))
             .map(str::to_owned)
     };
-    // A session lost to a starved VM (hypervisor steal in the trial, see
-    // `lbrgrasp_tests::lost_to_host_stall`) runs the trial again, at most HOST_STALL_ATTEMPTS
-    // times; a loss without steal fails below.
-    let mut out = run();
-    for _ in 1..HOST_STALL_ATTEMPTS {
-        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-        let Some(line) = result_line(&stdout) else {
-            break;
-        };
-        let steal = line
-            .split_whitespace()
-            .find_map(|w| w.strip_prefix("host_steal="))
-            .and_then(|v| v.trim_end_matches("ms").parse().ok());
-        let lost = !line.contains("session_losses=0");
-        if !(lost && lost_to_host_stall("FRI session lost", steal)) {
-            break;
-        }
-        eprintln!("session lost to a host stall, running again: {line}");
-        out = run();
-    }
+    let out = run();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let all = format!("stdout:\n{stdout}\nstderr:\n{stderr}");

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::cli::rig_args::RigArgs;
+use crate::rig::Clock;
 use crate::runs::fault_campaign::{run_campaign, scenarios, to_json, FaultOptions};
 
 /// Arguments of `faults`.
@@ -30,6 +31,11 @@ pub struct Args {
     /// stalls for 20-30 ms now and then; 0 = config/hil.toml's value).
     #[arg(long, default_value_t = 500)]
     pub quality_window_ms: u32,
+    /// The clock: `realtime` (every scenario) or `lockstep` (simulated time, deterministic; only
+    /// the scenarios whose verdict does not judge timing: contact, vision-faults, bad-segments,
+    /// bad-commands).
+    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    pub clock: Clock,
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
@@ -56,6 +62,7 @@ pub fn run(a: Args) -> ExitCode {
         quality_window_ms: (a.quality_window_ms > 0).then_some(a.quality_window_ms),
         robot_priority: a.rig.robot_priority(),
         seed: a.seed,
+        clock: a.clock,
     };
     let mut progress = |line: &str| eprintln!("{line}");
     let results = match run_campaign(&opts, &a.only, &mut progress) {

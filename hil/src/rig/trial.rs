@@ -69,9 +69,18 @@ pub fn run_trial_with(
     let (end, vision, injected) = run_world(
         &prep, spec, stop, hook, &scene, &mut kids, &mut trial, progress,
     );
+    // Simulated time of the trial's end, before the stop (which runs on the wall clock).
+    let sim_s = trial.t();
     let stopped = stop_all(&mut kids, vision, hook, &mut trial);
     judge(&mut trial, end, &stopped, injected);
-    Ok(finish(trial, spec, kids, stopped, wall, steal_at_start))
+    Ok(finish(
+        trial,
+        spec,
+        kids,
+        stopped,
+        (wall, sim_s),
+        steal_at_start,
+    ))
 }
 
 /// What the trial runs with, prepared before anything starts.
@@ -324,6 +333,39 @@ fn start_children(
     })
 }
 
+/// The world loop's SCHED_FIFO priority. It shares the robot's state and recorder mutexes with
+/// the FIFO robot thread; at normal priority it could be preempted while holding one and stall
+/// the robot for tens of ms (priority inversion). So it runs FIFO too, just below the robot; the
+/// children are already started (they would inherit it) and the vision thread is spawned at
+/// normal priority. In lockstep nothing has a deadline: every thread at normal priority.
+fn world_priority(spec: &TrialSpec) -> Option<i32> {
+    spec.robot_priority
+        .filter(|_| spec.clock == Clock::Realtime)
+        .map(|p| (p - 10).max(1))
+}
+
+/// A start-up failure, with the lockstep hub's reason if it stopped early.
+fn with_hub_error(why: String, hub: Option<&Hub>) -> String {
+    match hub.and_then(|h| h.stats().error) {
+        Some(e) => format!("{why} (lockstep: {e})"),
+        None => why,
+    }
+}
+
+/// The trial's time source and the world loop's pacer: the robot's lockstep clock and the
+/// world's membership of it, or the host clock and wall-clock periods.
+fn clock_of(kids: &mut Children) -> (TimeSource, Pacer) {
+    let source = kids
+        .robot
+        .lockstep_clock()
+        .map_or(TimeSource::Host, |c| TimeSource::Lockstep(Arc::clone(c)));
+    let pacer = match kids.world.take() {
+        Some(member) => Pacer::lockstep(member, WORLD_PERIOD),
+        None => Pacer::wall(WORLD_PERIOD),
+    };
+    (source, pacer)
+}
+
 /// Brings the session up, starts scene time and the vision stand-in, and runs the world loop.
 /// Returns why it ended, the vision stand-in (if it started) and the seeded detection failure.
 #[allow(clippy::too_many_arguments)]
@@ -338,32 +380,17 @@ fn run_world(
     progress: &mut dyn FnMut(&str),
 ) -> (End, Option<VisionIpc>, Option<DetectionFailure>) {
     let model = Model::iiwa14();
-    // The world loop shares the robot's state and recorder mutexes with the FIFO robot thread;
-    // at normal priority it could be preempted while holding one and stall the robot for tens
-    // of ms (priority inversion). So it runs FIFO too, just below the robot; the children are
-    // already started (they would inherit it) and the vision thread is spawned at normal
-    // priority.
-    // In lockstep nothing has a deadline: every thread at normal priority.
-    let world_priority = spec
-        .robot_priority
-        .filter(|_| spec.clock == Clock::Realtime)
-        .map(|p| (p - 10).max(1));
+    let world_priority = world_priority(spec);
     let world_fifo = world_priority.is_some_and(|p| set_thread_fifo(Some(p)));
+    let (source, mut pacer) = clock_of(kids);
     let Children {
         robot,
         bus,
         controller,
         planner,
         hub,
-        world,
+        ..
     } = kids;
-    let source = robot
-        .lockstep_clock()
-        .map_or(TimeSource::Host, |c| TimeSource::Lockstep(Arc::clone(c)));
-    let mut pacer = match world.take() {
-        Some(member) => Pacer::lockstep(member, WORLD_PERIOD),
-        None => Pacer::wall(WORLD_PERIOD),
-    };
     let mut vision = None;
     let mut injected = None;
     let up = startup(
@@ -374,10 +401,7 @@ fn run_world(
         &mut pacer,
         &source,
     )
-    .map_err(|why| match hub.as_ref().and_then(|h| h.stats().error) {
-        Some(e) => format!("{why} (lockstep: {e})"),
-        None => why,
-    });
+    .map_err(|why| with_hub_error(why, hub.as_ref()));
     let end = match up {
         Err(why) => End::Failed(why),
         Ok(()) => {
@@ -590,7 +614,7 @@ fn finish(
     spec: &TrialSpec,
     mut kids: Children,
     stopped: Stopped,
-    wall: Instant,
+    (wall, sim_s): (Instant, f64),
     steal_at_start: Option<u64>,
 ) -> TrialResult {
     let Stopped {
@@ -608,7 +632,6 @@ fn finish(
             kids.bus.counters.text()
         ),
     });
-    let sim_s = trial.t();
     let hub = kids.hub.as_mut().map(Hub::stop);
     if let Some(h) = &hub {
         trial.record.events.push(RunEvent {

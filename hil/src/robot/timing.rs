@@ -229,6 +229,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[ignore = "judges wall-clock lateness: make e2e-realtime"]
     fn sleep_until_is_not_early_and_not_very_late() {
         let start = Instant::now();
         let mut worst = Duration::ZERO;

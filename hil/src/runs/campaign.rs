@@ -86,6 +86,10 @@ pub fn summarise(r: &TrialResult) -> TrialSummary {
     let mut s = r.record.trial_summary();
     s.host_steal_ms = r.host_steal_ms;
     s.max_external_torque_nm = r.max_external_torque_nm;
+    s.clock = Some(r.clock.name().into());
+    s.sim_s = Some(r.sim_s);
+    s.wall_s = Some(r.wall_s);
+    s.lockstep_stalls = (r.clock == rig::Clock::Lockstep).then_some(r.lockstep_stalls);
     if s.failure.is_none() && !r.succeeded() {
         s.failure = Some(if r.safety_stop {
             "safety stop of the robot".into()
@@ -169,7 +173,7 @@ pub fn run_campaign(
                 let s = summarise(&r);
                 progress(&format!(
                     "trial {}/{}: {} grasped={} placed={} time_to_grasp={} replans={} \
-                     wall={:.1}s host_steal={}{}",
+                     wall={:.1}s sim={:.1}s ({:.1}x real time) host_steal={}{}{}",
                     n + 1,
                     spec.trials,
                     if s.succeeded() { "OK  " } else { "FAIL" },
@@ -178,7 +182,14 @@ pub fn run_campaign(
                     s.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
                     s.replans,
                     r.wall_s,
+                    r.sim_s,
+                    r.sim_s / r.wall_s.max(1e-9),
                     r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
+                    if r.lockstep_stalls > 0 {
+                        format!(" lockstep_stalls={} (not deterministic)", r.lockstep_stalls)
+                    } else {
+                        String::new()
+                    },
                     s.failure
                         .as_deref()
                         .map_or(String::new(), |f| format!(" failure: {f}"))

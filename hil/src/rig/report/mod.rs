@@ -246,6 +246,10 @@ impl RunRecord {
             failure: self.outcome.failure.clone(),
             host_steal_ms: None,
             max_external_torque_nm: None,
+            clock: None,
+            sim_s: None,
+            wall_s: None,
+            lockstep_stalls: None,
         }
     }
 }
@@ -282,6 +286,21 @@ pub struct TrialSummary {
     /// margin; absent in older reports).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_external_torque_nm: Option<[f64; 7]>,
+    /// The clock the trial ran on, "realtime" or "lockstep" (absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock: Option<String>,
+    /// Trial time in s from the command to the end of the world loop: simulated in lockstep,
+    /// elapsed in real time (absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_s: Option<f64>,
+    /// Wall time of the whole trial in s, set-up and report included (a wall-clock figure:
+    /// it differs from run to run; absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_s: Option<f64>,
+    /// Lockstep: answers not received within the wall-clock bound; 0 means the trial was
+    /// deterministic (absent in real time and in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lockstep_stalls: Option<u64>,
 }
 
 impl TrialSummary {
@@ -299,6 +318,12 @@ pub struct CampaignSummary {
     pub trials: Vec<TrialSummary>,
     /// Successful trials / trials (0 for an empty campaign).
     pub success_rate: f64,
+    /// Sum of the trials' `sim_s` (absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_s: Option<f64>,
+    /// Sum of the trials' `wall_s` (a wall-clock figure; absent in older reports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_s: Option<f64>,
 }
 
 /// The seed's Table II rows (hardware, 10 objects × 5 trials): method, success rate,
@@ -319,9 +344,19 @@ impl CampaignSummary {
         } else {
             ok as f64 / trials.len() as f64
         };
+        let sum = |f: fn(&TrialSummary) -> Option<f64>| -> Option<f64> {
+            trials.iter().map(f).sum::<Option<f64>>()
+        };
+        let (sim_s, wall_s) = if trials.is_empty() {
+            (None, None)
+        } else {
+            (sum(|t| t.sim_s), sum(|t| t.wall_s))
+        };
         Self {
             trials,
             success_rate,
+            sim_s,
+            wall_s,
         }
     }
 

@@ -36,6 +36,8 @@ pub struct FaultOptions {
     pub robot_priority: Option<i32>,
     /// Seed of scene, vision and link faults.
     pub seed: u64,
+    /// The clock of every trial ([`super::LOCKSTEP_SCENARIOS`] in lockstep).
+    pub clock: crate::rig::Clock,
 }
 
 /// One scenario's result.
@@ -342,7 +344,7 @@ pub fn spec(opts: &FaultOptions, name: &str, timeout_s: f64) -> TrialSpec {
         out_dir: opts.out_dir.join(name),
         robot_priority: opts.robot_priority,
         quality_window_ms: opts.quality_window_ms,
-        clock: crate::rig::Clock::Realtime,
+        clock: opts.clock,
     }
 }
 

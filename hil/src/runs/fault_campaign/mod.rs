@@ -37,7 +37,7 @@ pub fn scenarios() -> Vec<Scenario> {
     scenarios::all()
 }
 
-/// A scenario name that the campaign does not know.
+/// A scenario name that the campaign does not know, or that cannot run on the chosen clock.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("unknown scenario \"{name}\" (known: {known})")]
 pub struct UnknownScenario {
@@ -47,13 +47,23 @@ pub struct UnknownScenario {
     pub known: String,
 }
 
+/// The scenarios that run in lockstep: the ones whose verdict is about the software's answer to
+/// a fault, not about timing. The link, stall, signal and garbage scenarios judge real-time
+/// behaviour (quality windows, wall-clock stalls, a process that stops answering) and run on the
+/// real-time clock only.
+pub const LOCKSTEP_SCENARIOS: [&str; 4] =
+    ["contact", "vision-faults", "bad-segments", "bad-commands"];
+
 /// Runs the scenarios named in `only` (all when empty), in campaign order.
 pub fn run_campaign(
     opts: &FaultOptions,
     only: &[String],
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<ScenarioResult>, UnknownScenario> {
-    let all = scenarios();
+    let mut all = scenarios();
+    if opts.clock == crate::rig::Clock::Lockstep {
+        all.retain(|s| LOCKSTEP_SCENARIOS.contains(&s.name));
+    }
     let known: Vec<&str> = all.iter().map(|s| s.name).collect();
     if let Some(bad) = only.iter().find(|n| !known.contains(&n.as_str())) {
         return Err(UnknownScenario {
