@@ -117,7 +117,7 @@ fn print_result(r: &TrialResult, spec: &TrialSpec) {
     println!(
         "RESULT grasped={} placed={} time_to_grasp={} replans={} \
          max_tracking_error={:.4}rad reply_latency_p99={} safety_stops={} \
-         session_losses={} wall={:.1}s host_steal={} report={}{}",
+         session_losses={} clock={} sim={:.1}s wall={:.1}s host_steal={} report={}{}",
         yes(o.grasped),
         yes(o.placed),
         o.time_to_grasp_s.map_or("-".into(), |v| format!("{v:.2}s")),
@@ -126,6 +126,8 @@ fn print_result(r: &TrialResult, spec: &TrialSpec) {
         lat.map_or("-".into(), |s| format!("{:.0}us", s.p99 * 1e6)),
         r.robot.safety_stops,
         r.session_losses,
+        r.clock.name(),
+        r.sim_s,
         r.wall_s,
         r.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
         spec.out_dir.join("report.md").display(),

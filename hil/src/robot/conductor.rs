@@ -10,9 +10,11 @@
 //! robot as arriving [`REPLY_LATENCY`] after the send; then the [`Phase::AfterReply`]
 //! participants. Nothing is paced by the wall clock.
 //!
-//! The link faults run on virtual instants too, so a delay or jitter shorter than the send period
-//! holds a datagram until the next cycle. A datagram the link drops is not waited for, nor is one
-//! older than a datagram already sent (the controller drops it as out of order). Corrupted
+//! The link faults run on virtual instants too: a datagram due within the cycle (delay and jitter
+//! shorter than the send period) goes out in it, and the controller's reply reaches the robot
+//! that delay plus [`REPLY_LATENCY`] after the send; a longer delay holds it for a later cycle. A
+//! datagram the link drops is not waited for, nor is one older than a datagram already sent (the
+//! controller drops it as out of order). Corrupted
 //! datagrams are not supported in lockstep (the controller does not answer them and the robot
 //! would wait out [`REPLY_WAIT`]); [`MockRobot::spawn_lockstep`](super::MockRobot::spawn_lockstep)
 //! refuses them.
@@ -117,20 +119,24 @@ impl Conductor<'_> {
         self.clock.set_now(sim_ns);
         self.share();
         self.clock.run_phase(Phase::BeforeSend, sim_ns);
-        let expect = self.send_due(now);
-        self.receive(expect, now + REPLY_LATENCY);
+        if let Some((seq, due)) = self.send_due(now) {
+            self.receive(Some(seq), due + REPLY_LATENCY);
+        } else {
+            self.receive(None, now + REPLY_LATENCY);
+        }
         self.share();
         self.clock.run_phase(Phase::AfterReply, sim_ns);
         !self.clock.is_stopped()
     }
 
-    /// Sends what the link releases now; the sequence counter to wait for a reply to, if the
-    /// newest of them is newer than anything sent before.
-    fn send_due(&mut self, now: Instant) -> Option<u32> {
+    /// Sends what the link releases within this cycle; the sequence counter to wait for a reply
+    /// to and its due time, if the newest of them is newer than anything sent before.
+    fn send_due(&mut self, now: Instant) -> Option<(u32, Instant)> {
         let mut due = Vec::new();
-        self.faults.due(now, &mut due);
+        let cycle_end = now + self.core.period() - Duration::from_nanos(1);
+        self.faults.due_timed(cycle_end, &mut due);
         let mut expect = None;
-        for d in due {
+        for (at, d) in due {
             let _ = self.socket.send_to(&d, self.client);
             let Ok(m) = fri::decode_monitoring(&d) else {
                 continue;
@@ -140,7 +146,7 @@ impl Conductor<'_> {
                 .is_none_or(|n| newer(m.sequence_counter, n))
             {
                 self.newest_sent = Some(m.sequence_counter);
-                expect = Some(m.sequence_counter);
+                expect = Some((m.sequence_counter, at.max(now)));
             }
         }
         expect

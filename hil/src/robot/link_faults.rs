@@ -223,12 +223,19 @@ impl FaultInjector {
 
     /// Datagrams due at `now`, in queue order (delivered at most once).
     pub fn due(&mut self, now: Instant, out: &mut Vec<Vec<u8>>) {
+        let mut timed = Vec::new();
+        self.due_timed(now, &mut timed);
+        out.extend(timed.into_iter().map(|(_, b)| b));
+    }
+
+    /// Datagrams due at `now` with their due times, in queue order (delivered at most once).
+    pub fn due_timed(&mut self, now: Instant, out: &mut Vec<(Instant, Vec<u8>)>) {
         // Jitter can make a later datagram due earlier: deliver everything due, in order.
         let mut i = 0;
         while i < self.queue.len() {
             if self.queue.get(i).is_some_and(|(t, _)| *t <= now) {
-                if let Some((_, b)) = self.queue.remove(i) {
-                    out.push(b);
+                if let Some(d) = self.queue.remove(i) {
+                    out.push(d);
                 }
             } else {
                 i += 1;

@@ -301,6 +301,8 @@ pub struct SoakTrial {
     pub max_tracking_error_rad: f64,
     /// Wall time of the trial in s.
     pub wall_s: f64,
+    /// Trial time in s (simulated in lockstep, elapsed in real time).
+    pub sim_s: f64,
     /// CPU time the hypervisor took from this machine's CPUs during the trial (steal, summed
     /// over CPUs, /proc/stat), in ms; `None` where not readable. Tens of ms in one trial go with
     /// stalls of real-time threads that no priority prevents.
@@ -503,6 +505,7 @@ pub fn soak_trial(
             .map(report::Sample::tracking_error_rad)
             .fold(0.0, f64::max),
         wall_s: r.wall_s,
+        sim_s: r.sim_s,
         host_steal_ms: None,
     }
 }
@@ -647,7 +650,8 @@ fn print_trial(i: usize, st: &SoakTrial, progress: &mut dyn FnMut(&str)) {
     progress(&format!(
         "soak trial {}: {} grasped={} placed={} safety_stop={} session_losses={} \
          crash={} datagrams_rejected={} segments_rejected={} supervisor={} \
-         max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s{}",
+         max_tracking={:.4} rad controller_cycle_max={} host_steal={} wall={:.1}s sim={:.1}s \
+         ({:.1}x real time){}",
         i + 1,
         if st.succeeded { "OK  " } else { "FAIL" },
         campaign::yes(st.grasped),
@@ -666,6 +670,8 @@ fn print_trial(i: usize, st: &SoakTrial, progress: &mut dyn FnMut(&str)) {
         )),
         st.host_steal_ms.map_or("?".into(), |ms| format!("{ms}ms")),
         st.wall_s,
+        st.sim_s,
+        st.sim_s / st.wall_s.max(1e-9),
         st.failure
             .as_deref()
             .map_or(String::new(), |f| format!(" failure: {f}"))
@@ -859,6 +865,7 @@ mod tests {
             robot_invalid_commands: 0,
             max_tracking_error_rad: if ok { 0.01 } else { 0.02 },
             wall_s: 10.0,
+            sim_s: 10.0,
             host_steal_ms: Some(0),
         };
         let mut s = SoakSummary::default();
