@@ -69,8 +69,8 @@ pub fn run_trial_with(
     let (end, vision, injected) = run_world(
         &prep, spec, stop, hook, &scene, &mut kids, &mut trial, progress,
     );
-    // Simulated time of the trial's end, before the stop (which runs on the wall clock).
-    let sim_s = trial.t();
+    // Scene time of the trial's end, before the stop (which runs on the wall clock).
+    let sim_s = trial.end_s.unwrap_or_else(|| trial.t());
     let stopped = stop_all(&mut kids, vision, hook, &mut trial);
     judge(&mut trial, end, &stopped, injected);
     Ok(finish(
@@ -183,6 +183,8 @@ fn new_trial(
             ..RunRecord::default()
         },
         scene_clock: None,
+        end_s: None,
+        judged: None,
         last_state: None,
         last_message: String::new(),
         last_target: None,
@@ -512,7 +514,7 @@ fn stop_all(
     // Judge the robot before the rig ends the session itself, then end the overlay the way a
     // robot application does (the arm holds under the robot's own position control), so that
     // stopping the controller is not counted as a session loss.
-    let judged = robot.state();
+    let judged = trial.judged.unwrap_or_else(|| robot.state());
     if judged.session == SessionState::CommandingActive {
         robot.stop_overlay();
         let _ = robot.wait_for(Duration::from_millis(500), |s| {
@@ -731,7 +733,9 @@ struct Seen {
 
 /// Brings the FRI session to COMMANDING_ACTIVE and waits until both children talk, one look per
 /// pass of `pacer` (in lockstep: one per world-loop turn, so everything it does happens at the
-/// same simulated time on every run); the time limit is on `source`.
+/// same simulated time on every run); the time limit is on `source`. On success the pass (the
+/// turn) is not ended: the caller starts scene time and the vision stand-in in it, so that both
+/// start at the same simulated time on every run, and the world loop's first pass continues it.
 fn startup(
     robot: &MockRobotHandle,
     bus: &mut RigBus,
@@ -748,7 +752,9 @@ fn startup(
         }
         let elapsed = Duration::from_nanos(source.now_ns().saturating_sub(t0));
         let r = startup_look(robot, bus, children, stop, &mut seen, elapsed);
-        pacer.end();
+        if !matches!(r, Some(Ok(()))) {
+            pacer.end();
+        }
         if let Some(r) = r {
             return r;
         }

@@ -42,6 +42,10 @@ fn state_name(code: u32) -> String {
 pub(crate) struct Trial {
     pub(crate) record: RunRecord,
     pub(crate) scene_clock: Option<SceneClock>,
+    /// Scene time at which the world loop ended (read in its last pass).
+    pub(crate) end_s: Option<f64>,
+    /// The robot's state in the world loop's last pass (what the trial is judged on).
+    pub(crate) judged: Option<RobotState>,
     pub(crate) last_state: Option<u32>,
     /// The planner's last status message shown in the progress.
     pub(crate) last_message: String,
@@ -186,6 +190,11 @@ pub(crate) fn world_loop(
             return End::Failed("the lockstep clock stopped".into());
         }
         let end = world_step(io, trial, progress, &mut ls, command, &text);
+        if end.is_some() {
+            // Read in the turn: in lockstep simulated time moves on once it ends.
+            trial.end_s = Some(trial.t());
+            trial.judged = Some(io.robot.state());
+        }
         io.pacer.end();
         if let Some(end) = end {
             return end;
