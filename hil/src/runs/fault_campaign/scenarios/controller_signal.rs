@@ -1,4 +1,7 @@
-//! The controller sent SIGTERM or SIGKILL mid-motion.
+//! The controller sent SIGTERM or SIGKILL mid-motion. After SIGTERM the controller brings the
+//! arm to rest and keeps answering until the robot leaves COMMANDING_ACTIVE; the scenario then
+//! does what the robot application does on a cell: once the arm is at rest it ends the overlay,
+//! and the controller must exit 0. After SIGKILL the robot ends commanding on quality.
 
 use lbrgrasp_shared::fri::SessionState;
 use serde_json::json;
@@ -19,6 +22,7 @@ pub(super) fn controller_signal(
     let mut rest_at: Option<f64> = None;
     let mut left_at: Option<f64> = None;
     let mut exit: Option<Option<i32>> = None;
+    let mut overlay_ended = false;
     let term = sig == libc::SIGTERM;
     let mut hook = Hook::new(120.0, move |b: &mut Base, ctx| {
         let s = ctx.robot_state;
@@ -40,6 +44,11 @@ pub(super) fn controller_signal(
             1 => {
                 if b.qd_max < REST_QD && rest_at.is_none() {
                     rest_at = Some(ctx.t_s - t_sig);
+                }
+                if term && rest_at.is_some() && !overlay_ended {
+                    // The robot application ends the motion once the arm is at rest.
+                    ctx.robot.stop_overlay();
+                    overlay_ended = true;
                 }
                 if s.session != SessionState::CommandingActive && left_at.is_none() {
                     left_at = Some(ctx.t_s - t_sig);
@@ -118,7 +127,12 @@ impl SignalEnd {
         } else if left_at.is_none() {
             b.problem("the robot never ended commanding after the kill");
         }
-        if last_abort != Some(AbortReason::Quality) {
+        let expected = if term {
+            AbortReason::Requested
+        } else {
+            AbortReason::Quality
+        };
+        if last_abort != Some(expected) {
             b.problem(format!("commanding ended on {last_abort:?}"));
         }
         let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3} s"));
