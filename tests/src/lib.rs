@@ -108,3 +108,17 @@ pub fn config_copy(dir: &Path) -> PathBuf {
     }
     config
 }
+
+/// The short campaign of the end-to-end tests: the campaign's trials 3–5 (green block moved
+/// once, plier at rest, scissors on the conveyor), seed 1, 60 s per trial; the caller adds the
+/// clock.
+pub const SHORT_CAMPAIGN: [&str; 8] = [
+    "--first",
+    "3",
+    "--trials",
+    "3",
+    "--seed",
+    "1",
+    "--timeout-s",
+    "60",
+];

@@ -13,7 +13,7 @@
 // A test here is one scenario that reads best top to bottom, step after step.
 #![allow(clippy::too_many_lines)]
 
-use lbrgrasp_tests::{release_binaries, run_hil_json, target_dir};
+use lbrgrasp_tests::{release_binaries, run_hil_json, target_dir, SHORT_CAMPAIGN};
 
 /// The JSON of a campaign without its wall-clock fields (`wall_s`, `host_steal_ms`): what
 /// depends on the seed and the configuration alone.
@@ -37,19 +37,8 @@ fn short_campaign_grasps_and_places_every_object() {
         let out_dir = target_dir()
             .join("hil-e2e")
             .join(format!("campaign-{}-{n}", std::process::id()));
-        let args = [
-            "--first",
-            "3",
-            "--trials",
-            "3",
-            "--seed",
-            "1",
-            "--timeout-s",
-            "60",
-            // Simulated time: no verdict here depends on how fast or how steadily the host runs.
-            "--clock",
-            "lockstep",
-        ];
+        // Simulated time: no verdict here depends on how fast or how steadily the host runs.
+        let args = [&SHORT_CAMPAIGN[..], &["--clock", "lockstep"]].concat();
         let (out, stderr, json) =
             run_hil_json(&bin.join("lbr-hil"), "campaign", &args, &bin, &out_dir);
         (out_dir, out, stderr, json)

@@ -4,7 +4,7 @@
 //! session, as a real robot would. The 500 ms window tolerates the tens-of-ms stalls of a
 //! shared 2-core VM.
 
-use lbrgrasp_tests::{release_binaries, run_hil_json, target_dir};
+use lbrgrasp_tests::{release_binaries, run_hil_json, target_dir, SHORT_CAMPAIGN};
 
 #[test]
 #[ignore = "real time: judged by the host's timing (make e2e-realtime)"]
@@ -13,18 +13,7 @@ fn realtime_short_campaign_grasps_and_places_every_object() {
     let out_dir = target_dir()
         .join("hil-e2e")
         .join(format!("campaign-realtime-{}", std::process::id()));
-    let args = [
-        "--first",
-        "3",
-        "--trials",
-        "3",
-        "--seed",
-        "1",
-        "--timeout-s",
-        "60",
-        "--quality-window-ms",
-        "500",
-    ];
+    let args = [&SHORT_CAMPAIGN[..], &["--quality-window-ms", "500"]].concat();
     let (out, stderr, json) = run_hil_json(&bin.join("lbr-hil"), "campaign", &args, &bin, &out_dir);
     assert!(out.status.success(), "lbr-hil campaign failed:\n{stderr}");
     for t in json["trials"].as_array().expect("trials") {

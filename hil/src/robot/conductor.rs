@@ -72,7 +72,7 @@ impl Conductor<'_> {
     /// The handle's requests, at the cycle's virtual instant (waited for: in lockstep the robot
     /// thread has no deadline to keep, and a request must land in the cycle it was made in).
     fn take_requests(&mut self, now: Instant) {
-        let requests: Vec<Request> = lock(&self.shared.requests).drain(..).collect();
+        let requests: Vec<Request> = std::mem::take(&mut *lock(&self.shared.requests));
         for r in requests {
             if let Request::SetFaults(f) = r {
                 self.faults.set_config(f);
@@ -82,12 +82,14 @@ impl Conductor<'_> {
     }
 
     /// State, events and fault counters to the handle (waited for, so a participant always sees
-    /// the state of the cycle it runs in).
-    fn share(&mut self) {
-        *lock(&self.shared.state) = self.core.state();
+    /// the state of the cycle it runs in); the simulated time of that state.
+    fn share(&mut self) -> u64 {
+        let state = self.core.state();
+        *lock(&self.shared.state) = state;
         *lock(&self.shared.faults) = self.faults.counters;
         let mut r = lock(&self.shared.recorder);
         self.pending.drain(..).for_each(|e| r.push(e));
+        state.sim_time_ns
     }
 
     /// One cycle at virtual instant `now`: returns false when the clock stopped.
@@ -115,9 +117,8 @@ impl Conductor<'_> {
                 );
             }
         }
-        let sim_ns = self.core.state().sim_time_ns;
+        let sim_ns = self.share();
         self.clock.set_now(sim_ns);
-        self.share();
         self.clock.run_phase(Phase::BeforeSend, sim_ns);
         if let Some((seq, due)) = self.send_due(now) {
             self.receive(Some(seq), due + REPLY_LATENCY);
@@ -260,7 +261,7 @@ pub(super) fn run(
             k += 1;
         }
     }
-    c.share();
+    let _ = c.share();
     // No more simulated time: release every participant still waiting for a turn.
     clock.stop();
     shared.finished.store(true, Ordering::Release);
