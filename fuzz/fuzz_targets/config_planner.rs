@@ -16,7 +16,8 @@ fuzz_target!(|data: &[u8]| {
         Err(e) => assert!(!e.to_string().is_empty()),
         Ok(cfg) => {
             let mut params = Params::iiwa14();
-            params.h_s = cfg.daemon.replan_period_s;
+            params.h_s = cfg.daemon.sample_period_s;
+            params.replan_s = cfg.daemon.replan_period_s;
             // The optimiser may refuse a period (its own validation); the daemon must not panic.
             if let Ok(opt) = MpcOptimizer::new(params) {
                 let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);

@@ -48,6 +48,7 @@ fn config() -> &'static PlannerConfig {
 /// the reset pose, next start moved only by re-basing, every `step` refused.
 struct NoSolve {
     h_ns: u64,
+    replan_ns: u64,
     q: JointVector,
     t0: RobotNs,
 }
@@ -56,6 +57,9 @@ impl Optimizer for NoSolve {
     type Snapshot = (JointVector, RobotNs);
     fn h_ns(&self) -> u64 {
         self.h_ns
+    }
+    fn replan_ns(&self) -> u64 {
+        self.replan_ns
     }
     fn reset(&mut self, q: &JointVector, t0: RobotNs) -> Result<(), String> {
         self.q = *q;
@@ -92,7 +96,8 @@ impl Optimizer for NoSolve {
 fn core() -> Core<NoSolve, AnalyticIk> {
     let cfg = config().clone();
     let opt = NoSolve {
-        h_ns: (cfg.daemon.replan_period_s * 1e9).round() as u64,
+        h_ns: (cfg.daemon.sample_period_s * 1e9).round() as u64,
+        replan_ns: (cfg.daemon.replan_period_s * 1e9).round() as u64,
         q: JointVector::zeros(),
         t0: RobotNs(0),
     };

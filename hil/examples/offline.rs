@@ -17,7 +17,7 @@ use std::path::Path;
 use lbrgrasp_hil::rig::{run_grasp_height_m, run_place_m};
 use lbrgrasp_hil::runs::campaign::trial_plan;
 use lbrgrasp_hil::world::gripper::{Gripper, GripperCommand, GripperEventKind};
-use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, Scene};
+use lbrgrasp_hil::world::scene::{MotionKind, ObjectKind, ObjectMotion, Scene};
 use lbrgrasp_hil::world::vision::{QueryOutcome, VisionSim};
 use lbrgrasp_hil::world::SceneFileConfig;
 use lbrgrasp_planner::daemon::{AnalyticIk, Core, MpcOptimizer, Outbox, PlannerConfig};
@@ -43,6 +43,10 @@ struct Tune {
     trace: bool,
     /// Feed `gripper/state` to the planner (else a miss ends the trial).
     feedback: bool,
+    /// Replanning period in s instead of the configuration's.
+    replan_period_s: Option<f64>,
+    /// The drawn object speed times this.
+    speed_scale: f64,
 }
 
 struct Stat {
@@ -65,6 +69,23 @@ struct Outcome {
     grasped: bool,
     t_s: f64,
     why: String,
+}
+
+/// Horizontal TCP-to-object distance (m) from which on the arm counts as following the object.
+const FOLLOWING_M: f64 = 0.1;
+
+/// What a trial measured for the replanning-rate comparison.
+#[derive(Default)]
+struct Follow {
+    /// TCP to the grasp pose, horizontal, m, every step of Approach once the TCP has first come
+    /// within [`FOLLOWING_M`] of it (following, not the transit from afar).
+    tcp_to_object_m: Vec<f64>,
+    following: bool,
+    /// Closes that grasped and that missed.
+    hits: u32,
+    misses: u32,
+    /// Optimiser steps run.
+    solves: u64,
 }
 
 fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> PlannerConfig {
@@ -94,24 +115,28 @@ struct Sim {
     gripper_state_seq: u64,
     misses: u32,
     stats: Vec<Stat>,
+    follow: Follow,
 }
 
 impl Sim {
     /// Steps the trial to its outcome, or to the 90 s time limit.
-    fn run(mut self, tune: &Tune) -> Outcome {
+    fn run(mut self, tune: &Tune) -> (Outcome, Follow) {
         let mut t = 0.0;
         while t < 90.0 {
             t += DT_S;
             if let Some(o) = self.step(t, tune) {
-                return o;
+                self.follow.solves = self.core.counters().solves;
+                return (o, self.follow);
             }
         }
         summary(&mut self.stats);
-        Outcome {
+        self.follow.solves = self.core.counters().solves;
+        let o = Outcome {
             grasped: false,
             t_s: t,
             why: format!("timeout in {}", self.last_state),
-        }
+        };
+        (o, self.follow)
     }
 
     /// The planner core on the shipped configuration (with the tuning applied) in simulated
@@ -124,7 +149,10 @@ impl Sim {
         seed: u64,
         tune: &Tune,
     ) -> Self {
-        let cfg = planner_config(planner_toml, scene_cfg, kind);
+        let mut cfg = planner_config(planner_toml, scene_cfg, kind);
+        if let Some(p) = tune.replan_period_s {
+            cfg.daemon.replan_period_s = p;
+        }
         let mut params = cfg.mpc_params();
         // Simulated time has no solve budget: Clarabel's wall-clock limit would make a loaded
         // host change the result (MaxTime). With it lifted, a trial depends on its seed alone.
@@ -144,7 +172,12 @@ impl Sim {
         let mut core = Core::new(cfg, opt, kin).expect("core");
         // A solve takes no simulated time: the run depends on its seed alone.
         core.set_simulated_time();
-        let scene = Scene::single(&scene_cfg.scene, kind, motion, None, seed);
+        // As the rig draws it: the drawn speed times the scale.
+        let speed = (tune.speed_scale != 1.0).then(|| {
+            ObjectMotion::new(&scene_cfg.scene, kind.spec(), motion, None, seed).speed_mps()
+                * tune.speed_scale
+        });
+        let scene = Scene::single(&scene_cfg.scene, kind, motion, speed, seed);
         let vision = VisionSim::new(scene_cfg.vision, seed);
         let gripper = Gripper::new(scene_cfg.gripper);
         let mut out = Outbox::default();
@@ -168,6 +201,7 @@ impl Sim {
             gripper_state_seq: 0,
             misses: 0,
             stats: Vec::new(),
+            follow: Follow::default(),
         }
     }
 
@@ -184,6 +218,15 @@ impl Sim {
             return Some(o);
         }
         let tcp = self.fk.fk(&nalgebra::SVector::from(q));
+        if self.last_state == "Approach" {
+            if let Some(g) = self.scene.grasp_pose(0, t) {
+                let d = (tcp.translation.vector - g.translation.vector).xy().norm();
+                self.follow.following |= d < FOLLOWING_M;
+                if self.follow.following {
+                    self.follow.tcp_to_object_m.push(d);
+                }
+            }
+        }
         if tune.verbose && self.last_state == "Approach" {
             self.measure(t, host_ns, &tcp, q, qd, tune.trace);
         }
@@ -360,6 +403,11 @@ impl Sim {
     ) -> Option<Outcome> {
         let ev = self.gripper.step(t, tcp, &mut self.scene)?;
         summary(&mut self.stats);
+        match ev.kind {
+            GripperEventKind::Grasped { .. } => self.follow.hits += 1,
+            GripperEventKind::Missed { .. } => self.follow.misses += 1,
+            _ => {}
+        }
         match ev.kind {
             GripperEventKind::Grasped { check, .. } => Some(Outcome {
                 grasped: true,
@@ -538,6 +586,36 @@ struct Args {
     /// Also print the signals every 0.1 s.
     #[arg(long)]
     trace: bool,
+    /// Replanning period in s instead of the configuration's `daemon.replan_period_s`
+    /// (0.1 = 10 Hz, 0.04 = 25 Hz, 0.02 = 50 Hz).
+    #[arg(long)]
+    replan_period_s: Option<f64>,
+    /// Object speed: the drawn speed times this (as `lbr-hil campaign --speed-scale`).
+    #[arg(long, default_value_t = 1.0)]
+    speed_scale: f64,
+}
+
+/// CPU time of this process in s (all threads; the planner's solves dominate it).
+fn process_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return 0.0;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// The share of `v` (sorted in place) at fraction `f`, or 0 for none.
+fn quantile(v: &mut [f64], f: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * f).round() as usize]
 }
 
 fn main() {
@@ -551,7 +629,13 @@ fn main() {
         verbose: args.verbose || args.trace,
         trace: args.trace,
         feedback: !args.no_gripper_state,
+        replan_period_s: args.replan_period_s,
+        speed_scale: args.speed_scale,
     };
+    if !(tune.speed_scale.is_finite() && tune.speed_scale >= 0.0) {
+        eprintln!("offline: --speed-scale must be finite and >= 0");
+        std::process::exit(2);
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scene_cfg = match SceneFileConfig::load(&root.join("config/scene.toml")) {
         Ok(c) => c,
@@ -577,13 +661,25 @@ fn main() {
     }
     let mut per: BTreeMap<&str, (u32, u32)> = BTreeMap::new();
     let wall = std::time::Instant::now();
+    let cpu0 = process_cpu_s();
+    let (mut moving_dist, mut sim_s, mut solves) = (Vec::new(), 0.0, 0u64);
+    let (mut hand_hits, mut hand_closes) = (0u32, 0u32);
     for i in first..trials {
         let (kind, motion) = trial_plan(i);
         if only.is_some_and(|m| m != motion) {
             continue;
         }
         let s = seed.wrapping_add(i as u64);
-        let mut o = Sim::new(&planner_toml, &scene_cfg, kind, motion, s, &tune).run(&tune);
+        let (mut o, f) = Sim::new(&planner_toml, &scene_cfg, kind, motion, s, &tune).run(&tune);
+        sim_s += o.t_s;
+        solves += f.solves;
+        if motion != MotionKind::Static {
+            moving_dist.extend_from_slice(&f.tcp_to_object_m);
+        }
+        if motion == MotionKind::RandomWalk {
+            hand_hits += f.hits;
+            hand_closes += f.hits + f.misses;
+        }
         if let Some(f) = VisionSim::new(scene_cfg.vision, s).detection_failure() {
             o.why.push_str(&format!(" (vision stand-in: {f})"));
         }
@@ -606,5 +702,17 @@ fn main() {
     println!(
         "grasped {ok}/{n} in {:.0} s wall",
         wall.elapsed().as_secs_f64()
+    );
+    let cpu_s = process_cpu_s() - cpu0;
+    println!(
+        "following (moving objects, Approach): TCP to object p50 {:.1} mm, p90 {:.1} mm; \
+         hand-held closes hit {hand_hits}/{hand_closes}; {solves} solves, {:.1} per simulated s; \
+         CPU {:.1} s for {:.0} simulated s ({:.1} % of one core)",
+        quantile(&mut moving_dist, 0.5) * 1e3,
+        quantile(&mut moving_dist, 0.9) * 1e3,
+        solves as f64 / sim_s.max(1e-9),
+        cpu_s,
+        sim_s,
+        100.0 * cpu_s / sim_s.max(1e-9)
     );
 }

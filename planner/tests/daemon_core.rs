@@ -545,7 +545,7 @@ fn config_is_validated() {
             .to_string();
         assert!(e.contains(key), "{to}: {e}");
     }
-    // The optimiser's h must match the replanning period.
+    // The optimiser's replanning period must match the configured one.
     let mut c = PlannerConfig::from_toml(&text).unwrap();
     c.daemon.replan_period_s = 0.05;
     c.daemon.publish_lead_s = 0.01;

@@ -44,6 +44,11 @@ pub struct Args {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     json: bool,
+    /// Wall-clock limit per solve in ms, as the daemon has it (default: none, so that the
+    /// result depends on the inputs only, not on the host's speed or load; the solver's
+    /// iteration cap still holds).
+    #[arg(long, value_name = "MS")]
+    time_limit_ms: Option<f64>,
 }
 
 fn joints(flag: &str, s: &str) -> Result<JointVector, CliError> {
@@ -64,6 +69,16 @@ pub fn run(args: &Args) -> CliResult {
     }
     let mut params = Params::iiwa14();
     params.sigma = args.sigma;
+    match args.time_limit_ms {
+        Some(ms) if ms.is_finite() && ms > 0.0 => {
+            params.solver.time_limit_s = ms * 1e-3;
+        }
+        Some(_) => return Err(CliError("--time-limit-ms: must be positive".into())),
+        None => {
+            params.solver.time_limit_s = f64::INFINITY;
+            params.handoff_timeout_s = f64::INFINITY;
+        }
+    }
     let preview = plan_motion(args, &params, &from, waypoint.as_ref(), &goal)?;
     let t_end_ns = if args.until_goal && !preview.reached {
         preview.segments.last().map_or(0, Segment::end_ns)

@@ -102,8 +102,8 @@ impl AnalyticIk {
 /// MP-TrajOpt (`crate::mpc::Planner`) as the daemon's [`Optimizer`]; snapshots are
 /// `mpc::PlannerState` (plan, clock, horizon bookkeeping), so same-t0 re-solves replay exactly.
 ///
-/// A daemon late by more than the lead re-bases: the next plan starts at a later t0 on the
-/// running plan's grid, from that plan's state there (`mpc::Planner::rebase`); a late start
+/// A daemon late by more than the lead re-bases: the next plan starts a whole number of h later,
+/// from the running plan's state there (`mpc::Planner::rebase`); a late start
 /// after the plan has ended at rest is re-based by a reset.
 pub struct MpcOptimizer {
     planner: crate::mpc::Planner,
@@ -122,6 +122,9 @@ impl Optimizer for MpcOptimizer {
 
     fn h_ns(&self) -> u64 {
         (self.planner.params().h_s * 1e9).round() as u64
+    }
+    fn replan_ns(&self) -> u64 {
+        (self.planner.params().replan_s * 1e9).round() as u64
     }
     fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), MpcError> {
         self.planner.reset(q, t0.as_nanos())

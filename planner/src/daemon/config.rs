@@ -12,8 +12,13 @@ use std::collections::BTreeMap;
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DaemonConfig {
-    /// Replanning period in s; must equal the optimiser's h (default 0.1 s as in the seed).
+    /// Replanning period in s: a new plan starts this long after the previous one, at any
+    /// controller time (not only on the previous plan's samples). At most `sample_period_s`.
     pub replan_period_s: f64,
+    /// MP-TrajOpt's sample time h in s (default 0.1 s as in the seed); the horizon spans
+    /// `N_max · h` whatever the replanning period.
+    #[serde(default = "default_sample_period_s")]
+    pub sample_period_s: f64,
     /// A segment must be published at least this long (s) before its t0; closer means late.
     pub publish_lead_s: f64,
     /// Period of the unsolicited `planner/status` in s.
@@ -52,6 +57,10 @@ pub struct DaemonConfig {
     pub vision_requery_s: f64,
 }
 
+fn default_sample_period_s() -> f64 {
+    0.1
+}
+
 fn default_vision_requery_s() -> f64 {
     2.0
 }
@@ -71,6 +80,7 @@ impl Default for DaemonConfig {
     fn default() -> Self {
         Self {
             replan_period_s: 0.1,
+            sample_period_s: default_sample_period_s(),
             publish_lead_s: 0.01,
             status_period_s: 0.2,
             controller_timeout_s: 0.5,
@@ -289,7 +299,8 @@ impl PlannerConfig {
     /// this config's period, joint-limit margin and table plane.
     pub fn mpc_params(&self) -> crate::mpc::Params {
         let mut p = crate::mpc::Params::iiwa14();
-        p.h_s = self.daemon.replan_period_s;
+        p.h_s = self.daemon.sample_period_s;
+        p.replan_s = self.daemon.replan_period_s;
         p.q_margin = self.daemon.joint_limit_margin_rad;
         p.table = Some(crate::mpc::Table {
             z_min: self.daemon.table_tcp_z_min_m,
@@ -336,6 +347,18 @@ impl PlannerConfig {
             }
         };
         pos("daemon.replan_period_s", d.replan_period_s)?;
+        pos("daemon.sample_period_s", d.sample_period_s)?;
+        if d.replan_period_s > d.sample_period_s + 1e-12 || d.replan_period_s < 1e-3 {
+            return Err(ConfigError::Invalid(format!(
+                "daemon.replan_period_s = {} s must be in [0.001, sample_period_s = {} s]",
+                d.replan_period_s, d.sample_period_s
+            )));
+        }
+        if d.sample_period_s >= 10.0 {
+            return Err(ConfigError::Invalid(
+                "daemon.sample_period_s must be below 10 s".into(),
+            ));
+        }
         pos("daemon.publish_lead_s", d.publish_lead_s)?;
         pos("daemon.status_period_s", d.status_period_s)?;
         pos("daemon.controller_timeout_s", d.controller_timeout_s)?;

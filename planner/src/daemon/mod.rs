@@ -71,6 +71,10 @@ pub trait Optimizer {
     type Error: std::error::Error;
     /// Sample spacing h in ns.
     fn h_ns(&self) -> u64;
+    /// How far a step advances the next start in ns (the replanning period; h by default).
+    fn replan_ns(&self) -> u64 {
+        self.h_ns()
+    }
     /// At rest at `q` (rad); the first plan starts at `t0` (controller clock).
     fn reset(&mut self, q: &JointVector, t0: RobotTime) -> Result<(), Self::Error>;
     /// New waypoint/goal (rad); resets N_s and N. `motion`: how they move on (a moving object).
@@ -82,14 +86,15 @@ pub trait Optimizer {
     ) -> Result<(), Self::Error>;
     /// Controller time at which the next plan starts.
     fn next_t0(&self) -> RobotTime;
-    /// Moves the next start forward to `t0` (must be on the current plan's sample grid).
+    /// Moves the next start forward to `t0` (the daemon passes a whole number of h after the
+    /// next start, which every optimiser accepts).
     /// `Err` if the optimiser cannot re-base.
     fn rebase(&mut self, t0: RobotTime) -> Result<(), Self::Error>;
     /// Saves the state; `None` if the optimiser cannot rewind (then no same-t0 re-solve).
     fn snapshot(&self) -> Option<Self::Snapshot>;
     /// Restores a saved state.
     fn restore(&mut self, s: &Self::Snapshot);
-    /// Plans from the current plan at `next_t0`, advances `next_t0` by h.
+    /// Plans from the current plan at `next_t0`, advances `next_t0` by the replanning period.
     fn step(&mut self) -> Result<StepOut, Self::Error>;
     /// The joint position (rad) the next plan starts from.
     fn next_q(&self) -> JointVector;

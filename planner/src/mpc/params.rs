@@ -25,6 +25,12 @@ pub struct Table {
 pub struct Params {
     /// Sampling time h in s (rounded to whole ns).
     pub h_s: f64,
+    /// Replanning period in s (rounded to whole ns), in `[1 ms, h]`: how far [`Planner::step`]
+    /// advances the next plan's start. A plan may start at any controller time, from the state
+    /// and jerk of the running plan there; it needs not be a sample of that plan. While a
+    /// tolerance box is imposed (still targets near the waypoint or goal) steps stay on the
+    /// plan's grid and advance by h (the box is on a sample of the plan).
+    pub replan_s: f64,
     /// Maximum horizon N_max in samples (2..=SEGMENT_CAPACITY).
     pub n_max: usize,
     /// Aggressiveness σ of the weights.
@@ -73,6 +79,7 @@ impl Params {
         let m = Model::iiwa14();
         Params {
             h_s: 0.1,
+            replan_s: 0.1,
             n_max: 20,
             sigma: 20.0,
             d_min: 0.01,
@@ -119,6 +126,10 @@ impl Params {
         let pos = |x: f64| x.is_finite() && x > 0.0;
         if !(pos(self.h_s) && self.h_s < 10.0) {
             return Err(MpcError::Params("h_s must be in (0, 10) s"));
+        }
+        if !(self.replan_s.is_finite() && self.replan_s >= 1e-3 && self.replan_ns() <= self.h_ns())
+        {
+            return Err(MpcError::Params("replan_s must be in [1 ms, h_s]"));
         }
         if !(2..=SEGMENT_CAPACITY).contains(&self.n_max) {
             return Err(MpcError::Params("n_max must be in 2..=SEGMENT_CAPACITY"));
@@ -184,5 +195,10 @@ impl Params {
     pub(super) fn h_ns(&self) -> u64 {
         // Validated to (0, 10) s, so the product fits in u64.
         (self.h_s * 1e9).round() as u64
+    }
+
+    /// [`Params::replan_s`] in ns (validated to `[1 ms, h]` before use; saturating otherwise).
+    pub(super) fn replan_ns(&self) -> u64 {
+        (self.replan_s * 1e9).round() as u64
     }
 }

@@ -125,39 +125,77 @@ impl Planner {
         self.next_t0_ns
     }
 
-    /// Index of the current plan's sample at the next plan's start (clamped to its last sample,
-    /// which is at rest).
-    pub(super) fn start_index(&self) -> usize {
-        let seg = &self.plan.segment;
-        let k = self.next_t0_ns.saturating_sub(seg.t0_ns) / self.h_ns.max(1);
-        usize::try_from(k)
-            .unwrap_or(usize::MAX)
-            .min(seg.used().len().saturating_sub(1))
+    /// Whether a tolerance box is imposed: then the next plan starts on a sample of the current
+    /// one (the box's index is a sample of the current plan) and the step advances by h.
+    fn boxes_imposed(hz: Option<&Horizon>) -> bool {
+        hz.is_some_and(|h| h.k_w.is_some() || h.k_g.is_some())
     }
 
-    /// Moves the next plan's start to the later controller time `t0_ns` (ns) on the current
-    /// plan's sample grid: the next plan then starts from the current plan's state at `t0_ns`
-    /// (what the controller runs then, at rest after the plan's end), so a late planner skips
-    /// steps instead of losing the chain. The reachability indices are in the current plan's
-    /// coordinates and stay valid; `step` shifts them by the new start index.
+    /// How far a step with the horizon `hz` in effect advances the next start (ns):
+    /// [`Params::replan_s`], or h while a tolerance box is imposed.
+    fn advance_ns(&self, hz: Option<&Horizon>) -> u64 {
+        if Self::boxes_imposed(hz) {
+            self.h_ns
+        } else {
+            self.params.replan_ns()
+        }
+    }
+
+    /// Number of whole sample intervals of the current plan before the next plan's start (the
+    /// elapsed steps the reachability indices shift by; exact while a box is imposed, when
+    /// starts are on the plan's grid).
+    pub(super) fn elapsed_samples(&self) -> usize {
+        let seg = &self.plan.segment;
+        let k = self.next_t0_ns.saturating_sub(seg.t0_ns) / self.h_ns.max(1);
+        usize::try_from(k).unwrap_or(usize::MAX)
+    }
+
+    /// The current plan sampled on the next plan's grid: its exact FOH state at `next_t0 + k h`
+    /// up to and including the first of those times at or after its end, where it is at rest
+    /// (the shifted previous plan, on which the reachability check and the linearisations run).
+    /// On the plan's own grid these are its samples, bit for bit.
+    pub(super) fn shifted_plan(&self) -> Vec<Sample> {
+        let seg = &self.plan.segment;
+        let end = seg.end_ns();
+        let h = self.h_ns.max(1);
+        let mut out = Vec::with_capacity(self.params.n_max + 1);
+        let mut t = self.next_t0_ns;
+        loop {
+            out.push(seg.eval(t));
+            if t >= end || out.len() > SEGMENT_CAPACITY {
+                break;
+            }
+            t = t.saturating_add(h);
+        }
+        out
+    }
+
+    /// Moves the next plan's start to the later controller time `t0_ns` (ns): the next plan then
+    /// starts from the current plan's state at `t0_ns` (what the controller runs then, at rest
+    /// after the plan's end), so a late planner skips steps instead of losing the chain. Any
+    /// later time is accepted, except that while a tolerance box is imposed it must be on the
+    /// current plan's sample grid (the reachability indices are in that plan's coordinates;
+    /// `step` shifts them by the elapsed samples).
     pub fn rebase(&mut self, t0_ns: u64) -> Result<(), MpcError> {
         if t0_ns < self.next_t0_ns {
             return Err(MpcError::Params("re-base start before the next start"));
         }
-        if !(t0_ns - self.next_t0_ns).is_multiple_of(self.h_ns.max(1)) {
-            return Err(MpcError::Params("re-base start off the plan's sample grid"));
+        let on_grid = t0_ns
+            .saturating_sub(self.plan.segment.t0_ns)
+            .is_multiple_of(self.h_ns.max(1));
+        if Self::boxes_imposed(self.horizon.as_ref()) && !on_grid {
+            return Err(MpcError::Params(
+                "re-base start off the plan's sample grid while a tolerance box is imposed",
+            ));
         }
         self.next_t0_ns = t0_ns;
         Ok(())
     }
 
-    /// The state the next plan starts from (the current plan at the next t0).
+    /// The state the next plan starts from: the current plan's exact state and jerk at the next
+    /// t0 (a sample of it on its grid, the FOH interpolation between samples).
     pub fn next_initial_state(&self) -> Sample {
-        self.plan
-            .samples()
-            .get(self.start_index())
-            .copied()
-            .unwrap_or_default()
+        self.plan.segment.eval(self.next_t0_ns)
     }
 
     /// New waypoint (optional) and goal (rad): resets N_s = N = N_max and the reachability, and
@@ -212,20 +250,17 @@ impl Planner {
 
     /// One MPC iteration: plan from the current plan's state at the next t0 towards the targets.
     /// On success the new plan replaces the current one; on failure the current plan is kept (it
-    /// ends at rest) and the error says why. Either way the clock advances by h.
+    /// ends at rest) and the error says why. Either way the clock advances, by
+    /// [`Params::replan_s`] (by h while a tolerance box is imposed).
     pub fn step(&mut self) -> Result<StepReport, MpcError> {
         let mut hz = self.horizon.ok_or(MpcError::NoTargets)?;
-        let start = self.start_index();
+        let start = self.elapsed_samples();
         let x0 = self.next_initial_state();
         let t0 = self.next_t0_ns;
-        self.next_t0_ns = self.next_t0_ns.saturating_add(self.h_ns);
-        let guess: Vec<Sample> = self
-            .plan
-            .samples()
-            .get(start..)
-            .map(<[Sample]>::to_vec)
-            .unwrap_or_default();
+        let guess = self.shifted_plan();
         let before = hz;
+        // The advance if this step fails (the kept horizon stays in effect).
+        self.next_t0_ns = t0.saturating_add(self.advance_ns(Some(&before)));
         let (split, promoted) = self.split(&mut hz, t0, start, &guess);
         let timer = Instant::now();
         let (result, retried, used_split) = self.solve_or_retry(&mut hz, split, t0, &x0, &guess);
@@ -257,6 +292,7 @@ impl Planner {
         };
         // From now on indices are in the new plan's coordinates.
         self.horizon = Some(hz);
+        self.next_t0_ns = t0.saturating_add(self.advance_ns(Some(&hz)));
         Ok(StepReport {
             outcome,
             solve_time_s,

@@ -146,13 +146,22 @@ fn gripper_msg(seq: u64, a: GripperAction) -> GripperCommand {
 }
 
 impl<O: Optimizer, K: Kinematics> Core<O, K> {
-    /// A daemon core; the optimiser's h must equal `daemon.replan_period_s`.
+    /// A daemon core; the optimiser's h must equal `daemon.sample_period_s` and its
+    /// replanning period `daemon.replan_period_s`.
     pub fn new(cfg: PlannerConfig, opt: O, kin: K) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let h_s = opt.h_ns() as f64 * 1e-9;
-        if (h_s - cfg.daemon.replan_period_s).abs() > 1e-9 {
+        if (h_s - cfg.daemon.sample_period_s).abs() > 1e-9 {
             return Err(ConfigError::Invalid(format!(
-                "daemon.replan_period_s = {} s differs from the optimiser's h = {h_s} s",
+                "daemon.sample_period_s = {} s differs from the optimiser's h = {h_s} s",
+                cfg.daemon.sample_period_s
+            )));
+        }
+        let replan_s = opt.replan_ns() as f64 * 1e-9;
+        if (replan_s - cfg.daemon.replan_period_s).abs() > 1e-9 {
+            return Err(ConfigError::Invalid(format!(
+                "daemon.replan_period_s = {} s differs from the optimiser's replanning period \
+                 {replan_s} s",
                 cfg.daemon.replan_period_s
             )));
         }

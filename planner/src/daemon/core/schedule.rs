@@ -19,13 +19,15 @@ enum PlanError<E: std::error::Error> {
     TooLate(u64),
 }
 
-/// The clocks of one tick: host time, controller time, the publish lead and the period h (ns).
+/// The clocks of one tick: host time, controller time, the publish lead, the sample time h and
+/// the replanning period (ns).
 #[derive(Clone, Copy, Debug)]
 struct Tick {
     now: MonoNs,
     t_ctrl: RobotTime,
     lead: u64,
     h: u64,
+    period: u64,
 }
 
 /// Where a plan starts: the optimiser state it is planned from (kept for later re-solves) and,
@@ -41,7 +43,9 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
     /// Plans and publishes: a re-solve of the pending t0 from its base when a segment is pending,
     /// else the next segment of the chain (re-based if late).
     fn plan(&mut self, goal: crate::task::MotionGoal, tick: Tick, out: &mut Outbox) {
-        let Tick { now, lead, h, .. } = tick;
+        let Tick {
+            now, lead, period, ..
+        } = tick;
         let Some(start) = self.plan_start(tick, out) else {
             return;
         };
@@ -71,7 +75,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                     None => self.fail_task(FailReason::PlannerError(e.to_string()), now, out),
                 }
             }
-            Err(e) => self.solve_failed(e, start, h, now, out),
+            Err(e) => self.solve_failed(e, start, period, now, out),
         }
     }
 
@@ -84,6 +88,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             t_ctrl,
             lead,
             h,
+            ..
         } = tick;
         if let Some(p) = self.pending.take() {
             // Only reached with a base (see `tick`): rewind to before the pending plan.
@@ -238,18 +243,18 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         self.last_status = now;
     }
 
-    /// A failed solve: counted, retried after half a period; a replaced pending segment stays
+    /// A failed solve: counted, retried after half a replanning period; a replaced pending segment stays
     /// valid; the task fails after `max_solve_failures` away from the goal.
     fn solve_failed(
         &mut self,
         e: PlanError<O::Error>,
         start: PlanStart<O::Snapshot>,
-        h: u64,
+        period: u64,
         now: MonoNs,
         out: &mut Outbox,
     ) {
         self.counters.solve_failures += 1;
-        self.retry_after = Some(MonoNs(now.0.saturating_add(h / 2)));
+        self.retry_after = Some(MonoNs(now.0.saturating_add(period / 2)));
         // At rest at the goal the kept plan already holds there: a failed step there
         // changes nothing (it is counted, not fatal).
         if !self.at_goal() {
@@ -272,11 +277,13 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
         };
         let lead = (self.cfg.daemon.publish_lead_s * 1e9) as u64;
         let h = self.opt.h_ns().max(1);
+        let period = self.opt.replan_ns().clamp(1, h);
         let tick = Tick {
             now,
             t_ctrl,
             lead,
             h,
+            period,
         };
         if !self.supervise(tick, out) {
             return;
@@ -299,7 +306,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             now,
             t_ctrl,
             lead,
-            h,
+            period,
+            ..
         } = tick;
         if now.secs_since(self.ctrl_rx) > self.cfg.daemon.controller_timeout_s {
             if !self.task.state().is_terminal() {
@@ -343,8 +351,8 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
                 return false;
             }
             let q = JointVector::from(c.q_d);
-            // First plan one full period (at least the lead) ahead.
-            let t0 = RobotTime::from_nanos(t_ctrl.as_nanos() + lead + h);
+            // First plan one replanning period (at least the lead) ahead.
+            let t0 = RobotTime::from_nanos(t_ctrl.as_nanos() + lead + period);
             match self.opt.reset(&q, t0) {
                 Ok(()) => {
                     self.started = true;
