@@ -34,6 +34,7 @@ const Q0: [f64; 7] = [0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0];
 #[derive(Default)]
 struct Tune {
     sigma: Option<f64>,
+    sigma_moving: Option<f64>,
     gamma: Option<f64>,
     d_min: Option<f64>,
     /// The vision stand-in's frames carry the true pose (timing, dropouts kept).
@@ -159,6 +160,9 @@ impl Sim {
         params.solver.time_limit_s = 10.0;
         if let Some(v) = tune.sigma {
             params.sigma = v;
+        }
+        if let Some(v) = tune.sigma_moving {
+            params.sigma_moving = v;
         }
         if let Some(v) = tune.d_min {
             params.d_min = v;
@@ -568,6 +572,9 @@ struct Args {
     /// MP-TrajOpt σ instead of the paper's.
     #[arg(long)]
     sigma: Option<f64>,
+    /// MP-TrajOpt σ while the targets move instead of the configuration's.
+    #[arg(long)]
+    sigma_moving: Option<f64>,
     /// MP-TrajOpt γ instead of the paper's.
     #[arg(long)]
     gamma: Option<f64>,
@@ -623,6 +630,7 @@ fn main() {
     let (trials, first, seed, only) = (args.trials, args.first, args.seed, args.motion);
     let tune = Tune {
         sigma: args.sigma,
+        sigma_moving: args.sigma_moving,
         gamma: args.gamma,
         d_min: args.d_min,
         perfect_vision: args.perfect_vision,

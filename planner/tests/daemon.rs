@@ -86,6 +86,9 @@ where
 {
     let stop = Arc::new(AtomicBool::new(false));
     let retarget_m = cfg.task.retarget_position_m;
+    let mut cfg = cfg;
+    // The configured replanning period is the optimiser's (the test double steps by h).
+    cfg.daemon.replan_period_s = opt.replan_ns() as f64 * 1e-9;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin).expect("core");
     let (dp, ds) = (p.clone(), stop.clone());

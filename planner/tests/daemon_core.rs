@@ -67,7 +67,10 @@ fn cfg() -> PlannerConfig {
         "/../config/planner.toml"
     ))
     .unwrap();
-    PlannerConfig::from_toml(&text).unwrap()
+    let mut c = PlannerConfig::from_toml(&text).unwrap();
+    // The test double steps by h.
+    c.daemon.replan_period_s = c.daemon.sample_period_s;
+    c
 }
 
 impl Rig {
@@ -507,7 +510,7 @@ fn config_is_validated() {
         .unwrap_err()
         .to_string()
         .contains("sink"));
-    let bad = text.replace("replan_period_s = 0.1", "replan_period_s = -1.0");
+    let bad = text.replace("replan_period_s = 0.04", "replan_period_s = -1.0");
     assert!(PlannerConfig::from_toml(&bad).is_err());
     let bad = text.replace("gate_nis = 22.46", "gate_nis = 22.46\nbogus = 1");
     assert!(PlannerConfig::from_toml(&bad).is_err());
@@ -538,6 +541,18 @@ fn config_is_validated() {
             "vision_requery_s = -2.0",
             "daemon.vision_requery_s",
         ),
+        // Replanning slower than the sample time: plans would not overlap their successor.
+        (
+            "replan_period_s = 0.04",
+            "replan_period_s = 0.2",
+            "daemon.replan_period_s",
+        ),
+        (
+            "sigma_moving = 200.0",
+            "sigma_moving = 0.0",
+            "mpc.sigma_moving",
+        ),
+        ("sigma = 20.0", "sigma = -20.0", "mpc.sigma"),
     ] {
         assert!(text.contains(from), "{from}");
         let e = PlannerConfig::from_toml(&text.replace(from, to))
@@ -546,7 +561,7 @@ fn config_is_validated() {
         assert!(e.contains(key), "{to}: {e}");
     }
     // The optimiser's replanning period must match the configured one.
-    let mut c = PlannerConfig::from_toml(&text).unwrap();
+    let mut c = cfg();
     c.daemon.replan_period_s = 0.05;
     c.daemon.publish_lead_s = 0.01;
     assert!(Core::new(c, TestOptimizer::new(), FakeKin).is_err());

@@ -291,7 +291,9 @@ where
     O::Snapshot: Send,
 {
     let p = prefix(name);
-    let cfg = config(&p, solve_s);
+    let mut cfg = config(&p, solve_s);
+    // The configured replanning period is the optimiser's (the test double steps by h).
+    cfg.daemon.replan_period_s = opt.replan_ns() as f64 * 1e-9;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, opt, kin).expect("core");
     let mut hub = Hub::new();
@@ -583,9 +585,9 @@ fn real_mpc_runs_are_bit_identical_with_one_or_two_solver_threads() {
 fn lockstep_config_is_built_in_and_validated() {
     let embedded = PlannerConfig::embedded().unwrap();
     assert_eq!(embedded.lockstep.tick_s, 0.002);
-    assert_eq!(embedded.lockstep.solve_s, 0.010);
+    assert_eq!(embedded.lockstep.solve_s, 0.015);
     assert_eq!(embedded.lockstep.tick_ns(), 2 * MS);
-    assert_eq!(embedded.lockstep.solve_ns(), 10 * MS);
+    assert_eq!(embedded.lockstep.solve_ns(), 15 * MS);
     let text = config_text();
     let with = |from: &str, to: &str| {
         assert!(text.contains(from));
@@ -610,12 +612,12 @@ fn lockstep_config_is_built_in_and_validated() {
         ))
     ));
     assert!(matches!(
-        with("solve_s = 0.010", "solve_s = -0.01"),
+        with("solve_s = 0.015", "solve_s = -0.01"),
         Err(ConfigError::Lockstep(
             LockstepConfigError::SolveNotPositive(_)
         ))
     ));
-    let e = with("solve_s = 0.010", "solve_s = 0.095").unwrap_err();
+    let e = with("solve_s = 0.015", "solve_s = 0.095").unwrap_err();
     assert!(
         matches!(
             e,
@@ -625,7 +627,7 @@ fn lockstep_config_is_built_in_and_validated() {
     );
     assert!(e.to_string().contains("lockstep.solve_s"), "{e}");
     assert!(matches!(
-        with("solve_s = 0.010", "solve_ms = 10"),
+        with("solve_s = 0.015", "solve_ms = 10"),
         Err(ConfigError::Parse(_))
     ));
     // Omitted: the defaults.
@@ -645,7 +647,9 @@ fn lockstep_config_is_built_in_and_validated() {
 /// whether that solve produced a segment and the counters.
 fn first_solve(solve_ns: Option<u64>) -> (bool, daemon::Counters) {
     let p = prefix("core");
-    let cfg = config(&p, 0.010);
+    let mut cfg = config(&p, 0.010);
+    // The test double steps by h.
+    cfg.daemon.replan_period_s = cfg.daemon.sample_period_s;
     let kin = AnalyticIk::new(&cfg.tcp, cfg.daemon.joint_limit_margin_rad);
     let mut core = Core::new(cfg, TestOptimizer::new(), kin).unwrap();
     if let Some(ns) = solve_ns {
@@ -744,7 +748,7 @@ fn the_binary_says_lockstep_answers_ticks_and_leaves_on_sigterm() {
         "LOCKSTEP clock",
         rig.as_str(),
         "loop every 2 ms",
-        "a solve takes 10 ms",
+        "a solve takes 15 ms",
         "never on a real robot",
     ] {
         assert!(stderr.contains(part), "{part:?} not in {stderr}");

@@ -96,6 +96,37 @@ impl Default for DaemonConfig {
     }
 }
 
+/// MP-TrajOpt's aggressiveness (config section `[mpc]`): the weights of the tracking costs are
+/// `σ / max(distance, d_min)` (mp-trajopt.md §1.2); the other parameters are the paper's.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcConfig {
+    /// σ for still targets (the paper: 20 on its lab robot, 2000 near time-optimal).
+    #[serde(default = "default_sigma")]
+    pub sigma: f64,
+    /// σ while the targets move (a moving object): higher, so that the plan follows it rather
+    /// than trailing it.
+    #[serde(default = "default_sigma_moving")]
+    pub sigma_moving: f64,
+}
+
+fn default_sigma() -> f64 {
+    20.0
+}
+
+fn default_sigma_moving() -> f64 {
+    20.0
+}
+
+impl Default for MpcConfig {
+    fn default() -> Self {
+        Self {
+            sigma: default_sigma(),
+            sigma_moving: default_sigma_moving(),
+        }
+    }
+}
+
 /// TCP in the flange frame (config section `[tcp]`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
@@ -136,7 +167,7 @@ fn default_lockstep_tick_s() -> f64 {
 }
 
 fn default_lockstep_solve_s() -> f64 {
-    0.010
+    0.015
 }
 
 impl Default for LockstepConfig {
@@ -259,6 +290,9 @@ pub struct PlannerConfig {
     /// The test rig's lockstep clock (only with `lbr-planner run --lockstep`).
     #[serde(default)]
     pub lockstep: LockstepConfig,
+    /// MP-TrajOpt's cost weights.
+    #[serde(default)]
+    pub mpc: MpcConfig,
     /// Name of the place used when the command names none.
     pub default_place: String,
     /// Named places ("box", "tray", …).
@@ -301,6 +335,8 @@ impl PlannerConfig {
         let mut p = crate::mpc::Params::iiwa14();
         p.h_s = self.daemon.sample_period_s;
         p.replan_s = self.daemon.replan_period_s;
+        p.sigma = self.mpc.sigma;
+        p.sigma_moving = self.mpc.sigma_moving;
         p.q_margin = self.daemon.joint_limit_margin_rad;
         p.table = Some(crate::mpc::Table {
             z_min: self.daemon.table_tcp_z_min_m,
@@ -353,6 +389,16 @@ impl PlannerConfig {
                 "daemon.replan_period_s = {} s must be in [0.001, sample_period_s = {} s]",
                 d.replan_period_s, d.sample_period_s
             )));
+        }
+        for (name, v) in [
+            ("mpc.sigma", self.mpc.sigma),
+            ("mpc.sigma_moving", self.mpc.sigma_moving),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1e5) {
+                return Err(ConfigError::Invalid(format!(
+                    "{name} = {v} must be in (0, 1e5]"
+                )));
+            }
         }
         if d.sample_period_s >= 10.0 {
             return Err(ConfigError::Invalid(

@@ -37,8 +37,8 @@ mod ports;
 pub use self::core::{Core, Counters, Outbox};
 pub use adapters::{AnalyticIk, AnalyticIkError, MpcOptimizer};
 pub use config::{
-    ConfigError, DaemonConfig, LockstepConfig, LockstepConfigError, PlannerConfig, TcpConfig,
-    EMBEDDED_TOML,
+    ConfigError, DaemonConfig, LockstepConfig, LockstepConfigError, MpcConfig, PlannerConfig,
+    TcpConfig, EMBEDDED_TOML,
 };
 pub use lockstep::{run_lockstep, LockstepRunError};
 pub use ports::{run, Ports};

@@ -35,6 +35,10 @@ pub struct Params {
     pub n_max: usize,
     /// Aggressiveness σ of the weights.
     pub sigma: f64,
+    /// σ while the targets move ([`Planner::set_target_motion`]): following a moving object
+    /// needs tracking weights that the jerk cost does not hold back (with the paper's σ = 20 the
+    /// plan trails a turntable object at 0.15 m/s by 9 cm); still targets keep [`Params::sigma`].
+    pub sigma_moving: f64,
     /// Distance floor d_min of the weights in rad.
     pub d_min: f64,
     /// Smoothing γ of the smooth-L1 cost in rad.
@@ -82,6 +86,7 @@ impl Params {
             replan_s: 0.1,
             n_max: 20,
             sigma: 20.0,
+            sigma_moving: 20.0,
             d_min: 0.01,
             gamma: 0.1,
             epsilon: 5e-4,
@@ -134,9 +139,14 @@ impl Params {
         if !(2..=SEGMENT_CAPACITY).contains(&self.n_max) {
             return Err(MpcError::Params("n_max must be in 2..=SEGMENT_CAPACITY"));
         }
-        if !(pos(self.sigma) && pos(self.d_min) && pos(self.gamma) && pos(self.epsilon)) {
+        if !(pos(self.sigma)
+            && pos(self.sigma_moving)
+            && pos(self.d_min)
+            && pos(self.gamma)
+            && pos(self.epsilon))
+        {
             return Err(MpcError::Params(
-                "sigma, d_min, gamma, epsilon must be positive",
+                "sigma, sigma_moving, d_min, gamma, epsilon must be positive",
             ));
         }
         if !(self.n_goal_min >= 2 && self.n_goal_min <= self.n_max) {

@@ -244,6 +244,17 @@ impl Planner {
             hz.k_w = None;
             hz.k_g = None;
         }
+        // The weights scale with σ: σ_moving while the targets move, σ when they stand still.
+        let sigma = |m: &Option<TargetMotion>| {
+            if m.is_some() {
+                self.params.sigma_moving
+            } else {
+                self.params.sigma
+            }
+        };
+        let scale = sigma(&motion) / sigma(&hz.motion);
+        hz.w1 *= scale;
+        hz.w2 *= scale;
         hz.motion = motion;
         Ok(())
     }
