@@ -510,7 +510,7 @@ fn config_is_validated() {
         .unwrap_err()
         .to_string()
         .contains("sink"));
-    let bad = text.replace("replan_period_s = 0.04", "replan_period_s = -1.0");
+    let bad = text.replace("replan_period_s = 0.1", "replan_period_s = -1.0");
     assert!(PlannerConfig::from_toml(&bad).is_err());
     let bad = text.replace("gate_nis = 22.46", "gate_nis = 22.46\nbogus = 1");
     assert!(PlannerConfig::from_toml(&bad).is_err());
@@ -543,7 +543,7 @@ fn config_is_validated() {
         ),
         // Replanning slower than the sample time: plans would not overlap their successor.
         (
-            "replan_period_s = 0.04",
+            "replan_period_s = 0.1",
             "replan_period_s = 0.2",
             "daemon.replan_period_s",
         ),
