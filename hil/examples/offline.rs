@@ -153,6 +153,10 @@ impl Sim {
         let mut cfg = planner_config(planner_toml, scene_cfg, kind);
         if let Some(p) = tune.replan_period_s {
             cfg.daemon.replan_period_s = p;
+            // The lockstep solve time is not used offline (a solve takes no simulated time) but
+            // must fit the period for the configuration to validate.
+            let budget = p - cfg.daemon.publish_lead_s;
+            cfg.lockstep.solve_s = cfg.lockstep.solve_s.min(0.5 * budget);
         }
         let mut params = cfg.mpc_params();
         // Simulated time has no solve budget: Clarabel's wall-clock limit would make a loaded
