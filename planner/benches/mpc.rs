@@ -3,7 +3,9 @@
 //!
 //! Cases: `first` = first step from rest (N = 20, no tolerance boxes); `mid` = a step in the
 //! middle of a waypoint motion (N = 20, waypoint box imposed); `mid_coupled` = the same step
-//! forced through the coupled 7-joint SOCP (table constraint active); the other `mid_*` cases are
+//! forced through the coupled 7-joint SOCP (table constraint active); `mid_collision` = the same
+//! step with the table plane and collision avoidance as the daemon runs them and a post 0.12 m
+//! beside the flange's path at the waypoint (collision rows active, coupled); the other `mid_*` cases are
 //! single levers (one thread, loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
@@ -15,7 +17,7 @@
 //! plans.
 
 use criterion::{criterion_group, Criterion};
-use lbrgrasp_planner::mpc::{Params, Planner, PlannerState, Table};
+use lbrgrasp_planner::mpc::{Collision, Obstacle, Params, Planner, PlannerState, Shape, Table};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::Vector3;
 use std::hint::black_box;
@@ -103,6 +105,7 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
         check_margin: 2e-3,
     });
     vec![
+        ("mid_collision", collision_params(), true),
         ("first", base, false),
         ("mid", base, true),
         ("mid_1thread", one_thread, true),
@@ -111,6 +114,39 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
         ("mid_no_equilibration", no_equil, true),
         ("mid_coupled", coupled, true),
     ]
+}
+
+/// The daemon's table plane and collision model, with a post beside the path (module doc).
+fn collision_params() -> Params {
+    let mut p = Params::iiwa14();
+    p.q_margin = 0.05;
+    let tcp = Vector3::new(0.0, 0.0, 0.15);
+    p.table = Some(Table {
+        z_min: 0.003,
+        tcp_offset: tcp,
+        activation_margin: 0.02,
+        slack_weight: 1e4,
+        check_margin: 2e-3,
+    });
+    let (_, wp, _) = targets();
+    let f = lbrgrasp_shared::collision::dh_frames(&wp)[7].1;
+    let table = Obstacle {
+        shape: Shape::Plane {
+            normal: Vector3::z(),
+            offset_m: 0.0,
+        },
+        tool: false,
+    };
+    let post = Obstacle {
+        shape: Shape::Capsule {
+            a_m: Vector3::new(f.x + 0.12, f.y, 0.0),
+            b_m: Vector3::new(f.x + 0.12, f.y, f.z + 0.2),
+            radius_m: 0.03,
+        },
+        tool: true,
+    };
+    p.collision = Some(Collision::iiwa14(&tcp, &[table, post]));
+    p
 }
 
 fn bench(c: &mut Criterion) {

@@ -1,6 +1,7 @@
 //! lbrgrasp-shared: the pieces every process agrees on.
 //!
-//! `#![no_std]`, no `alloc`: the robot model ([`model`]) and its dynamics, trajectory segments
+//! `#![no_std]`, no `alloc`: the robot model ([`model`]) and its dynamics, the cell's collision
+//! geometry ([`collision`]), trajectory segments
 //! ([`traj`]), the FRI codec ([`fri`]), the IPC payloads ([`msg`]), the reasons for segment
 //! rejections and faults ([`reason`]), the two clocks ([`time`]), a lock-free slot ([`slot`])
 //! and the test rig's lockstep clock protocol ([`lockstep`]). The `std` feature adds the URDF
@@ -17,6 +18,7 @@
     clippy::indexing_slicing
 )]
 
+pub mod collision;
 pub mod dynamics;
 pub mod fri;
 #[cfg(feature = "ipc")]

@@ -1,6 +1,10 @@
 //! The daemon's configuration: the whole `config/planner.toml` (daemon timing, filter, task,
-//! TCP, places, the test rig's lockstep clock), its defaults and its validation.
+//! TCP, places, the test rig's lockstep clock, collision avoidance and the cell's obstacles), its
+//! defaults and its validation.
 
+pub use super::collision_config::{
+    CollisionConfig, ObstacleConfig, ObstacleConfigError, ObstacleKind,
+};
 use crate::filter::{FilterConfig, PoseFilter};
 use crate::ipc::Prefix;
 use crate::task::{Place, TaskConfig};
@@ -253,6 +257,12 @@ pub struct PlannerConfig {
     pub default_place: String,
     /// Named places ("box", "tray", …).
     pub places: BTreeMap<String, Place>,
+    /// Collision avoidance.
+    #[serde(default)]
+    pub collision: CollisionConfig,
+    /// The cell's static obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleConfig>,
 }
 
 fn default_prefix() -> String {
@@ -282,6 +292,9 @@ pub enum ConfigError {
     /// A `[lockstep]` value is out of range.
     #[error("config: {0}")]
     Lockstep(#[from] LockstepConfigError),
+    /// A `[collision]` value or an `[[obstacles]]` entry is invalid.
+    #[error("config: {0}")]
+    Obstacle(#[from] ObstacleConfigError),
 }
 
 impl PlannerConfig {
@@ -300,7 +313,15 @@ impl PlannerConfig {
             // constraint at the samples) but is refused before publishing below that.
             check_margin: 2e-3,
         });
+        // Validated with the configuration: an invalid section never gets here.
+        p.collision = self.collision_params().ok().flatten();
         p
+    }
+
+    /// The collision parameters of `[collision]` and `[[obstacles]]` (`None` = off).
+    pub fn collision_params(&self) -> Result<Option<crate::mpc::Collision>, ObstacleConfigError> {
+        self.collision
+            .collision(&Vector3::from(self.tcp.position), &self.obstacles)
     }
 
     /// The default configuration, built into the binary: the repository's
@@ -383,6 +404,7 @@ impl PlannerConfig {
             }
         }
         Prefix::new(&self.prefix).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        self.collision_params()?;
         Ok(())
     }
 }

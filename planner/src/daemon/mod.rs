@@ -29,6 +29,7 @@
 //! MP-TrajOpt as [`Optimizer`]).
 
 mod adapters;
+mod collision_config;
 mod config;
 mod core;
 mod lockstep;
@@ -37,8 +38,8 @@ mod ports;
 pub use self::core::{Core, Counters, Outbox};
 pub use adapters::{AnalyticIk, AnalyticIkError, MpcOptimizer};
 pub use config::{
-    ConfigError, DaemonConfig, LockstepConfig, LockstepConfigError, PlannerConfig, TcpConfig,
-    EMBEDDED_TOML,
+    CollisionConfig, ConfigError, DaemonConfig, LockstepConfig, LockstepConfigError,
+    ObstacleConfig, ObstacleConfigError, ObstacleKind, PlannerConfig, TcpConfig, EMBEDDED_TOML,
 };
 pub use lockstep::{run_lockstep, LockstepRunError};
 pub use ports::{run, Ports};

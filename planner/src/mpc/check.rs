@@ -1,11 +1,13 @@
 //! The check before a plan is published: the controller's segment check (the same function,
-//! [`Segment::validate`], on the controller's limits, exact between samples) and the table plane
-//! on the exact (nonlinear) TCP height along the plan, every `h/8`.
+//! [`Segment::validate`], on the controller's limits, exact between samples), the collision pairs
+//! on their exact (nonlinear) signed distances (module `collision`) and the table plane on the
+//! exact TCP height along the plan, both every `h/8`.
 //!
 //! Neither can fail for a plan of a correct solve — the solve bounds every interval with margin
 //! (`Params::limit_scale`, `Params::q_margin`), and the table rows keep the samples above the
-//! plane — so a failure means a solver inaccuracy or a case the linearised table rows miss
-//! between samples. It is a typed outcome ([`MpcError::Check`]) with the fallback every failed
+//! plane, the pair rows the bodies off the obstacles with a margin — so a failure means a solver
+//! inaccuracy or a case the linearised rows miss (between samples, or a linearisation too far
+//! from the solution). It is a typed outcome ([`MpcError::Check`]) with the fallback every failed
 //! step has: the previous plan is kept, which the controller is already running and which ends
 //! at rest. Nothing is published that the controller would refuse, so there is no publish,
 //! reject and re-solve loop.
@@ -20,6 +22,7 @@ impl Planner {
     pub(super) fn check_plan(&self, seg: &Segment) -> Result<(), CheckFailure> {
         seg.validate(&self.check_limits)
             .map_err(CheckFailure::Limits)?;
+        self.check_collision(seg)?;
         let Some(table) = &self.params.table else {
             return Ok(());
         };

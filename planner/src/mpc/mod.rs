@@ -12,18 +12,38 @@
 //! reachable; goal promotion when the waypoint is passed. Symbols: `n` (N), `k_w` (= N_s − 1, the
 //! waypoint index), `w1`, `w2`, `sigma`, `gamma`, `epsilon`.
 //!
-//! Per-joint separation (mp-trajopt.md §6): without the table constraint every cost and
+//! Per-joint separation (mp-trajopt.md §6): without the table and collision rows every cost and
 //! constraint is per joint, so the step is solved as seven one-joint SOCPs — the same optimum as
 //! the coupled SOCP at a fraction of the cost — on the calling thread plus, with
 //! [`Params::threads`] > 1, one persistent worker thread (module `pool`: no spawn per step, joints
 //! claimed longest-first). A joint at rest on all its targets is not solved: its optimum is the
 //! rest trajectory, exactly (see `rest_is_optimal`).
-//! The table plane (TCP height `z(q) ≥ z_min`, linearised around the shifted previous plan with a
-//! penalised slack) couples the joints. It is switched on only where it can matter: when the
-//! linearisation trajectory comes within `activation_margin` of the plane, or when the decoupled
-//! solution would cross it; then the coupled SOCP (all joints and the table rows) is solved. Far
-//! from the table the per-joint solution is exact for the full problem because the constraint is
-//! inactive there.
+//! The table plane (TCP height `z(q) ≥ z_min`) and collision avoidance ([`Collision`], the
+//! paper's `w3·l_col`) couple the joints. Both are linearised around the shifted previous plan,
+//! one row per sample and term, `∇d(q̄_k)ᵀ(q_k − q̄_k) + d(q̄_k) + ς ≥ c` with a slack `ς ≥ 0` of
+//! large cost (an exact penalty: the row holds whenever it can, and a linearisation that cannot
+//! be met does not make the solve infeasible). Collision pairs are robot bodies — spheres on the
+//! DH frames along the links, the wrist, the flange, the gripper housing, the fingers and, if
+//! configured, a held object — against obstacles: half-spaces (the table top), boxes and capsules
+//! (`lbrgrasp_shared::collision`: signed distances and their gradients through the position
+//! Jacobian of the sphere's centre). Per sample only the closest pairs within
+//! [`Collision::activation_margin_m`] of their target get a row, up to
+//! [`Collision::rows_per_sample`]; the coupled SOCP has that many rows per sample whether in use
+//! or not (unused ones are zero), so its structure is fixed and its solver is built once.
+//! Coupling is switched on only where it can matter: when the linearisation trajectory comes
+//! within the activation margin of the plane or of a pair's target, or when the decoupled
+//! solution would cross either; then the coupled SOCP (all joints and the rows) is solved, and
+//! re-linearised around its own solution (at most [`Collision::relinearisations`] more solves)
+//! while a sample is still inside the clearance. Far from everything the per-joint solution is
+//! exact for the full problem because no row is active there. The rows at the samples ask for the
+//! clearance plus [`Collision::solve_margin_m`], for what a body does between samples.
+//!
+//! Time budget of the coupled case: one coupled solve is one KKT system over all joints (12–14
+//! ms under load with the table row; the collision rows add `rows_per_sample` rows and slacks per
+//! sample to some 2 600 limit rows, a few per cent), re-linearisation multiplies that by at most
+//! `1 + relinearisations` (3 with the defaults), and only in the steps where a linearised
+//! solution is still inside the clearance — inside the 100 ms period, and a step that overruns
+//! is late like any other (the daemon re-bases). Measured: `benches/mpc.rs`, `mid_collision`.
 //!
 //! Solvers are built once per structure (one per horizon length N, per joint, plus the coupled
 //! one) in [`Planner::new`] with presolve off, and every step only updates `q`, `b` (and `A`'s
@@ -46,7 +66,8 @@
 //!
 //! Before a plan replaces the current one it is checked (module `check`): the controller's own
 //! segment check on the controller's limits ([`Params::segment_limits`]; exact extrema of every
-//! piece) and, with a table, the exact TCP height every h/8. A plan that fails is
+//! piece), with collision avoidance every pair's exact signed distance every h/8 against
+//! `clearance − check_margin`, and, with a table, the exact TCP height every h/8. A plan that fails is
 //! [`MpcError::Check`] and is not used; the previous plan stays, as for a failed solve.
 //!
 //! Guarantees: [`Planner::step`] never panics on its inputs; a failed or infeasible solve is
@@ -55,13 +76,15 @@
 //! ([`Params::handoff_timeout_s`]) as [`MpcError::WorkerTimeout`]; in every case the previous
 //! plan (which ends at rest) is kept.
 //!
-//! Layout: `params` ([`Params`], [`Table`]), `outcome` (what a step returns), `target` (moving
+//! Layout: `params` ([`Params`], [`Table`], [`Collision`]), `collision` (the linearised rows, the
+//! coupling tests and the collision check), `outcome` (what a step returns), `target` (moving
 //! targets), `planner` ([`Planner`]'s interface and one step), `solve` (the per-step split, the
 //! per-joint and coupled solves and the re-integration), `correct` (the plan correction),
 //! `check` (the check before publishing), `problem` (the SOCP rows and Clarabel), `pool` (the
 //! solver thread), `preview`, `profile`.
 
 mod check;
+mod collision;
 mod correct;
 mod outcome;
 mod params;
@@ -74,7 +97,8 @@ mod solve;
 mod target;
 
 pub use outcome::{CheckFailure, MpcError, Outcome, Plan, StepReport};
-pub use params::{Params, Table};
+pub use params::{Collision, Params, Table, MAX_PAIR_ROWS, MAX_RELINEARISATIONS};
+pub use lbrgrasp_shared::collision::{iiwa14_bodies, Body, Obstacle, Shape, MAX_BODIES, MAX_OBSTACLES};
 pub use preview::Preview;
 pub use problem::{LimitFormulation, SetupError, SolverSettings};
 pub use target::{TargetMotion, MOTION_POINTS};

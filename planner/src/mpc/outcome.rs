@@ -122,6 +122,23 @@ pub enum CheckFailure {
         /// `z_min − check_margin` in m.
         floor_m: f64,
     },
+    /// A robot body comes closer to an obstacle than the clearance less the check margin.
+    #[error(
+        "body {body} at {distance_m:.4} m from obstacle {obstacle}, below {floor_m:.4} m, at \
+         {t_s:.3} s into the plan"
+    )]
+    Collision {
+        /// Time into the plan in s.
+        t_s: f64,
+        /// The pair's signed distance there in m.
+        distance_m: f64,
+        /// `clearance − check_margin` in m.
+        floor_m: f64,
+        /// Index of the body in [`Collision::bodies`].
+        body: usize,
+        /// Index of the obstacle in [`Collision::obstacles`].
+        obstacle: usize,
+    },
 }
 
 /// One MPC solution: the segment (samples k = 0..N−1 at `t0 + k h`) and its split.
@@ -166,7 +183,7 @@ pub struct StepReport {
     pub waypoint_index: Option<usize>,
     /// Whether the goal box is imposed.
     pub goal_box: bool,
-    /// Whether the coupled (table) form was solved.
+    /// Whether the coupled form (table plane, collision pairs) was solved.
     pub coupled: bool,
     /// Whether newly imposed tolerance boxes made the solve fail and it was repeated without them.
     pub retried: bool,

@@ -20,6 +20,93 @@ pub struct Table {
     pub check_margin: f64,
 }
 
+/// Collision avoidance (the paper's `w3·l_col`, mp-trajopt.md §6, as linearised rows with an
+/// exact penalty): robot bodies (spheres on the DH frames) against obstacles (half-spaces, boxes,
+/// capsules), module `collision`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Collision {
+    /// The robot's bodies (`None` = unused slot), e.g. [`iiwa14_bodies`].
+    pub bodies: [Option<Body>; MAX_BODIES],
+    /// The cell's obstacles (`None` = unused slot).
+    pub obstacles: [Option<Obstacle>; MAX_OBSTACLES],
+    /// Clearance in m every body keeps from every obstacle it is paired with.
+    pub clearance_m: f64,
+    /// The linearised rows at the samples ask for `clearance_m + solve_margin_m` (m): between
+    /// samples a body moves up to ~0.1 m, and its distance there can dip below the samples'.
+    pub solve_margin_m: f64,
+    /// A pair enters the (coupled) solve when its distance along the linearisation trajectory
+    /// comes within this (m) of `clearance_m + solve_margin_m`.
+    pub activation_margin_m: f64,
+    /// Penalty on each slack, per m (exact-penalty weight, large).
+    pub slack_weight: f64,
+    /// The check before publishing refuses a plan on which any pair comes closer than
+    /// `clearance_m − check_margin_m` (m), every h/8.
+    pub check_margin_m: f64,
+    /// Most pair rows per sample (the closest active pairs; 1..=MAX_PAIR_ROWS).
+    pub rows_per_sample: usize,
+    /// Further coupled solves, each re-linearised around the previous one, while a sample is
+    /// closer than the clearance (0..=MAX_RELINEARISATIONS): sequential convex programming
+    /// within one step.
+    pub relinearisations: usize,
+}
+
+/// Most pair rows per sample ([`Collision::rows_per_sample`]).
+pub const MAX_PAIR_ROWS: usize = 12;
+/// Most re-linearisations per step ([`Collision::relinearisations`]).
+pub const MAX_RELINEARISATIONS: usize = 4;
+
+impl Collision {
+    /// The iiwa 14 with a parallel gripper of TCP `tcp_m` (flange frame), the given obstacles,
+    /// 2 cm clearance.
+    pub fn iiwa14(tcp_m: &Vector3<f64>, obstacles: &[Obstacle]) -> Collision {
+        let mut slots = [None; MAX_OBSTACLES];
+        for (d, o) in slots.iter_mut().zip(obstacles) {
+            *d = Some(*o);
+        }
+        Collision {
+            bodies: iiwa14_bodies(tcp_m),
+            obstacles: slots,
+            clearance_m: 0.02,
+            solve_margin_m: 0.01,
+            activation_margin_m: 0.05,
+            slack_weight: 1e4,
+            check_margin_m: 2e-3,
+            rows_per_sample: 6,
+            relinearisations: 2,
+        }
+    }
+
+    pub(super) fn validate(&self) -> Result<(), MpcError> {
+        let nonneg = |x: f64| x.is_finite() && x >= 0.0;
+        if !(self.bodies.iter().flatten().all(Body::is_valid)
+            && self.obstacles.iter().flatten().all(|o| o.shape.is_valid()))
+        {
+            return Err(MpcError::Params(
+                "collision bodies and obstacles must be finite and well formed",
+            ));
+        }
+        if !(nonneg(self.clearance_m)
+            && nonneg(self.solve_margin_m)
+            && nonneg(self.activation_margin_m)
+            && nonneg(self.check_margin_m)
+            && self.slack_weight.is_finite()
+            && self.slack_weight > 0.0)
+        {
+            return Err(MpcError::Params(
+                "collision distances must be finite and ≥ 0, slack weight positive",
+            ));
+        }
+        if !(1..=MAX_PAIR_ROWS).contains(&self.rows_per_sample)
+            || self.relinearisations > MAX_RELINEARISATIONS
+        {
+            return Err(MpcError::Params(
+                "collision rows_per_sample in 1..=12, relinearisations in 0..=4",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Parameters of the planner (mp-trajopt.md §1.4 defaults). Validated by [`Planner::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Params {
@@ -58,6 +145,8 @@ pub struct Params {
     pub limits: LimitFormulation,
     /// Optional table plane.
     pub table: Option<Table>,
+    /// Optional collision avoidance.
+    pub collision: Option<Collision>,
     /// Clarabel settings.
     pub solver: SolverSettings,
     /// Threads for the per-joint solves (1 or 2 on the target machine).
@@ -88,6 +177,7 @@ impl Params {
             q_margin: 1e-3,
             limits: LimitFormulation::Bernstein,
             table: None,
+            collision: None,
             solver: SolverSettings::default(),
             threads: 2,
             // One planning period: a later plan is not published anyway.
@@ -163,6 +253,9 @@ impl Params {
                 ));
             }
         }
+        if let Some(c) = &self.collision {
+            c.validate()?;
+        }
         if !(1..=8).contains(&self.threads) {
             return Err(MpcError::Params("threads must be in 1..=8"));
         }
@@ -179,6 +272,13 @@ impl Params {
             return Err(MpcError::Params("solver settings must be positive"));
         }
         Ok(())
+    }
+
+    /// Linearised rows per sample of the coupled form: one for the table plane, the collision
+    /// pairs' rows; 0 = no coupled form.
+    pub(super) fn coupled_rows(&self) -> usize {
+        usize::from(self.table.is_some())
+            + self.collision.map_or(0, |c| c.rows_per_sample)
     }
 
     pub(super) fn h_ns(&self) -> u64 {

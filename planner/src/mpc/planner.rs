@@ -16,7 +16,7 @@ impl Planner {
             let s = Structure {
                 n,
                 joints: 1,
-                table: false,
+                contacts: 0,
                 limits: params.limits,
             };
             let data = assemble(s, &[dummy_joint(n)], None, h, params.gamma);
@@ -25,15 +25,15 @@ impl Planner {
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(MpcError::Setup)?;
             joint_solvers.push(row);
-            if params.table.is_some() {
+            if params.coupled_rows() > 0 {
                 let s = Structure {
                     n,
                     joints: DOF,
-                    table: true,
+                    contacts: params.coupled_rows(),
                     limits: params.limits,
                 };
                 let joints: Vec<_> = (0..DOF).map(|_| dummy_joint(n)).collect();
-                let data = assemble(s, &joints, Some(&dummy_table(n)), h, params.gamma);
+                let data = assemble(s, &joints, Some(&dummy_table(n, params.coupled_rows())), h, params.gamma);
                 coupled.push(
                     StructuredSolver::new(s, &data, &params.solver).map_err(MpcError::Setup)?,
                 );

@@ -1,15 +1,17 @@
 //! The MP-TrajOpt step as a Clarabel SOCP (mp-trajopt.md §1.2, §2.5), for one joint or for all
-//! seven joints coupled by the linearised table-plane constraint.
+//! seven joints coupled by linearised rows: the table plane and the collision pairs.
 //!
 //! Variables per joint and sample `k = 0..N−1`: `q_k, q̇_k, q̈_k, u_k` and the epigraph variable
-//! `s_k` of the smooth-L1 cost, plus (coupled form only) one table slack `ς_k ≥ 0` per sample.
+//! `s_k` of the smooth-L1 cost, plus (coupled form only) one slack `ς ≥ 0` per linearised row
+//! ([`Structure::contacts`] rows per sample).
 //! Rows, in cone order:
 //! - zero cone: initial condition `x_0, u_0`; FOH dynamics `x_{k+1} = Φ x_k + Γ1 u_k + Γ2 u_{k+1}`;
 //!   terminal equilibrium `q̇_{N−1} = q̈_{N−1} = u_{N−1} = 0`;
 //! - non-negative cone: boxes on `q_k` (joint limits, tightened to the tolerance box `Q_w`/`Q_g`
 //!   at the waypoint/goal index), `q̇_k`, `q̈_k` and `u_k` at the samples, and the continuous-time
-//!   limits of every interval (below); table rows `g_kᵀ q_k + ς_k ≥ z_min − z̄_k + g_kᵀ q̄_k` and
-//!   `ς_k ≥ 0`;
+//!   limits of every interval (below); linearised rows `g_kᵀ q_k + ς ≥ c − d̄_k + g_kᵀ q̄_k` and
+//!   `ς ≥ 0` (table: `d` the TCP height, `c = z_min`; a collision pair: `d` its signed distance,
+//!   `c` the clearance plus the solve margin);
 //! - one SOC(3) per sample `k ≥ 1`: `(s_k, q_k − q*_k, γ) ∈ K_soc`, i.e. `s_k ≥ sqrt((q_k − q*_k)² + γ²)`,
 //!   so `w_k (s_k − γ)` is exactly the paper's smooth-L1 `l(x_k)` (the constant `−γ` is dropped).
 //!
@@ -47,7 +49,7 @@
 //! and acceleration at the samples and interval midpoints, no jerk bound), for comparison.
 //!
 //! Cost: `Σ w_k s_k + Σ ‖u_k‖² (+ ρ Σ ς_k)`. The sparsity of `P` and `A` depends only on the
-//! structure (N, number of joints, table or not); everything a step changes (initial state,
+//! structure (N, number of joints, rows per sample); everything a step changes (initial state,
 //! targets, boxes, weights, table linearisation) is in `q`, `b` and the values of `A`, so a solver
 //! built once per structure is updated in place (presolve off, mp-trajopt.md §2.3).
 
@@ -87,15 +89,18 @@ pub(crate) struct JointData {
     pub weight: Vec<f64>,
 }
 
-/// Linearised table constraint for the coupled form.
+/// The linearised rows of the coupled form, [`Structure::contacts`] per sample `k = 1..N−1`
+/// (row `m` of sample `k` at index `(k − 1)·contacts + m`): the table plane (TCP height) and the
+/// collision pairs, each `gᵀ q_k + ς ≥ rhs` with its own slack `ς ≥ 0`. An unused row is
+/// `g = 0, rhs = 0` (met by `ς = 0`).
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct TableData {
-    /// `∇z(q̄_k)` per sample `k = 1..N−1` (m/rad).
+    /// `∇d(q̄_k)` per row (m/rad): the TCP height's or a pair distance's gradient.
     pub grad: Vec<[f64; 7]>,
-    /// Right-hand side `z_min − z(q̄_k) + ∇z(q̄_k)ᵀ q̄_k` per sample `k = 1..N−1` (m).
+    /// Right-hand side per row, e.g. `z_min − z(q̄_k) + ∇z(q̄_k)ᵀ q̄_k` (m).
     pub rhs: Vec<f64>,
-    /// Penalty ρ on the slack (1/m).
-    pub slack_weight: f64,
+    /// Penalty ρ on each row's slack (1/m).
+    pub slack_weight: Vec<f64>,
 }
 
 /// The solver-independent layout of one structure.
@@ -105,8 +110,9 @@ pub(crate) struct Structure {
     pub n: usize,
     /// Joints in this problem (1, or 7 for the coupled form).
     pub joints: usize,
-    /// Whether the table rows and slacks are present.
-    pub table: bool,
+    /// Linearised rows (table plane, collision pairs) per sample `k ≥ 1`, each with a slack;
+    /// 0 for the per-joint form.
+    pub contacts: usize,
     /// How the limits are imposed between samples.
     pub limits: LimitFormulation,
 }
@@ -127,11 +133,11 @@ impl Structure {
     fn var(&self, j: usize, k: usize, f: usize) -> usize {
         (j * self.n + k) * F + f
     }
-    fn slack(&self, k: usize) -> usize {
-        self.joints * self.n * F + (k - 1)
+    fn slack(&self, k: usize, m: usize) -> usize {
+        self.joints * self.n * F + (k - 1) * self.contacts + m
     }
     fn n_vars(&self) -> usize {
-        self.joints * self.n * F + if self.table { self.n - 1 } else { 0 }
+        self.joints * self.n * F + self.contacts * (self.n - 1)
     }
 }
 
@@ -218,7 +224,7 @@ impl Structure {
             LimitFormulation::Bernstein => 8 * (n - 1) + 12 * (n - 2),
             LimitFormulation::Samples => 10 * (n - 1),
         };
-        let nonneg = self.joints * per_joint + if self.table { 2 * (n - 1) } else { 0 };
+        let nonneg = self.joints * per_joint + 2 * self.contacts * (n - 1);
         let soc = self.joints * 3 * (n - 1);
         [zero, nonneg, soc]
     }
@@ -239,7 +245,7 @@ fn emit(
         emit_dynamics(s, j, d, h, sink);
         emit_limits(s, j, d, h, gamma, sink, q);
     }
-    if let (true, Some(t)) = (s.table, table) {
+    if let (true, Some(t)) = (s.contacts > 0, table) {
         emit_table(s, t, sink, q);
     }
 }
@@ -406,28 +412,32 @@ fn emit_midpoints(s: Structure, j: usize, d: &JointData, h: f64, sink: &mut Sink
     }
 }
 
-/// The table rows: linearised TCP height plus slack above the plane, slack non-negative, and
-/// the slack's cost.
+/// The linearised rows (table plane, collision pairs): linearised distance plus slack at least
+/// the right-hand side, slack non-negative, and the slack's cost. Every row has all joints'
+/// entries (explicit zeros kept), so `A`'s sparsity does not depend on which rows are in use.
 fn emit_table(s: Structure, t: &TableData, sink: &mut Sink<'_>, q: &mut [f64]) {
     use Cone::Nonneg;
     let n = s.n;
     let mut row = [(0, 0.0); DOF + 1];
     for k in 1..n {
-        let g = t.grad.get(k - 1).copied().unwrap_or([0.0; DOF]);
-        // −gᵀq_k − ς_k ≤ −rhs  ⇔  gᵀ q_k + ς_k ≥ rhs.
-        let mut len = 0;
-        for (j, (slot, gj)) in row.iter_mut().zip(g).take(s.joints).enumerate() {
-            *slot = (s.var(j, k, 0), -gj);
-            len = j + 1;
-        }
-        if let Some(slot) = row.get_mut(len) {
-            *slot = (s.slack(k), -1.0);
-        }
-        let used = row.get(..=len).unwrap_or(&[]);
-        sink.row(Nonneg, used, -t.rhs.get(k - 1).copied().unwrap_or(0.0));
-        sink.row(Nonneg, &[(s.slack(k), -1.0)], 0.0);
-        if let Some(slot) = q.get_mut(s.slack(k)) {
-            *slot = t.slack_weight;
+        for m in 0..s.contacts {
+            let r = (k - 1) * s.contacts + m;
+            let g = t.grad.get(r).copied().unwrap_or([0.0; DOF]);
+            // −gᵀq_k − ς ≤ −rhs  ⇔  gᵀ q_k + ς ≥ rhs.
+            let mut len = 0;
+            for (j, (slot, gj)) in row.iter_mut().zip(g).take(s.joints).enumerate() {
+                *slot = (s.var(j, k, 0), -gj);
+                len = j + 1;
+            }
+            if let Some(slot) = row.get_mut(len) {
+                *slot = (s.slack(k, m), -1.0);
+            }
+            let used = row.get(..=len).unwrap_or(&[]);
+            sink.row(Nonneg, used, -t.rhs.get(r).copied().unwrap_or(0.0));
+            sink.row(Nonneg, &[(s.slack(k, m), -1.0)], 0.0);
+            if let Some(slot) = q.get_mut(s.slack(k, m)) {
+                *slot = t.slack_weight.get(r).copied().unwrap_or(0.0);
+            }
         }
     }
 }

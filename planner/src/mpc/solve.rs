@@ -1,5 +1,5 @@
 //! One step's solves: the split of the horizon, the per-joint data, the decoupled and the
-//! coupled (table) SOCPs, and the re-integration of their jerks into the plan.
+//! coupled (table plane, collision pairs) SOCPs, and the re-integration of their jerks into the plan.
 
 use super::*;
 
@@ -19,12 +19,19 @@ pub(super) fn dummy_joint(n: usize) -> JointData {
     }
 }
 
-pub(super) fn dummy_table(n: usize) -> TableData {
+pub(super) fn dummy_table(n: usize, rows: usize) -> TableData {
     TableData {
-        grad: vec![[0.1; DOF]; n - 1],
-        rhs: vec![0.0; n - 1],
-        slack_weight: 1.0,
+        grad: vec![[0.1; DOF]; (n - 1) * rows],
+        rhs: vec![0.0; (n - 1) * rows],
+        slack_weight: vec![1.0; (n - 1) * rows],
     }
+}
+
+/// The positions of a solution's samples `0..n` (rad), from per-joint rows `(q, q̇, q̈, u)`.
+pub(super) fn sample_positions(rows: &[Vec<[f64; 4]>], n: usize) -> Vec<JointVector> {
+    (0..n)
+        .map(|k| JointVector::from_iterator(rows.iter().map(|row| row.get(k).map_or(0.0, |v| v[0]))))
+        .collect()
 }
 
 pub(super) fn rest_sample(q: &JointVector) -> Sample {
@@ -292,36 +299,16 @@ impl Planner {
         Ok((out, worst, iters))
     }
 
-    /// Solves the coupled problem of horizon `n` with the table linearised around `lin` (rad).
-    pub(super) fn solve_coupled(
+    /// Solves the coupled problem of horizon `n` once, with the table plane and the collision
+    /// pairs linearised around `lin` (rad).
+    fn solve_coupled_once(
         &mut self,
         n: usize,
         data: &[JointData],
         lin: &[JointVector],
-        table: &Table,
     ) -> Result<Solved, MpcError> {
         let h = self.h_ns as f64 / 1e9;
-        let mut grad = Vec::with_capacity(n - 1);
-        let mut rhs = Vec::with_capacity(n - 1);
-        for k in 1..n {
-            let qb = lin
-                .get(k)
-                .or(lin.last())
-                .copied()
-                .unwrap_or_else(JointVector::zeros);
-            let (z, g) = ik::point_height_and_gradient(&qb, &table.tcp_offset);
-            let mut ga = [0.0; DOF];
-            for (d, v) in ga.iter_mut().zip(g.iter()) {
-                *d = *v;
-            }
-            grad.push(ga);
-            rhs.push(table.z_min - z + g.dot(&qb));
-        }
-        let td = TableData {
-            grad,
-            rhs,
-            slack_weight: table.slack_weight,
-        };
+        let td = self.linear_rows(n, lin);
         let gamma = self.params.gamma;
         let solver = self
             .coupled
@@ -345,6 +332,33 @@ impl Planner {
         ))
     }
 
+    /// Solves the coupled problem of horizon `n` linearised around `lin` (rad); while a sample
+    /// of the result is closer to an obstacle than the clearance (nonlinear distance), solves
+    /// again linearised around that result, at most [`Collision::relinearisations`] times
+    /// (sequential convex programming). Returns the last solution and the iterations of all.
+    pub(super) fn solve_coupled(
+        &mut self,
+        n: usize,
+        data: &[JointData],
+        lin: &[JointVector],
+    ) -> Result<Solved, MpcError> {
+        let (mut rows, mut outcome, mut iters) = self.solve_coupled_once(n, data, lin)?;
+        let extra = self.params.collision.map_or(0, |c| c.relinearisations);
+        for _ in 0..extra {
+            let sol = sample_positions(&rows, n);
+            if !self.collision_short(&sol) {
+                break;
+            }
+            let (r, o, i) = self.solve_coupled_once(n, data, &sol)?;
+            rows = r;
+            if o.rank() > outcome.rank() {
+                outcome = o;
+            }
+            iters = iters.saturating_add(i);
+        }
+        Ok((rows, outcome, iters))
+    }
+
     #[allow(clippy::type_complexity)]
     pub(super) fn solve_split(
         &mut self,
@@ -356,34 +370,23 @@ impl Planner {
         let data: Vec<JointData> = (0..DOF)
             .map(|j| self.joint_data(hz, split, x0, j))
             .collect();
-        let Some(table) = self.params.table else {
+        if self.params.coupled_rows() == 0 {
             let (r, o, i) = self.solve_decoupled(split.n, &data)?;
             return Ok((r, o, i, false));
-        };
+        }
         let lin: Vec<JointVector> = (0..split.n)
             .map(|k| JointVector::from(guess.get(k).or(guess.last()).copied().unwrap_or(*x0).q))
             .collect();
-        let near = lin.iter().any(|q| {
-            ik::point_height_and_gradient(q, &table.tcp_offset).0
-                < table.z_min + table.activation_margin
-        });
-        if !near {
+        if !self.coupling_near(&lin) {
             let (r, o, i) = self.solve_decoupled(split.n, &data)?;
-            let sol: Vec<JointVector> = (0..split.n)
-                .map(|k| {
-                    JointVector::from_iterator(r.iter().map(|row| row.get(k).map_or(0.0, |v| v[0])))
-                })
-                .collect();
-            let crosses = sol
-                .iter()
-                .any(|q| ik::point_height_and_gradient(q, &table.tcp_offset).0 < table.z_min);
-            if !crosses {
+            let sol = sample_positions(&r, split.n);
+            if !self.coupling_violated(&sol) {
                 return Ok((r, o, i, false));
             }
-            let (r, o, i) = self.solve_coupled(split.n, &data, &sol, &table)?;
+            let (r, o, i) = self.solve_coupled(split.n, &data, &sol)?;
             return Ok((r, o, i, true));
         }
-        let (r, o, i) = self.solve_coupled(split.n, &data, &lin, &table)?;
+        let (r, o, i) = self.solve_coupled(split.n, &data, &lin)?;
         Ok((r, o, i, true))
     }
 

@@ -92,7 +92,7 @@ fn warm_updated_solver_matches_a_fresh_one() {
     let s = Structure {
         n,
         joints: 1,
-        table: false,
+        contacts: 0,
         limits: LimitFormulation::Bernstein,
     };
     let mut warm =
@@ -117,13 +117,13 @@ fn warm_updated_solver_matches_a_fresh_one() {
     let s = Structure {
         n,
         joints: DOF,
-        table: true,
+        contacts: 1,
         limits: LimitFormulation::Bernstein,
     };
     let dummies: Vec<_> = (0..DOF).map(|_| dummy_joint(n)).collect();
     let mut warm = StructuredSolver::new(
         s,
-        &assemble(s, &dummies, Some(&dummy_table(n)), h, 0.1),
+        &assemble(s, &dummies, Some(&dummy_table(n, 1)), h, 0.1),
         &settings,
     )
     .unwrap();
@@ -134,7 +134,7 @@ fn warm_updated_solver_matches_a_fresh_one() {
             .map(|k| [0.1, -0.2, 0.05 * k as f64, 0.3, 0.0, -0.1, 0.02])
             .collect(),
         rhs: vec![0.2; n - 1],
-        slack_weight: 100.0,
+        slack_weight: vec![100.0; n - 1],
     };
     let data = assemble(s, &joints, Some(&table), h, 0.1);
     let st = warm.update_and_solve(&data, true).unwrap();
@@ -157,7 +157,7 @@ fn warm_updated_solver_matches_a_fresh_one() {
     let s1 = Structure {
         n,
         joints: 1,
-        table: false,
+        contacts: 0,
         limits: LimitFormulation::Bernstein,
     };
     let single = joint_values(
@@ -194,7 +194,7 @@ fn in_place_rhs_equals_the_assembled_rhs() {
         let s = Structure {
             n,
             joints: 1,
-            table: false,
+            contacts: 0,
             limits: LimitFormulation::Bernstein,
         };
         let d = some_joint(n, 5);
@@ -219,7 +219,7 @@ fn rest_joint_is_skipped_and_matches_the_solver() {
     let s = Structure {
         n,
         joints: 1,
-        table: false,
+        contacts: 0,
         limits: LimitFormulation::Bernstein,
     };
     let x = fresh_solution(s, &assemble(s, std::slice::from_ref(&d), None, 0.1, 0.1));
