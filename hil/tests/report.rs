@@ -81,6 +81,7 @@ fn synthetic_run() -> RunRecord {
             failure: None,
         },
         outline: Some(TopViewOutline::from(&SceneConfig::default())),
+        contact: None,
     }
 }
 
@@ -233,6 +234,8 @@ fn campaign_json_has_its_shape() {
         sim_s: None,
         wall_s: None,
         lockstep_stalls: None,
+        contacts: None,
+        min_clearance_m: None,
     };
     let c = CampaignSummary::from_trials(vec![ok.clone(), failed.clone(), ok.clone(), ok]);
     assert_eq!(c.success_rate, 0.75);

@@ -25,6 +25,10 @@ pub struct Args {
     /// Seed of the scene motion and the vision stand-in.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// An obstacle in the cell: `post` (a vertical capsule between the pick area and the place
+    /// box; `[scene.post]` of config/scene.toml, or the built-in one).
+    #[arg(long)]
+    pub obstacle: Option<String>,
     /// Report folder (default: target/hil/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -61,6 +65,14 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let obstacle_post = match a.obstacle.as_deref() {
+        None => false,
+        Some("post") => true,
+        Some(other) => {
+            eprintln!("lbr-hil run: --obstacle: unknown obstacle \"{other}\" (known: post)");
+            return ExitCode::from(2);
+        }
+    };
     if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !a.trial.timeout_ok() {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
@@ -89,6 +101,7 @@ pub fn run(a: Args) -> ExitCode {
         quality_window_ms: a.trial.quality_window_ms,
         plant: a.trial.plant,
         clock: a.trial.clock,
+        obstacle_post,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");
@@ -136,4 +149,10 @@ fn print_result(r: &TrialResult, spec: &TrialSpec) {
             .as_deref()
             .map_or(String::new(), |f| format!(" failure=\"{f}\""))
     );
+    if let Some(c) = &r.record.contact {
+        println!(
+            "CONTACT obstacle={} contacts={} min_clearance={:.4}m at={:.2}s",
+            c.obstacle, c.contacts, c.min_clearance_m, c.min_at_s
+        );
+    }
 }

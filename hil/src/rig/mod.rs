@@ -130,6 +130,36 @@ mod tests {
     }
 
     #[test]
+    fn a_post_goes_into_the_run_planner_config_as_obstacles_the_planner_accepts() {
+        let out = temp_dir("post");
+        let paths = RigPaths {
+            bin_dir: out.clone(),
+            config_dir: PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../config")),
+        };
+        let mut scene = SceneFileConfig::from_toml_str(include_str!("../../../config/scene.toml"))
+            .expect("shipped scene config");
+        scene.scene.post = Some(crate::world::post::PostConfig::DEFAULT);
+        let r = write_run_configs(&paths, &out, "lbrhil-1-p", &scene, ObjectKind::OrangeDrill)
+            .expect("configs");
+        let cfg = lbrgrasp_planner::daemon::PlannerConfig::load(&r.planner_toml.to_string_lossy())
+            .expect("the planner accepts the run's planner.toml");
+        let c = cfg.collision_params().expect("valid").expect("collision on");
+        // The table top, the post and the box's four walls; the drill as a held-object sphere.
+        assert_eq!(c.obstacles.iter().flatten().count(), 6);
+        assert!(c
+            .bodies
+            .iter()
+            .flatten()
+            .any(|b| b.tool && b.radius_m > 0.12));
+        // Without a post, nothing is added.
+        scene.scene.post = None;
+        let r = write_run_configs(&paths, &out, "lbrhil-1-p", &scene, ObjectKind::OrangeDrill)
+            .expect("configs");
+        let plan = read_table(&r.planner_toml).expect("planner.toml");
+        assert!(plan.get("obstacles").is_none());
+    }
+
+    #[test]
     fn missing_binaries_are_named_with_the_build_command() {
         let d = temp_dir("bin");
         let paths = RigPaths {

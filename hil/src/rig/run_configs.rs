@@ -86,6 +86,68 @@ pub fn run_grasp_height_m(object: ObjectKind) -> f64 {
     object.spec().grasp.offset_m[2]
 }
 
+fn vec3(v: [f64; 3]) -> toml::Value {
+    toml::Value::Array(v.iter().map(|x| toml::Value::from(*x)).collect())
+}
+
+/// A scene with a post: the post (capsule) and the place box's four walls (thin boxes) as the
+/// planner's `[[obstacles]]`, and the object as the planner's held-object sphere (its bounding
+/// sphere about its centre, seen from the TCP: the planner's collision model of what it carries).
+fn add_obstacles(plan: &mut toml::Table, scene: &SceneFileConfig, object: ObjectKind) {
+    let mut list = Vec::new();
+    let mut entry = |name: &str, kind: &str, fields: Vec<(&str, toml::Value)>| {
+        let mut t = toml::Table::new();
+        t.insert("name".into(), name.into());
+        t.insert("kind".into(), kind.into());
+        for (k, v) in fields {
+            t.insert(k.into(), v);
+        }
+        list.push(toml::Value::Table(t));
+    };
+    let s = &scene.scene;
+    if let Some(post) = &s.post {
+        let [x, y] = post.xy_m;
+        let z = s.table.top_z_m;
+        entry(
+            "post",
+            "capsule",
+            vec![
+                ("a_m", vec3([x, y, z])),
+                ("b_m", vec3([x, y, z + post.height_m])),
+                ("radius_m", post.radius_m.into()),
+            ],
+        );
+    }
+    let [cx, cy, cz] = s.place.center_m;
+    let [hx, hy] = s.place.half_extent_m;
+    let (wall, hz) = (0.005, 0.5 * s.place.wall_height_m);
+    for (name, c, h) in [
+        ("box wall -x", [cx - hx - wall, cy, cz + hz], [wall, hy + 2.0 * wall, hz]),
+        ("box wall +x", [cx + hx + wall, cy, cz + hz], [wall, hy + 2.0 * wall, hz]),
+        ("box wall -y", [cx, cy - hy - wall, cz + hz], [hx, wall, hz]),
+        ("box wall +y", [cx, cy + hy + wall, cz + hz], [hx, wall, hz]),
+    ] {
+        if hz > 0.0 {
+            entry(
+                name,
+                "box",
+                vec![("center_m", vec3(c)), ("half_extent_m", vec3(h))],
+            );
+        }
+    }
+    plan.insert("obstacles".into(), toml::Value::Array(list));
+    let spec = object.spec();
+    let [sx, sy, sz] = spec.size_m;
+    let [ox, oy, oz] = spec.grasp.offset_m;
+    if let Ok(c) = sub_table(plan, "collision") {
+        // The object's centre lies `oz` beyond the TCP along the tool axis (top-down grasp) and
+        // `(ox, oy)` across it.
+        let radius = 0.5 * (sx * sx + sy * sy + sz * sz).sqrt() + ox.hypot(oy);
+        c.insert("held_object_radius_m".into(), radius.into());
+        c.insert("held_object_drop_m".into(), oz.into());
+    }
+}
+
 /// Writes the run's `controller.toml` and `planner.toml` into `dir`.
 pub(crate) fn write_run_configs(
     paths: &RigPaths,
@@ -124,6 +186,9 @@ pub(crate) fn write_run_configs(
     place.insert("yaw".into(), 0.0.into());
     let grasp_z = run_grasp_height_m(object);
     sub_table(&mut plan, "task")?.insert("grasp_height_m".into(), grasp_z.into());
+    if scene.scene.post.is_some() {
+        add_obstacles(&mut plan, scene, object);
+    }
     let tcp = plan.get("tcp").and_then(toml::Value::as_table);
     let pos = floats(tcp.and_then(|t| t.get("position"))).unwrap_or(vec![0.0, 0.0, 0.15]);
     let yaw = tcp

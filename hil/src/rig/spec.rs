@@ -60,6 +60,10 @@ pub struct TrialSpec {
     pub plant: Option<crate::robot::plant::PlantKind>,
     /// The clock the trial runs on.
     pub clock: Clock,
+    /// A post between the pick area and the place box (`config/scene.toml`'s `[scene.post]`, or
+    /// [`PostConfig::DEFAULT`](crate::world::post::PostConfig::DEFAULT)): in the scene for
+    /// contact, in the planner's configuration as an obstacle.
+    pub obstacle_post: bool,
 }
 
 /// Figures of one trial beyond the [`RunRecord`].

@@ -32,6 +32,7 @@ use crate::world::scene::{ObjectMotion, Scene};
 use crate::world::vision::{
     spawn_ipc, DetectionFailure, SceneClock, VisionIpc, VisionIpcStats, VisionSim,
 };
+use crate::world::post::ContactWatch;
 use crate::world::SceneFileConfig;
 
 /// Longest wait for the controller to bring the session to MONITORING_READY and then
@@ -104,7 +105,13 @@ fn prepare(
 ) -> Result<Prepared, RigError> {
     let controller_bin = paths.binary("lbr-controller")?;
     let planner_bin = paths.binary("lbr-planner")?;
-    let scene_cfg = SceneFileConfig::load(&paths.config_dir.join("scene.toml"))?;
+    let mut scene_cfg = SceneFileConfig::load(&paths.config_dir.join("scene.toml"))?;
+    if spec.obstacle_post && scene_cfg.scene.post.is_none() {
+        scene_cfg.scene.post = Some(crate::world::post::PostConfig::DEFAULT);
+    }
+    if !spec.obstacle_post {
+        scene_cfg.scene.post = None;
+    }
     std::fs::create_dir_all(&spec.out_dir).map_err(RigError::io(&spec.out_dir))?;
     let prefix = ipc_prefix(&spec.name);
     let cfgs = write_run_configs(paths, &spec.out_dir, &prefix, &scene_cfg, spec.object)?;
@@ -199,6 +206,11 @@ fn new_trial(
         placed_error: None,
         torque: TorqueTracker::new(prep.period_ns),
         plant: prep.setup.robot.dynamics.plant,
+        contact: scene
+            .lock()
+            .ok()
+            .and_then(|s| s.post())
+            .map(ContactWatch::new),
     };
     trial.event(
         progress,

@@ -16,12 +16,13 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::rig::bus::RigBus;
 use crate::rig::children::{first_exit, ChildProc};
 use crate::rig::hook::{HookCtx, RigSetup, TrialHook};
-use crate::rig::report::{RunEvent, RunRecord, Sample};
+use crate::rig::report::{ContactRecord, RunEvent, RunRecord, Sample};
 use crate::rig::torque::TorqueTracker;
 use crate::robot::lockstep::Pacer;
 use crate::robot::recorder::Direction;
 use crate::robot::{MockRobotHandle, RobotState};
 use crate::world::gripper::{Gripper, GripperCommand, GripperEventKind, Payload};
+use crate::world::post::ContactWatch;
 use crate::world::scene::Scene;
 use crate::world::vision::SceneClock;
 
@@ -64,6 +65,8 @@ pub(crate) struct Trial {
     pub(crate) torque: TorqueTracker,
     /// The mock robot's plant.
     pub(crate) plant: crate::robot::plant::PlantKind,
+    /// Contact with the scene's post, if it has one.
+    pub(crate) contact: Option<ContactWatch>,
 }
 
 impl Trial {
@@ -225,11 +228,32 @@ fn world_step(
     // The gripper: commands from the planner, physics at the TCP.
     let tcp = tcp_pose(io.model, &io.flange_t_tcp, &s.q);
     let object_m = drive_gripper(io, trial, progress, ls, t, &tcp);
+    watch_post(io, trial, t, &s.q);
     if let Some(end) = follow_planner(io, trial, progress, ls, t, &s, &states) {
         return Some(end);
     }
     record_trace(io, trial, ls, t, &s, &tcp, object_m);
     None
+}
+
+/// The robot's bodies and the held object against the scene's post (if any): contacts and the
+/// smallest clearance, into the record.
+fn watch_post(io: &WorldIo<'_>, trial: &mut Trial, t: f64, q: &[f64; 7]) {
+    let Some(watch) = trial.contact.as_mut() else {
+        return;
+    };
+    let held = io
+        .scene
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .held_object();
+    watch.observe(t, q, &io.flange_t_tcp, held.as_ref().map(|(s, p)| (*s, p)));
+    trial.record.contact = Some(ContactRecord {
+        obstacle: "post".into(),
+        contacts: watch.contacts,
+        min_clearance_m: watch.min_clearance_m,
+        min_at_s: watch.min_at_s,
+    });
 }
 
 /// Sends the grasp command until the planner has subscribed to it.

@@ -162,6 +162,7 @@ pub fn run_campaign(
             quality_window_ms: spec.quality_window_ms,
             plant: spec.plant,
             clock: spec.clock,
+            obstacle_post: false,
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",

@@ -5,6 +5,7 @@
 pub mod config;
 pub mod config_check;
 pub mod gripper;
+pub mod post;
 pub mod scene;
 pub mod vision;
 

@@ -1,5 +1,5 @@
-//! The simulated world in front of the robot: a table, a place box, the seed's ten objects and
-//! how the target object moves.
+//! The simulated world in front of the robot: a table, a place box, optionally a post (module
+//! [`post`](crate::world::post)), the seed's ten objects and how the target object moves.
 //!
 //! Follows the seed paper's experiment (`seed/…tex`, §V "Experimental results": ten novel objects,
 //! prompt `"Please grasp the [object]"`, five trials each, moving objects, top-down grasp through a
@@ -60,6 +60,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+pub use crate::world::post::PostConfig;
 use crate::world::config_check::{
     check_non_negative, check_positive, check_range, invalid, ConfigError,
 };
@@ -146,6 +147,10 @@ pub struct SceneConfig {
     pub place: PlaceConfig,
     /// Object motions.
     pub motion: MotionConfig,
+    /// A post standing on the table (`[scene.post]`; none by default, `lbr-hil run --obstacle
+    /// post` adds [`PostConfig::DEFAULT`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub post: Option<PostConfig>,
 }
 
 impl Default for SceneConfig {
@@ -179,6 +184,7 @@ impl Default for SceneConfig {
                 moved_once_duration_s: 0.8,
                 moved_once_yaw_rad: 0.4,
             },
+            post: None,
         }
     }
 }
@@ -240,6 +246,9 @@ impl SceneConfig {
         )?;
         if !m.moved_once_yaw_rad.is_finite() {
             return Err(invalid("scene.motion.moved_once_yaw_rad", "must be finite"));
+        }
+        if let Some(post) = &self.post {
+            post.validate()?;
         }
         Ok(())
     }
@@ -1040,6 +1049,19 @@ impl Scene {
     pub fn grasp_pose(&self, i: usize, t_s: f64) -> Option<Isometry3<f64>> {
         let o = self.objects.get(i)?;
         Some(o.spec.grasp.grasp_pose(&self.object_pose(i, t_s)?))
+    }
+
+    /// The post's capsule (base frame), if the scene has one.
+    pub fn post(&self) -> Option<lbrgrasp_shared::collision::Shape> {
+        self.cfg.post.map(|p| p.shape(self.cfg.table.top_z_m))
+    }
+
+    /// The held object (`spec` and pose, base frame), if the gripper holds one.
+    pub fn held_object(&self) -> Option<(&'static ObjectSpec, Isometry3<f64>)> {
+        self.objects.iter().find_map(|o| match &o.state {
+            ObjectState::Held { pose, .. } => Some((o.spec, *pose)),
+            _ => None,
+        })
     }
 
     /// The place box centre as a pose (floor centre, yaw 0), base frame.

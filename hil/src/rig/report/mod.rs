@@ -140,6 +140,24 @@ pub struct RunRecord {
     pub outcome: RunOutcome,
     /// Place box and workspace for the top-view plot, if known.
     pub outline: Option<TopViewOutline>,
+    /// Contact with an obstacle of the cell (a trial with a post), if it had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<ContactRecord>,
+}
+
+/// Contact of the robot's collision bodies and the held object with an obstacle of the cell,
+/// measured on the simulated arm every world-loop pass.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactRecord {
+    /// Which obstacle ("post").
+    pub obstacle: String,
+    /// Separate contacts (distance below 0).
+    pub contacts: u32,
+    /// Smallest signed distance over the trial, m.
+    pub min_clearance_m: f64,
+    /// Scene time of the smallest distance, s.
+    pub min_at_s: f64,
 }
 
 /// Rectangles drawn in the top view, in m of the base frame, each `[x_min, x_max, y_min, y_max]`.
@@ -274,6 +292,8 @@ impl RunRecord {
             sim_s: None,
             wall_s: None,
             lockstep_stalls: None,
+            contacts: self.contact.as_ref().map(|c| c.contacts),
+            min_clearance_m: self.contact.as_ref().map(|c| c.min_clearance_m),
         }
     }
 }
@@ -334,6 +354,12 @@ pub struct TrialSummary {
     /// deterministic (absent in real time and in older reports).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lockstep_stalls: Option<u64>,
+    /// Contacts with the cell's obstacle (a trial with a post; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contacts: Option<u32>,
+    /// Smallest clearance to that obstacle in m (absent without one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_clearance_m: Option<f64>,
 }
 
 impl TrialSummary {
