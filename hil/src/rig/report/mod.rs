@@ -697,6 +697,13 @@ pub fn report_markdown(record: &RunRecord) -> String {
     for (k, v) in metric_rows(record) {
         let _ = writeln!(s, "| {k} | {v} |");
     }
+    if let Some(c) = &record.contact {
+        let _ = writeln!(
+            s,
+            "| Contact with the {} / smallest clearance | {} / {:.4} m at {:.2} s |",
+            c.obstacle, c.contacts, c.min_clearance_m, c.min_at_s
+        );
+    }
     write_plots_and_events(&mut s, record);
     s
 }
