@@ -146,6 +146,8 @@ fn collision_params() -> Params {
         tool: true,
     };
     p.collision = Some(Collision::iiwa14(&tcp, &[table, post]));
+    // Measured, not cut: a loaded machine must not fail the set-up's steps on the 50 ms cap.
+    p.solver.time_limit_s = f64::INFINITY;
     p
 }
 

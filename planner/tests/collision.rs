@@ -102,7 +102,9 @@ fn random_case(rng: &mut Lcg, clear: &Collision) -> Case {
         // Beside the path, not dead centre: a few cm across the wrist's way from start to goal
         // (a head-on obstacle is a saddle no local method leaves reliably).
         let way = dh_frames(&goal)[6].1 - dh_frames(&from)[6].1;
-        let across = Vector3::new(-way.y, way.x, 0.0).try_normalize(1e-9).unwrap_or(Vector3::x());
+        let across = Vector3::new(-way.y, way.x, 0.0)
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::x());
         let side = if rng.next() < 0.5 { -1.0 } else { 1.0 };
         let shift = across * side * rng.range(0.03, 0.08);
         // A body's mid-way position (the wrist, the flange or the gripper housing), shifted.
@@ -110,9 +112,13 @@ fn random_case(rng: &mut Lcg, clear: &Collision) -> Case {
         let p = o + r * (tcp() * rng.range(0.0, 0.5)) + shift;
         let obstacle = if rng.next() < 0.5 {
             // A stub 4-10 cm long in a random direction.
-            let dir = Vector3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))
-                .try_normalize(1e-6)
-                .unwrap_or(Vector3::z());
+            let dir = Vector3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            )
+            .try_normalize(1e-6)
+            .unwrap_or(Vector3::z());
             let half = dir * rng.range(0.02, 0.05);
             Obstacle {
                 shape: Shape::Capsule {
@@ -255,7 +261,14 @@ fn random_motions(cases: usize, seed: u64) {
             &c.bodies,
             &c.obstacles,
         );
-        let off = run(params(None), case.from, case.goal, 80, &c.bodies, &c.obstacles);
+        let off = run(
+            params(None),
+            case.from,
+            case.goal,
+            80,
+            &c.bodies,
+            &c.obstacles,
+        );
         println!(
             "case {i}: with the term min {:.4} m (reached {}, {} steps, {} coupled, {} refused, \
              {} failed), without {:.4} m",
@@ -292,7 +305,10 @@ fn random_motions(cases: usize, seed: u64) {
         base_short * 2 >= cases,
         "only {base_short} of {cases} motions come close without the term: the test is weak"
     );
-    assert!(base_contact >= 1, "no motion runs into the obstacle without the term");
+    assert!(
+        base_contact >= 1,
+        "no motion runs into the obstacle without the term"
+    );
     // Going round the obstacle is a local method's work (an obstacle that spans the way, a bar
     // across it, can hold the arm in front of it for good): most of these motions get there.
     assert!(
@@ -392,7 +408,10 @@ fn signed_distance_gradients_match_numeric_differences() {
                     continue;
                 }
                 assert!(d.is_finite());
-                assert!(err < 1e-6, "gradient error {err} for {b:?} vs {o:?} at {q:?}");
+                assert!(
+                    err < 1e-6,
+                    "gradient error {err} for {b:?} vs {o:?} at {q:?}"
+                );
                 checked += 1;
             }
         }
@@ -427,7 +446,7 @@ fn signed_distances_of_simple_shapes() {
     assert!((d + 0.1).abs() < 1e-12 && (g.norm() - 1.0).abs() < 1e-12 && g.z.abs() < 1e-12);
     // Non-finite input: a non-finite distance, never "clear".
     let (d, _) = capsule.distance(&Vector3::new(f64::NAN, 0.0, 0.0));
-    assert!(!(d >= 0.0));
+    assert!(d.is_nan());
     let q = JointVector::repeat(f64::NAN);
     let (d, _) = min_distance(
         &q,
@@ -437,7 +456,7 @@ fn signed_distances_of_simple_shapes() {
             tool: true,
         })],
     );
-    assert!(!(d >= 0.0));
+    assert!(d.is_nan());
 }
 
 #[test]
@@ -482,4 +501,3 @@ fn invalid_collision_parameters_are_refused() {
     ));
     assert_eq!(MAX_OBSTACLES, c.obstacles.len());
 }
-

@@ -143,7 +143,10 @@ mod tests {
             .expect("configs");
         let cfg = lbrgrasp_planner::daemon::PlannerConfig::load(&r.planner_toml.to_string_lossy())
             .expect("the planner accepts the run's planner.toml");
-        let c = cfg.collision_params().expect("valid").expect("collision on");
+        let c = cfg
+            .collision_params()
+            .expect("valid")
+            .expect("collision on");
         // The table top, the post and the box's four walls; the drill as a held-object sphere.
         assert_eq!(c.obstacles.iter().flatten().count(), 6);
         assert!(c

@@ -122,8 +122,16 @@ fn add_obstacles(plan: &mut toml::Table, scene: &SceneFileConfig, object: Object
     let [hx, hy] = s.place.half_extent_m;
     let (wall, hz) = (0.005, 0.5 * s.place.wall_height_m);
     for (name, c, h) in [
-        ("box wall -x", [cx - hx - wall, cy, cz + hz], [wall, hy + 2.0 * wall, hz]),
-        ("box wall +x", [cx + hx + wall, cy, cz + hz], [wall, hy + 2.0 * wall, hz]),
+        (
+            "box wall -x",
+            [cx - hx - wall, cy, cz + hz],
+            [wall, hy + 2.0 * wall, hz],
+        ),
+        (
+            "box wall +x",
+            [cx + hx + wall, cy, cz + hz],
+            [wall, hy + 2.0 * wall, hz],
+        ),
         ("box wall -y", [cx, cy - hy - wall, cz + hz], [hx, wall, hz]),
         ("box wall +y", [cx, cy + hy + wall, cz + hz], [hx, wall, hz]),
     ] {

@@ -28,11 +28,11 @@ use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo, W
 use crate::robot::lockstep::{LockstepClock, Pacer, Participant, Phase, TimeSource};
 use crate::robot::{MockFriConfig, MockRobot, MockRobotHandle, RobotState};
 use crate::world::gripper::Gripper;
+use crate::world::post::ContactWatch;
 use crate::world::scene::{ObjectMotion, Scene};
 use crate::world::vision::{
     spawn_ipc, DetectionFailure, SceneClock, VisionIpc, VisionIpcStats, VisionSim,
 };
-use crate::world::post::ContactWatch;
 use crate::world::SceneFileConfig;
 
 /// Longest wait for the controller to bring the session to MONITORING_READY and then

@@ -149,7 +149,7 @@ impl ContactWatch {
     ) {
         let d = post_clearance(&self.post, q, flange_t_tcp, held);
         // NaN counts as contact: an unknown distance is no clearance.
-        let touching = !(d >= 0.0);
+        let touching = d.is_nan() || d < 0.0;
         if touching && !self.in_contact {
             self.contacts += 1;
         }
@@ -192,7 +192,6 @@ mod tests {
         let s = Scene::single(&cfg, ObjectKind::OrangeDrill, MotionKind::Static, None, 1);
         let o = s.object_pose(0, 0.0).unwrap().translation.vector;
         assert!((o.x - x).hypot(o.y - y) > 0.25, "{o:?}");
-
     }
 
     #[test]
@@ -225,7 +224,11 @@ mod tests {
         let pose = Isometry3::translation(f.x, f.y + 0.5 - 0.015 - 0.5 * spec.size_m[1], 0.1);
         w.observe(0.2, &q, &tcp, Some((spec, &pose)));
         assert_eq!(w.contacts, 1);
-        assert!((w.min_clearance_m + 0.005).abs() < 1e-6, "{}", w.min_clearance_m);
+        assert!(
+            (w.min_clearance_m + 0.005).abs() < 1e-6,
+            "{}",
+            w.min_clearance_m
+        );
     }
 
     #[test]

@@ -60,10 +60,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-pub use crate::world::post::PostConfig;
 use crate::world::config_check::{
     check_non_negative, check_positive, check_range, invalid, ConfigError,
 };
+pub use crate::world::post::PostConfig;
 
 /// The table the objects rest on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -275,11 +275,13 @@ impl CollisionConfig {
                 radius_m: self.held_object_radius_m,
                 tool: true,
             };
-            let slot = c
-                .bodies
-                .iter_mut()
-                .find(|b| b.is_none())
-                .ok_or(ObstacleConfigError::Range("no body slot left for the held object"))?;
+            let slot =
+                c.bodies
+                    .iter_mut()
+                    .find(|b| b.is_none())
+                    .ok_or(ObstacleConfigError::Range(
+                        "no body slot left for the held object",
+                    ))?;
             *slot = Some(held);
         }
         Ok(Some(c))
@@ -288,10 +290,14 @@ impl CollisionConfig {
     fn validate(&self) -> Result<(), ObstacleConfigError> {
         let nonneg = |x: f64| x.is_finite() && x >= 0.0;
         if !nonneg(self.clearance_m) {
-            return Err(ObstacleConfigError::Range("clearance_m must be finite and ≥ 0"));
+            return Err(ObstacleConfigError::Range(
+                "clearance_m must be finite and ≥ 0",
+            ));
         }
         if !nonneg(self.solve_margin_m) {
-            return Err(ObstacleConfigError::Range("solve_margin_m must be finite and ≥ 0"));
+            return Err(ObstacleConfigError::Range(
+                "solve_margin_m must be finite and ≥ 0",
+            ));
         }
         if !nonneg(self.activation_margin_m) {
             return Err(ObstacleConfigError::Range(
@@ -305,10 +311,14 @@ impl CollisionConfig {
             ));
         }
         if !(1..=MAX_PAIR_ROWS).contains(&self.rows_per_sample) {
-            return Err(ObstacleConfigError::Range("rows_per_sample must be in 1..=12"));
+            return Err(ObstacleConfigError::Range(
+                "rows_per_sample must be in 1..=12",
+            ));
         }
         if self.relinearisations > MAX_RELINEARISATIONS {
-            return Err(ObstacleConfigError::Range("relinearisations must be in 0..=4"));
+            return Err(ObstacleConfigError::Range(
+                "relinearisations must be in 0..=4",
+            ));
         }
         if !(nonneg(self.held_object_radius_m) && self.held_object_drop_m.is_finite()) {
             return Err(ObstacleConfigError::Range(

@@ -36,6 +36,12 @@ fn pairs<'a>(
     })
 }
 
+/// Whether the distance `d` is below `limit`, a NaN distance counting as below (an unknown
+/// distance is no clearance).
+fn below(d: f64, limit: f64) -> bool {
+    d.is_nan() || d < limit
+}
+
 /// The smallest pair distance (m) at `q` and its pair; `+∞` without pairs, NaN wins.
 pub(super) fn min_pair_distance(c: &Collision, q: &JointVector) -> (f64, Option<(usize, usize)>) {
     lbrgrasp_shared::collision::min_distance(q, &c.bodies, &c.obstacles)
@@ -61,9 +67,11 @@ impl Planner {
                 .unwrap_or_else(JointVector::zeros);
             let mut r = (k - 1) * m;
             let mut put = |g: &JointVector, rhs: f64, w: f64, td: &mut TableData| {
-                if let (Some(dg), Some(dr), Some(dw)) =
-                    (td.grad.get_mut(r), td.rhs.get_mut(r), td.slack_weight.get_mut(r))
-                {
+                if let (Some(dg), Some(dr), Some(dw)) = (
+                    td.grad.get_mut(r),
+                    td.rhs.get_mut(r),
+                    td.slack_weight.get_mut(r),
+                ) {
                     for (d, v) in dg.iter_mut().zip(g.iter()) {
                         *d = *v;
                     }
@@ -84,7 +92,7 @@ impl Planner {
             active.clear();
             active.extend(
                 pairs(c, &frames)
-                    .filter(|p| !(p.2 >= target + c.activation_margin_m))
+                    .filter(|p| below(p.2, target + c.activation_margin_m))
                     .map(|p| (p.2, p.3)),
             );
             // Closest first; a NaN distance sorts first and its row is dropped below.
@@ -109,7 +117,7 @@ impl Planner {
         table
             || self.params.collision.is_some_and(|c| {
                 let limit = c.clearance_m + c.solve_margin_m + c.activation_margin_m;
-                lin.iter().any(|q| !(min_pair_distance(&c, q).0 >= limit))
+                lin.iter().any(|q| below(min_pair_distance(&c, q).0, limit))
             })
     }
 
@@ -123,7 +131,7 @@ impl Planner {
         table
             || self.params.collision.is_some_and(|c| {
                 let limit = c.clearance_m + c.solve_margin_m;
-                sol.iter().any(|q| !(min_pair_distance(&c, q).0 >= limit))
+                sol.iter().any(|q| below(min_pair_distance(&c, q).0, limit))
             })
     }
 
@@ -132,7 +140,7 @@ impl Planner {
     pub(super) fn collision_short(&self, sol: &[JointVector]) -> bool {
         self.params.collision.is_some_and(|c| {
             sol.iter()
-                .any(|q| !(min_pair_distance(&c, q).0 >= c.clearance_m))
+                .any(|q| below(min_pair_distance(&c, q).0, c.clearance_m))
         })
     }
 
@@ -148,8 +156,7 @@ impl Planner {
             let dt = seg.h_ns.saturating_mul(i) / COLLISION_CHECKS_PER_INTERVAL;
             let q = JointVector::from(seg.eval(seg.t0_ns.saturating_add(dt)).q);
             let (d, pair) = min_pair_distance(c, &q);
-            // Written so that a NaN distance fails.
-            if !(d >= floor_m) {
+            if below(d, floor_m) {
                 let (body, obstacle) = pair.unwrap_or((0, 0));
                 return Err(CheckFailure::Collision {
                     t_s: dt as f64 / 1e9,

@@ -96,9 +96,11 @@ pub mod profile;
 mod solve;
 mod target;
 
+pub use lbrgrasp_shared::collision::{
+    iiwa14_bodies, Body, Obstacle, Shape, MAX_BODIES, MAX_OBSTACLES,
+};
 pub use outcome::{CheckFailure, MpcError, Outcome, Plan, StepReport};
 pub use params::{Collision, Params, Table, MAX_PAIR_ROWS, MAX_RELINEARISATIONS};
-pub use lbrgrasp_shared::collision::{iiwa14_bodies, Body, Obstacle, Shape, MAX_BODIES, MAX_OBSTACLES};
 pub use preview::Preview;
 pub use problem::{LimitFormulation, SetupError, SolverSettings};
 pub use target::{TargetMotion, MOTION_POINTS};

@@ -277,8 +277,7 @@ impl Params {
     /// Linearised rows per sample of the coupled form: one for the table plane, the collision
     /// pairs' rows; 0 = no coupled form.
     pub(super) fn coupled_rows(&self) -> usize {
-        usize::from(self.table.is_some())
-            + self.collision.map_or(0, |c| c.rows_per_sample)
+        usize::from(self.table.is_some()) + self.collision.map_or(0, |c| c.rows_per_sample)
     }
 
     pub(super) fn h_ns(&self) -> u64 {

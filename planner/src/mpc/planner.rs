@@ -33,7 +33,13 @@ impl Planner {
                     limits: params.limits,
                 };
                 let joints: Vec<_> = (0..DOF).map(|_| dummy_joint(n)).collect();
-                let data = assemble(s, &joints, Some(&dummy_table(n, params.coupled_rows())), h, params.gamma);
+                let data = assemble(
+                    s,
+                    &joints,
+                    Some(&dummy_table(n, params.coupled_rows())),
+                    h,
+                    params.gamma,
+                );
                 coupled.push(
                     StructuredSolver::new(s, &data, &params.solver).map_err(MpcError::Setup)?,
                 );

@@ -30,7 +30,9 @@ pub(super) fn dummy_table(n: usize, rows: usize) -> TableData {
 /// The positions of a solution's samples `0..n` (rad), from per-joint rows `(q, q̇, q̈, u)`.
 pub(super) fn sample_positions(rows: &[Vec<[f64; 4]>], n: usize) -> Vec<JointVector> {
     (0..n)
-        .map(|k| JointVector::from_iterator(rows.iter().map(|row| row.get(k).map_or(0.0, |v| v[0]))))
+        .map(|k| {
+            JointVector::from_iterator(rows.iter().map(|row| row.get(k).map_or(0.0, |v| v[0])))
+        })
         .collect()
 }
 
