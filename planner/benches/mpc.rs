@@ -4,8 +4,9 @@
 //! Cases: `first` = first step from rest (N = 20, no tolerance boxes); `mid` = a step in the
 //! middle of a waypoint motion (N = 20, waypoint box imposed); `mid_coupled` = the same step
 //! forced through the coupled 7-joint SOCP (table constraint active); `mid_collision` = the same
-//! step with the table plane and collision avoidance as the daemon runs them and a post 0.12 m
-//! beside the flange's path at the waypoint (collision rows active, coupled); the other `mid_*` cases are
+//! motion's ninth step with the table plane and collision avoidance as the daemon runs them and
+//! a post 0.12 m beside the flange's position at the waypoint (collision rows active, coupled);
+//! the other `mid_*` cases are
 //! single levers (one thread, loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
@@ -37,6 +38,15 @@ fn setup(params: Params, mid: bool) -> (Planner, PlannerState) {
     let mut p = Planner::new(params).expect("planner");
     p.reset(&from, 0).expect("reset");
     p.set_targets(Some(&wp), &goal).expect("targets");
+    if mid && params.collision.is_some() {
+        // Mid-motion beside the post: the state after 8 steps (the post slows the approach, so
+        // the waypoint box comes later).
+        for _ in 0..8 {
+            let _ = p.step();
+        }
+        let s = p.state();
+        return (p, s);
+    }
     if mid {
         // Step until the waypoint box is imposed while N is still N_max.
         for _ in 0..40 {
