@@ -4,7 +4,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 NOSTD_TARGET := thumbv7em-none-eabihf
 
-.PHONY: all setup demo demo-realtime test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge e2e-realtime
+.PHONY: all setup demo demo-realtime test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge e2e-realtime test-zenoh campaign-zenoh
 
 all: test
 
@@ -16,8 +16,12 @@ setup:
 
 # Official iceoryx2 Python bindings, same release as the Rust crate (examples/vision_node.py and
 # the planner's end-to-end test with it).
+# eclipse-zenoh of the zenoh crate's release and rosbags (CDR, RIHS01) for
+# examples/vision_node_zenoh.py and the bridge's interop tests.
 python-setup:
 	@python3 -c "import iceoryx2" 2>/dev/null || python3 -m pip install --quiet "iceoryx2==0.10.0"
+	@python3 -c "import zenoh" 2>/dev/null || python3 -m pip install --quiet "eclipse-zenoh==1.10.2"
+	@python3 -c "import rosbags" 2>/dev/null || python3 -m pip install --quiet "rosbags==0.11.9"
 
 # Release binaries of the rig; TARGET_DIR follows CARGO_TARGET_DIR when it is set.
 TARGET_DIR ?= $(or $(CARGO_TARGET_DIR),target)
@@ -95,6 +99,26 @@ test: fmt-check clippy nostd unit
 test-bridge: setup
 	$(CARGO) clippy -p lbrgrasp-bridge --all-targets --features zenoh -- -D warnings
 	$(CARGO) test -p lbrgrasp-bridge --features zenoh
+
+# The vision stand-in over zenoh on the full rig (binaries built with --features zenoh): a
+# grasp over loopback, one driven by examples/vision_node_zenoh.py, a detection flood, and —
+# as root with iproute2, skipped with the reason otherwise — the stand-in in a network
+# namespace of its own over TLS with access control, and a partition (veth down mid-approach).
+ZENOH_FEATURES := --features lbrgrasp-hil/zenoh,lbrgrasp-bridge/zenoh
+test-zenoh: setup
+	$(CARGO) clippy -p lbrgrasp-hil -p lbrgrasp-tests --all-targets --features lbrgrasp-hil/zenoh -- -D warnings
+	$(CARGO) test -p lbrgrasp-hil --features zenoh --lib world::vision
+	$(CARGO) test --release -p lbrgrasp-tests --test zenoh_rig -- --ignored --test-threads 1 \
+		--skip campaign_over_zenoh
+
+# 10 wall-clock trials with the stand-in in another network namespace over zenoh (TLS, access
+# control) against the same 10 over iceoryx2: success rates and pose → segment latency p50/p99
+# in results/campaign-zenoh-10-<date>-<commit>.json (root needed for the namespace).
+ZENOH_CAMPAIGN_JSON ?= results/campaign-zenoh-10-$(shell date -u +%F)-$(shell git rev-parse --short HEAD).json
+campaign-zenoh: setup
+	LBR_ZENOH_CAMPAIGN_JSON=$(abspath $(ZENOH_CAMPAIGN_JSON)) $(CARGO) test --release \
+		-p lbrgrasp-tests --test zenoh_rig -- --ignored --nocapture campaign_over_zenoh
+	@cat $(ZENOH_CAMPAIGN_JSON) | head -5
 
 bench: setup
 	$(CARGO) bench --workspace

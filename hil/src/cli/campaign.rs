@@ -45,6 +45,13 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil campaign: need --trials ≥ 1, --speed-scale ≥ 0, --timeout-s > 0");
         return ExitCode::from(2);
     }
+    let vision = match a.trial.vision.transport(a.trial.clock) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("lbr-hil campaign: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => {
@@ -63,6 +70,7 @@ pub fn run(a: Args) -> ExitCode {
         quality_window_ms: a.trial.quality_window_ms,
         plant: a.trial.plant,
         clock: a.trial.clock,
+        vision,
     };
     let stop = stop_flag();
     let started = std::time::Instant::now();

@@ -14,6 +14,7 @@ pub mod mock_fri;
 pub mod rig_args;
 pub mod run;
 pub mod soak;
+pub mod vision;
 
 /// The hardware-in-the-loop rig of lbrgrasp.
 #[derive(Debug, Parser)]
@@ -44,6 +45,10 @@ pub enum Command {
     /// Runs grasp after grasp on the rig with random link and vision faults for --minutes and
     /// prints the counts (grasps, safety stops, session losses, crashes).
     Soak(soak::Args),
+    /// Runs the vision stand-in as its own process that talks only zenoh (ROS 2 wire format):
+    /// answers /lbr/vision_query and publishes vision_msgs/msg/Detection3DArray, as a vision
+    /// host would (`run --vision-transport zenoh` starts it; needs the `zenoh` feature).
+    Vision(vision::Args),
 }
 
 /// Run the parsed command line.
@@ -54,5 +59,6 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Campaign(a) => campaign::run(a),
         Command::Faults(a) => faults::run(a),
         Command::Soak(a) => soak::run(a),
+        Command::Vision(a) => vision::run(a),
     }
 }

@@ -58,6 +58,75 @@ pub struct TrialArgs {
     /// Binaries, configuration, robot thread.
     #[command(flatten)]
     pub rig: RigArgs,
+    /// The vision stand-in's transport.
+    #[command(flatten)]
+    pub vision: VisionArgs,
+}
+
+/// How the vision stand-in reaches the planner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum VisionTransportArg {
+    /// In the rig's process, on iceoryx2.
+    #[default]
+    Ipc,
+    /// Its own process (`lbr-hil vision`) on zenoh, through `lbr-bridge` (wall clock only).
+    Zenoh,
+}
+
+/// The vision transport's arguments (`run`, `campaign`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct VisionArgs {
+    /// `ipc` (in process, iceoryx2) or `zenoh` (the stand-in as its own zenoh-only process and
+    /// `lbr-bridge` started with the other children; needs `--clock realtime` and binaries
+    /// built with `--features zenoh`: lbr-bridge and lbr-hil).
+    #[arg(long, value_enum, default_value_t = VisionTransportArg::Ipc)]
+    pub vision_transport: VisionTransportArg,
+    /// zenoh: the endpoint the bridge listens on and the stand-in connects to. Off loopback it
+    /// must be `tls/…` with --zenoh-tls-dir.
+    #[arg(long, default_value = crate::rig::zenoh_vision::DEFAULT_ENDPOINT)]
+    pub zenoh_endpoint: String,
+    /// zenoh: folder with ca.pem, bridge.pem/.key and vision.pem/.key (deploy/bridge-certificates.md):
+    /// mutual TLS and access control on the bridge.
+    #[arg(long)]
+    pub zenoh_tls_dir: Option<PathBuf>,
+    /// zenoh: run the stand-in inside this network namespace (`ip netns exec`).
+    #[arg(long)]
+    pub vision_netns: Option<String>,
+    /// zenoh: another stand-in program with its first arguments, split at spaces (e.g.
+    /// "python3 examples/vision_node_zenoh.py"); the rig's arguments follow.
+    #[arg(long)]
+    pub vision_program: Option<String>,
+    /// zenoh: the stand-in also floods this many arrays of unasked-for detections per second.
+    #[arg(long, default_value_t = 0.0)]
+    pub vision_flood_hz: f64,
+}
+
+impl VisionArgs {
+    /// The transport for a trial on `clock`; zenoh on the lockstep clock is refused.
+    pub fn transport(&self, clock: Clock) -> Result<crate::rig::VisionTransport, String> {
+        use crate::rig::{VisionTransport, ZenohVisionSpec};
+        match self.vision_transport {
+            VisionTransportArg::Ipc => Ok(VisionTransport::Ipc),
+            VisionTransportArg::Zenoh => {
+                if clock == Clock::Lockstep {
+                    return Err(crate::rig::zenoh_vision::ZenohVisionError::Lockstep.to_string());
+                }
+                if !(self.vision_flood_hz.is_finite() && self.vision_flood_hz >= 0.0) {
+                    return Err("--vision-flood-hz must be ≥ 0".into());
+                }
+                Ok(VisionTransport::Zenoh(ZenohVisionSpec {
+                    endpoint: self.zenoh_endpoint.clone(),
+                    tls_dir: self.zenoh_tls_dir.clone(),
+                    netns: self.vision_netns.clone(),
+                    program: self
+                        .vision_program
+                        .as_ref()
+                        .map(|p| p.split_whitespace().map(str::to_string).collect()),
+                    flood_hz: self.vision_flood_hz,
+                }))
+            }
+        }
+    }
 }
 
 impl TrialArgs {

@@ -65,6 +65,13 @@ pub fn run(a: Args) -> ExitCode {
         eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
         return ExitCode::from(2);
     }
+    let vision = match a.trial.vision.transport(a.trial.clock) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("lbr-hil run: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => {
@@ -89,6 +96,7 @@ pub fn run(a: Args) -> ExitCode {
         quality_window_ms: a.trial.quality_window_ms,
         plant: a.trial.plant,
         clock: a.trial.clock,
+        vision,
     };
     let stop = stop_flag();
     let mut progress = |line: &str| println!("{line}");

@@ -76,6 +76,10 @@ pub fn run(a: Args) -> ExitCode {
             Err(e) => return usage(&format!("--motions: {e}")),
         }
     };
+    if a.trial.vision.vision_transport != crate::cli::rig_args::VisionTransportArg::Ipc {
+        eprintln!("lbr-hil soak: runs the in-process vision stand-in only (no --vision-transport)");
+        return ExitCode::from(2);
+    }
     let paths = match a.trial.rig.paths() {
         Ok(p) => p,
         Err(e) => return usage(&e.to_string()),

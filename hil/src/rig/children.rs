@@ -8,7 +8,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 /// How a child ended.
@@ -64,6 +64,34 @@ impl ChildProc {
             dir: dir.to_path_buf(),
             restarts: 0,
         })
+    }
+
+    /// [`spawn`](Self::spawn) with the child's stdin a pipe, returned for the caller to write
+    /// to (a [`restart`](Self::restart) starts it with stdin closed).
+    pub fn spawn_piped(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        dir: &Path,
+        grace: Duration,
+    ) -> Result<(Self, ChildStdin), ChildError> {
+        let (mut child, stdout, stderr) = start_with(name, program, args, dir, Stdio::piped())?;
+        let stdin = child.stdin.take().ok_or_else(|| ChildError::Start {
+            program: program.to_path_buf(),
+            source: std::io::Error::other("no stdin pipe"),
+        })?;
+        let proc = Self {
+            name: name.to_string(),
+            child: Some(child),
+            grace,
+            stdout,
+            stderr,
+            program: program.to_path_buf(),
+            args: args.to_vec(),
+            dir: dir.to_path_buf(),
+            restarts: 0,
+        };
+        Ok((proc, stdin))
     }
 
     /// Sends `signal` (e.g. `libc::SIGSTOP`, `SIGCONT`, `SIGKILL`, `SIGTERM`) to the child;
@@ -185,6 +213,16 @@ fn start(
     args: &[String],
     dir: &Path,
 ) -> Result<(Child, PathBuf, PathBuf), ChildError> {
+    start_with(name, program, args, dir, Stdio::null())
+}
+
+fn start_with(
+    name: &str,
+    program: &Path,
+    args: &[String],
+    dir: &Path,
+    stdin: Stdio,
+) -> Result<(Child, PathBuf, PathBuf), ChildError> {
     let stdout = dir.join(format!("{name}.stdout.log"));
     let stderr = dir.join(format!("{name}.stderr.log"));
     let log = |path: &Path| {
@@ -195,7 +233,7 @@ fn start(
     let err = File::create(&stderr).map_err(log(&stderr))?;
     let child = Command::new(program)
         .args(args)
-        .stdin(Stdio::null())
+        .stdin(stdin)
         .stdout(Stdio::from(out))
         .stderr(Stdio::from(err))
         .spawn()

@@ -37,6 +37,7 @@ pub mod spec;
 pub mod torque;
 pub mod trial;
 pub mod world_loop;
+pub mod zenoh_vision;
 
 pub use self::error::RigError;
 pub use self::hook::{HookCtx, HookError, NoHook, RigSetup, TrialHook};
@@ -46,6 +47,7 @@ pub use self::spec::{Clock, TrialResult, TrialSpec};
 pub use self::torque::TorqueFigures;
 pub use self::trial::{run_trial, run_trial_with};
 pub use self::world_loop::WORLD_PERIOD;
+pub use self::zenoh_vision::{VisionTransport, ZenohVisionSpec};
 
 #[cfg(test)]
 mod tests {

@@ -64,6 +64,8 @@ impl RigPaths {
                 path: p,
                 package: match name {
                     "lbr-controller" => "lbrgrasp-controller",
+                    "lbr-bridge" => "lbrgrasp-bridge --features zenoh",
+                    "lbr-hil" => "lbrgrasp-hil --features zenoh",
                     _ => "lbrgrasp-planner",
                 },
             })

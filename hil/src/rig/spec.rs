@@ -60,6 +60,9 @@ pub struct TrialSpec {
     pub plant: Option<crate::robot::plant::PlantKind>,
     /// The clock the trial runs on.
     pub clock: Clock,
+    /// How the vision stand-in reaches the planner (in process on iceoryx2, or its own
+    /// process on zenoh through `lbr-bridge`; zenoh needs the wall clock).
+    pub vision: crate::rig::zenoh_vision::VisionTransport,
 }
 
 /// Figures of one trial beyond the [`RunRecord`].
@@ -104,6 +107,10 @@ pub struct TrialResult {
     pub lockstep_stalls: u64,
     /// Lockstep: what the hub did, in words (empty in real time).
     pub lockstep_hub: String,
+    /// Pose → segment latency in s of every new segment that planned to a fresh pose: the
+    /// planner's status time of the segment minus the capture time of the pose it planned to
+    /// (both CLOCK_MONOTONIC; includes the stand-in's modelled capture-to-publish latency).
+    pub pose_to_segment_s: Vec<f64>,
     /// Commanded torques as the mock robot received them (only with
     /// [`RigSetup::record_torque`]; all zero otherwise).
     pub torque: TorqueFigures,

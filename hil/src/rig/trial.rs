@@ -25,13 +25,14 @@ use crate::rig::run_configs::{
 use crate::rig::spec::{Clock, TrialResult, TrialSpec};
 use crate::rig::torque::TorqueTracker;
 use crate::rig::world_loop::{drain_latencies, world_loop, End, Trial, WorldIo, WORLD_PERIOD};
+use crate::rig::zenoh_vision::{
+    VisionRunning, VisionTransport, ZenohVision, ZenohVisionError, ZenohVisionRun,
+};
 use crate::robot::lockstep::{LockstepClock, Pacer, Participant, Phase, TimeSource};
 use crate::robot::{MockFriConfig, MockRobot, MockRobotHandle, RobotState};
 use crate::world::gripper::Gripper;
 use crate::world::scene::{ObjectMotion, Scene};
-use crate::world::vision::{
-    spawn_ipc, DetectionFailure, SceneClock, VisionIpc, VisionIpcStats, VisionSim,
-};
+use crate::world::vision::{spawn_ipc, DetectionFailure, SceneClock, VisionIpcStats, VisionSim};
 use crate::world::SceneFileConfig;
 
 /// Longest wait for the controller to bring the session to MONITORING_READY and then
@@ -60,6 +61,9 @@ pub fn run_trial_with(
     progress: &mut dyn FnMut(&str),
     hook: &mut dyn TrialHook,
 ) -> Result<TrialResult, RigError> {
+    if spec.clock == Clock::Lockstep && matches!(spec.vision, VisionTransport::Zenoh(_)) {
+        return Err(RigError::Config(ZenohVisionError::Lockstep.to_string()));
+    }
     let wall = Instant::now();
     let steal_at_start = host_steal_ms();
     let prep = prepare(paths, spec, hook)?;
@@ -85,6 +89,7 @@ pub fn run_trial_with(
 
 /// What the trial runs with, prepared before anything starts.
 struct Prepared {
+    paths: RigPaths,
     controller_bin: PathBuf,
     planner_bin: PathBuf,
     scene_cfg: SceneFileConfig,
@@ -131,6 +136,7 @@ fn prepare(
     }
     let period_ns = u64::from(setup.robot.session.send_period_ms) * 1_000_000;
     Ok(Prepared {
+        paths: paths.clone(),
         controller_bin,
         planner_bin,
         scene_cfg,
@@ -144,6 +150,17 @@ fn prepare(
 
 /// The scene: the drawn speed times the scale (an explicit speed replaces the drawn one).
 fn build_scene(scene_cfg: &SceneFileConfig, spec: &TrialSpec) -> Arc<Mutex<Scene>> {
+    Arc::new(Mutex::new(Scene::single(
+        &scene_cfg.scene,
+        spec.object,
+        spec.motion,
+        scene_speed(scene_cfg, spec),
+        spec.seed,
+    )))
+}
+
+/// The speed the scene is built with: `None` (drawn from the seed) unless scaled or given.
+fn scene_speed(scene_cfg: &SceneFileConfig, spec: &TrialSpec) -> Option<f64> {
     let drawn = ObjectMotion::new(
         &scene_cfg.scene,
         spec.object.spec(),
@@ -152,15 +169,7 @@ fn build_scene(scene_cfg: &SceneFileConfig, spec: &TrialSpec) -> Arc<Mutex<Scene
         spec.seed,
     )
     .speed_mps();
-    let speed =
-        (spec.speed_scale != 1.0 || spec.speed_mps.is_some()).then_some(drawn * spec.speed_scale);
-    Arc::new(Mutex::new(Scene::single(
-        &scene_cfg.scene,
-        spec.object,
-        spec.motion,
-        speed,
-        spec.seed,
-    )))
+    (spec.speed_scale != 1.0 || spec.speed_mps.is_some()).then_some(drawn * spec.speed_scale)
 }
 
 /// The trial's bookkeeping, and its start event.
@@ -198,6 +207,8 @@ fn new_trial(
         miss: None,
         placed_error: None,
         torque: TorqueTracker::new(prep.period_ns),
+        pose_to_segment_s: Vec::new(),
+        last_trigger_ns: 0,
         plant: prep.setup.robot.dynamics.plant,
     };
     trial.event(
@@ -382,7 +393,7 @@ fn run_world(
     kids: &mut Children,
     trial: &mut Trial,
     progress: &mut dyn FnMut(&str),
-) -> (End, Option<VisionIpc>, Option<DetectionFailure>) {
+) -> (End, Option<VisionRunning>, Option<DetectionFailure>) {
     let model = Model::iiwa14();
     let world_priority = world_priority(spec);
     let world_fifo = world_priority.is_some_and(|p| set_thread_fifo(Some(p)));
@@ -476,7 +487,7 @@ fn start_vision(
     world_priority: Option<i32>,
     trial: &mut Trial,
     progress: &mut dyn FnMut(&str),
-) -> (Result<VisionIpc, String>, Option<DetectionFailure>) {
+) -> (Result<VisionRunning, String>, Option<DetectionFailure>) {
     if world_fifo {
         set_thread_fifo(None);
     }
@@ -490,11 +501,47 @@ fn start_vision(
             format!("seeded detection failure this trial: {f}"),
         );
     }
-    let spawned = spawn_ipc(&prep.prefix, sim, Arc::clone(scene), clock);
+    let spawned = match &spec.vision {
+        VisionTransport::Ipc => spawn_ipc(&prep.prefix, sim, Arc::clone(scene), clock)
+            .map(VisionRunning::Ipc)
+            .map_err(|e| e.to_string()),
+        VisionTransport::Zenoh(z) => {
+            let run = ZenohVisionRun {
+                paths: &prep.paths,
+                spec: z,
+                prefix: &prep.prefix,
+                out_dir: &spec.out_dir,
+                scene_config: prep.paths.config_dir.join("scene.toml"),
+                object: spec.object,
+                motion: spec.motion,
+                speed_mps: scene_speed(&prep.scene_cfg, spec),
+                seed: spec.seed,
+            };
+            trial.event(
+                progress,
+                "vision",
+                format!(
+                    "stand-in on zenoh: lbr-bridge listening on {}{}{}",
+                    z.endpoint,
+                    if z.tls_dir.is_some() {
+                        " (TLS, access control)"
+                    } else {
+                        ""
+                    },
+                    z.netns.as_ref().map_or(String::new(), |n| format!(
+                        ", stand-in in network namespace {n}"
+                    ))
+                ),
+            );
+            ZenohVision::start(&run, Arc::clone(scene), clock)
+                .map(VisionRunning::Zenoh)
+                .map_err(|e| e.to_string())
+        }
+    };
     if world_fifo {
         set_thread_fifo(world_priority);
     }
-    (spawned.map_err(|e| e.to_string()), injected)
+    (spawned, injected)
 }
 
 /// The robot's state when the trial was judged and at the end, and the camera's counters.
@@ -508,7 +555,7 @@ struct Stopped {
 /// planner, the controller, the camera and the robot in dependency order.
 fn stop_all(
     kids: &mut Children,
-    vision: Option<VisionIpc>,
+    vision: Option<VisionRunning>,
     hook: &mut dyn TrialHook,
     trial: &mut Trial,
 ) -> Stopped {
@@ -528,9 +575,17 @@ fn stop_all(
     }
     // Stop in dependency order: the planner (no new segments), the controller (damped stop
     // while the robot still answers), the camera, then the robot.
-    let vision_stats = vision
-        .map(|v| v.stop().unwrap_or_default())
-        .unwrap_or_default();
+    let (vision_stats, vision_words) = vision.map_or((VisionIpcStats::default(), None), |v| {
+        let (stats, words) = v.stop();
+        (stats.unwrap_or_default(), words)
+    });
+    if let Some(words) = vision_words {
+        trial.record.events.push(RunEvent {
+            t_s: trial.t(),
+            kind: "vision".into(),
+            detail: words,
+        });
+    }
     // Lockstep: no more wake-ups, and no more waiting for a controller that is being stopped.
     if let Some(h) = kids.hub.as_mut() {
         h.stop();
@@ -648,6 +703,7 @@ fn finish(
             ),
         });
     }
+    write_latencies(&trial.pose_to_segment_s, spec);
     let (report, report_error) = match report::write_report(&trial.record, &spec.out_dir) {
         Ok(f) => (Some(f), None),
         Err(e) => (None, Some(e.to_string())),
@@ -671,12 +727,27 @@ fn finish(
             .zip(host_steal_ms())
             .map(|(a, b)| b.saturating_sub(a)),
         torque: trial.torque.figures,
+        pose_to_segment_s: trial.pose_to_segment_s,
         clock: spec.clock,
         plant: trial.plant,
         sim_s,
         lockstep_stalls: kids.robot.lockstep_stalls() + hub.as_ref().map_or(0, |h| h.stalls),
         lockstep_hub: hub.map(|h| h.text()).unwrap_or_default(),
     }
+}
+
+/// `pose_to_segment.json` in the report folder: the vision transport and every pose → segment
+/// latency in ms (read by the transport comparison; a failure to write it is not the trial's).
+fn write_latencies(latencies_s: &[f64], spec: &TrialSpec) {
+    let ms: Vec<f64> = latencies_s.iter().map(|s| s * 1e3).collect();
+    let json = serde_json::json!({
+        "vision_transport": spec.vision.name(),
+        "pose_to_segment_ms": ms,
+    });
+    let _ = report::write_atomic(
+        &spec.out_dir.join("pose_to_segment.json"),
+        json.to_string().as_bytes(),
+    );
 }
 
 /// Puts the calling thread under SCHED_FIFO at `priority`, or back to SCHED_OTHER for `None`;

@@ -62,6 +62,10 @@ pub(crate) struct Trial {
     pub(crate) miss: Option<String>,
     pub(crate) placed_error: Option<String>,
     pub(crate) torque: TorqueTracker,
+    /// Pose → segment latencies in s (status time minus the trigger pose's capture time).
+    pub(crate) pose_to_segment_s: Vec<f64>,
+    /// Capture time of the pose of the last latency recorded.
+    pub(crate) last_trigger_ns: u64,
     /// The mock robot's plant.
     pub(crate) plant: crate::robot::plant::PlantKind,
 }
@@ -555,6 +559,13 @@ fn on_status(
         trial.last_segment = st.segment_id;
         if st.last_solve_s.is_finite() && st.last_solve_s > 0.0 {
             trial.record.solve_times_s.push(st.last_solve_s);
+        }
+        // The first segment planned to each pose (later ones keep its capture time).
+        let trigger = st.trigger_capture_ns;
+        if trigger != 0 && trigger != trial.last_trigger_ns && st.monotonic_ns >= trigger {
+            trial.last_trigger_ns = trigger;
+            let lat = (st.monotonic_ns - trigger) as f64 * 1e-9;
+            trial.pose_to_segment_s.push(lat);
         }
     }
     let approach = st.state == TaskStateCode::Approach as u32;

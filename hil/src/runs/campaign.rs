@@ -62,6 +62,8 @@ pub struct CampaignSpec {
     pub plant: Option<crate::robot::plant::PlantKind>,
     /// The clock of every trial.
     pub clock: crate::rig::Clock,
+    /// How every trial's vision stand-in reaches the planner.
+    pub vision: crate::rig::VisionTransport,
 }
 
 /// A campaign's per-trial results and its summary.
@@ -162,6 +164,7 @@ pub fn run_campaign(
             quality_window_ms: spec.quality_window_ms,
             plant: spec.plant,
             clock: spec.clock,
+            vision: spec.vision.clone(),
         };
         progress(&format!(
             "trial {}/{}: {} {} (seed {})",

@@ -636,6 +636,7 @@ fn run_one(
         quality_window_ms: spec.quality_window_ms,
         plant: spec.plant,
         clock: spec.clock,
+        vision: crate::rig::VisionTransport::Ipc,
     };
     let mut sub = |line: &str| progress(&format!("  {line}"));
     let r = rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|e| SoakError::Trial {

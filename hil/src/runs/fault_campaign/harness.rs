@@ -348,6 +348,7 @@ pub fn spec(opts: &FaultOptions, name: &str, timeout_s: f64) -> TrialSpec {
         quality_window_ms: opts.quality_window_ms,
         plant: opts.plant,
         clock: opts.clock,
+        vision: crate::rig::VisionTransport::Ipc,
     }
 }
 

@@ -46,6 +46,15 @@ impl SceneClock {
         }
     }
 
+    /// Scene time 0 was `origin_ns` on this host's CLOCK_MONOTONIC (a stand-in in another
+    /// process joining the rig's scene time).
+    pub fn host_at(origin_ns: u64) -> Self {
+        Self {
+            origin_ns,
+            source: TimeSource::Host,
+        }
+    }
+
     /// The clock scene time follows.
     pub fn source(&self) -> &TimeSource {
         &self.source
