@@ -30,8 +30,12 @@ use std::time::Duration;
 use lbrgrasp_tests::{repo_root, target_dir};
 
 /// The rig binaries with the zenoh stand-in and `lbr-bridge`, release, in this test's target
-/// folder; returns `<target>/release`.
+/// folder; returns `<target>/release`. `LBR_ZENOH_BIN_DIR` names a folder of binaries built
+/// that way instead (no build).
 fn zenoh_binaries() -> PathBuf {
+    if let Some(dir) = std::env::var_os("LBR_ZENOH_BIN_DIR") {
+        return PathBuf::from(dir);
+    }
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target = target_dir();
     let out = Command::new(cargo)

@@ -412,6 +412,29 @@ mod tests {
     }
 
     #[test]
+    fn zenoh_on_the_lockstep_clock_is_refused_with_the_reason() {
+        use crate::cli::rig_args::{VisionArgs, VisionTransportArg};
+        use crate::rig::Clock;
+        let mut a = VisionArgs {
+            vision_transport: VisionTransportArg::Zenoh,
+            zenoh_endpoint: DEFAULT_ENDPOINT.into(),
+            zenoh_tls_dir: None,
+            vision_netns: Some("ns1".into()),
+            vision_program: Some("python3 node.py".into()),
+            vision_flood_hz: 0.0,
+        };
+        let e = a.transport(Clock::Lockstep).expect_err("refused");
+        assert!(e.contains("--clock realtime"), "{e}");
+        let Ok(VisionTransport::Zenoh(z)) = a.transport(Clock::Realtime) else {
+            panic!("zenoh on the wall clock");
+        };
+        assert_eq!(z.endpoint, "tcp/127.0.0.1:7447");
+        assert_eq!(z.program, Some(vec!["python3".into(), "node.py".into()]));
+        a.vision_transport = VisionTransportArg::Ipc;
+        assert_eq!(a.transport(Clock::Lockstep), Ok(VisionTransport::Ipc));
+    }
+
+    #[test]
     fn the_counters_line_is_read_back_and_garbage_is_none() {
         let log = "lbr-hil vision: query on x\nlbr-hil vision: exit counters: \
                    {\"queries\":3,\"bad_queries\":1,\"published\":90}\n";
