@@ -534,7 +534,7 @@ fn start_vision(
                 ),
             );
             ZenohVision::start(&run, Arc::clone(scene), clock)
-                .map(VisionRunning::Zenoh)
+                .map(|z| VisionRunning::Zenoh(Box::new(z)))
                 .map_err(|e| e.to_string())
         }
     };

@@ -146,7 +146,7 @@ pub enum VisionRunning {
     /// In the rig's process.
     Ipc(VisionIpc),
     /// Two child processes.
-    Zenoh(ZenohVision),
+    Zenoh(Box<ZenohVision>),
 }
 
 impl VisionRunning {
