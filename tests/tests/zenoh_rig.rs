@@ -185,7 +185,7 @@ fn trial(object: &str, motion: &str, seed: u64) -> Vec<String> {
 
 /// `name=N` out of a counters line (0 when absent).
 fn counter(text: &str, name: &str) -> u64 {
-    text.split(|c: char| c == ' ' || c == ',' || c == ';' || c == '(' || c == ')')
+    text.split([' ', ',', ';', '(', ')'])
         .find_map(|w| w.strip_prefix(&format!("{name}=")))
         .and_then(|v| v.trim_matches(|c: char| !c.is_ascii_digit()).parse().ok())
         .unwrap_or(0)
