@@ -637,6 +637,7 @@ fn run_one(
         plant: spec.plant,
         clock: spec.clock,
         obstacle_post: false,
+        vision: crate::rig::VisionTransport::Ipc,
     };
     let mut sub = |line: &str| progress(&format!("  {line}"));
     let r = rig::run_trial(&trial_paths, &t, stop, &mut sub).map_err(|e| SoakError::Trial {

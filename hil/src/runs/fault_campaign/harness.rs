@@ -349,6 +349,7 @@ pub fn spec(opts: &FaultOptions, name: &str, timeout_s: f64) -> TrialSpec {
         plant: opts.plant,
         clock: opts.clock,
         obstacle_post: false,
+        vision: crate::rig::VisionTransport::Ipc,
     }
 }
 
