@@ -606,6 +606,48 @@ struct Args {
     speed_scale: f64,
 }
 
+/// The replanning-rate figures over all trials of a run.
+#[derive(Default)]
+struct Totals {
+    moving_dist: Vec<f64>,
+    sim_s: f64,
+    solves: u64,
+    hand_hits: u32,
+    hand_closes: u32,
+}
+
+impl Totals {
+    fn add(&mut self, motion: MotionKind, t_s: f64, f: &Follow) {
+        self.sim_s += t_s;
+        self.solves += f.solves;
+        if motion != MotionKind::Static {
+            self.moving_dist.extend_from_slice(&f.tcp_to_object_m);
+        }
+        if motion == MotionKind::RandomWalk {
+            self.hand_hits += f.hits;
+            self.hand_closes += f.hits + f.misses;
+        }
+    }
+
+    fn print(mut self, cpu_s: f64) {
+        let sim_s = self.sim_s.max(1e-9);
+        println!(
+            "following (moving objects, Approach): TCP to object p50 {:.1} mm, p90 {:.1} mm; \
+             hand-held closes hit {}/{}; {} solves, {:.1} per simulated s; \
+             CPU {:.1} s for {:.0} simulated s ({:.1} % of one core)",
+            quantile(&mut self.moving_dist, 0.5) * 1e3,
+            quantile(&mut self.moving_dist, 0.9) * 1e3,
+            self.hand_hits,
+            self.hand_closes,
+            self.solves,
+            self.solves as f64 / sim_s,
+            cpu_s,
+            self.sim_s,
+            100.0 * cpu_s / sim_s
+        );
+    }
+}
+
 /// CPU time of this process in s (all threads; the planner's solves dominate it).
 fn process_cpu_s() -> f64 {
     let mut ts = libc::timespec {
@@ -671,11 +713,10 @@ fn main() {
         eprintln!("offline: {}: {e}", planner_toml.display());
         std::process::exit(2);
     }
+    let mut totals = Totals::default();
     let mut per: BTreeMap<&str, (u32, u32)> = BTreeMap::new();
     let wall = std::time::Instant::now();
     let cpu0 = process_cpu_s();
-    let (mut moving_dist, mut sim_s, mut solves) = (Vec::new(), 0.0, 0u64);
-    let (mut hand_hits, mut hand_closes) = (0u32, 0u32);
     for i in first..trials {
         let (kind, motion) = trial_plan(i);
         if only.is_some_and(|m| m != motion) {
@@ -683,15 +724,7 @@ fn main() {
         }
         let s = seed.wrapping_add(i as u64);
         let (mut o, f) = Sim::new(&planner_toml, &scene_cfg, kind, motion, s, &tune).run(&tune);
-        sim_s += o.t_s;
-        solves += f.solves;
-        if motion != MotionKind::Static {
-            moving_dist.extend_from_slice(&f.tcp_to_object_m);
-        }
-        if motion == MotionKind::RandomWalk {
-            hand_hits += f.hits;
-            hand_closes += f.hits + f.misses;
-        }
+        totals.add(motion, o.t_s, &f);
         if let Some(f) = VisionSim::new(scene_cfg.vision, s).detection_failure() {
             o.why.push_str(&format!(" (vision stand-in: {f})"));
         }
@@ -715,16 +748,5 @@ fn main() {
         "grasped {ok}/{n} in {:.0} s wall",
         wall.elapsed().as_secs_f64()
     );
-    let cpu_s = process_cpu_s() - cpu0;
-    println!(
-        "following (moving objects, Approach): TCP to object p50 {:.1} mm, p90 {:.1} mm; \
-         hand-held closes hit {hand_hits}/{hand_closes}; {solves} solves, {:.1} per simulated s; \
-         CPU {:.1} s for {:.0} simulated s ({:.1} % of one core)",
-        quantile(&mut moving_dist, 0.5) * 1e3,
-        quantile(&mut moving_dist, 0.9) * 1e3,
-        solves as f64 / sim_s.max(1e-9),
-        cpu_s,
-        sim_s,
-        100.0 * cpu_s / sim_s.max(1e-9)
-    );
+    totals.print(process_cpu_s() - cpu0);
 }

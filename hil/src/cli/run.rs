@@ -47,29 +47,36 @@ fn run_id(object: ObjectKind, motion: MotionKind, seed: u64) -> String {
     )
 }
 
-/// Runs `lbr-hil run`.
-pub fn run(a: Args) -> ExitCode {
+/// The trial's object, motion and obstacle from the arguments, or the message of the first bad
+/// one.
+fn parse_scene_args(a: &Args) -> Result<(ObjectKind, MotionKind, bool), String> {
     let Some(object) = ObjectKind::from_phrase(&a.object) else {
         let known: Vec<&str> = ObjectKind::ALL.iter().map(|o| o.phrase()).collect();
-        eprintln!(
-            "lbr-hil run: unknown object \"{}\" (known: {})",
+        return Err(format!(
+            "unknown object \"{}\" (known: {})",
             a.object,
             known.join(", ")
-        );
-        return ExitCode::from(2);
+        ));
     };
-    let motion: MotionKind = match a.motion.parse() {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("lbr-hil run: --motion: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let motion: MotionKind = a.motion.parse().map_err(|e| format!("--motion: {e}"))?;
     let obstacle_post = match a.obstacle.as_deref() {
         None => false,
         Some("post") => true,
         Some(other) => {
-            eprintln!("lbr-hil run: --obstacle: unknown obstacle \"{other}\" (known: post)");
+            return Err(format!(
+                "--obstacle: unknown obstacle \"{other}\" (known: post)"
+            ))
+        }
+    };
+    Ok((object, motion, obstacle_post))
+}
+
+/// Runs `lbr-hil run`.
+pub fn run(a: Args) -> ExitCode {
+    let (object, motion, obstacle_post) = match parse_scene_args(&a) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("lbr-hil run: {e}");
             return ExitCode::from(2);
         }
     };
