@@ -101,7 +101,8 @@ test-bridge: setup
 	$(CARGO) test -p lbrgrasp-bridge --features zenoh
 
 # The vision stand-in over zenoh on the full rig (binaries built with --features zenoh): a
-# grasp over loopback, one driven by examples/vision_node_zenoh.py, a detection flood, and —
+# grasp over loopback, one driven by examples/vision_node_zenoh.py, a detection flood, the
+# telemetry read by tests/python/telemetry_listener.py (rosbags' hashes and CDR), and —
 # as root with iproute2, skipped with the reason otherwise — the stand-in in a network
 # namespace of its own over TLS with access control, and a partition (veth down mid-approach).
 ZENOH_FEATURES := --features lbrgrasp-hil/zenoh,lbrgrasp-bridge/zenoh

@@ -3,7 +3,9 @@
 //!
 //! - over loopback: a grasp with the Rust stand-in, a grasp driven by detections the Python
 //!   example (`examples/vision_node_zenoh.py`, eclipse-zenoh + rosbags) publishes, and a flood
-//!   of unasked-for detections that does not starve the planner;
+//!   of unasked-for detections that does not starve the planner, and an independent decoder
+//!   (`tests/python/telemetry_listener.py`: rosbags' type hashes and CDR, eclipse-zenoh as a
+//!   client) that reads the arm's state off `/lbr/joint_states` and `/lbr/tcp_pose`;
 //! - across a network namespace (root and `ip` needed, skipped with the reason otherwise): the
 //!   stand-in inside a namespace of its own joined by a veth pair, the bridge listening on the
 //!   veth address with mutual TLS and access control (certificates made here with `openssl`),
@@ -290,6 +292,139 @@ fn a_flood_of_detections_does_not_starve_the_planner() {
     .expect("json");
     let n = lat["pose_to_segment_ms"].as_array().map_or(0, Vec::len);
     assert!(n > 20, "{n} segments planned to fresh poses");
+}
+
+/// The last row of the rig's `trace.csv` as column name → value.
+fn last_trace_row(out: &Path) -> std::collections::HashMap<String, f64> {
+    let text = std::fs::read_to_string(out.join("trace.csv")).expect("trace.csv");
+    let mut rows = text.lines();
+    let header: Vec<&str> = rows.next().expect("trace header").split(',').collect();
+    let last = rows.last().expect("trace rows");
+    header
+        .iter()
+        .zip(last.split(','))
+        .filter_map(|(k, v)| Some(((*k).to_string(), v.parse().ok()?)))
+        .collect()
+}
+
+/// A JSON array of numbers as a vector (empty when absent).
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(serde_json::Value::as_f64)
+        .collect()
+}
+
+#[test]
+#[ignore = "builds zenoh: make test-zenoh"]
+fn an_independent_decoder_reads_the_arms_state_from_the_key_expressions() {
+    if let Err(why) = python_ready() {
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let bin = zenoh_binaries();
+    let out = out_dir("telemetry");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = trial("orange drill", "linear", 1);
+    args.extend(zenoh_args(&endpoint));
+    let rig = Rig::start(&bin, &out, &args);
+    // rosbags' key expressions and CDR, no code of ours; it retries until the bridge listens
+    // and stops when its stdin closes.
+    let script = repo_root()
+        .join("tests")
+        .join("python")
+        .join("telemetry_listener.py");
+    let mut listener = Command::new("python3")
+        .arg(&script)
+        .args(["--connect", &endpoint, "--duration-s", "300"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("the listener starts");
+    let (lines, result) = rig.finish();
+    drop(listener.stdin.take());
+    let heard = listener.wait_with_output().expect("the listener ends");
+    assert_grasped(&result, &lines);
+    let stdout = String::from_utf8_lossy(&heard.stdout);
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("listener summary ({e}): {stdout}"));
+    println!("listener: {summary}");
+    let bridge = bridge_counters(&out);
+
+    // Joint states at the documented rate (100 Hz): many, never more than the bridge sent.
+    let n = summary["joint_states"].as_u64().unwrap_or(0);
+    let poses = summary["tcp_poses"].as_u64().unwrap_or(0);
+    assert!(n > 20 && poses > 20, "{n} joint states, {poses} TCP poses");
+    assert!(n <= counter(&bridge, "joint_states"), "{n} heard; {bridge}");
+    assert_eq!(summary["undecodable"]["joint_states"], 0, "{summary}");
+    assert_eq!(summary["undecodable"]["tcp_pose"], 0, "{summary}");
+    assert_eq!(summary["non_finite"], 0, "{summary}");
+    assert_eq!(summary["stamps_backwards"], 0, "{summary}");
+    let names: Vec<&str> = summary["names"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(serde_json::Value::as_str)
+        .collect();
+    assert_eq!(names, ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]);
+    assert_eq!(summary["names_changed"], 0);
+    assert_eq!(summary["frame_id"], "lbr_link_0");
+
+    // The arm moved: some joint swept more than 0.2 rad, the TCP more than 10 cm.
+    let (lo, hi) = (
+        numbers(&summary["position_min"]),
+        numbers(&summary["position_max"]),
+    );
+    assert_eq!((lo.len(), hi.len()), (7, 7), "{summary}");
+    let sweep = lo.iter().zip(&hi).map(|(a, b)| b - a).fold(0.0, f64::max);
+    assert!(sweep > 0.2, "largest joint sweep {sweep:.3} rad");
+    let (tmin, tmax) = (numbers(&summary["tcp_min"]), numbers(&summary["tcp_max"]));
+    assert_eq!((tmin.len(), tmax.len()), (3, 3), "{summary}");
+    let travel = tmin
+        .iter()
+        .zip(&tmax)
+        .map(|(a, b)| b - a)
+        .fold(0.0, f64::max);
+    assert!(travel > 0.1, "TCP travel {travel:.3} m");
+    // Within the arm's workspace (reach 0.82 m from the shoulder at 0.36 m): the TCP's
+    // bounding box inside |x|, |y| ≤ 0.9 m, 0 < z ≤ 1.3 m.
+    assert!(
+        tmin[0] >= -0.9 && tmax[0] <= 0.9 && tmin[1] >= -0.9 && tmax[1] <= 0.9,
+        "{summary}"
+    );
+    assert!(tmin[2] > 0.0 && tmax[2] <= 1.3, "{summary}");
+
+    // The last state heard is the arm's final pose as the rig recorded it (the last row of
+    // trace.csv: the arm at rest after the retreat): TCP within 3 cm, joints within 0.05 rad.
+    let row = last_trace_row(&out);
+    let last_tcp = numbers(&summary["last_tcp"]);
+    let tcp_err = ["tcp_x_m", "tcp_y_m", "tcp_z_m"]
+        .iter()
+        .zip(&last_tcp)
+        .map(|(k, v)| (row[*k] - v).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let last_q = numbers(&summary["last_positions"]);
+    let q_err = (1..=7)
+        .zip(&last_q)
+        .map(|(i, v)| (row[&format!("q{i}_rad")] - v).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "heard {n} joint states and {poses} TCP poses; last TCP {last_tcp:?} m, {:.1} mm from the \
+         rig's final TCP; last joints {q_err:.4} rad (max) from the rig's",
+        tcp_err * 1e3
+    );
+    assert_eq!((last_tcp.len(), last_q.len()), (3, 7), "{summary}");
+    assert!(
+        tcp_err < 0.03,
+        "last TCP {tcp_err:.3} m from the rig's final TCP"
+    );
+    assert!(
+        q_err < 0.05,
+        "last joints {q_err:.3} rad from the rig's final q"
+    );
 }
 
 /// A network namespace with a veth pair to it, removed on drop.
