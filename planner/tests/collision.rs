@@ -15,6 +15,9 @@ use lbrgrasp_shared::traj::Segment;
 use nalgebra::Vector3;
 use std::time::Instant;
 
+mod rng_support;
+use rng_support::Lcg;
+
 /// TCP in the flange frame, m (the planner's default).
 fn tcp() -> Vector3<f64> {
     Vector3::new(0.0, 0.0, 0.15)
@@ -27,22 +30,6 @@ const DENSE: u64 = 32;
 /// a second-order term: `|d̈| (h/16)² / 2` is below 0.3 mm for `|d̈|` ≤ 15 m/s² (a body at 1 m/s
 /// passing 0.07 m from a post's axis). The dense check allows 1 mm.
 const DENSE_TOL_M: f64 = 1e-3;
-
-/// Deterministic uniform numbers in [0, 1) (LCG, top 53 bits).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
 
 fn params(collision: Option<Collision>) -> Params {
     let mut p = Params::iiwa14();

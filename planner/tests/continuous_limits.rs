@@ -9,6 +9,9 @@ use lbrgrasp_shared::model::{JointVector, DOF};
 use lbrgrasp_shared::traj::{Segment, SegmentError, SegmentLimits};
 use std::time::Instant;
 
+mod rng_support;
+use rng_support::Lcg;
+
 fn q(v: [f64; 7]) -> JointVector {
     JointVector::from(v)
 }
@@ -307,19 +310,6 @@ fn jerk_bound_binds_on_near_time_optimal_plans() {
         new.exact_internal[3] > -1.0,
         "the jerk bound is used: {new:?}"
     );
-}
-
-/// Deterministic uniform numbers in [0, 1) (LCG, top 53 bits).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 /// A random configuration; each joint with probability 0.3 within 0.02 rad of a limit (less the

@@ -60,6 +60,13 @@ pub fn run_hil_json(
 /// Builds the three rig binaries in release into [`target_dir`] and returns
 /// `<target>/release`. Panics with cargo's output if the build fails.
 pub fn release_binaries() -> PathBuf {
+    build_release(&[], &["lbr-hil", "lbr-controller", "lbr-planner"])
+}
+
+/// `cargo build --release` of the three rig packages plus `extra` arguments (more packages,
+/// features) into [`target_dir`]; checks that every binary in `expect` is there and returns
+/// `<target>/release`. Panics with cargo's output if the build fails.
+pub fn build_release(extra: &[&str], expect: &[&str]) -> PathBuf {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target = target_dir();
     let out = Command::new(cargo)
@@ -73,8 +80,9 @@ pub fn release_binaries() -> PathBuf {
             "lbrgrasp-planner",
             "-p",
             "lbrgrasp-hil",
-            "--target-dir",
         ])
+        .args(extra)
+        .arg("--target-dir")
         .arg(&target)
         .output()
         .expect("cargo runs");
@@ -84,7 +92,7 @@ pub fn release_binaries() -> PathBuf {
         String::from_utf8_lossy(&out.stderr)
     );
     let bin = target.join("release");
-    for b in ["lbr-hil", "lbr-controller", "lbr-planner"] {
+    for b in expect {
         assert!(
             bin.join(b).is_file(),
             "{} missing after the build",

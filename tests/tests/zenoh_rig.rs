@@ -29,7 +29,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use lbrgrasp_tests::{repo_root, target_dir};
+use lbrgrasp_tests::{build_release, repo_root, target_dir};
 
 /// The rig binaries with the zenoh stand-in and `lbr-bridge`, release, in this test's target
 /// folder; returns `<target>/release`. `LBR_ZENOH_BIN_DIR` names a folder of binaries built
@@ -38,34 +38,15 @@ fn zenoh_binaries() -> PathBuf {
     if let Some(dir) = std::env::var_os("LBR_ZENOH_BIN_DIR") {
         return PathBuf::from(dir);
     }
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let target = target_dir();
-    let out = Command::new(cargo)
-        .current_dir(repo_root())
-        .args([
-            "build",
-            "--release",
-            "-p",
-            "lbrgrasp-controller",
-            "-p",
-            "lbrgrasp-planner",
-            "-p",
-            "lbrgrasp-hil",
+    build_release(
+        &[
             "-p",
             "lbrgrasp-bridge",
             "--features",
             "lbrgrasp-hil/zenoh,lbrgrasp-bridge/zenoh",
-            "--target-dir",
-        ])
-        .arg(&target)
-        .output()
-        .expect("cargo runs");
-    assert!(
-        out.status.success(),
-        "cargo build of the zenoh rig binaries failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    target.join("release")
+        ],
+        &["lbr-hil", "lbr-controller", "lbr-planner", "lbr-bridge"],
+    )
 }
 
 fn free_port() -> u16 {

@@ -52,7 +52,19 @@ impl ChildProc {
         dir: &Path,
         grace: Duration,
     ) -> Result<Self, ChildError> {
-        let (child, stdout, stderr) = start(name, program, args, dir)?;
+        Self::spawn_with(name, program, args, dir, grace, Stdio::null())
+    }
+
+    /// [`spawn`](Self::spawn) with the given stdin.
+    fn spawn_with(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        dir: &Path,
+        grace: Duration,
+        stdin: Stdio,
+    ) -> Result<Self, ChildError> {
+        let (child, stdout, stderr) = start_with(name, program, args, dir, stdin)?;
         Ok(Self {
             name: name.to_string(),
             child: Some(child),
@@ -75,22 +87,15 @@ impl ChildProc {
         dir: &Path,
         grace: Duration,
     ) -> Result<(Self, ChildStdin), ChildError> {
-        let (mut child, stdout, stderr) = start_with(name, program, args, dir, Stdio::piped())?;
-        let stdin = child.stdin.take().ok_or_else(|| ChildError::Start {
-            program: program.to_path_buf(),
-            source: std::io::Error::other("no stdin pipe"),
-        })?;
-        let proc = Self {
-            name: name.to_string(),
-            child: Some(child),
-            grace,
-            stdout,
-            stderr,
-            program: program.to_path_buf(),
-            args: args.to_vec(),
-            dir: dir.to_path_buf(),
-            restarts: 0,
-        };
+        let mut proc = Self::spawn_with(name, program, args, dir, grace, Stdio::piped())?;
+        let stdin = proc
+            .child
+            .as_mut()
+            .and_then(|c| c.stdin.take())
+            .ok_or_else(|| ChildError::Start {
+                program: program.to_path_buf(),
+                source: std::io::Error::other("no stdin pipe"),
+            })?;
         Ok((proc, stdin))
     }
 
