@@ -747,3 +747,82 @@ fn a_chain_starts_from_the_hold_of_a_commanding_controller_only() {
         "the chain starts at the commanding hold"
     );
 }
+
+/// A partition of the vision link, then its backlog in one burst: while the poses are stale
+/// the robot hovers at the last pre-grasp and nothing it is sent aims at a stale pose, however
+/// many arrive and whatever their query id; fresh poses resume the approach toward the object
+/// where it is now.
+#[test]
+fn a_backlog_of_stale_poses_after_a_partition_moves_nothing() {
+    let mut r = Rig::new();
+    let lost_ns = (r.core.config().filter.lost_after_s * 1e9) as u64;
+    // The object moves along x at 50 mm/s; poses every 33 ms.
+    let at = |t: u64| 0.45 + 0.05 * (t as f64 * 1e-9);
+    let frame = |t: u64| t % (33 * MS) == 0;
+    r.command(1, "grasp the plier", 0);
+    let t_cut = 1_500 * MS;
+    run_until(&mut r, 0, t_cut, 5 * MS, |r, t| {
+        if frame(t) {
+            r.pose(t, at(t), 0.1);
+        }
+    });
+    assert_eq!(*r.core.task().state(), TaskState::Approach);
+    assert!(!r.core.task().hovering());
+
+    // The link is down for 2 s: no pose arrives.
+    let t_back = t_cut + 2_000 * MS;
+    run_until(&mut r, t_cut, t_back, 5 * MS, |_, _| {});
+    assert!(r.core.task().hovering(), "hovers on stale poses");
+    let hover = *r.core.task().goal().expect("a hover goal");
+    let segments_before = r.seen.len();
+
+    // The link returns with everything captured during the partition up to `lost_after_s`
+    // before now, all at once, with the query id vision is answering now.
+    let query = r.queries.last().map_or(1, |q| q.query_id);
+    let backlog: Vec<u64> = (t_cut..t_back - lost_ns - 10 * MS)
+        .step_by(33 * MS as usize)
+        .collect();
+    assert!(backlog.len() > 30, "{} stale poses", backlog.len());
+    for t in &backlog {
+        r.pose_for(query, *t, at(*t), 0.1);
+    }
+    // Nothing fresh for another 300 ms: still hovering, the goal where it was, and every
+    // segment sent heads for the hover configuration.
+    let t_fresh = t_back + 300 * MS;
+    run_until(&mut r, t_back, t_fresh, 5 * MS, |_, _| {});
+    assert!(
+        r.core.task().hovering(),
+        "a stale backlog is not a sighting"
+    );
+    assert_eq!(r.core.task().goal(), Some(&hover), "the goal did not move");
+    let hover_q = hover.waypoint.unwrap_or(hover.goal);
+    for s in &r.seen[segments_before..] {
+        let last = s.used().last().expect("samples");
+        let off = last
+            .q
+            .iter()
+            .zip(hover_q.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            off < 0.05,
+            "segment {} heads {off:.3} rad away from the hover",
+            s.id
+        );
+    }
+
+    // Fresh poses: the approach resumes toward the object where it is now.
+    run_until(&mut r, t_fresh, t_fresh + 1_000 * MS, 5 * MS, |r, t| {
+        if frame(t) {
+            r.pose_for(query, t, at(t), 0.1);
+        }
+    });
+    assert!(!r.core.task().hovering(), "resumed on fresh poses");
+    let (target, _) = r.core.task().target().expect("a grasp target");
+    let now_x = at(t_fresh + 1_000 * MS);
+    assert!(
+        (target.x - now_x).abs() < 0.03,
+        "aims at x = {:.3} m, the object is at {now_x:.3} m",
+        target.x
+    );
+}
