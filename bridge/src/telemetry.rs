@@ -1,8 +1,8 @@
 //! Outgoing telemetry: iceoryx2 payloads turned into ROS 2 messages. Pure functions, no I/O.
 //!
 //! - `controller/state` → `sensor_msgs/msg/JointState` ([`joint_state`]: names `A1`…`A7`,
-//!   measured position, estimated velocity, and as effort the commanded joint torque, the only
-//!   torque `ControllerState` carries) and `geometry_msgs/msg/PoseStamped` ([`tcp_pose`]: the
+//!   measured position, estimated velocity, and as effort the measured joint torque, FRI's
+//!   `measuredTorque` as the controller forwards it in `ControllerState::tau_msr`) and `geometry_msgs/msg/PoseStamped` ([`tcp_pose`]: the
 //!   TCP by forward kinematics of the shared model, in the base frame). Both stamped with the
 //!   state's `monotonic_ns` (the same instant as its robot time) mapped to UTC.
 //! - `planner/status` → `std_msgs/msg/String` holding one JSON object ([`status_json`], and
@@ -47,7 +47,7 @@ pub fn joint_state(s: &ControllerState, stamp: Time) -> JointState {
         name: JOINT_NAMES.iter().map(|n| (*n).to_owned()).collect(),
         position: s.q.to_vec(),
         velocity: s.qd.to_vec(),
-        effort: s.tau.to_vec(),
+        effort: s.tau_msr.to_vec(),
     }
 }
 
@@ -186,13 +186,17 @@ mod tests {
             q: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7],
             qd: [1.0; DOF],
             tau: [-2.0; DOF],
+            tau_msr: [3.0, -3.0, 1.5, -1.5, 0.5, -0.5, 0.25],
             ..ControllerState::default()
         };
         let js = joint_state(&s, Time { sec: 3, nanosec: 4 });
         assert_eq!(js.name, JOINT_NAMES);
         assert_eq!(js.position, s.q);
         assert_eq!(js.velocity, s.qd);
-        assert_eq!(js.effort, s.tau);
+        assert_eq!(
+            js.effort, s.tau_msr,
+            "effort is the measured torque, not the command"
+        );
         assert_eq!(js.header.stamp, Time { sec: 3, nanosec: 4 });
     }
 

@@ -410,6 +410,12 @@ impl Controller {
         s.q_d = self.last_reference.q;
         s.qd_d = self.last_reference.qd;
         s.tau = self.last_command_torque;
+        if let Some(t) = m
+            .measured_torque
+            .filter(|t| t.iter().all(|x| x.is_finite()))
+        {
+            s.tau_msr = t;
+        }
         s.active_segment_id = self.refs.active_id();
         s.pending_segment_id = self.refs.pending_id();
         s.rejections = self.refs.rejections();

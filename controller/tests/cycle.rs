@@ -214,3 +214,20 @@ fn chained_pending_segments_splice_onto_each_other() {
     assert_eq!(seen, [0, 1, 2]);
     assert_eq!(ctrl.fault(), None);
 }
+
+/// The robot's measured joint torques reach `controller/state` as `tau_msr`, apart from the
+/// commanded torque; a message without them keeps the last ones.
+#[test]
+fn measured_torque_is_published_beside_the_command() {
+    let (mut ctrl, _) = controller();
+    let mut robot = SimRobot::new(Q0);
+    to_active(&mut robot, &mut ctrl);
+    let measured = [12.0, -40.5, 3.25, 20.0, -1.5, 2.0, 0.125];
+    robot.measured_torque = Some(measured);
+    cycle(&mut robot, &mut ctrl, None);
+    assert_eq!(ctrl.state().tau_msr, measured);
+    assert_ne!(ctrl.state().tau, measured, "the command is its own field");
+    robot.measured_torque = None;
+    cycle(&mut robot, &mut ctrl, None);
+    assert_eq!(ctrl.state().tau_msr, measured, "kept while absent");
+}

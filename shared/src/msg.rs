@@ -533,6 +533,10 @@ pub struct ControllerState {
     pub qd_d: [f64; DOF],
     /// Commanded joint torque in N·m.
     pub tau: [f64; DOF],
+    /// Measured joint torque in N·m (the robot's joint torque sensors, FRI `measuredTorque`);
+    /// the last value received when a message lacks it (FRI sends it in every monitoring
+    /// message), 0 before the first.
+    pub tau_msr: [f64; DOF],
     /// Id of the active segment (0 = none, holding).
     pub active_segment_id: u64,
     /// Id of the pending segment (0 = none).
@@ -561,6 +565,7 @@ impl ControllerState {
         finite("q_d", &self.q_d)?;
         finite("qd_d", &self.qd_d)?;
         finite("tau", &self.tau)?;
+        finite("tau_msr", &self.tau_msr)?;
         Ok(())
     }
 

@@ -11,7 +11,7 @@ own type hashes, and the payloads are decoded with rosbags' CDR deserialiser.
 The listener connects to `--connect` as a zenoh client (retrying until `--connect-timeout-s`),
 listens until its stdin closes, SIGTERM/SIGINT, or `--duration-s`, and then prints one JSON
 object on stdout: counts, the key expressions, the joint names, the first and last joint
-positions and their per-joint range, the last TCP position and the TCP's bounding box, the
+positions and their per-joint range, the last efforts (measured torques), the last TCP position and the TCP's bounding box, the
 first and last header stamps, and the number of payloads that did not decode. `--each` also
 prints one JSON line per message before it. Exits with status 3 when eclipse-zenoh or rosbags
 is missing, so a caller can skip.
@@ -65,6 +65,7 @@ class Tally:
         self.names_changed = 0
         self.first_q = None
         self.last_q = None
+        self.last_effort = None
         self.q_min = None
         self.q_max = None
         self.non_finite = 0
@@ -82,6 +83,7 @@ class Tally:
 
     def joint_state(self, msg, attached):
         q = [float(v) for v in msg.position]
+        effort = [float(v) for v in msg.effort]
         names = list(msg.name)
         t = stamp_s(msg.header)
         with self.lock:
@@ -90,8 +92,9 @@ class Tally:
             if self.names is not None and names != self.names:
                 self.names_changed += 1
             self.names = names
-            if not all(math.isfinite(v) for v in q):
+            if not all(math.isfinite(v) for v in q + effort):
                 self.non_finite += 1
+            self.last_effort = effort
             if self.first_q is None:
                 self.first_q = q
                 self.q_min = list(q)
@@ -145,6 +148,7 @@ class Tally:
                 "non_finite": self.non_finite,
                 "first_positions": self.first_q,
                 "last_positions": self.last_q,
+                "last_effort": self.last_effort,
                 "position_min": self.q_min,
                 "position_max": self.q_max,
                 "joint_state_stamps": self.js_stamps,

@@ -398,6 +398,23 @@ fn an_independent_decoder_reads_the_arms_state_from_the_key_expressions() {
         tcp_err * 1e3
     );
     assert_eq!((last_tcp.len(), last_q.len()), (3, 7), "{summary}");
+    // Effort is the measured joint torque: at rest it carries the arm's weight, so on the
+    // shoulder (A2) and the elbow (A4) it is near the model's gravity torque at the last pose
+    // (the rig's plant is another published model plus the gripper: 35 % + 3 N·m), where the
+    // torque command (on top of the robot's own gravity compensation) is near zero.
+    let effort = numbers(&summary["last_effort"]);
+    assert_eq!(effort.len(), 7, "{summary}");
+    let q = lbrgrasp_shared::model::JointVector::from_column_slice(&last_q);
+    let g = lbrgrasp_shared::dynamics::gravity(&lbrgrasp_shared::Model::iiwa14(), &q);
+    for j in [1, 3] {
+        assert!(
+            g[j].abs() > 5.0 && (effort[j] - g[j]).abs() < 0.35 * g[j].abs() + 3.0,
+            "A{}: effort {:.2} N·m, gravity {:.2} N·m",
+            j + 1,
+            effort[j],
+            g[j]
+        );
+    }
     assert!(
         tcp_err < 0.03,
         "last TCP {tcp_err:.3} m from the rig's final TCP"

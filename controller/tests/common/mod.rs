@@ -32,6 +32,8 @@ pub struct SimRobot {
     pub tau: [f64; 7],
     /// `monitorData.externalTorque` to report (N·m); `None` leaves the field out.
     pub external: Option<[f64; 7]>,
+    /// `monitorData.measuredTorque` to report (N·m); `None` leaves the field out.
+    pub measured_torque: Option<[f64; 7]>,
     /// Reflected motor inertia on the diagonal of `M`, kg·m² (the controller's default).
     pub armature: [f64; 7],
 }
@@ -52,6 +54,7 @@ impl SimRobot {
             receive_multiplier: 1,
             tau: [0.0; 7],
             external: None,
+            measured_torque: None,
             armature: lbrgrasp_controller::config::ARMATURE,
         }
     }
@@ -76,6 +79,7 @@ impl SimRobot {
             ipo_position: commanding.then_some(self.ipo),
             client_command_mode: Some(self.mode),
             external_torque: self.external,
+            measured_torque: self.measured_torque,
             ..Monitoring::default()
         }
     }
