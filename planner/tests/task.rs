@@ -788,3 +788,23 @@ fn the_moving_target_horizon_shrinks_for_unpredictable_motion() {
     // 0.1 m/s swings once a second: ~0.4 m/s² of unexplained acceleration.
     assert_eq!(run(0.1), cfg.moving_target_min_horizon_s);
 }
+
+/// An object seen below the table floor (a flat object, vision a few mm low) gets its grasp
+/// point on the floor, the pre-grasp above that; one above the floor keeps its own height.
+#[test]
+fn the_grasp_point_never_lies_below_the_tcp_floor() {
+    let (mut t, mut k) = started();
+    t.set_tcp_floor(0.003);
+    let mut low = obj(0.5, 0.1, 0.3);
+    low.position.z = -0.004;
+    t.step(&mut k, &input(ms(200), Some(&low), false));
+    let g = *t.goal().expect("an approach goal");
+    assert!((g.goal[2] - 0.003).abs() < 1e-12, "grasp z {}", g.goal[2]);
+    let qw = g.waypoint.expect("a pre-grasp");
+    assert!((qw[2] - 0.053).abs() < 1e-12, "pre-grasp z {}", qw[2]);
+
+    let (mut t, mut k) = started();
+    t.set_tcp_floor(0.003);
+    t.step(&mut k, &input(ms(200), Some(&obj(0.5, 0.1, 0.3)), false));
+    assert!((t.goal().expect("a goal").goal[2] - 0.02).abs() < 1e-12);
+}

@@ -41,7 +41,7 @@ impl Task {
         if !switch || !w.is_finite() || w.abs() < TURN_MIN_RATE_RAD_S {
             return near;
         }
-        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let grasp_p = self.grasp_point(aim);
         let a7_near = seed.get(6).copied().unwrap_or(0.0);
         let mut a7 = |y: f64| {
             kin.ik(&top_down(&grasp_p, y), &posture_seed(&grasp_p, y, a7_near))
@@ -86,7 +86,7 @@ impl Task {
         yaw: f64,
         seed_pre: &JointVector,
     ) -> Result<(JointVector, JointVector, Vector3<f64>), Unreachable> {
-        let grasp_p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let grasp_p = self.grasp_point(aim);
         let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
         // The canonical posture, A7 on the turn of the seed (continuity).
         let a7_near = seed_pre.get(6).copied().unwrap_or(0.0);

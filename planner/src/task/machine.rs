@@ -38,12 +38,30 @@ impl Task {
                 let m = lbrgrasp_shared::model::Model::iiwa14();
                 (m.position_lower()[6], m.position_upper()[6])
             },
+            tcp_floor_z_m: f64::NEG_INFINITY,
             attempts: 0,
             reopened: None,
             unexplained_accel: 0.0,
             accel_updated: None,
             velocity_history: std::collections::VecDeque::new(),
         }
+    }
+
+    /// Sets the lowest TCP height (m, base frame) of every grasp target: the planner's table
+    /// floor (`daemon.table_tcp_z_min_m`). A flat object seen a few mm low by vision would
+    /// otherwise put its grasp point below the floor, and MP-TrajOpt would trade the table's
+    /// penalised row against the tracking pull until the check before publishing refuses the
+    /// plan. None (−∞) until set.
+    pub fn set_tcp_floor(&mut self, z_m: f64) {
+        self.tcp_floor_z_m = z_m;
+    }
+
+    /// The grasp point (m) for an object point `aim`: `grasp_height_m` above it, not below the
+    /// TCP floor.
+    pub(super) fn grasp_point(&self, aim: &Vector3<f64>) -> Vector3<f64> {
+        let mut p = aim + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        p.z = p.z.max(self.tcp_floor_z_m);
+        p
     }
 
     /// Current state.
@@ -170,7 +188,7 @@ impl Task {
         let tcp_ahead = kin.fk(&(input.q_ref + input.qd_ref * DT_S));
         let v_tcp = (tcp_ahead.translation.vector - tcp.translation.vector) / DT_S;
         let lead = self.cfg.grasp_close_lead_s;
-        let grasp = obj.position + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+        let grasp = self.grasp_point(&obj.position);
         let err = (tcp.translation.vector + v_tcp * lead) - (grasp + obj.velocity * lead);
         let rel = v_tcp - obj.velocity;
         // Against the object's yaw at contact (not the last target's: a turning object has

@@ -380,6 +380,8 @@ pub struct Task {
     unreachable_since: Option<MonoNs>,
     /// A7's position limits in rad (iiwa 14 datasheet), for the wrist-branch choice.
     a7_limits: (f64, f64),
+    /// Lowest TCP height in m a grasp target may have ([`Task::set_tcp_floor`]).
+    tcp_floor_z_m: f64,
     /// Grasp attempts so far (closes of the gripper in this task).
     attempts: u32,
     /// Acceleration in m/s² of the object that its path prediction does not explain (averaged

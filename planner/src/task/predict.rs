@@ -156,7 +156,7 @@ impl Task {
             };
             // Each point continues the one before on its branch (the first is the canonical
             // posture): one analytic solve per pose, not a search.
-            let grasp_p = p + Vector3::new(0.0, 0.0, self.cfg.grasp_height_m);
+            let grasp_p = self.grasp_point(&p);
             let pre_p = grasp_p + Vector3::new(0.0, 0.0, self.cfg.pre_grasp_height_m);
             let (Ok(w), Ok(g)) = (
                 kin.ik_along(&top_down(&pre_p, y), w_prev),

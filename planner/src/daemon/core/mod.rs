@@ -172,8 +172,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             .get(&cfg.default_place)
             .copied()
             .ok_or_else(|| ConfigError::Invalid("default place missing".into()))?;
+        let mut task = Task::new(cfg.task, place);
+        task.set_tcp_floor(cfg.daemon.table_tcp_z_min_m);
         Ok(Self {
-            task: Task::new(cfg.task, place),
+            task,
             cfg,
             opt,
             kin,
