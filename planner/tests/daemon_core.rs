@@ -758,7 +758,7 @@ fn a_backlog_of_stale_poses_after_a_partition_moves_nothing() {
     let lost_ns = (r.core.config().filter.lost_after_s * 1e9) as u64;
     // The object moves along x at 50 mm/s; poses every 33 ms.
     let at = |t: u64| 0.45 + 0.05 * (t as f64 * 1e-9);
-    let frame = |t: u64| t % (33 * MS) == 0;
+    let frame = |t: u64| t.is_multiple_of(33 * MS);
     r.command(1, "grasp the plier", 0);
     let t_cut = 1_500 * MS;
     run_until(&mut r, 0, t_cut, 5 * MS, |r, t| {
