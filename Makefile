@@ -98,7 +98,7 @@ test: fmt-check clippy nostd unit
 # without building zenoh; this target builds zenoh (a long first build).
 test-bridge: setup
 	$(CARGO) clippy -p lbrgrasp-bridge --all-targets --features zenoh -- -D warnings
-	$(CARGO) test -p lbrgrasp-bridge --features zenoh
+	$(CARGO) test --release -p lbrgrasp-bridge --features zenoh
 
 # The vision stand-in over zenoh on the full rig (binaries built with --features zenoh): a
 # grasp over loopback, one driven by examples/vision_node_zenoh.py, a detection flood, the
@@ -108,7 +108,7 @@ test-bridge: setup
 ZENOH_FEATURES := --features lbrgrasp-hil/zenoh,lbrgrasp-bridge/zenoh
 test-zenoh: setup
 	$(CARGO) clippy -p lbrgrasp-hil -p lbrgrasp-tests --all-targets --features lbrgrasp-hil/zenoh -- -D warnings
-	$(CARGO) test -p lbrgrasp-hil --features zenoh --lib world::vision
+	$(CARGO) test --release -p lbrgrasp-hil --features zenoh --lib world::vision
 	$(CARGO) test --release -p lbrgrasp-tests --test zenoh_rig -- --ignored --test-threads 1 \
 		--skip campaign_over_zenoh
 
