@@ -86,6 +86,7 @@
 mod check;
 mod collision;
 mod correct;
+mod ipm;
 mod outcome;
 mod params;
 mod planner;

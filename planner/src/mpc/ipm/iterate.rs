@@ -1,0 +1,188 @@
+//! The iteration of [`BandedSolver`]: residuals, scaling, Newton directions, steps.
+
+use super::*;
+
+impl BandedSolver {
+    /// Solves the loaded problem.
+    pub fn solve(&mut self, settings: &SolverSettings) -> BandedStatus {
+        self.iterations = 0;
+        if !self.initial_point() {
+            return BandedStatus::NumericalError;
+        }
+        let mut stalled = 0;
+        let mut last = None;
+        for it in 0..=settings.max_iter {
+            let info = self.residuals();
+            self.iterations = it;
+            last = Some(info);
+            if std::env::var_os("IPM_TRACE").is_some() {
+                eprintln!("it {it}: {info:?}");
+            }
+            if info.converged(settings) {
+                return BandedStatus::Solved;
+            }
+            if !(info.size < DIVERGED) {
+                return BandedStatus::InfeasibleSuspected;
+            }
+            if it == settings.max_iter {
+                break;
+            }
+            if !self.scale_and_factor() {
+                if std::env::var_os("IPM_TRACE").is_some() {
+                    eprintln!("factor failed");
+                }
+                return BandedStatus::NumericalError;
+            }
+            let alpha = self.predictor_corrector();
+            if std::env::var_os("IPM_TRACE").is_some() {
+                eprintln!("alpha {alpha}");
+            }
+            stalled = if alpha < 1e-8 { stalled + 1 } else { 0 };
+            if !alpha.is_finite() || stalled >= 3 {
+                return BandedStatus::NumericalError;
+            }
+        }
+        match last {
+            Some(i) if i.res_primal > 1e3 * settings.tol_feas => BandedStatus::InfeasibleSuspected,
+            _ => BandedStatus::MaxIterations,
+        }
+    }
+
+    /// Residuals of the current point into `self.res`, and the termination measures.
+    pub(super) fn residuals(&mut self) -> Info {
+        let p = &self.prob;
+        let m = p.stages.len();
+        let (mut pcost, mut dcost) = (0.0, 0.0);
+        let (mut nb, mut nc) = (max_abs(&[p.d0]), 0.0f64);
+        for i in 0..m {
+            let st = &p.stages[i];
+            let x = &self.pt.x[i];
+            let b = b_of(st, p.gamma);
+            let mut rz = a_x(st, x);
+            axpy_cones(&mut rz, 1.0, &self.pt.s[i], st.count);
+            axpy_cones(&mut rz, -1.0, &b, st.count);
+            self.res.rz[i] = rz;
+            let mut rx = a_t(st, &self.pt.z[i]);
+            let ety_r = dense::mat_t_vec(&p.r, &self.pt.y[i]);
+            let ety_l = dense::mat_t_vec(p.coupling(i), &self.pt.y[i + 1]);
+            for ((r, a), b) in rx.iter_mut().zip(ety_r).zip(ety_l) {
+                *r += a + b;
+            }
+            rx[3] += 2.0 * x[3];
+            rx[4] += st.weight;
+            self.res.rx[i] = rx;
+            let quad = x[3] * x[3];
+            pcost += quad + st.weight * x[4];
+            let z = &self.pt.z[i];
+            let bz: f64 = (0..st.count)
+                .map(|k| b.hi[k] * z.hi[k] + b.lo[k] * z.lo[k])
+                .sum::<f64>()
+                + dot(&b.soc, &z.soc);
+            dcost -= quad + bz;
+            nb = nb.max(max_abs_cones(std::slice::from_ref(&b), std::slice::from_ref(st)));
+            nc = nc.max(st.weight.abs());
+        }
+        dcost -= dot(&p.d0, &self.pt.y[0]);
+        for b in 0..=m {
+            let mut r = if b == 0 { p.d0.map(|v| -v) } else { [0.0; NE] };
+            if b < m {
+                r = add3(r, mat_vec(&p.r, &self.pt.x[b]));
+            }
+            if b >= 1 {
+                r = add3(r, mat_vec(p.coupling(b - 1), &self.pt.x[b - 1]));
+            }
+            self.res.ry[b] = r;
+        }
+        self.info(pcost, dcost, nb, nc)
+    }
+
+    fn info(&self, pcost: f64, dcost: f64, nb: f64, nc: f64) -> Info {
+        let st = &self.prob.stages;
+        let nx = max_abs(&self.pt.x);
+        let ns = max_abs_cones(&self.pt.s, st);
+        let nz = max_abs_cones(&self.pt.z, st);
+        let ny = max_abs(&self.pt.y);
+        let rp = max_abs(&self.res.ry).max(max_abs_cones(&self.res.rz, st));
+        let rd = max_abs(&self.res.rx);
+        let gap_abs = (pcost - dcost).abs();
+        Info {
+            res_primal: rp / (nb + nx + ns).max(1.0),
+            res_dual: rd / (nc + nx + ny + nz).max(1.0),
+            gap_abs,
+            gap_rel: gap_abs / pcost.abs().min(dcost.abs()).max(1.0),
+            size: nx.max(nz).max(ny).max(ns),
+        }
+    }
+
+    /// Scaling at the current point and the stage Hessians `P + Aᵀ W⁻² A`; factorises.
+    fn scale_and_factor(&mut self) -> bool {
+        for i in 0..self.prob.stages.len() {
+            let st = &self.prob.stages[i];
+            let (s, z) = (&self.pt.s[i], &self.pt.z[i]);
+            let sc = &mut self.scal[i];
+            for p in 0..st.count {
+                sc.d_hi[p] = z.hi[p] / s.hi[p];
+                sc.d_lo[p] = z.lo[p] / s.lo[p];
+            }
+            let Some(nt) = Nt::at(&s.soc, &z.soc) else {
+                return false;
+            };
+            sc.nt = nt;
+        }
+        if std::env::var_os("IPM_TRACE").is_some() {
+            let mut dmax = 0.0f64;
+            let mut dmin = f64::INFINITY;
+            let mut wmax = 0.0f64;
+            let mut w2max = 0.0f64;
+            for (st, sc) in self.prob.stages.iter().zip(&self.scal) {
+                for p in 0..st.count {
+                    dmax = dmax.max(sc.d_hi[p]).max(sc.d_lo[p]);
+                    dmin = dmin.min(sc.d_hi[p]).min(sc.d_lo[p]);
+                }
+                wmax = wmax.max(sc.nt.w[0][0]);
+                w2max = w2max.max(sc.nt.w_inv[0][0]);
+            }
+            eprintln!("  d {dmin:.1e}..{dmax:.1e}, W00 max {wmax:.1e}, Winv2_00 max {w2max:.1e}");
+        }
+        self.build_hessians(false);
+        self.kkt.factor(&self.prob, &self.hess)
+    }
+
+    /// The stage Hessians from `self.scal` (`identity`: `W = I`).
+    pub(super) fn build_hessians(&mut self, identity: bool) {
+        for ((h, st), sc) in self.hess.iter_mut().zip(&self.prob.stages).zip(&self.scal) {
+            let mut h4 = [[0.0; 4]; 4];
+            h4[3][3] = 2.0;
+            for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
+                let d = if identity {
+                    2.0
+                } else {
+                    sc.d_hi[p] + sc.d_lo[p]
+                };
+                for r in 0..4 {
+                    for c in 0..=r {
+                        h4[r][c] += d * pair.g[r] * pair.g[c];
+                    }
+                }
+            }
+            let w2 = if identity {
+                [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+            } else {
+                sc.nt.w_squared()
+            };
+            let big = (0..4).map(|r| h4[r][r]).fold(1.0, f64::max);
+            for (r, row) in h4.iter_mut().enumerate() {
+                row[r] += REG * big;
+            }
+            *h = StageHessian {
+                h4,
+                w2,
+                reg: REG * big,
+            };
+        }
+    }
+}
+
+fn add3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
