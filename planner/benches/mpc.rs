@@ -6,8 +6,10 @@
 //! forced through the coupled 7-joint SOCP (table constraint active); `mid_collision` = the same
 //! motion's ninth step with the table plane and collision avoidance as the daemon runs them and
 //! a post 0.12 m beside the flange's position at the waypoint (collision rows active, coupled);
-//! the other `mid_*` cases are
-//! single levers (one thread, loose tolerances, Clarabel's iterative refinement back on, no
+//! `mid` and `first` solve the joints with the banded interior-point solver (the default,
+//! `JointSolver::Banded`), `mid_clarabel` with Clarabel; `*_1thread` on one thread (the process
+//! CPU time is then the CPU time of the step on one core); the other `mid_*` cases are
+//! single levers (loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
 //! Lever table: with `MPC_LEVERS='k=v,k=v;k=v…'` set (keys `gap`, `feas`, `rabs`, `rrel`, `rit`,
@@ -18,7 +20,9 @@
 //! plans.
 
 use criterion::{criterion_group, Criterion};
-use lbrgrasp_planner::mpc::{Collision, Obstacle, Params, Planner, PlannerState, Shape, Table};
+use lbrgrasp_planner::mpc::{
+    Collision, JointSolver, Obstacle, Params, Planner, PlannerState, Shape, Table,
+};
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::Vector3;
 use std::hint::black_box;
@@ -76,8 +80,9 @@ fn process_cpu_ms() -> f64 {
     ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
-/// (wall p50, wall p99, CPU p50, failed steps) over `n` replays of the same step, in ms.
-fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, usize) {
+/// (wall p50, wall p99, CPU p50, CPU p99, failed steps) over `n` replays of the same step, in
+/// ms.
+fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, f64, usize) {
     let mut wall = Vec::with_capacity(n);
     let mut cpu = Vec::with_capacity(n);
     let mut failed = 0;
@@ -92,7 +97,13 @@ fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, u
     }
     wall.sort_by(f64::total_cmp);
     cpu.sort_by(f64::total_cmp);
-    (wall[n / 2], wall[(n * 99) / 100], cpu[n / 2], failed)
+    (
+        wall[n / 2],
+        wall[(n * 99) / 100],
+        cpu[n / 2],
+        cpu[(n * 99) / 100],
+        failed,
+    )
 }
 
 fn variants() -> Vec<(&'static str, Params, bool)> {
@@ -106,6 +117,10 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
     refine.solver.refine_max_iter = 10;
     let mut no_equil = base;
     no_equil.solver.equilibrate = false;
+    let mut clarabel = base;
+    clarabel.joint_solver = JointSolver::Clarabel;
+    let mut clarabel_1thread = one_thread;
+    clarabel_1thread.joint_solver = JointSolver::Clarabel;
     let mut coupled = base;
     coupled.table = Some(Table {
         z_min: -10.0,
@@ -119,6 +134,8 @@ fn variants() -> Vec<(&'static str, Params, bool)> {
         ("first", base, false),
         ("mid", base, true),
         ("mid_1thread", one_thread, true),
+        ("mid_clarabel", clarabel, true),
+        ("mid_clarabel_1thread", clarabel_1thread, true),
         ("mid_loose_tol", loose, true),
         ("mid_refinement", refine, true),
         ("mid_no_equilibration", no_equil, true),
@@ -166,12 +183,12 @@ fn bench(c: &mut Criterion) {
     g.sample_size(50);
     for (name, params, mid) in variants() {
         let (mut p, s) = setup(params, mid);
-        let (p50, p99, cpu50, failed) = percentiles(&mut p, &s, 300);
+        let (p50, p99, cpu50, cpu99, failed) = percentiles(&mut p, &s, 300);
         let r = {
             p.set_state(&s);
             p.step().expect("step")
         };
-        println!("mpc step {name}: wall p50 {p50:.3} ms, p99 {p99:.3} ms, process CPU p50 {cpu50:.3} ms, {failed} failed (300 runs); N = {}, iterations {}, coupled {}", r.n, r.iterations, r.coupled);
+        println!("mpc step {name}: wall p50 {p50:.3} ms, p99 {p99:.3} ms, process CPU p50 {cpu50:.3} ms, p99 {cpu99:.3} ms, {failed} failed (300 runs); N = {}, iterations {}, coupled {}, fallbacks {}", r.n, r.iterations, r.coupled, r.fallbacks);
         g.bench_function(name, |b| {
             b.iter(|| {
                 p.set_state(&s);

@@ -14,9 +14,12 @@
 //!
 //! Per-joint separation (mp-trajopt.md §6): without the table and collision rows every cost and
 //! constraint is per joint, so the step is solved as seven one-joint SOCPs — the same optimum as
-//! the coupled SOCP at a fraction of the cost — on the calling thread plus, with
-//! [`Params::threads`] > 1, one persistent worker thread (module `pool`: no spawn per step, joints
-//! claimed longest-first). A joint at rest on all its targets is not solved: its optimum is the
+//! the coupled SOCP at a fraction of the cost — on the calling thread plus
+//! [`Params::threads`] − 1 persistent worker threads (module `pool`: no spawn per step, joints
+//! claimed longest-first). Each one-joint problem is solved by a banded interior-point solver
+//! written for its stage structure (module `ipm`, [`JointSolver::Banded`]), with Clarabel as
+//! the reference and the fallback for a joint it does not report solved
+//! ([`StepReport::fallbacks`]). A joint at rest on all its targets is not solved: its optimum is the
 //! rest trajectory, exactly (see `rest_is_optimal`).
 //! The table plane (TCP height `z(q) ≥ z_min`) and collision avoidance ([`Collision`], the
 //! paper's `w3·l_col`) couple the joints. Both are linearised around the shifted previous plan,
@@ -80,8 +83,9 @@
 //! coupling tests and the collision check), `outcome` (what a step returns), `target` (moving
 //! targets), `planner` ([`Planner`]'s interface and one step), `solve` (the per-step split, the
 //! per-joint and coupled solves and the re-integration), `correct` (the plan correction),
-//! `check` (the check before publishing), `problem` (the SOCP rows and Clarabel), `pool` (the
-//! solver thread), `preview`, `profile`.
+//! `check` (the check before publishing), `problem` (the SOCP rows and Clarabel), `ipm` (the
+//! banded interior-point solver of the one-joint problem), `pool` (the solver threads),
+//! `preview`, `profile`.
 
 mod check;
 mod collision;
@@ -101,7 +105,7 @@ pub use lbrgrasp_shared::collision::{
     iiwa14_bodies, Body, Obstacle, Shape, MAX_BODIES, MAX_OBSTACLES,
 };
 pub use outcome::{CheckFailure, MpcError, Outcome, Plan, StepReport};
-pub use params::{Collision, Params, Table, MAX_PAIR_ROWS, MAX_RELINEARISATIONS};
+pub use params::{Collision, JointSolver, Params, Table, MAX_PAIR_ROWS, MAX_RELINEARISATIONS};
 pub use preview::Preview;
 pub use problem::{LimitFormulation, SetupError, SolverSettings};
 pub use target::{TargetMotion, MOTION_POINTS};
@@ -116,6 +120,7 @@ use lbrgrasp_shared::traj::{
     Sample, Segment, SegmentError, SegmentLimits, JERK_MAX, SEGMENT_CAPACITY,
 };
 use nalgebra::Vector3;
+use ipm::BandedSolver;
 use pool::JointPool;
 use problem::{assemble, joint_values, JointData, Structure, StructuredSolver, TableData, FUNNEL};
 use std::time::Instant;
@@ -167,6 +172,8 @@ pub struct Planner {
     check_limits: SegmentLimits,
     /// The last plan the check before publishing refused (diagnostics).
     refused: Option<Box<Segment>>,
+    /// Joints of the current step that the banded solver left to Clarabel.
+    fallbacks: u32,
 }
 
 /// Per-joint rows `(q, q̇, q̈, u)` of a solution, its worst outcome and its iterations.

@@ -177,6 +177,9 @@ pub struct StepReport {
     pub solve_time_s: f64,
     /// Interior-point iterations (maximum over the joints).
     pub iterations: u32,
+    /// Joints the banded solver did not report solved and Clarabel solved instead
+    /// ([`JointSolver::Banded`]; 0 with Clarabel selected or in the coupled form).
+    pub fallbacks: u32,
     /// Horizon N of the new plan.
     pub n: usize,
     /// Waypoint index of the new plan (N_s − 1), if the waypoint box is imposed.

@@ -107,6 +107,18 @@ impl Collision {
     }
 }
 
+/// The solver of the per-joint problems (the coupled problem is always Clarabel's).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum JointSolver {
+    /// The banded interior-point solver (module `ipm`), Clarabel as the fallback for a joint it
+    /// does not report solved. Needs [`LimitFormulation::Bernstein`] (the former rows couple
+    /// neighbouring samples); with [`LimitFormulation::Samples`] every joint goes to Clarabel.
+    #[default]
+    Banded,
+    /// Clarabel only (the reference).
+    Clarabel,
+}
+
 /// Parameters of the planner (mp-trajopt.md §1.4 defaults). Validated by [`Planner::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Params {
@@ -159,8 +171,11 @@ pub struct Params {
     pub collision: Option<Collision>,
     /// Clarabel settings.
     pub solver: SolverSettings,
-    /// Threads for the per-joint solves (1 or 2 on the target machine).
+    /// Threads for the per-joint solves, the caller included (`1..=DOF`: one per joint at most,
+    /// more would have nothing to claim; 1 or 2 on the target machine).
     pub threads: usize,
+    /// The solver of the per-joint problems.
+    pub joint_solver: JointSolver,
     /// Longest wait in s for the worker thread's joints once the calling thread has solved its
     /// own; past it the step fails with [`MpcError::WorkerTimeout`] (`f64::INFINITY` = no limit).
     pub handoff_timeout_s: f64,
@@ -192,6 +207,7 @@ impl Params {
             collision: None,
             solver: SolverSettings::default(),
             threads: 2,
+            joint_solver: JointSolver::Banded,
             // One planning period: a later plan is not published anyway.
             handoff_timeout_s: 0.1,
         }
@@ -277,8 +293,10 @@ impl Params {
         if let Some(c) = &self.collision {
             c.validate()?;
         }
-        if !(1..=8).contains(&self.threads) {
-            return Err(MpcError::Params("threads must be in 1..=8"));
+        if !(1..=DOF).contains(&self.threads) {
+            return Err(MpcError::Params(
+                "threads must be in 1..=7 (one per joint at most)",
+            ));
         }
         // +∞: no limit (the test rig's lockstep clock, as for the solver's time limit).
         if self.handoff_timeout_s.is_nan() || self.handoff_timeout_s <= 0.0 {

@@ -20,8 +20,13 @@ impl Planner {
                 limits: params.limits,
             };
             let data = assemble(s, &[dummy_joint(n)], None, h, params.gamma);
+            let banded = params.joint_solver == JointSolver::Banded
+                && params.limits == LimitFormulation::Bernstein;
             let row = (0..DOF)
-                .map(|_| StructuredSolver::new(s, &data, &params.solver))
+                .map(|_| {
+                    let c = StructuredSolver::new(s, &data, &params.solver)?;
+                    Ok((c, banded.then(|| BandedSolver::new(n))))
+                })
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(MpcError::Setup)?;
             joint_solvers.push(row);
@@ -49,8 +54,13 @@ impl Planner {
         let mut planner = Planner {
             params,
             h_ns,
-            joints: JointPool::new(joint_solvers, params.threads, params.handoff_timeout_s)
-                .map_err(MpcError::Setup)?,
+            joints: JointPool::new(
+                joint_solvers,
+                params.threads,
+                params.handoff_timeout_s,
+                params.solver,
+            )
+            .map_err(MpcError::Setup)?,
             coupled,
             plan: Plan {
                 segment: Segment::hold(1, 0, [0.0; DOF]),
@@ -62,6 +72,7 @@ impl Planner {
             horizon: None,
             check_limits: params.segment_limits(),
             refused: None,
+            fallbacks: 0,
         };
         planner.reset(&q0, 0)?;
         Ok(planner)
@@ -280,6 +291,7 @@ impl Planner {
         self.next_t0_ns = t0.saturating_add(self.advance_ns(Some(&before)));
         let (split, promoted) = self.split(&mut hz, t0, start, &guess);
         let timer = Instant::now();
+        self.fallbacks = 0;
         let (result, retried, used_split) = self.solve_or_retry(&mut hz, split, t0, &x0, &guess);
         let solve_time_s = timer.elapsed().as_secs_f64();
         let (rows, outcome, iterations, coupled) = match result {
@@ -314,6 +326,7 @@ impl Planner {
             outcome,
             solve_time_s,
             iterations,
+            fallbacks: self.fallbacks,
             n: used_split.n,
             waypoint_index: used_split.k_w,
             goal_box: used_split.goal_box,

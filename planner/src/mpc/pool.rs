@@ -1,24 +1,34 @@
-//! The seven one-joint solves of a step on the calling thread plus one persistent worker thread
-//! (mp-trajopt.md §6: the problem separates per joint).
+//! The seven one-joint solves of a step on the calling thread plus `threads − 1` persistent
+//! worker threads (mp-trajopt.md §6: the problem separates per joint).
 //!
-//! No thread is spawned per step: the worker is started once with the planner and sleeps on a
-//! condition variable between steps. Both threads claim joints one at a time from a shared list
-//! ordered longest-first by each joint's last iteration count, so the work balances itself (4 + 3
-//! joints for equal joints, better when one joint needs more iterations) and a worker that is
-//! slow to be scheduled on a loaded machine simply gets fewer joints. The caller always works
-//! too, so a step never waits for the worker to start.
+//! No thread is spawned per step: the workers are started once with the planner and sleep on a
+//! condition variable between steps. All threads claim joints one at a time from a shared list
+//! ordered longest-first by each joint's last iteration count, so the work balances itself and
+//! a worker that is slow to be scheduled on a loaded machine simply gets fewer joints. The
+//! caller always works too, so a step never waits for a worker to start. More than one thread
+//! per joint has nothing to do, so at most `DOF − 1` workers are started
+//! ([`Params::threads`](super::Params::threads) is validated to `1..=DOF`). Which thread solves
+//! a joint does not change its result (every joint has its own solvers and data), so the plans
+//! do not depend on the thread count.
+//!
+//! Each joint is solved by the banded interior-point solver (module `ipm`) when selected
+//! ([`JointSolver::Banded`](super::JointSolver)), and by Clarabel when that does not report
+//! `Solved` (counted as a fallback) or when Clarabel is selected.
 //!
 //! Guarantees: every solver is used by one thread at a time (its mutex); a claimed job is always
-//! reported, and if the worker thread has died the caller reports its unfinished joints as
+//! reported, and if a worker thread has died the caller reports its unfinished joints as
 //! errors instead of waiting, and solves every joint itself from then on. The hand-off has a
 //! deadline: once the caller has solved what it could claim, it waits at most the hand-off
-//! timeout for the worker's joint in flight, and a joint not reported by then is
+//! timeout for the workers' joints in flight, and a joint not reported by then is
 //! [`SetupError::HandoffTimeout`] (the step fails with a typed error; the worker finishes that
 //! solve on its own and the next step waits for its solver, again no longer than the timeout).
 //! Nothing here panics on a poisoned lock (the data behind every lock is valid between
 //! statements).
 
-use super::problem::{fill_rhs, joint_values, JointData, SetupError, StructuredSolver};
+use super::ipm::{BandedSolver, BandedStatus};
+use super::problem::{
+    fill_rhs, joint_values, JointData, SetupError, SolverSettings, StructuredSolver,
+};
 use super::Outcome;
 use lbrgrasp_shared::model::DOF;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError, TryLockError};
@@ -35,14 +45,47 @@ pub(crate) struct JointResult {
     pub outcome: Outcome,
     pub rows: Vec<[f64; 4]>,
     pub iterations: u32,
+    /// The banded solver was asked first and did not report `Solved`; this is Clarabel's.
+    pub fallback: bool,
 }
 
-/// A solver and its per-step data buffers (allocated once, reused every step).
+/// A joint's solvers and its per-step data buffers (allocated once, reused every step): the
+/// banded solver (module `ipm`, if selected and the structure allows it) and Clarabel, the
+/// reference and fallback.
 struct Slot {
     solver: StructuredSolver,
+    banded: Option<BandedSolver>,
+    /// Whether this step's data was loaded into `banded`.
+    loaded: bool,
     q: Vec<f64>,
     b: Vec<f64>,
     result: Option<Result<JointResult, SetupError>>,
+}
+
+impl Slot {
+    /// Solves this step's data: the banded solver first, Clarabel if it does not report
+    /// `Solved`.
+    fn solve(&mut self, settings: &SolverSettings) -> Result<JointResult, SetupError> {
+        let mut fallback = false;
+        if let (Some(b), true) = (self.banded.as_mut(), self.loaded) {
+            if b.solve(settings) == BandedStatus::Solved {
+                return Ok(JointResult {
+                    outcome: Outcome::Solved,
+                    rows: b.rows(),
+                    iterations: b.iterations(),
+                    fallback: false,
+                });
+            }
+            fallback = true;
+        }
+        let Slot { solver, q, b, .. } = self;
+        solver.update_rhs_and_solve(q, b).map(|st| JointResult {
+            outcome: Outcome::of(st),
+            rows: joint_values(solver.structure, &solver.solver.solution.x, 0),
+            iterations: solver.solver.solution.iterations,
+            fallback,
+        })
+    }
 }
 
 /// The job of the current step, guarded by one mutex.
@@ -57,6 +100,8 @@ struct Control {
     next: usize,
     /// Entries whose result has been written.
     finished: usize,
+    /// Whether the worker threads claim joints (cleared for good once one has died).
+    workers: bool,
     shutdown: bool,
 }
 
@@ -68,6 +113,7 @@ struct Shared {
     wake: Condvar,
     /// The caller waits here for `finished == count`, or for a busy solver to be released.
     done: Condvar,
+    settings: SolverSettings,
 }
 
 /// `now + timeout`, or `None` for no deadline (an infinite or unrepresentable timeout).
@@ -80,12 +126,13 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Shared {
-    /// Claims and solves joints of `generation` until none is left.
-    fn work(&self, generation: u64) {
+    /// Claims and solves joints of `generation` until none is left (`worker`: called by a
+    /// worker thread, which stops claiming once the workers are switched off).
+    fn work(&self, generation: u64, worker: bool) {
         loop {
             let (n, j) = {
                 let mut c = lock(&self.control);
-                if c.generation != generation || c.next >= c.count {
+                if c.generation != generation || c.next >= c.count || (worker && !c.workers) {
                     return;
                 }
                 let j = c.order.get(c.next).copied().unwrap_or(0);
@@ -104,17 +151,8 @@ impl Shared {
                     self.done.notify_all();
                     return;
                 }
-                let Slot {
-                    solver,
-                    q,
-                    b,
-                    result,
-                } = &mut *slot;
-                *result = Some(solver.update_rhs_and_solve(q, b).map(|st| JointResult {
-                    outcome: Outcome::of(st),
-                    rows: joint_values(solver.structure, &solver.solver.solution.x, 0),
-                    iterations: solver.solver.solution.iterations,
-                }));
+                let r = slot.solve(&self.settings);
+                slot.result = Some(r);
             }
             let mut c = lock(&self.control);
             if c.generation == generation {
@@ -169,35 +207,44 @@ fn worker_main(shared: Arc<Shared>) {
             c.generation
         };
         seen = generation;
-        shared.work(generation);
+        shared.work(generation, true);
     }
 }
 
-/// The per-joint solvers of every horizon and the worker thread.
+/// The per-joint solvers of every horizon and the worker threads.
 pub(crate) struct JointPool {
     shared: Arc<Shared>,
-    worker: Option<JoinHandle<()>>,
+    workers: Vec<JoinHandle<()>>,
+    /// A worker thread has died: the caller solves every joint from then on.
+    degraded: bool,
     /// Iterations of each joint's last solve (longest-first ordering).
     last_iterations: [u32; DOF],
     /// Hand-off deadline after the caller's own work; `None` = none.
     timeout: Option<Duration>,
 }
 
+/// A joint's solvers: Clarabel and, if selected, the banded solver.
+pub(crate) type JointSolvers = (StructuredSolver, Option<BandedSolver>);
+
 impl JointPool {
-    /// Takes `solvers[n − 2][j]` and starts the worker if `threads > 1`; `timeout_s` is the
-    /// hand-off deadline in s (`f64::INFINITY`: none).
+    /// Takes `solvers[n − 2][j]` and starts `threads − 1` workers (at most one per joint besides
+    /// the caller); `timeout_s` is the hand-off deadline in s (`f64::INFINITY`: none); the
+    /// banded solves use `settings`.
     pub fn new(
-        solvers: Vec<Vec<StructuredSolver>>,
+        solvers: Vec<Vec<JointSolvers>>,
         threads: usize,
         timeout_s: f64,
+        settings: SolverSettings,
     ) -> Result<JointPool, SetupError> {
         let slots = solvers
             .into_iter()
             .map(|row| {
                 row.into_iter()
-                    .map(|solver| {
+                    .map(|(solver, banded)| {
                         Mutex::new(Slot {
                             solver,
+                            banded,
+                            loaded: false,
                             q: Vec::new(),
                             b: Vec::new(),
                             result: None,
@@ -215,32 +262,38 @@ impl JointPool {
                 count: 0,
                 next: 0,
                 finished: 0,
+                workers: true,
                 shutdown: false,
             }),
             wake: Condvar::new(),
             done: Condvar::new(),
+            settings,
         });
-        let worker = if threads > 1 {
-            let s = Arc::clone(&shared);
-            Some(
-                std::thread::Builder::new()
-                    .name("mpc-joint-solver".into())
-                    .spawn(move || worker_main(s))
-                    .map_err(|e| SetupError::Thread(e.to_string()))?,
-            )
-        } else {
-            None
-        };
-        Ok(JointPool {
+        let mut pool = JointPool {
             shared,
-            worker,
+            workers: Vec::new(),
+            degraded: false,
             last_iterations: [0; DOF],
             timeout: Duration::try_from_secs_f64(timeout_s).ok(),
-        })
+        };
+        for i in 1..threads.min(DOF) {
+            let s = Arc::clone(&pool.shared);
+            let w = std::thread::Builder::new()
+                .name(format!("mpc-joint-solver-{i}"))
+                .spawn(move || worker_main(s))
+                .map_err(|e| SetupError::Thread(e.to_string()))?;
+            pool.workers.push(w);
+        }
+        Ok(pool)
     }
 
-    fn worker_alive(&self) -> bool {
-        self.worker.as_ref().is_some_and(|w| !w.is_finished())
+    /// Whether the workers share this step's joints: there are some and none has died (once one
+    /// has, the caller solves every joint from then on).
+    fn workers_usable(&mut self) -> bool {
+        if self.workers.iter().any(JoinHandle::is_finished) {
+            self.degraded = true;
+        }
+        !self.degraded && !self.workers.is_empty()
     }
 
     /// Solves the joints `j` with `solve[j]` of horizon `n` on `data[j]`; entry `j` of the result
@@ -260,6 +313,7 @@ impl JointPool {
             .ok_or(SetupError::HorizonOutOfRange)?;
         let mut out: [Option<Result<JointResult, SetupError>>; DOF] = Default::default();
         let (order, count) = self.fill(row, data, solve, h, gamma, &mut out);
+        let usable = self.workers_usable();
         let generation = {
             let mut c = lock(&shared.control);
             c.generation = c.generation.wrapping_add(1);
@@ -268,12 +322,13 @@ impl JointPool {
             c.count = count;
             c.next = 0;
             c.finished = 0;
+            c.workers = usable;
             c.generation
         };
-        if self.worker_alive() && count > 1 {
-            shared.wake.notify_one();
+        if usable && count > 1 {
+            shared.wake.notify_all();
         }
-        shared.work(generation);
+        shared.work(generation, false);
         let timed_out = self.wait_for_worker();
         for (j, (o, m)) in out.iter_mut().zip(row).enumerate() {
             if !solve.get(j).copied().unwrap_or(false) || o.is_some() {
@@ -323,11 +378,14 @@ impl JointPool {
             };
             let Slot {
                 solver,
+                banded,
+                loaded,
                 q,
                 b,
                 result,
             } = &mut *slot;
             fill_rhs(solver.structure, std::slice::from_ref(d), h, gamma, q, b);
+            *loaded = banded.as_mut().is_some_and(|s| s.load(d, h, gamma));
             *result = None;
             if let Some(o) = order.get_mut(count) {
                 *o = j;
@@ -349,8 +407,8 @@ impl JointPool {
         let deadline = deadline_after(self.timeout);
         let mut c = lock(&self.shared.control);
         while c.finished < c.count {
-            if !self.worker_alive() {
-                // The worker died holding a claimed joint: reported as missing by the caller.
+            if self.workers.is_empty() || self.workers.iter().any(JoinHandle::is_finished) {
+                // A worker died holding a claimed joint: reported as missing by the caller.
                 return false;
             }
             let wait = match deadline {
@@ -381,7 +439,7 @@ impl Drop for JointPool {
     fn drop(&mut self) {
         lock(&self.shared.control).shutdown = true;
         self.shared.wake.notify_all();
-        if let Some(w) = self.worker.take() {
+        for w in self.workers.drain(..) {
             // A worker that panicked has nothing left to clean up.
             let _ = w.join();
         }

@@ -295,6 +295,7 @@ impl Planner {
             if r.outcome.rank() > worst.rank() {
                 worst = r.outcome;
             }
+            self.fallbacks += u32::from(r.fallback);
             iters = iters.max(r.iterations);
             out.push(r.rows);
         }

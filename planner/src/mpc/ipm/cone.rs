@@ -51,6 +51,7 @@ pub(super) struct Nt {
     pub eta: f64,
 }
 
+#[cfg(test)]
 fn mat_mul(a: &M3, b: &M3) -> M3 {
     let mut out = [[0.0; 3]; 3];
     for (o, ar) in out.iter_mut().zip(a) {

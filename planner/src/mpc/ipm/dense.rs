@@ -50,6 +50,7 @@ pub(super) fn backward<const K: usize>(l: &[[f64; K]; K], b: &mut [f64; K]) {
 }
 
 /// `b ← (L Lᵀ)⁻¹ b`.
+#[cfg(test)]
 pub(super) fn chol_solve<const K: usize>(l: &[[f64; K]; K], b: &mut [f64; K]) {
     forward(l, b);
     backward(l, b);

@@ -15,9 +15,6 @@ impl BandedSolver {
             let info = self.residuals();
             self.iterations = it;
             last = Some(info);
-            if std::env::var_os("IPM_TRACE").is_some() {
-                eprintln!("it {it}: {info:?}");
-            }
             if info.converged(settings) {
                 return BandedStatus::Solved;
             }
@@ -28,15 +25,9 @@ impl BandedSolver {
                 break;
             }
             if !self.scale_and_factor() {
-                if std::env::var_os("IPM_TRACE").is_some() {
-                    eprintln!("factor failed");
-                }
                 return BandedStatus::NumericalError;
             }
             let alpha = self.predictor_corrector();
-            if std::env::var_os("IPM_TRACE").is_some() {
-                eprintln!("alpha {alpha}");
-            }
             stalled = if alpha < 1e-8 { stalled + 1 } else { 0 };
             if !alpha.is_finite() || stalled >= 3 {
                 return BandedStatus::NumericalError;
@@ -128,21 +119,6 @@ impl BandedSolver {
                 return false;
             };
             sc.nt = nt;
-        }
-        if std::env::var_os("IPM_TRACE").is_some() {
-            let mut dmax = 0.0f64;
-            let mut dmin = f64::INFINITY;
-            let mut wmax = 0.0f64;
-            let mut w2max = 0.0f64;
-            for (st, sc) in self.prob.stages.iter().zip(&self.scal) {
-                for p in 0..st.count {
-                    dmax = dmax.max(sc.d_hi[p]).max(sc.d_lo[p]);
-                    dmin = dmin.min(sc.d_hi[p]).min(sc.d_lo[p]);
-                }
-                wmax = wmax.max(sc.nt.w[0][0]);
-                w2max = w2max.max(sc.nt.w_inv[0][0]);
-            }
-            eprintln!("  d {dmin:.1e}..{dmax:.1e}, W00 max {wmax:.1e}, Winv2_00 max {w2max:.1e}");
         }
         self.build_hessians(false);
         self.kkt.factor(&self.prob, &self.hess)

@@ -48,6 +48,10 @@ const PAIRS: usize = 10;
 const STEP_FRACTION: f64 = 0.99;
 /// Static regularisation of the stage Hessians, relative to their largest diagonal entry.
 const REG: f64 = 1e-14;
+/// The tolerances of [`SolverSettings`] are applied this much tighter: Clarabel measures them
+/// on its equilibrated problem, this solver on the raw one, whose large tracking weights turn a
+/// residual of the same size into a larger objective error.
+const TOL_FACTOR: f64 = 0.3;
 /// An iterate this large means the problem has no (bounded) solution.
 const DIVERGED: f64 = 1e13;
 
@@ -288,9 +292,10 @@ struct Info {
 
 impl Info {
     fn converged(&self, s: &SolverSettings) -> bool {
-        self.res_primal <= s.tol_feas
-            && self.res_dual <= s.tol_feas
-            && (self.gap_abs <= s.tol_gap || self.gap_rel <= s.tol_gap)
+        let (feas, gap) = (s.tol_feas, s.tol_gap * TOL_FACTOR);
+        self.res_primal <= feas
+            && self.res_dual <= feas
+            && (self.gap_abs <= gap || self.gap_rel <= gap)
     }
 }
 
@@ -402,6 +407,7 @@ impl BandedSolver {
     }
 
     /// The objective `Σ w_k s_k + Σ u_k²` of the last solve (with `u_0²`, as Clarabel's).
+    #[cfg(test)]
     pub fn objective(&self) -> f64 {
         let u0 = self.prob.x0[3];
         u0 * u0

@@ -179,33 +179,6 @@ impl BandedSolver {
                 axpy_cones(&mut d.z[i], 1.0, &t.z[i], st.count);
             }
         }
-        if std::env::var_os("IPM_TRACE").is_some() {
-            std::mem::swap(&mut self.dir, &mut self.tmp);
-            self.full_residual();
-            std::mem::swap(&mut self.dir, &mut self.tmp);
-            let st = &self.prob.stages;
-            let mut best = (0.0, 0, 0);
-            for (i, r) in self.rhs2.rx.iter().enumerate() {
-                for (k, v) in r.iter().enumerate() {
-                    if v.abs() > best.0 {
-                        best = (v.abs(), i, k);
-                    }
-                }
-            }
-            let sc = &self.scal[best.1];
-            eprintln!("  worst x residual stage {} var {}: nt {:?} s {:?} z {:?} dmax {:e}", best.1, best.2, sc.nt, self.pt.s[best.1].soc, self.pt.z[best.1].soc, sc.d_hi.iter().chain(&sc.d_lo).fold(0.0f64, |a, b| a.max(*b)));
-            eprintln!(
-                "  newton residual x {:.1e} y {:.1e} z {:.1e} s {:.1e} | rhs x {:.1e} y {:.1e} z {:.1e} s {:.1e}",
-                max_abs(&self.rhs2.rx),
-                max_abs(&self.rhs2.ry),
-                max_abs_cones(&self.rhs2.rz, st),
-                max_abs_cones(&self.ds2, st),
-                max_abs(&self.rhs.rx),
-                max_abs(&self.rhs.ry),
-                max_abs_cones(&self.rhs.rz, st),
-                max_abs_cones(&self.ds, st),
-            );
-        }
     }
 
     /// The residual of the full Newton system at the direction `self.tmp` into `self.rhs2`,

@@ -98,6 +98,29 @@ fn clarabel(d: &JointData, settings: &SolverSettings) -> (SolverStatus, f64, Vec
     )
 }
 
+/// Largest differences of a solution from a reference: objective (relative to max(1, |ref|)),
+/// position (rad), every row entry (relative to max(1, |ref|)).
+#[derive(Clone, Copy, Debug, Default)]
+struct Deviation {
+    objective: f64,
+    q: f64,
+    rows: f64,
+}
+
+impl Deviation {
+    fn add(&mut self, obj: f64, rows: &[[f64; 4]], ref_obj: f64, ref_rows: &[[f64; 4]]) {
+        self.objective = self
+            .objective
+            .max((obj - ref_obj).abs() / ref_obj.abs().max(1.0));
+        for (x, y) in rows.iter().zip(ref_rows) {
+            self.q = self.q.max((x[0] - y[0]).abs());
+            for (u, v) in x.iter().zip(y) {
+                self.rows = self.rows.max((u - v).abs() / v.abs().max(1.0));
+            }
+        }
+    }
+}
+
 #[test]
 fn matches_clarabel_on_random_problems() {
     let mut rng = Lcg(11);
@@ -105,9 +128,17 @@ fn matches_clarabel_on_random_problems() {
         time_limit_s: f64::INFINITY,
         ..SolverSettings::default()
     };
+    let tight = SolverSettings {
+        tol_gap: 1e-10,
+        tol_feas: 1e-10,
+        refine_max_iter: 10,
+        max_iter: 200,
+        ..settings
+    };
     let mut solvers: Vec<BandedSolver> = (2..=20).map(BandedSolver::new).collect();
-    let (mut worst_obj, mut worst_q, mut worst_row) = (0.0f64, 0.0f64, 0.0f64);
-    let (mut fallbacks, mut both_fail, mut iters) = (0, 0, 0u64);
+    let (mut banded_dev, mut clarabel_dev, mut banded_vs_default) =
+        (Deviation::default(), Deviation::default(), Deviation::default());
+    let (mut fallbacks, mut both_fail, mut iters, mut solved) = (0, 0, 0u64, 0u64);
     let count = 1000;
     for case in 0..count {
         let n = if rng.next() < 0.7 { 20 } else { 2 + (rng.next() * 18.0) as usize };
@@ -116,7 +147,6 @@ fn matches_clarabel_on_random_problems() {
         let b = &mut solvers[n - 2];
         assert!(b.load(&d, H, GAMMA));
         let status = b.solve(&settings);
-        iters += u64::from(b.iterations());
         let ok = st == SolverStatus::Solved;
         if status != BandedStatus::Solved {
             if ok {
@@ -128,35 +158,21 @@ fn matches_clarabel_on_random_problems() {
             continue;
         }
         assert!(ok, "case {case}: banded solved, clarabel {st:?}");
-        let rel = (b.objective() - obj).abs() / obj.abs().max(1.0);
-        worst_obj = worst_obj.max(rel);
-        for (x, y) in b.rows().iter().zip(&rows) {
-            worst_q = worst_q.max((x[0] - y[0]).abs());
-            for (u, v) in x.iter().zip(y) {
-                worst_row = worst_row.max((u - v).abs() / v.abs().max(1.0));
-            }
-        }
+        solved += 1;
+        iters += u64::from(b.iterations());
+        let (tst, tobj, trows) = clarabel(&d, &tight);
+        assert_eq!(tst, SolverStatus::Solved, "case {case}: tight reference");
+        banded_dev.add(b.objective(), &b.rows(), tobj, &trows);
+        clarabel_dev.add(obj, &rows, tobj, &trows);
+        banded_vs_default.add(b.objective(), &b.rows(), obj, &rows);
     }
     println!(
-        "{count} problems: objective rel {worst_obj:.2e}, q {worst_q:.2e} rad, rows rel {worst_row:.2e}, \
-         {fallbacks} fallbacks, {both_fail} both not solved, mean iterations {:.1}",
-        iters as f64 / count as f64
+        "{count} problems: {solved} solved by both, {fallbacks} fallbacks (banded not solved, \
+         Clarabel solved), {both_fail} solved by neither; banded iterations mean {:.1}\n\
+         banded vs tight Clarabel {banded_dev:?}\nClarabel (default) vs tight {clarabel_dev:?}\n\
+         banded vs Clarabel (default) {banded_vs_default:?}",
+        iters as f64 / solved.max(1) as f64
     );
-    assert!(worst_obj < 1e-6);
-}
-
-#[test]
-fn trace_one() {
-    let mut rng = Lcg(11);
-    let want: usize = std::env::var("IPM_CASE").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
-    for case in 0..=want {
-        let n = if rng.next() < 0.7 { 20 } else { 2 + (rng.next() * 18.0) as usize };
-        let d = random_joint(&mut rng, n);
-        if case == want {
-            let mut b = BandedSolver::new(n);
-            assert!(b.load(&d, H, GAMMA));
-            let st = b.solve(&SolverSettings::default());
-            println!("{st:?} {d:?}");
-        }
-    }
+    assert!(banded_dev.objective < 1e-6 && banded_vs_default.objective < 1e-6);
+    assert!(fallbacks <= 30);
 }
