@@ -86,17 +86,22 @@ fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, f
     let mut wall = Vec::with_capacity(n);
     let mut cpu = Vec::with_capacity(n);
     let mut failed = 0;
+    let mut solve = Vec::with_capacity(n);
     for _ in 0..n {
         p.set_state(s);
         let c0 = process_cpu_ms();
         let t0 = Instant::now();
         // A solve can hit the time cap on a loaded machine; it is counted, not fatal.
-        failed += usize::from(black_box(p.step()).is_err());
+        let r = black_box(p.step());
+        failed += usize::from(r.is_err());
+        solve.push(r.map_or(f64::NAN, |r| r.solve_time_s * 1e3));
         wall.push(t0.elapsed().as_secs_f64() * 1e3);
         cpu.push(process_cpu_ms() - c0);
     }
     wall.sort_by(f64::total_cmp);
     cpu.sort_by(f64::total_cmp);
+    solve.sort_by(f64::total_cmp);
+    println!("  solves (wall, StepReport::solve_time_s) p50 {:.3} ms", solve[n / 2]);
     (
         wall[n / 2],
         wall[(n * 99) / 100],

@@ -141,20 +141,16 @@ impl BandedSolver {
                     }
                 }
             }
-            let w2 = if identity {
-                [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+            let (wbar, eta) = if identity {
+                ([1.0, 0.0, 0.0], 1.0)
             } else {
-                sc.nt.w_squared()
+                (sc.nt.wbar, sc.nt.eta)
             };
             let big = (0..4).map(|r| h4[r][r]).fold(1.0, f64::max);
             for (r, row) in h4.iter_mut().enumerate() {
                 row[r] += REG * big;
             }
-            *h = StageHessian {
-                h4,
-                w2,
-                reg: REG * big,
-            };
+            *h = StageHessian { h4, wbar, eta };
         }
     }
 }

@@ -10,14 +10,16 @@
 //! `S_bb = R H_b⁻¹ Rᵀ + L_{b−1} H_{b−1}⁻¹ L_{b−1}ᵀ`, `S_{b,b+1} = R H_b⁻¹ L_bᵀ`. It is factorised
 //! by a block Cholesky (`S = 𝓛 𝓛ᵀ`, 𝓛 block lower bidiagonal): O(N) work and storage.
 //!
-//! `H_i⁻¹` is applied through the stage's 8×8 quasi-definite system
-//! `[P + A_nᵀ D A_n, A_cᵀ; A_c, −W_c²]` (LU with partial pivoting) instead of the condensed
-//! 5×5 `H_i`: near the optimum the cone's `W_c⁻²` has eigenvalues ~10¹¹ and ~1, and condensing
-//! it (`A_cᵀ W_c⁻² A_c`, and `W_c⁻²` times the right-hand side) loses the small curvature
-//! along the cone's surface to rounding, which stalled the iteration short of the tolerances.
-//! The non-negative rows (`D = z/s`, diagonal) are condensed.
+//! `H_i⁻¹` is applied through the stage's quasi-definite system
+//! `[P + A_nᵀ D A_n, A_cᵀ; A_c, −W_c²]` (8×8 with the cone's multipliers) instead of the
+//! condensed 5×5 `H_i`: near the optimum the cone's `W_c⁻²` has eigenvalues ~10¹¹ and ~1, and
+//! condensing it (`A_cᵀ W_c⁻² A_c`, and `W_c⁻²` times the right-hand side) loses the small
+//! curvature along the cone's surface to rounding, which stalled the iteration short of the
+//! tolerances. The 8×8 system is eliminated in a fixed order with closed-form pivots
+//! ([`StageFactor`]), down to a 4×4 Cholesky. The non-negative rows (`D = z/s`, diagonal) are
+//! condensed.
 
-use super::dense::{backward, chol, forward, lu, lu_solve, mat_t_vec, mat_vec};
+use super::dense::{backward, chol, forward, mat_t_vec, mat_vec};
 use super::Problem;
 
 /// Variables per stage: q, q̇, q̈, u, s.
@@ -28,66 +30,74 @@ pub(super) const NE: usize = 3;
 const NK: usize = NV + 3;
 
 type M3 = [[f64; NE]; NE];
-type MK = [[f64; NK]; NK];
 /// Three stage solutions: the stage system applied to the three rows of a coupling matrix.
 type Y = [[f64; NK]; NE];
 
-/// A stage's system: the condensed non-negative part on `(q, q̇, q̈, u)` (lower triangle) and
-/// the cone's `W²`.
+/// A stage's system: the condensed non-negative part on `(q, q̇, q̈, u)` (lower triangle,
+/// regularised) and the cone's NT scaling point `w̄` and `η` (`W = η W̄(w̄)`).
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct StageHessian {
     pub h4: [[f64; 4]; 4],
-    pub w2: [[f64; 3]; 3],
-    /// Regularisation of the `s` diagonal and of `−W²`.
-    pub reg: f64,
+    pub wbar: [f64; 3],
+    pub eta: f64,
 }
 
-impl StageHessian {
-    /// The 8×8 matrix in the order `(q, q̇, q̈, u, s, ζ₀, ζ₁, ζ₂)`; cone rows `(−s, −q, 0)`.
-    fn matrix(&self) -> MK {
-        let mut k = [[0.0; NK]; NK];
-        for r in 0..4 {
-            for c in 0..=r {
-                k[r][c] = self.h4[r][c];
-                k[c][r] = self.h4[r][c];
-            }
-        }
-        k[4][4] = self.reg;
-        // A_c: ζ₀ row −e_s, ζ₁ row −e_q.
-        for (r, var) in [(5, 4), (6, 0)] {
-            k[r][var] = -1.0;
-            k[var][r] = -1.0;
-        }
-        for r in 0..3 {
-            for c in 0..3 {
-                k[5 + r][5 + c] = -self.w2[r][c];
-            }
-            k[5 + r][5 + r] -= self.reg;
-        }
-        k
-    }
-}
-
+/// The elimination of a stage's system
+/// `H4 x − ζ₁ e_q = r₄`, `−ζ₀ = r_s`, `−s − (W²ζ)₀ = c₀`, `−q − (W²ζ)₁ = c₁`, `−(W²ζ)₂ = c₂`
+/// in the order `ζ₀` (from the `s` row), `ζ₂`, `ζ₁`, then the 4×4 `H4 + e_q e_qᵀ/σ₁` by
+/// Cholesky, `s` last. Every pivot and Schur complement is in closed form in `w̄`:
+/// `σ₁ = (W²)₁₁ − (W²)₁₂²/(W²)₂₂ = η² (1 + 2w̄₁² + 2w̄₂²)/(1 + 2w̄₂²)`, and the coefficient of
+/// `ζ₀` after eliminating `ζ₂`, `τ = (W²)₁₀ − (W²)₁₂(W²)₂₀/(W²)₂₂ = 2η² w̄₀w̄₁/(1 + 2w̄₂²)`.
 #[derive(Clone, Copy, Debug, Default)]
 struct StageFactor {
-    lu: MK,
-    perm: [usize; NK],
+    l4: [[f64; 4]; 4],
+    w2: [[f64; 3]; 3],
+    sigma1: f64,
+    tau: f64,
+    /// `(W²)₁₂ / (W²)₂₂`.
+    rho: f64,
 }
 
 impl StageFactor {
     fn of(h: &StageHessian) -> Option<StageFactor> {
-        let mut f = StageFactor {
-            lu: h.matrix(),
-            perm: [0; NK],
-        };
-        lu(&mut f.lu, &mut f.perm).then_some(f)
+        let [w0, w1, w2] = h.wbar;
+        let e2 = h.eta * h.eta;
+        let d2 = 1.0 + 2.0 * w2 * w2;
+        let mut m = [[0.0; 3]; 3];
+        for (r, row) in m.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = e2 * 2.0 * h.wbar[r] * h.wbar[c];
+            }
+            row[r] += e2;
+        }
+        m[0][0] = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2));
+        let sigma1 = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2)) / d2;
+        if !(sigma1 > 0.0 && sigma1.is_finite()) {
+            return None;
+        }
+        let mut l4 = h.h4;
+        l4[0][0] += 1.0 / sigma1;
+        chol(&mut l4).then_some(StageFactor {
+            l4,
+            w2: m,
+            sigma1,
+            tau: 2.0 * e2 * w0 * w1 / d2,
+            rho: 2.0 * w1 * w2 / d2,
+        })
     }
 
-    /// `[x; ζ]` with `K [x; ζ] = [r; c]`.
+    /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
     fn solve(&self, r: &[f64; NV], c: &[f64; 3]) -> [f64; NK] {
-        let mut b = [r[0], r[1], r[2], r[3], r[4], c[0], c[1], c[2]];
-        lu_solve(&self.lu, &self.perm, &mut b);
-        b
+        let m = &self.w2;
+        let z0 = -r[4];
+        let kappa = c[1] + self.tau * z0 - self.rho * c[2];
+        let mut x = [r[0] - kappa / self.sigma1, r[1], r[2], r[3]];
+        forward(&self.l4, &mut x);
+        backward(&self.l4, &mut x);
+        let z1 = -(x[0] + kappa) / self.sigma1;
+        let z2 = -(c[2] + m[2][0] * z0 + m[2][1] * z1) / m[2][2];
+        let s = -c[0] - (m[0][0] * z0 + m[0][1] * z1 + m[0][2] * z2);
+        [x[0], x[1], x[2], x[3], s, z0, z1, z2]
     }
 }
 
