@@ -56,57 +56,6 @@ pub(super) fn chol_solve<const K: usize>(l: &[[f64; K]; K], b: &mut [f64; K]) {
     backward(l, b);
 }
 
-/// In-place LU factorisation with partial pivoting, `P A = L U` (`L` unit lower, below the
-/// diagonal; `U` on and above); `perm[i]` is the original row of row `i`. `false` if a pivot is
-/// zero or not finite.
-pub(super) fn lu<const K: usize>(a: &mut [[f64; K]; K], perm: &mut [usize; K]) -> bool {
-    for (i, p) in perm.iter_mut().enumerate() {
-        *p = i;
-    }
-    for j in 0..K {
-        let mut best = j;
-        for i in j + 1..K {
-            if a[i][j].abs() > a[best][j].abs() {
-                best = i;
-            }
-        }
-        if !(a[best][j] != 0.0 && a[best][j].is_finite()) {
-            return false;
-        }
-        a.swap(j, best);
-        perm.swap(j, best);
-        let d = a[j][j];
-        for i in j + 1..K {
-            let f = a[i][j] / d;
-            a[i][j] = f;
-            for k in j + 1..K {
-                a[i][k] -= f * a[j][k];
-            }
-        }
-    }
-    true
-}
-
-/// `b ← A⁻¹ b` with the factorisation of [`lu`].
-pub(super) fn lu_solve<const K: usize>(a: &[[f64; K]; K], perm: &[usize; K], b: &mut [f64; K]) {
-    let mut x = [0.0; K];
-    for (xi, p) in x.iter_mut().zip(perm) {
-        *xi = b[*p];
-    }
-    for i in 0..K {
-        for k in 0..i {
-            x[i] -= a[i][k] * x[k];
-        }
-    }
-    for i in (0..K).rev() {
-        for k in i + 1..K {
-            x[i] -= a[i][k] * x[k];
-        }
-        x[i] /= a[i][i];
-    }
-    *b = x;
-}
-
 /// `a · b` for two vectors.
 pub(super) fn dot<const K: usize>(a: &[f64; K], b: &[f64; K]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -157,15 +106,5 @@ mod tests {
         }
         let mut not_pd = [[1.0, 0.0], [2.0, 1.0]];
         assert!(!chol(&mut not_pd));
-        let k = [[0.0, 2.0, 1.0], [2.0, -1.0, 0.5], [1.0, 0.5, -3.0]];
-        let mut f = k;
-        let mut perm = [0; 3];
-        assert!(lu(&mut f, &mut perm));
-        let mut x = [1.0, 2.0, 3.0];
-        lu_solve(&f, &perm, &mut x);
-        let back = mat_vec(&k, &x);
-        for (u, v) in back.iter().zip([1.0, 2.0, 3.0]) {
-            assert!((u - v).abs() < 1e-13);
-        }
     }
 }

@@ -159,15 +159,10 @@ pub(crate) struct BandedSolver {
     pt: Point,
     aff: Point,
     dir: Point,
-    /// A direction during iterative refinement.
-    tmp: Point,
     res: Residuals,
     /// Right-hand sides of a Newton solve: `bx`, `by`, `bz`, `ds`.
     rhs: Residuals,
     ds: Vec<Cones>,
-    /// The residual right-hand sides during iterative refinement.
-    rhs2: Residuals,
-    ds2: Vec<Cones>,
     /// Right-hand side of the reduced system per stage: variables, cone rows; the cone
     /// multipliers' step.
     red: Vec<[f64; NV]>,
@@ -326,12 +321,9 @@ impl BandedSolver {
             pt: Point::new(m),
             aff: Point::new(m),
             dir: Point::new(m),
-            tmp: Point::new(m),
             res: residuals(),
             rhs: residuals(),
             ds: stage_cones(),
-            rhs2: residuals(),
-            ds2: stage_cones(),
             red: vec![[0.0; NV]; m],
             rc: vec![[0.0; 3]; m],
             dc: vec![[0.0; 3]; m],

@@ -2,9 +2,6 @@
 
 use super::*;
 
-/// Iterative refinement steps of the full Newton system per direction.
-const REFINE_FULL: usize = 1;
-
 /// The Jordan identity of a stage's cones, times `a`.
 fn shift(x: &mut Cones, a: f64, count: usize) {
     for p in 0..count {
@@ -154,92 +151,6 @@ impl BandedSolver {
     /// The Newton direction for `self.rhs` and `self.ds` at the factorised point, into
     /// `self.dir`.
     fn newton(&mut self) {
-        self.newton_once();
-        for _ in 0..REFINE_FULL {
-            std::mem::swap(&mut self.dir, &mut self.tmp);
-            self.full_residual();
-            std::mem::swap(&mut self.rhs, &mut self.rhs2);
-            std::mem::swap(&mut self.ds, &mut self.ds2);
-            self.newton_once();
-            std::mem::swap(&mut self.rhs, &mut self.rhs2);
-            std::mem::swap(&mut self.ds, &mut self.ds2);
-            let (d, t) = (&mut self.dir, &self.tmp);
-            for (a, b) in d.x.iter_mut().zip(&t.x) {
-                for (u, v) in a.iter_mut().zip(b) {
-                    *u += v;
-                }
-            }
-            for (a, b) in d.y.iter_mut().zip(&t.y) {
-                for (u, v) in a.iter_mut().zip(b) {
-                    *u += v;
-                }
-            }
-            for (i, st) in self.prob.stages.iter().enumerate() {
-                axpy_cones(&mut d.s[i], 1.0, &t.s[i], st.count);
-                axpy_cones(&mut d.z[i], 1.0, &t.z[i], st.count);
-            }
-        }
-    }
-
-    /// The residual of the full Newton system at the direction `self.tmp` into `self.rhs2`,
-    /// `self.ds2`.
-    fn full_residual(&mut self) {
-        let p = &self.prob;
-        let m = p.stages.len();
-        let t = &self.tmp;
-        for i in 0..m {
-            let st = &p.stages[i];
-            let mut ex = a_t(st, &t.z[i]);
-            let er = dense::mat_t_vec(&p.r, &t.y[i]);
-            let el = dense::mat_t_vec(p.coupling(i), &t.y[i + 1]);
-            ex[3] += 2.0 * t.x[i][3];
-            for (((e, b), r), l) in ex.iter_mut().zip(&self.rhs.rx[i]).zip(er).zip(el) {
-                *e = b - *e - r - l;
-            }
-            self.rhs2.rx[i] = ex;
-            let mut ez = a_x(st, &t.x[i]);
-            axpy_cones(&mut ez, 1.0, &t.s[i], st.count);
-            let bz = &self.rhs.rz[i];
-            let e2 = &mut self.rhs2.rz[i];
-            let (s, z, ds) = (&self.pt.s[i], &self.pt.z[i], &self.ds[i]);
-            let es = &mut self.ds2[i];
-            for k in 0..st.count {
-                e2.hi[k] = bz.hi[k] - ez.hi[k];
-                e2.lo[k] = bz.lo[k] - ez.lo[k];
-                es.hi[k] = ds.hi[k] - s.hi[k] * t.z[i].hi[k] - z.hi[k] * t.s[i].hi[k];
-                es.lo[k] = ds.lo[k] - s.lo[k] * t.z[i].lo[k] - z.lo[k] * t.s[i].lo[k];
-            }
-            e2.soc = [
-                bz.soc[0] - ez.soc[0],
-                bz.soc[1] - ez.soc[1],
-                bz.soc[2] - ez.soc[2],
-            ];
-            let nt = &self.scal[i].nt;
-            let wz = mat_vec(&nt.w, &t.z[i].soc);
-            let ws = mat_vec(&nt.w_inv, &t.s[i].soc);
-            let c = jordan(&nt.lambda, &[wz[0] + ws[0], wz[1] + ws[1], wz[2] + ws[2]]);
-            es.soc = [ds.soc[0] - c[0], ds.soc[1] - c[1], ds.soc[2] - c[2]];
-        }
-        for b in 0..=m {
-            let mut r = self.rhs.ry[b];
-            if b < m {
-                let e = mat_vec(&p.r, &t.x[b]);
-                for (v, e) in r.iter_mut().zip(e) {
-                    *v -= e;
-                }
-            }
-            if b >= 1 {
-                let e = mat_vec(p.coupling(b - 1), &t.x[b - 1]);
-                for (v, e) in r.iter_mut().zip(e) {
-                    *v -= e;
-                }
-            }
-            self.rhs2.ry[b] = r;
-        }
-    }
-
-    /// One solve of the Newton system (no refinement) into `self.dir`.
-    fn newton_once(&mut self) {
         self.reduce_rhs();
         let d = &mut self.dir;
         self.kkt.solve(
