@@ -12,6 +12,8 @@
 //! single levers (loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
+//! `MPC_CASES=mid,mid_clarabel` restricts the run to the named cases.
+//!
 //! Lever table: with `MPC_LEVERS='k=v,k=v;k=v…'` set (keys `gap`, `feas`, `rabs`, `rrel`, `rit`,
 //! `reg`, `eq`, `thr`: see `levers`), the bench instead replays every step of whole motions (the
 //! case above plus `MPC_MOTIONS` random ones, σ = `MPC_SIGMA`) for the defaults and each variant,
@@ -186,7 +188,12 @@ fn collision_params() -> Params {
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("mpc_step_n20");
     g.sample_size(50);
+    // `MPC_CASES=a,b`: only these cases (all by default).
+    let only = std::env::var("MPC_CASES").ok();
     for (name, params, mid) in variants() {
+        if only.as_deref().is_some_and(|o| !o.split(',').any(|c| c == name)) {
+            continue;
+        }
         let (mut p, s) = setup(params, mid);
         let (p50, p99, cpu50, cpu99, failed) = percentiles(&mut p, &s, 300);
         let r = {

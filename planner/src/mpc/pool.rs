@@ -57,9 +57,36 @@ struct Slot {
     banded: Option<BandedSolver>,
     /// Whether this step's data was loaded into `banded`.
     loaded: bool,
+    /// This step's data, for Clarabel's `q`, `b` (written only when Clarabel solves).
+    data: Option<JointData>,
+    h: f64,
+    gamma: f64,
     q: Vec<f64>,
     b: Vec<f64>,
     result: Option<Result<JointResult, SetupError>>,
+}
+
+/// `dst ← src` reusing `dst`'s allocations.
+fn copy_joint(dst: &mut Option<JointData>, src: &JointData) {
+    let Some(d) = dst else {
+        *dst = Some(src.clone());
+        return;
+    };
+    d.x0 = src.x0;
+    d.u0 = src.u0;
+    d.q_box = src.q_box;
+    d.v_max = src.v_max;
+    d.a_max = src.a_max;
+    d.j_max = src.j_max;
+    for (v, s) in [
+        (&mut d.q_lo, &src.q_lo),
+        (&mut d.q_hi, &src.q_hi),
+        (&mut d.target, &src.target),
+        (&mut d.weight, &src.weight),
+    ] {
+        v.clear();
+        v.extend_from_slice(s);
+    }
 }
 
 impl Slot {
@@ -78,7 +105,18 @@ impl Slot {
             }
             fallback = true;
         }
-        let Slot { solver, q, b, .. } = self;
+        let Slot {
+            solver,
+            data,
+            h,
+            gamma,
+            q,
+            b,
+            ..
+        } = self;
+        if let Some(d) = data {
+            fill_rhs(solver.structure, std::slice::from_ref(d), *h, *gamma, q, b);
+        }
         solver.update_rhs_and_solve(q, b).map(|st| JointResult {
             outcome: Outcome::of(st),
             rows: joint_values(solver.structure, &solver.solver.solution.x, 0),
@@ -245,6 +283,9 @@ impl JointPool {
                             solver,
                             banded,
                             loaded: false,
+                            data: None,
+                            h: 0.0,
+                            gamma: 0.0,
                             q: Vec::new(),
                             b: Vec::new(),
                             result: None,
@@ -376,17 +417,10 @@ impl JointPool {
                 *o = Some(Err(SetupError::HandoffTimeout));
                 continue;
             };
-            let Slot {
-                solver,
-                banded,
-                loaded,
-                q,
-                b,
-                result,
-            } = &mut *slot;
-            fill_rhs(solver.structure, std::slice::from_ref(d), h, gamma, q, b);
-            *loaded = banded.as_mut().is_some_and(|s| s.load(d, h, gamma));
-            *result = None;
+            copy_joint(&mut slot.data, d);
+            (slot.h, slot.gamma) = (h, gamma);
+            slot.loaded = slot.banded.as_mut().is_some_and(|s| s.load(d, h, gamma));
+            slot.result = None;
             if let Some(o) = order.get_mut(count) {
                 *o = j;
                 count += 1;

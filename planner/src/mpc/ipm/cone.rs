@@ -63,7 +63,9 @@ fn mat_mul(a: &M3, b: &M3) -> M3 {
 }
 
 impl Nt {
-    /// `W² = η² (2 w̄w̄ᵀ − J)`, with `w̄₀²` written as `1 + ‖w̄₁‖²` (no cancellation).
+    /// `W² = η² (2 w̄w̄ᵀ − J)`, with `w̄₀²` written as `1 + ‖w̄₁‖²` (no cancellation; the
+    /// stage elimination of module `kkt` uses the same formula).
+    #[cfg(test)]
     pub fn w_squared(&self) -> M3 {
         let w = self.wbar;
         let e2 = self.eta * self.eta;

@@ -3,8 +3,8 @@
 //! are row-major `m[row][col]`; only the lower triangle is read and written.
 
 /// In-place lower Cholesky factor `L` with `A = L Lᵀ` of the symmetric matrix whose lower
-/// triangle is `a`; `false` if a pivot is not positive and finite (not positive definite to
-/// working precision).
+/// triangle is `a`, with the reciprocals `1/L_jj` stored on the diagonal (the solves multiply);
+/// `false` if a pivot is not positive and finite (not positive definite to working precision).
 pub(super) fn chol<const K: usize>(a: &mut [[f64; K]; K]) -> bool {
     for j in 0..K {
         let mut d = a[j][j];
@@ -14,14 +14,14 @@ pub(super) fn chol<const K: usize>(a: &mut [[f64; K]; K]) -> bool {
         if !(d > 0.0 && d.is_finite()) {
             return false;
         }
-        let d = d.sqrt();
-        a[j][j] = d;
+        let inv = 1.0 / d.sqrt();
+        a[j][j] = inv;
         for i in j + 1..K {
             let mut v = a[i][j];
             for k in 0..j {
                 v -= a[i][k] * a[j][k];
             }
-            a[i][j] = v / d;
+            a[i][j] = v * inv;
         }
     }
     true
@@ -34,7 +34,7 @@ pub(super) fn forward<const K: usize>(l: &[[f64; K]; K], b: &mut [f64; K]) {
         for k in 0..i {
             v -= l[i][k] * b[k];
         }
-        b[i] = v / l[i][i];
+        b[i] = v * l[i][i];
     }
 }
 
@@ -45,7 +45,7 @@ pub(super) fn backward<const K: usize>(l: &[[f64; K]; K], b: &mut [f64; K]) {
         for k in i + 1..K {
             v -= l[k][i] * b[k];
         }
-        b[i] = v / l[i][i];
+        b[i] = v * l[i][i];
     }
 }
 

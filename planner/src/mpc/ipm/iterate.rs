@@ -44,14 +44,13 @@ impl BandedSolver {
         let p = &self.prob;
         let m = p.stages.len();
         let (mut pcost, mut dcost) = (0.0, 0.0);
-        let (mut nb, mut nc) = (max_abs(&[p.d0]), 0.0f64);
         for i in 0..m {
             let st = &p.stages[i];
             let x = &self.pt.x[i];
-            let b = b_of(st, p.gamma);
+            let b = &st.b;
             let mut rz = a_x(st, x);
             axpy_cones(&mut rz, 1.0, &self.pt.s[i], st.count);
-            axpy_cones(&mut rz, -1.0, &b, st.count);
+            axpy_cones(&mut rz, -1.0, b, st.count);
             self.res.rz[i] = rz;
             let mut rx = a_t(st, &self.pt.z[i]);
             let ety_r = dense::mat_t_vec(&p.r, &self.pt.y[i]);
@@ -70,8 +69,6 @@ impl BandedSolver {
                 .sum::<f64>()
                 + dot(&b.soc, &z.soc);
             dcost -= quad + bz;
-            nb = nb.max(max_abs_cones(std::slice::from_ref(&b), std::slice::from_ref(st)));
-            nc = nc.max(st.weight.abs());
         }
         dcost -= dot(&p.d0, &self.pt.y[0]);
         for b in 0..=m {
@@ -84,7 +81,7 @@ impl BandedSolver {
             }
             self.res.ry[b] = r;
         }
-        self.info(pcost, dcost, nb, nc)
+        self.info(pcost, dcost, p.norm_b, p.norm_c)
     }
 
     fn info(&self, pcost: f64, dcost: f64, nb: f64, nc: f64) -> Info {
@@ -112,8 +109,12 @@ impl BandedSolver {
             let (s, z) = (&self.pt.s[i], &self.pt.z[i]);
             let sc = &mut self.scal[i];
             for p in 0..st.count {
-                sc.d_hi[p] = z.hi[p] / s.hi[p];
-                sc.d_lo[p] = z.lo[p] / s.lo[p];
+                sc.inv_s.hi[p] = 1.0 / s.hi[p];
+                sc.inv_s.lo[p] = 1.0 / s.lo[p];
+                sc.inv_z.hi[p] = 1.0 / z.hi[p];
+                sc.inv_z.lo[p] = 1.0 / z.lo[p];
+                sc.d_hi[p] = z.hi[p] * sc.inv_s.hi[p];
+                sc.d_lo[p] = z.lo[p] * sc.inv_s.lo[p];
             }
             let Some(nt) = Nt::at(&s.soc, &z.soc) else {
                 return false;

@@ -52,10 +52,13 @@ pub(super) struct StageHessian {
 struct StageFactor {
     l4: [[f64; 4]; 4],
     w2: [[f64; 3]; 3],
-    sigma1: f64,
+    /// `1/σ₁`.
+    inv_sigma1: f64,
     tau: f64,
     /// `(W²)₁₂ / (W²)₂₂`.
     rho: f64,
+    /// `1/(W²)₂₂`.
+    inv_m22: f64,
 }
 
 impl StageFactor {
@@ -77,12 +80,14 @@ impl StageFactor {
         }
         let mut l4 = h.h4;
         l4[0][0] += 1.0 / sigma1;
+        let inv_m22 = 1.0 / m[2][2];
         chol(&mut l4).then_some(StageFactor {
             l4,
             w2: m,
-            sigma1,
+            inv_sigma1: 1.0 / sigma1,
             tau: 2.0 * e2 * w0 * w1 / d2,
             rho: 2.0 * w1 * w2 / d2,
+            inv_m22,
         })
     }
 
@@ -91,11 +96,11 @@ impl StageFactor {
         let m = &self.w2;
         let z0 = -r[4];
         let kappa = c[1] + self.tau * z0 - self.rho * c[2];
-        let mut x = [r[0] - kappa / self.sigma1, r[1], r[2], r[3]];
+        let mut x = [r[0] - kappa * self.inv_sigma1, r[1], r[2], r[3]];
         forward(&self.l4, &mut x);
         backward(&self.l4, &mut x);
-        let z1 = -(x[0] + kappa) / self.sigma1;
-        let z2 = -(c[2] + m[2][0] * z0 + m[2][1] * z1) / m[2][2];
+        let z1 = -(x[0] + kappa) * self.inv_sigma1;
+        let z2 = -(c[2] + m[2][0] * z0 + m[2][1] * z1) * self.inv_m22;
         let s = -c[0] - (m[0][0] * z0 + m[0][1] * z1 + m[0][2] * z2);
         [x[0], x[1], x[2], x[3], s, z0, z1, z2]
     }
@@ -157,11 +162,29 @@ impl Kkt {
                 return false;
             };
             let lmat = prob.coupling(i);
+            // The coupling rows involve (q, q̇, q̈, u) only: combine the four unit solves.
+            let mut unit = [[0.0; NK]; 4];
+            for (k, u) in unit.iter_mut().enumerate() {
+                let mut e = [0.0; NV];
+                e[k] = 1.0;
+                *u = h.solve(&e, &[0.0; 3]);
+            }
+            let combine = |row: &[f64; NV]| {
+                let mut y = [0.0; NK];
+                for (c, u) in row.iter().zip(&unit) {
+                    if *c != 0.0 {
+                        for (yv, uv) in y.iter_mut().zip(u) {
+                            *yv += c * uv;
+                        }
+                    }
+                }
+                y
+            };
             for (yj, rj) in self.yr[i].iter_mut().zip(&prob.r) {
-                *yj = h.solve(rj, &[0.0; 3]);
+                *yj = combine(rj);
             }
             for (yj, lj) in self.yl[i].iter_mut().zip(lmat) {
-                *yj = h.solve(lj, &[0.0; 3]);
+                *yj = combine(lj);
             }
             self.lh[i] = h;
             add(&mut self.sd[i], &couple(&prob.r, &self.yr[i]));

@@ -82,6 +82,8 @@ struct Stage {
     count: usize,
     target: f64,
     weight: f64,
+    /// The right-hand side `b` of the stage's cone rows ([`b_of`]).
+    b: Cones,
 }
 
 /// The data of one solve: samples `1..N−1` as stages, the coupling matrices of the dynamics.
@@ -98,6 +100,9 @@ pub(super) struct Problem {
     /// Sample 0 `(q, q̇, q̈, u)`, fixed.
     x0: [f64; 4],
     gamma: f64,
+    /// `‖b‖∞` (with `d`) and `‖c‖∞` for the termination measures.
+    norm_b: f64,
+    norm_c: f64,
 }
 
 impl Problem {
@@ -150,6 +155,9 @@ struct Residuals {
 struct Scaling {
     d_hi: [f64; PAIRS],
     d_lo: [f64; PAIRS],
+    /// `1/s` and `1/z` of the pair rows (steps and right-hand sides multiply by them).
+    inv_s: Cones,
+    inv_z: Cones,
     nt: Nt,
 }
 
@@ -237,17 +245,17 @@ fn axpy_cones(x: &mut Cones, a: f64, d: &Cones, count: usize) {
     }
 }
 
-/// Largest step keeping `x + α d` in the cones of a stage.
-fn cone_step(x: &Cones, d: &Cones, count: usize) -> f64 {
-    let mut a = max_step(&x.soc, &d.soc);
+/// Largest step keeping `x + α d` in the cones of a stage, with `inv` the reciprocals of `x`'s
+/// pair rows.
+fn cone_step(x: &Cones, inv: &Cones, d: &Cones, count: usize) -> f64 {
+    let mut rate = 0.0f64;
     for p in 0..count {
-        for (v, dv) in [(x.hi[p], d.hi[p]), (x.lo[p], d.lo[p])] {
-            if dv < 0.0 {
-                a = a.min(-v / dv);
-            }
-        }
+        rate = rate
+            .max(-d.hi[p] * inv.hi[p])
+            .max(-d.lo[p] * inv.lo[p]);
     }
-    a
+    let a = if rate > 0.0 { 1.0 / rate } else { f64::INFINITY };
+    a.min(max_step(&x.soc, &d.soc))
 }
 
 /// Largest `max(−x_i)` over the pair rows and `−(x₀ − ‖x₁‖)` of the cone: the shift that puts a
@@ -317,6 +325,8 @@ impl BandedSolver {
                 d0: [0.0; NE],
                 x0: [0.0; 4],
                 gamma: 0.1,
+                norm_b: 0.0,
+                norm_c: 0.0,
             },
             pt: Point::new(m),
             aff: Point::new(m),
@@ -380,8 +390,16 @@ impl BandedSolver {
             a0 + g1[2] * d.u0,
         ];
         p.gamma = gamma;
+        p.norm_b = max_abs(&[p.d0]);
+        p.norm_c = 0.0;
         for (i, st) in p.stages.iter_mut().enumerate() {
             fill_stage(st, d, i + 1, n, h);
+            st.b = b_of(st, gamma);
+            p.norm_b = p.norm_b.max(max_abs_cones(
+                std::slice::from_ref(&st.b),
+                std::slice::from_ref(st),
+            ));
+            p.norm_c = p.norm_c.max(st.weight.abs());
         }
         true
     }
@@ -450,6 +468,7 @@ fn fill_stage(st: &mut Stage, d: &JointData, k: usize, n: usize, h: f64) {
     }
     st.pairs = rows;
     st.count = count;
+    st.b = Cones::default();
     st.target = d.target.get(k).copied().unwrap_or(0.0);
     st.weight = d.weight.get(k).copied().unwrap_or(0.0);
 }

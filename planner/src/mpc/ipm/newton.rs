@@ -21,7 +21,7 @@ impl BandedSolver {
         }
         let p = &self.prob;
         for (i, st) in p.stages.iter().enumerate() {
-            let b = b_of(st, p.gamma);
+            let b = st.b;
             let mut r = a_t_pairs(st, &b);
             r[4] -= st.weight;
             self.red[i] = r;
@@ -40,7 +40,7 @@ impl BandedSolver {
         let (mut worst_s, mut worst_z) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         for (i, st) in p.stages.iter().enumerate() {
             let mut z = a_x(st, &self.pt.x[i]);
-            axpy_cones(&mut z, -1.0, &b_of(st, p.gamma), st.count);
+            axpy_cones(&mut z, -1.0, &st.b, st.count);
             let mut s = Cones::default();
             axpy_cones(&mut s, -1.0, &z, st.count);
             worst_s = worst_s.max(worst_margin(&s, st.count));
@@ -142,8 +142,9 @@ impl BandedSolver {
     fn step_length(&self, d: &Point) -> f64 {
         let mut a = f64::INFINITY;
         for (i, st) in self.prob.stages.iter().enumerate() {
-            a = a.min(cone_step(&self.pt.s[i], &d.s[i], st.count));
-            a = a.min(cone_step(&self.pt.z[i], &d.z[i], st.count));
+            let sc = &self.scal[i];
+            a = a.min(cone_step(&self.pt.s[i], &sc.inv_s, &d.s[i], st.count));
+            a = a.min(cone_step(&self.pt.z[i], &sc.inv_z, &d.z[i], st.count));
         }
         a
     }
@@ -183,12 +184,12 @@ impl BandedSolver {
     fn reduce_rhs(&mut self) {
         for i in 0..self.prob.stages.len() {
             let st = &self.prob.stages[i];
-            let (sc, z) = (&self.scal[i], &self.pt.z[i]);
+            let sc = &self.scal[i];
             let (bz, ds) = (&self.rhs.rz[i], &self.ds[i]);
             let (rzp, mut v) = (&mut self.rzp[i], Cones::default());
             for p in 0..st.count {
-                rzp.hi[p] = bz.hi[p] - ds.hi[p] / z.hi[p];
-                rzp.lo[p] = bz.lo[p] - ds.lo[p] / z.lo[p];
+                rzp.hi[p] = bz.hi[p] - ds.hi[p] * sc.inv_z.hi[p];
+                rzp.lo[p] = bz.lo[p] - ds.lo[p] * sc.inv_z.lo[p];
                 v.hi[p] = sc.d_hi[p] * rzp.hi[p];
                 v.lo[p] = sc.d_lo[p] * rzp.lo[p];
             }

@@ -176,3 +176,32 @@ fn matches_clarabel_on_random_problems() {
     assert!(banded_dev.objective < 1e-6 && banded_vs_default.objective < 1e-6);
     assert!(fallbacks <= 30);
 }
+
+#[test]
+#[ignore]
+fn profile_banded() {
+    let mut rng = Lcg(11);
+    let settings = SolverSettings::default();
+    let problems: Vec<JointData> = (0..200).map(|_| random_joint(&mut rng, 20)).collect();
+    let mut b = BandedSolver::new(20);
+    let cpu = || {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: valid timespec, constant clock id.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    };
+    let t = cpu();
+    let mut iters = 0u64;
+    for _ in 0..20 {
+        for d in &problems {
+            assert!(b.load(d, H, GAMMA));
+            let _ = b.solve(&settings);
+            iters += u64::from(b.iterations());
+        }
+    }
+    let e = cpu() - t;
+    println!("{:.1} us per solve, {:.2} us per iteration", e / 4000.0 * 1e6, e / iters as f64 * 1e6);
+}
