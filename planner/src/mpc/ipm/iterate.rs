@@ -18,7 +18,7 @@ impl BandedSolver {
             if info.converged(settings) {
                 return BandedStatus::Solved;
             }
-            if !(info.size < DIVERGED) {
+            if !(info.size < DIVERGED && info.finite) {
                 return BandedStatus::InfeasibleSuspected;
             }
             if it == settings.max_iter {
@@ -44,6 +44,8 @@ impl BandedSolver {
         let p = &self.prob;
         let m = p.stages.len();
         let (mut pcost, mut dcost) = (0.0, 0.0);
+        // A NaN anywhere reaches this sum (the norms below skip NaN).
+        let mut check = 0.0;
         for i in 0..m {
             let st = &p.stages[i];
             let x = &self.pt.x[i];
@@ -60,6 +62,7 @@ impl BandedSolver {
             }
             rx[3] += 2.0 * x[3];
             rx[4] += st.weight;
+            check += rx.iter().sum::<f64>() + x.iter().sum::<f64>();
             self.res.rx[i] = rx;
             let quad = x[3] * x[3];
             pcost += quad + st.weight * x[4];
@@ -79,9 +82,12 @@ impl BandedSolver {
             if b >= 1 {
                 r = add3(r, mat_vec(p.coupling(b - 1), &self.pt.x[b - 1]));
             }
+            check += r.iter().sum::<f64>();
             self.res.ry[b] = r;
         }
-        self.info(pcost, dcost, p.norm_b, p.norm_c)
+        let mut info = self.info(pcost, dcost, p.norm_b, p.norm_c);
+        info.finite = (check + pcost + dcost).is_finite();
+        info
     }
 
     fn info(&self, pcost: f64, dcost: f64, nb: f64, nc: f64) -> Info {
@@ -99,6 +105,7 @@ impl BandedSolver {
             gap_abs,
             gap_rel: gap_abs / pcost.abs().min(dcost.abs()).max(1.0),
             size: nx.max(nz).max(ny).max(ns),
+            finite: true,
         }
     }
 

@@ -268,19 +268,30 @@ fn worst_margin(x: &Cones, count: usize) -> f64 {
     w
 }
 
+/// `max |v|` (plain comparisons: a NaN is caught by the divergence test of the caller).
 fn max_abs<const K: usize>(v: &[[f64; K]]) -> f64 {
-    v.iter().flatten().fold(0.0, |m, x| m.max(x.abs()))
+    let mut m = 0.0;
+    for x in v.iter().flatten() {
+        let a = x.abs();
+        if a > m {
+            m = a;
+        }
+    }
+    m
 }
 
 fn max_abs_cones(v: &[Cones], stages: &[Stage]) -> f64 {
-    v.iter().zip(stages).fold(0.0, |m, (c, st)| {
+    let mut m = 0.0;
+    for (c, st) in v.iter().zip(stages) {
         let n = st.count;
-        c.hi[..n]
-            .iter()
-            .chain(&c.lo[..n])
-            .chain(&c.soc)
-            .fold(m, |a: f64, x| a.max(x.abs()))
-    })
+        for x in c.hi[..n].iter().chain(&c.lo[..n]).chain(&c.soc) {
+            let a = x.abs();
+            if a > m {
+                m = a;
+            }
+        }
+    }
+    m
 }
 
 /// The termination measures of one iterate.
@@ -291,6 +302,8 @@ struct Info {
     gap_abs: f64,
     gap_rel: f64,
     size: f64,
+    /// No NaN or infinity in the iterate or its residuals.
+    finite: bool,
 }
 
 impl Info {
