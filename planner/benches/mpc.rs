@@ -103,7 +103,10 @@ fn percentiles(p: &mut Planner, s: &PlannerState, n: usize) -> (f64, f64, f64, f
     wall.sort_by(f64::total_cmp);
     cpu.sort_by(f64::total_cmp);
     solve.sort_by(f64::total_cmp);
-    println!("  solves (wall, StepReport::solve_time_s) p50 {:.3} ms", solve[n / 2]);
+    println!(
+        "  solves (wall, StepReport::solve_time_s) p50 {:.3} ms",
+        solve[n / 2]
+    );
     (
         wall[n / 2],
         wall[(n * 99) / 100],
@@ -191,7 +194,10 @@ fn bench(c: &mut Criterion) {
     // `MPC_CASES=a,b`: only these cases (all by default).
     let only = std::env::var("MPC_CASES").ok();
     for (name, params, mid) in variants() {
-        if only.as_deref().is_some_and(|o| !o.split(',').any(|c| c == name)) {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|c| c == name))
+        {
             continue;
         }
         let (mut p, s) = setup(params, mid);

@@ -115,12 +115,12 @@ use solve::{dummy_joint, dummy_table, plan_cost, rest_sample};
 
 use crate::ik;
 use clarabel::solver::SolverStatus;
+use ipm::{BandedSolver, BANDED_MIN_HORIZON};
 use lbrgrasp_shared::model::{JointVector, Model, DOF};
 use lbrgrasp_shared::traj::{
     Sample, Segment, SegmentError, SegmentLimits, JERK_MAX, SEGMENT_CAPACITY,
 };
 use nalgebra::Vector3;
-use ipm::BandedSolver;
 use pool::JointPool;
 use problem::{assemble, joint_values, JointData, Structure, StructuredSolver, TableData, FUNNEL};
 use std::time::Instant;

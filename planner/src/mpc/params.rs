@@ -112,7 +112,8 @@ impl Collision {
 pub enum JointSolver {
     /// The banded interior-point solver (module `ipm`), Clarabel as the fallback for a joint it
     /// does not report solved. Needs [`LimitFormulation::Bernstein`] (the former rows couple
-    /// neighbouring samples); with [`LimitFormulation::Samples`] every joint goes to Clarabel.
+    /// neighbouring samples); with [`LimitFormulation::Samples`] every joint goes to Clarabel,
+    /// and so do the horizons N < 5 at the end of a motion (their equalities leave no interior).
     #[default]
     Banded,
     /// Clarabel only (the reference).

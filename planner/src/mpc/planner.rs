@@ -21,7 +21,8 @@ impl Planner {
             };
             let data = assemble(s, &[dummy_joint(n)], None, h, params.gamma);
             let banded = params.joint_solver == JointSolver::Banded
-                && params.limits == LimitFormulation::Bernstein;
+                && params.limits == LimitFormulation::Bernstein
+                && n >= BANDED_MIN_HORIZON;
             let row = (0..DOF)
                 .map(|_| {
                     let c = StructuredSolver::new(s, &data, &params.solver)?;

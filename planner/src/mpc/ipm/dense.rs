@@ -90,11 +90,7 @@ mod tests {
 
     #[test]
     fn cholesky_solves_a_spd_system() {
-        let a = [
-            [4.0, 1.0, 0.5],
-            [1.0, 3.0, 0.2],
-            [0.5, 0.2, 2.0],
-        ];
+        let a = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
         let mut l = a;
         assert!(chol(&mut l));
         let mut x = [1.0, -2.0, 0.5];

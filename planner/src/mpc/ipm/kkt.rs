@@ -247,7 +247,10 @@ impl Kkt {
                 add_vec(&mut r, &mat_vec(&prob.r, &head(&self.v[b])));
             }
             if b >= 1 {
-                add_vec(&mut r, &mat_vec(prob.coupling(b - 1), &head(&self.v[b - 1])));
+                add_vec(
+                    &mut r,
+                    &mat_vec(prob.coupling(b - 1), &head(&self.v[b - 1])),
+                );
                 let cw = mat_t_vec(&self.so[b - 1], &self.w[b - 1]);
                 for (x, c) in r.iter_mut().zip(cw) {
                     *x -= c;

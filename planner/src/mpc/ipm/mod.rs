@@ -41,6 +41,13 @@ use cone::{jordan, jordan_div, margin, max_step, Nt};
 use dense::{dot, mat_vec};
 use kkt::{Kkt, StageHessian, NE, NV};
 
+/// Shortest horizon the banded solver is used for. Below it the equality rows (3 per interval
+/// and 3 of terminal rest on 4 variables per sample) fix every variable or are linearly
+/// dependent (N = 2, 3), or leave a single point (N = 4): the feasible set has no interior in
+/// those variables and the Schur complement `E H⁻¹ Eᵀ` is singular, so those steps (the last
+/// ones of a motion, with the goal box imposed) go to Clarabel.
+pub(crate) const BANDED_MIN_HORIZON: usize = 5;
+
 /// Inequality pairs `lo ≤ gᵀ(q, q̇, q̈, u) ≤ hi` per sample: six Bernstein control points and
 /// four boxes (module `problem`).
 const PAIRS: usize = 10;
@@ -250,11 +257,13 @@ fn axpy_cones(x: &mut Cones, a: f64, d: &Cones, count: usize) {
 fn cone_step(x: &Cones, inv: &Cones, d: &Cones, count: usize) -> f64 {
     let mut rate = 0.0f64;
     for p in 0..count {
-        rate = rate
-            .max(-d.hi[p] * inv.hi[p])
-            .max(-d.lo[p] * inv.lo[p]);
+        rate = rate.max(-d.hi[p] * inv.hi[p]).max(-d.lo[p] * inv.lo[p]);
     }
-    let a = if rate > 0.0 { 1.0 / rate } else { f64::INFINITY };
+    let a = if rate > 0.0 {
+        1.0 / rate
+    } else {
+        f64::INFINITY
+    };
     a.min(max_step(&x.soc, &d.soc))
 }
 
@@ -371,7 +380,9 @@ impl BandedSolver {
         let lengths = [&d.q_lo, &d.q_hi, &d.target, &d.weight]
             .iter()
             .all(|v| v.len() == n);
-        let scalars = [d.q_box.0, d.q_box.1, d.v_max, d.a_max, d.j_max, h, gamma, d.u0];
+        let scalars = [
+            d.q_box.0, d.q_box.1, d.v_max, d.a_max, d.j_max, h, gamma, d.u0,
+        ];
         if !(lengths
             && finite(&scalars)
             && finite(&d.x0)

@@ -176,7 +176,11 @@ impl BandedSolver {
                 dsv.lo[p] = bz.lo[p] - ax.lo[p];
             }
             dz.soc = self.dc[i];
-            dsv.soc = [bz.soc[0] - ax.soc[0], bz.soc[1] - ax.soc[1], bz.soc[2] - ax.soc[2]];
+            dsv.soc = [
+                bz.soc[0] - ax.soc[0],
+                bz.soc[1] - ax.soc[1],
+                bz.soc[2] - ax.soc[2],
+            ];
         }
     }
 

@@ -91,11 +91,7 @@ fn clarabel(d: &JointData, settings: &SolverSettings) -> (SolverStatus, f64, Vec
     fill_rhs(s, std::slice::from_ref(d), H, GAMMA, &mut q, &mut b);
     let st = solver.update_rhs_and_solve(&q, &b).unwrap();
     let x = &solver.solver.solution.x;
-    (
-        st,
-        solver.solver.solution.obj_val,
-        joint_values(s, x, 0),
-    )
+    (st, solver.solver.solution.obj_val, joint_values(s, x, 0))
 }
 
 /// Largest differences of a solution from a reference: objective (relative to max(1, |ref|)),
@@ -136,12 +132,19 @@ fn matches_clarabel_on_random_problems() {
         ..settings
     };
     let mut solvers: Vec<BandedSolver> = (2..=20).map(BandedSolver::new).collect();
-    let (mut banded_dev, mut clarabel_dev, mut banded_vs_default) =
-        (Deviation::default(), Deviation::default(), Deviation::default());
+    let (mut banded_dev, mut clarabel_dev, mut banded_vs_default) = (
+        Deviation::default(),
+        Deviation::default(),
+        Deviation::default(),
+    );
     let (mut fallbacks, mut both_fail, mut iters, mut solved) = (0, 0, 0u64, 0u64);
     let count = 1000;
     for case in 0..count {
-        let n = if rng.next() < 0.7 { 20 } else { 2 + (rng.next() * 18.0) as usize };
+        let n = if rng.next() < 0.7 {
+            20
+        } else {
+            2 + (rng.next() * 18.0) as usize
+        };
         let d = random_joint(&mut rng, n);
         let (st, obj, rows) = clarabel(&d, &settings);
         let b = &mut solvers[n - 2];
@@ -203,5 +206,9 @@ fn profile_banded() {
         }
     }
     let e = cpu() - t;
-    println!("{:.1} us per solve, {:.2} us per iteration", e / 4000.0 * 1e6, e / iters as f64 * 1e6);
+    println!(
+        "{:.1} us per solve, {:.2} us per iteration",
+        e / 4000.0 * 1e6,
+        e / iters as f64 * 1e6
+    );
 }
