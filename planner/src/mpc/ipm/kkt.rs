@@ -110,6 +110,10 @@ fn head(v: &[f64; NK]) -> [f64; NV] {
     [v[0], v[1], v[2], v[3], v[4]]
 }
 
+/// Right-hand sides of a reduced solve: per stage the variables' and the cone rows', per block
+/// the equalities'.
+pub(super) type Rhs<'a> = (&'a [[f64; NV]], &'a [[f64; 3]], &'a [[f64; NE]]);
+
 /// The factorisation of one iteration's reduced system (preallocated for a horizon).
 pub(super) struct Kkt {
     lh: Vec<StageFactor>,
@@ -231,7 +235,7 @@ impl Kkt {
     pub fn solve(
         &mut self,
         prob: &Problem,
-        (rx, rc, ry): (&[[f64; NV]], &[[f64; 3]], &[[f64; NE]]),
+        (rx, rc, ry): Rhs<'_>,
         dx: &mut [[f64; NV]],
         dc: &mut [[f64; 3]],
         dy: &mut [[f64; NE]],

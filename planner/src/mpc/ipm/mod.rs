@@ -28,6 +28,10 @@
 //! `|p − d| ≤ tol_gap` absolute or relative to `max(1, min(|p|, |d|))`. Anything else is a
 //! [`BandedStatus`] other than `Solved`, and the caller solves the joint with Clarabel.
 
+// Dense fixed-size kernels (Cholesky, triangular solves, the stage loops) index several arrays
+// with one loop variable; the index form is the clearest statement of the algebra there.
+#![allow(clippy::needless_range_loop)]
+
 mod cone;
 mod dense;
 mod iterate;
