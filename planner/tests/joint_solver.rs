@@ -177,3 +177,19 @@ fn thread_count_is_validated() {
     }
     assert!(Planner::new(params(JointSolver::Banded, DOF, 20.0)).is_ok());
 }
+
+#[test]
+fn the_daemon_config_selects_the_joint_solver() {
+    use lbrgrasp_planner::daemon::{ConfigError, PlannerConfig, EMBEDDED_TOML};
+    let with = |line: &str| EMBEDDED_TOML.replacen("[mpc]", &format!("[mpc]\n{line}"), 1);
+    let default = PlannerConfig::from_toml(EMBEDDED_TOML).unwrap();
+    assert_eq!(default.mpc_params().joint_solver, JointSolver::Banded);
+    let c = PlannerConfig::from_toml(&with("joint_solver = \"clarabel\"")).unwrap();
+    assert_eq!(c.mpc_params().joint_solver, JointSolver::Clarabel);
+    let b = PlannerConfig::from_toml(&with("joint_solver = \"banded\"")).unwrap();
+    assert_eq!(b.mpc_params().joint_solver, JointSolver::Banded);
+    assert!(matches!(
+        PlannerConfig::from_toml(&with("joint_solver = \"osqp\"")),
+        Err(ConfigError::Parse(_))
+    ));
+}

@@ -112,6 +112,21 @@ pub struct MpcConfig {
     /// than trailing it.
     #[serde(default = "default_sigma_moving")]
     pub sigma_moving: f64,
+    /// The solver of the per-joint problems: `"banded"` (the banded interior-point solver,
+    /// Clarabel as its fallback; the default) or `"clarabel"`. Any other value is a parse error.
+    #[serde(default)]
+    pub joint_solver: JointSolverConfig,
+}
+
+/// `[mpc] joint_solver` ([`crate::mpc::JointSolver`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointSolverConfig {
+    /// [`crate::mpc::JointSolver::Banded`].
+    #[default]
+    Banded,
+    /// [`crate::mpc::JointSolver::Clarabel`].
+    Clarabel,
 }
 
 fn default_sigma() -> f64 {
@@ -127,6 +142,7 @@ impl Default for MpcConfig {
         Self {
             sigma: default_sigma(),
             sigma_moving: default_sigma_moving(),
+            joint_solver: JointSolverConfig::default(),
         }
     }
 }
@@ -350,6 +366,10 @@ impl PlannerConfig {
         p.replan_s = self.daemon.replan_period_s;
         p.sigma = self.mpc.sigma;
         p.sigma_moving = self.mpc.sigma_moving;
+        p.joint_solver = match self.mpc.joint_solver {
+            JointSolverConfig::Banded => crate::mpc::JointSolver::Banded,
+            JointSolverConfig::Clarabel => crate::mpc::JointSolver::Clarabel,
+        };
         p.q_margin = self.daemon.joint_limit_margin_rad;
         p.table = Some(crate::mpc::Table {
             z_min: self.daemon.table_tcp_z_min_m,
