@@ -1,0 +1,306 @@
+//! The Newton system of one interior-point iteration, factorised by stage.
+//!
+//! Unknowns: the stage variables `z_k = (q, q̇, q̈, u, s)` of the samples `k = 1..N−1` (sample 0
+//! is fixed by the initial condition and eliminated) and the multipliers of the equality blocks
+//! `b = 0..N−1` (block `b < N−1`: the FOH dynamics from sample `b` to `b + 1`; block `N − 1`:
+//! the terminal rest). Stage `i` (sample `i + 1`) enters block `i` through `R = [I −Γ2 0]` and
+//! block `i + 1` through `L = [−Φ −Γ1 0]` (the terminal rows `T` for the last stage), so with the
+//! block-diagonal stage Hessians `H_i = P_i + A_iᵀ W_i⁻² A_i` the reduced system
+//! `[H Eᵀ; E 0]` has the block-tridiagonal Schur complement `S = E H⁻¹ Eᵀ` (3×3 blocks):
+//! `S_bb = R H_b⁻¹ Rᵀ + L_{b−1} H_{b−1}⁻¹ L_{b−1}ᵀ`, `S_{b,b+1} = R H_b⁻¹ L_bᵀ`. It is factorised
+//! by a block Cholesky (`S = 𝓛 𝓛ᵀ`, 𝓛 block lower bidiagonal): O(N) work and storage.
+//!
+//! `H_i⁻¹` is applied through the stage's quasi-definite system
+//! `[P + A_nᵀ D A_n, A_cᵀ; A_c, −W_c²]` (8×8 with the cone's multipliers) instead of the
+//! condensed 5×5 `H_i`: near the optimum the cone's `W_c⁻²` has eigenvalues ~10¹¹ and ~1, and
+//! condensing it (`A_cᵀ W_c⁻² A_c`, and `W_c⁻²` times the right-hand side) loses the small
+//! curvature along the cone's surface to rounding, which stalled the iteration short of the
+//! tolerances. The 8×8 system is eliminated in a fixed order with closed-form pivots
+//! ([`StageFactor`]), down to a 4×4 Cholesky. The non-negative rows (`D = z/s`, diagonal) are
+//! condensed.
+
+use super::dense::{backward, chol, forward, mat_t_vec, mat_vec};
+use super::Problem;
+
+/// Variables per stage: q, q̇, q̈, u, s.
+pub(super) const NV: usize = 5;
+/// Rows per equality block.
+pub(super) const NE: usize = 3;
+/// Unknowns of a stage's system: the variables and the cone's three multipliers.
+const NK: usize = NV + 3;
+
+type M3 = [[f64; NE]; NE];
+/// Three stage solutions: the stage system applied to the three rows of a coupling matrix.
+type Y = [[f64; NK]; NE];
+
+/// A stage's system: the condensed non-negative part on `(q, q̇, q̈, u)` (lower triangle,
+/// regularised) and the cone's NT scaling point `w̄` and `η` (`W = η W̄(w̄)`).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct StageHessian {
+    pub h4: [[f64; 4]; 4],
+    pub wbar: [f64; 3],
+    pub eta: f64,
+}
+
+/// The elimination of a stage's system
+/// `H4 x − ζ₁ e_q = r₄`, `−ζ₀ = r_s`, `−s − (W²ζ)₀ = c₀`, `−q − (W²ζ)₁ = c₁`, `−(W²ζ)₂ = c₂`
+/// in the order `ζ₀` (from the `s` row), `ζ₂`, `ζ₁`, then the 4×4 `H4 + e_q e_qᵀ/σ₁` by
+/// Cholesky, `s` last. Every pivot and Schur complement is in closed form in `w̄`:
+/// `σ₁ = (W²)₁₁ − (W²)₁₂²/(W²)₂₂ = η² (1 + 2w̄₁² + 2w̄₂²)/(1 + 2w̄₂²)`, and the coefficient of
+/// `ζ₀` after eliminating `ζ₂`, `τ = (W²)₁₀ − (W²)₁₂(W²)₂₀/(W²)₂₂ = 2η² w̄₀w̄₁/(1 + 2w̄₂²)`.
+#[derive(Clone, Copy, Debug, Default)]
+struct StageFactor {
+    l4: [[f64; 4]; 4],
+    w2: [[f64; 3]; 3],
+    /// `1/σ₁`.
+    inv_sigma1: f64,
+    tau: f64,
+    /// `(W²)₁₂ / (W²)₂₂`.
+    rho: f64,
+    /// `1/(W²)₂₂`.
+    inv_m22: f64,
+}
+
+impl StageFactor {
+    fn of(h: &StageHessian) -> Option<StageFactor> {
+        let [w0, w1, w2] = h.wbar;
+        let e2 = h.eta * h.eta;
+        let d2 = 1.0 + 2.0 * w2 * w2;
+        let mut m = [[0.0; 3]; 3];
+        for (r, row) in m.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = e2 * 2.0 * h.wbar[r] * h.wbar[c];
+            }
+            row[r] += e2;
+        }
+        m[0][0] = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2));
+        let sigma1 = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2)) / d2;
+        if !(sigma1 > 0.0 && sigma1.is_finite()) {
+            return None;
+        }
+        let mut l4 = h.h4;
+        l4[0][0] += 1.0 / sigma1;
+        let inv_m22 = 1.0 / m[2][2];
+        chol(&mut l4).then_some(StageFactor {
+            l4,
+            w2: m,
+            inv_sigma1: 1.0 / sigma1,
+            tau: 2.0 * e2 * w0 * w1 / d2,
+            rho: 2.0 * w1 * w2 / d2,
+            inv_m22,
+        })
+    }
+
+    /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
+    fn solve(&self, r: &[f64; NV], c: &[f64; 3]) -> [f64; NK] {
+        let m = &self.w2;
+        let z0 = -r[4];
+        let kappa = c[1] + self.tau * z0 - self.rho * c[2];
+        let mut x = [r[0] - kappa * self.inv_sigma1, r[1], r[2], r[3]];
+        forward(&self.l4, &mut x);
+        backward(&self.l4, &mut x);
+        let z1 = -(x[0] + kappa) * self.inv_sigma1;
+        let z2 = -(c[2] + m[2][0] * z0 + m[2][1] * z1) * self.inv_m22;
+        let s = -c[0] - (m[0][0] * z0 + m[0][1] * z1 + m[0][2] * z2);
+        [x[0], x[1], x[2], x[3], s, z0, z1, z2]
+    }
+}
+
+fn head(v: &[f64; NK]) -> [f64; NV] {
+    [v[0], v[1], v[2], v[3], v[4]]
+}
+
+/// Right-hand sides of a reduced solve: per stage the variables' and the cone rows', per block
+/// the equalities'.
+pub(super) type Rhs<'a> = (&'a [[f64; NV]], &'a [[f64; 3]], &'a [[f64; NE]]);
+
+/// The factorisation of one iteration's reduced system (preallocated for a horizon).
+pub(super) struct Kkt {
+    lh: Vec<StageFactor>,
+    /// The stage system applied to `[Rᵀ; 0]` (row `j`: row `j` of `R`).
+    yr: Vec<Y>,
+    /// The stage system applied to `[Lᵀ; 0]` (or `[Tᵀ; 0]` for the last stage).
+    yl: Vec<Y>,
+    /// Diagonal blocks of `S`, then their Cholesky factors.
+    sd: Vec<M3>,
+    /// `S_{b,b+1}`, then `C_{b+1}ᵀ = L_b⁻¹ S_{b,b+1}` (the sub-diagonal of 𝓛, transposed).
+    so: Vec<M3>,
+    /// Work vectors: the stage solution of the right-hand side, the Schur right-hand side.
+    v: Vec<[f64; NK]>,
+    w: Vec<[f64; NE]>,
+}
+
+/// The 3×3 block `A H⁻¹ Bᵀ` from `A` and `Y = H⁻¹ Bᵀ` (variable part).
+fn couple(a: &[[f64; NV]; NE], y: &Y) -> M3 {
+    let mut out = [[0.0; NE]; NE];
+    for (o, ar) in out.iter_mut().zip(a) {
+        for (oc, yc) in o.iter_mut().zip(y) {
+            *oc = ar.iter().zip(yc).map(|(p, q)| p * q).sum();
+        }
+    }
+    out
+}
+
+impl Kkt {
+    pub fn new(stages: usize) -> Kkt {
+        Kkt {
+            lh: vec![StageFactor::default(); stages],
+            yr: vec![[[0.0; NK]; NE]; stages],
+            yl: vec![[[0.0; NK]; NE]; stages],
+            sd: vec![[[0.0; NE]; NE]; stages + 1],
+            so: vec![[[0.0; NE]; NE]; stages],
+            v: vec![[0.0; NK]; stages],
+            w: vec![[0.0; NE]; stages + 1],
+        }
+    }
+
+    /// Factorises with the stage systems `hess[i]`. `false` if a stage system is singular or a
+    /// Schur block is not positive definite.
+    pub fn factor(&mut self, prob: &Problem, hess: &[StageHessian]) -> bool {
+        let m = prob.stages.len();
+        for s in self.sd.iter_mut() {
+            *s = [[0.0; NE]; NE];
+        }
+        for i in 0..m {
+            let Some(h) = StageFactor::of(&hess[i]) else {
+                return false;
+            };
+            let lmat = prob.coupling(i);
+            // The coupling rows involve (q, q̇, q̈, u) only: combine the four unit solves.
+            let mut unit = [[0.0; NK]; 4];
+            for (k, u) in unit.iter_mut().enumerate() {
+                let mut e = [0.0; NV];
+                e[k] = 1.0;
+                *u = h.solve(&e, &[0.0; 3]);
+            }
+            let combine = |row: &[f64; NV]| {
+                let mut y = [0.0; NK];
+                for (c, u) in row.iter().zip(&unit) {
+                    if *c != 0.0 {
+                        for (yv, uv) in y.iter_mut().zip(u) {
+                            *yv += c * uv;
+                        }
+                    }
+                }
+                y
+            };
+            for (yj, rj) in self.yr[i].iter_mut().zip(&prob.r) {
+                *yj = combine(rj);
+            }
+            for (yj, lj) in self.yl[i].iter_mut().zip(lmat) {
+                *yj = combine(lj);
+            }
+            self.lh[i] = h;
+            add(&mut self.sd[i], &couple(&prob.r, &self.yr[i]));
+            add(&mut self.sd[i + 1], &couple(lmat, &self.yl[i]));
+            self.so[i] = couple(&prob.r, &self.yl[i]);
+        }
+        self.factor_schur(m)
+    }
+
+    /// Block Cholesky of the tridiagonal `S` with `m + 1` blocks.
+    fn factor_schur(&mut self, m: usize) -> bool {
+        if !chol(&mut self.sd[0]) {
+            return false;
+        }
+        for b in 1..=m {
+            // C_bᵀ = L_{b−1}⁻¹ S_{b−1,b}, column by column.
+            let lprev = self.sd[b - 1];
+            let so = &mut self.so[b - 1];
+            for c in 0..NE {
+                let mut col = [so[0][c], so[1][c], so[2][c]];
+                forward(&lprev, &mut col);
+                for (r, v) in col.into_iter().enumerate() {
+                    so[r][c] = v;
+                }
+            }
+            // S_bb − C_b C_bᵀ.
+            let ct = *so;
+            let d = &mut self.sd[b];
+            for a in 0..NE {
+                for c in 0..=a {
+                    d[a][c] -= (0..NE).map(|k| ct[k][a] * ct[k][c]).sum::<f64>();
+                }
+            }
+            if !chol(d) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Solves the Newton system reduced to `[K_i, Eᵀ; E, 0]`: stage right-hand sides `rx`
+    /// (variables) and `rc` (the cone rows), equality right-hand side `ry`; writes the variable
+    /// steps `dx`, the cone multiplier steps `dc` and the equality multiplier steps `dy`.
+    pub fn solve(
+        &mut self,
+        prob: &Problem,
+        (rx, rc, ry): Rhs<'_>,
+        dx: &mut [[f64; NV]],
+        dc: &mut [[f64; 3]],
+        dy: &mut [[f64; NE]],
+    ) {
+        let m = prob.stages.len();
+        for i in 0..m {
+            self.v[i] = self.lh[i].solve(&rx[i], &rc[i]);
+        }
+        // S dy = E H⁻¹ rx − ry, forward through 𝓛.
+        for b in 0..=m {
+            let mut r = ry[b].map(|v| -v);
+            if b < m {
+                add_vec(&mut r, &mat_vec(&prob.r, &head(&self.v[b])));
+            }
+            if b >= 1 {
+                add_vec(
+                    &mut r,
+                    &mat_vec(prob.coupling(b - 1), &head(&self.v[b - 1])),
+                );
+                let cw = mat_t_vec(&self.so[b - 1], &self.w[b - 1]);
+                for (x, c) in r.iter_mut().zip(cw) {
+                    *x -= c;
+                }
+            }
+            forward(&self.sd[b], &mut r);
+            self.w[b] = r;
+        }
+        // Backward through 𝓛ᵀ.
+        for b in (0..=m).rev() {
+            let mut r = self.w[b];
+            if b < m {
+                let cy = mat_vec(&self.so[b], &dy[b + 1]);
+                for (x, c) in r.iter_mut().zip(cy) {
+                    *x -= c;
+                }
+            }
+            backward(&self.sd[b], &mut r);
+            dy[b] = r;
+        }
+        for i in 0..m {
+            let mut x = self.v[i];
+            for (yj, d) in self.yr[i].iter().zip(&dy[i]) {
+                for (xv, yv) in x.iter_mut().zip(yj) {
+                    *xv -= yv * d;
+                }
+            }
+            for (yj, d) in self.yl[i].iter().zip(&dy[i + 1]) {
+                for (xv, yv) in x.iter_mut().zip(yj) {
+                    *xv -= yv * d;
+                }
+            }
+            dx[i] = head(&x);
+            dc[i] = [x[5], x[6], x[7]];
+        }
+    }
+}
+
+fn add(a: &mut M3, b: &M3) {
+    for (ar, br) in a.iter_mut().zip(b) {
+        add_vec(ar, br);
+    }
+}
+
+fn add_vec<const K: usize>(a: &mut [f64; K], b: &[f64; K]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+}
