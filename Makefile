@@ -4,7 +4,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 NOSTD_TARGET := thumbv7em-none-eabihf
 
-.PHONY: all setup demo demo-realtime test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge e2e-realtime test-zenoh campaign-zenoh
+.PHONY: all setup demo demo-realtime test fmt-check clippy nostd unit bench fuzz campaign faults deploy clean python-setup test-bridge e2e-realtime test-zenoh test-netns campaign-zenoh
 
 all: test
 
@@ -111,6 +111,12 @@ test-zenoh: setup
 	$(CARGO) test --release -p lbrgrasp-hil --features zenoh --lib world::vision
 	$(CARGO) test --release -p lbrgrasp-tests --test zenoh_rig -- --ignored --test-threads 1 \
 		--skip campaign_over_zenoh
+
+# The two network-namespace tests of test-zenoh alone (root and iproute2; skipped with the reason
+# otherwise): the stand-in across a veth pair over TLS with access control, and a partition.
+test-netns: setup
+	$(CARGO) test --release -p lbrgrasp-tests --test zenoh_rig -- --ignored --test-threads 1 \
+		the_stand_in_in_another_namespace a_partition_mid_approach
 
 # 10 wall-clock trials with the stand-in in another network namespace over zenoh (TLS, access
 # control) against the same 10 over iceoryx2: success rates and pose → segment latency p50/p99
