@@ -181,7 +181,16 @@ fn thread_count_is_validated() {
 #[test]
 fn the_daemon_config_selects_the_joint_solver() {
     use lbrgrasp_planner::daemon::{ConfigError, PlannerConfig, EMBEDDED_TOML};
-    let with = |line: &str| EMBEDDED_TOML.replacen("[mpc]", &format!("[mpc]\n{line}"), 1);
+    // The shipped file names the solver; each case replaces that line.
+    let with = |line: &str| {
+        EMBEDDED_TOML
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("joint_solver"))
+            .collect::<Vec<_>>()
+            .join("\n")
+            .replacen("[mpc]", &format!("[mpc]\n{line}"), 1)
+    };
+    assert!(EMBEDDED_TOML.contains("joint_solver = \"banded\""));
     let default = PlannerConfig::from_toml(EMBEDDED_TOML).unwrap();
     assert_eq!(default.mpc_params().joint_solver, JointSolver::Banded);
     let c = PlannerConfig::from_toml(&with("joint_solver = \"clarabel\"")).unwrap();
