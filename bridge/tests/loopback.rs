@@ -53,6 +53,7 @@ fn joint_states_from_the_controller_reach_a_zenoh_subscriber() {
             monotonic_ns: MonoNs::now().as_nanos(),
             q,
             tau: [1.5; 7],
+            tau_msr: [-4.0; 7],
             ..ControllerState::default()
         };
         publisher.send_copy(s).unwrap();
@@ -62,7 +63,7 @@ fn joint_states_from_the_controller_reach_a_zenoh_subscriber() {
     let js: JointState = decode(&bytes, Limits::DEFAULT).unwrap();
     assert_eq!(js.name, ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]);
     assert_eq!(js.position, q);
-    assert_eq!(js.effort, [1.5; 7]);
+    assert_eq!(js.effort, [-4.0; 7], "effort is the measured torque");
     assert!(js.header.stamp.sec > 1_600_000_000, "{:?}", js.header);
     let att = Attachment::decode(&sample.attachment().unwrap().to_bytes()).unwrap();
     assert!(att.sequence_number >= 1);
