@@ -6,6 +6,45 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use crate::rig::{Clock, RigError, RigPaths};
+use crate::world::scene::{MotionKind, ObjectKind};
+
+/// One trial's object and its motion: the arguments `run` and `vision` share (the rig passes
+/// them on to the vision stand-in by these names).
+#[derive(Debug, Clone, clap::Args)]
+pub struct SceneArgs {
+    /// Object phrase, e.g. "orange drill".
+    #[arg(long)]
+    pub object: String,
+    /// Motion: static, linear, circular, random_walk, moved_once.
+    #[arg(long, default_value = "linear")]
+    pub motion: String,
+    /// Object speed in m/s (default: drawn from the seed in config/scene.toml's range).
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// Seed of the scene motion and the vision stand-in.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl SceneArgs {
+    /// The object and motion, or the message of the first bad argument (an unknown object or
+    /// motion, a negative or non-finite speed).
+    pub fn parse(&self) -> Result<(ObjectKind, MotionKind), String> {
+        let Some(object) = ObjectKind::from_phrase(&self.object) else {
+            let known: Vec<&str> = ObjectKind::ALL.iter().map(|o| o.phrase()).collect();
+            return Err(format!(
+                "unknown object \"{}\" (known: {})",
+                self.object,
+                known.join(", ")
+            ));
+        };
+        let motion: MotionKind = self.motion.parse().map_err(|e| format!("--motion: {e}"))?;
+        if self.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
+            return Err("--speed must be ≥ 0 m/s".into());
+        }
+        Ok((object, motion))
+    }
+}
 
 /// The rig's binaries, configuration and robot thread: the arguments `run`, `campaign`,
 /// `faults` and `soak` share.

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::rig_args::{stop_flag, unix_secs, TrialArgs};
+use crate::cli::rig_args::{stop_flag, unix_secs, SceneArgs, TrialArgs};
 use crate::rig::{run_trial, TrialResult, TrialSpec};
 use crate::runs::campaign::yes;
 use crate::world::scene::{MotionKind, ObjectKind};
@@ -13,18 +13,9 @@ use crate::world::scene::{MotionKind, ObjectKind};
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Object phrase, e.g. "orange drill".
-    #[arg(long)]
-    pub object: String,
-    /// Motion: static, linear, circular, random_walk, moved_once.
-    #[arg(long, default_value = "linear")]
-    pub motion: String,
-    /// Object speed in m/s (default: drawn from config/scene.toml's range).
-    #[arg(long)]
-    pub speed: Option<f64>,
-    /// Seed of the scene motion and the vision stand-in.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Object, motion, speed, seed.
+    #[command(flatten)]
+    pub scene: SceneArgs,
     /// An obstacle in the cell: `post` (a vertical capsule between the pick area and the place
     /// box; `[scene.post]` of config/scene.toml, or the built-in one).
     #[arg(long)]
@@ -50,15 +41,7 @@ fn run_id(object: ObjectKind, motion: MotionKind, seed: u64) -> String {
 /// The trial's object, motion and obstacle from the arguments, or the message of the first bad
 /// one.
 fn parse_scene_args(a: &Args) -> Result<(ObjectKind, MotionKind, bool), String> {
-    let Some(object) = ObjectKind::from_phrase(&a.object) else {
-        let known: Vec<&str> = ObjectKind::ALL.iter().map(|o| o.phrase()).collect();
-        return Err(format!(
-            "unknown object \"{}\" (known: {})",
-            a.object,
-            known.join(", ")
-        ));
-    };
-    let motion: MotionKind = a.motion.parse().map_err(|e| format!("--motion: {e}"))?;
+    let (object, motion) = a.scene.parse()?;
     let obstacle_post = match a.obstacle.as_deref() {
         None => false,
         Some("post") => true,
@@ -80,8 +63,8 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) || !a.trial.timeout_ok() {
-        eprintln!("lbr-hil run: --speed must be ≥ 0 m/s and --timeout-s > 0 s");
+    if !a.trial.timeout_ok() {
+        eprintln!("lbr-hil run: --timeout-s must be > 0 s");
         return ExitCode::from(2);
     }
     let vision = match a.trial.vision.transport(a.trial.clock) {
@@ -98,7 +81,7 @@ pub fn run(a: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let name = run_id(object, motion, a.seed);
+    let name = run_id(object, motion, a.scene.seed);
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("target/hil").join(&name));
@@ -106,9 +89,9 @@ pub fn run(a: Args) -> ExitCode {
         name,
         object,
         motion,
-        speed_mps: a.speed,
+        speed_mps: a.scene.speed,
         speed_scale: 1.0,
-        seed: a.seed,
+        seed: a.scene.seed,
         timeout_s: a.trial.timeout_s,
         out_dir: out,
         robot_priority: a.trial.rig.robot_priority(),

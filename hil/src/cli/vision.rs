@@ -12,18 +12,9 @@ pub struct Args {
     /// The scene configuration (the rig's `config/scene.toml`).
     #[arg(long, default_value = "config/scene.toml")]
     pub scene_config: PathBuf,
-    /// Object phrase of the trial's target, e.g. "orange drill".
-    #[arg(long)]
-    pub object: String,
-    /// Motion: static, linear, circular, random_walk, moved_once.
-    #[arg(long, default_value = "linear")]
-    pub motion: String,
-    /// Object speed in m/s as the rig resolved it (default: drawn from the seed).
-    #[arg(long)]
-    pub speed: Option<f64>,
-    /// Seed of the scene motion and the vision stand-in (the rig's).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// The trial's object, motion, speed and seed (the rig's).
+    #[command(flatten)]
+    pub scene: crate::cli::rig_args::SceneArgs,
     /// CLOCK_MONOTONIC in ns at scene time 0 (default: now).
     #[arg(long)]
     pub origin_ns: Option<u64>,
@@ -86,23 +77,18 @@ pub fn run(a: Args) -> ExitCode {
 
 #[cfg(feature = "zenoh")]
 fn start(a: Args) -> Result<crate::world::vision::zenoh_node::NodeStats, String> {
-    use crate::world::scene::{MotionKind, ObjectKind, Scene};
+    use crate::world::scene::Scene;
     use crate::world::vision::zenoh_node::{run_node, Flood, NodeSetup, RosNames, ZenohLink};
     use crate::world::vision::VisionSim;
     use crate::world::SceneFileConfig;
 
-    let object = ObjectKind::from_phrase(&a.object)
-        .ok_or_else(|| format!("unknown object \"{}\"", a.object))?;
-    let motion: MotionKind = a.motion.parse().map_err(|e| format!("--motion: {e}"))?;
-    if a.speed.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
-        return Err("--speed must be ≥ 0 m/s".into());
-    }
+    let (object, motion) = a.scene.parse()?;
     if !(a.flood_hz.is_finite() && a.flood_hz >= 0.0) {
         return Err("--flood-hz must be ≥ 0".into());
     }
     let cfg = SceneFileConfig::load(&a.scene_config).map_err(|e| e.to_string())?;
-    let scene = Scene::single(&cfg.scene, object, motion, a.speed, a.seed);
-    let sim = VisionSim::new(cfg.vision, a.seed);
+    let scene = Scene::single(&cfg.scene, object, motion, a.scene.speed, a.scene.seed);
+    let sim = VisionSim::new(cfg.vision, a.scene.seed);
     let origin = a
         .origin_ns
         .unwrap_or_else(|| lbrgrasp_shared::time::MonoNs::now().as_nanos());
