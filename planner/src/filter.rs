@@ -13,6 +13,20 @@
 //! - Mahalanobis gating: an innovation with `NIS = yᵀ S⁻¹ y` above the χ²(6) gate is rejected;
 //!   after `max_consecutive_rejects` rejections in a row the filter re-initialises on the next
 //!   measurement (the object really moved, e.g. was put down elsewhere);
+//! - manoeuvres: a hand that turns or reverses leaves the low-jerk model, and its measurements
+//!   are gated out one after the other while the estimate coasts on the old velocity. After
+//!   `manoeuvre_after_rejects` rejections in a row the filter tests the hypothesis "the object
+//!   changed its velocity just after the last accepted measurement" (a bounce, a turn, a push):
+//!   it adds an unknown velocity change of standard deviation `manoeuvre_velocity_std` (and an
+//!   acceleration change of `manoeuvre_accel_std`) to the last accepted state's covariance and
+//!   re-runs the rejected measurements from there. If every one of them passes the same gate
+//!   under that hypothesis, the run is accepted and the re-run state kept (it has learnt the
+//!   new velocity); if not, they stay rejected. A single outlier, a flipped orientation or a
+//!   jump farther than such a velocity change carries the object stays rejected. (The
+//!   white-jerk model itself cannot explain a bounce: reversing 0.2 m/s within 0.1 s needs a
+//!   jerk density of ~500 m²/s⁵, which would let through outliers of 50 mm.) (A two-model IMM would blend the models on every sample and
+//!   make the conveyor's and turntable's velocity noisier; the re-run changes nothing while the
+//!   measurements fit the quiet model.)
 //! - dropouts: no measurement means pure prediction; after `lost_after_s` without an accepted
 //!   measurement the track is lost and the next measurement re-initialises it;
 //! - [`PoseFilter::estimate_at`] predicts the state to "now" (vision latency compensation) without
@@ -50,10 +64,35 @@ pub struct FilterConfig {
     pub gate_nis: f64,
     /// Rejections in a row after which the next measurement re-initialises.
     pub max_consecutive_rejects: u32,
+    /// Rejections in a row after which they are re-run under the manoeuvre model
+    /// (`0` = never; at most [`MAX_MANOEUVRE_RUN`]).
+    #[serde(default = "default_manoeuvre_after_rejects")]
+    pub manoeuvre_after_rejects: u32,
+    /// Standard deviation in m/s of the velocity change per axis a manoeuvre may bring.
+    #[serde(default = "default_manoeuvre_velocity_std")]
+    pub manoeuvre_velocity_std: f64,
+    /// Standard deviation in m/s² of the acceleration change per axis a manoeuvre may bring.
+    #[serde(default = "default_manoeuvre_accel_std")]
+    pub manoeuvre_accel_std: f64,
     /// Time in s without an accepted measurement after which the track is lost.
     pub lost_after_s: f64,
     /// Longest prediction horizon in s for [`PoseFilter::estimate_at`] (caps extrapolation).
     pub max_predict_s: f64,
+}
+
+/// Longest run of rejected measurements the manoeuvre test re-runs.
+pub const MAX_MANOEUVRE_RUN: usize = 8;
+
+fn default_manoeuvre_after_rejects() -> u32 {
+    2
+}
+
+fn default_manoeuvre_velocity_std() -> f64 {
+    0.3
+}
+
+fn default_manoeuvre_accel_std() -> f64 {
+    1.0
 }
 
 impl Default for FilterConfig {
@@ -68,6 +107,9 @@ impl Default for FilterConfig {
             init_std_accel: 1.0,
             gate_nis: 22.46,
             max_consecutive_rejects: 5,
+            manoeuvre_after_rejects: default_manoeuvre_after_rejects(),
+            manoeuvre_velocity_std: default_manoeuvre_velocity_std(),
+            manoeuvre_accel_std: default_manoeuvre_accel_std(),
             lost_after_s: 0.5,
             max_predict_s: 0.5,
         }
@@ -80,6 +122,9 @@ pub enum FilterError {
     /// A config value is not positive and finite.
     #[error("filter config `{0}` must be positive and finite")]
     BadConfig(&'static str),
+    /// `manoeuvre_after_rejects` is larger than the run the filter keeps.
+    #[error("filter config `manoeuvre_after_rejects` = {0} must be at most {MAX_MANOEUVRE_RUN}")]
+    ManoeuvreRunTooLong(u32),
     /// The measurement is older than the filter state.
     #[error("measurement at {meas_ns} ns is older than the filter state at {state_ns} ns")]
     OutOfOrder {
@@ -101,6 +146,14 @@ pub enum UpdateOutcome {
     /// Measurement accepted with this normalised innovation squared.
     Accepted {
         /// NIS of the innovation.
+        nis: f64,
+    },
+    /// The measurement and the rejected ones before it were accepted as a manoeuvre (module
+    /// doc): the state was re-run from the last accepted one under the manoeuvre model.
+    Manoeuvre {
+        /// Measurements re-run, this one included.
+        run: u32,
+        /// Largest NIS of the re-run (under the manoeuvre model).
         nis: f64,
     },
     /// Measurement gated out as an outlier.
@@ -171,6 +224,13 @@ pub struct PoseFilter {
     /// Capture time of the last accepted measurement.
     last_accepted: Option<MonoNs>,
     rejects_in_row: u32,
+    /// State and covariance right after the last accepted measurement (at `last_accepted`).
+    accepted_x: Vec18,
+    accepted_p: Mat,
+    /// The rejected measurements since then (capture time, `[p, o]` as measured), oldest
+    /// first; `run_len` of them valid.
+    run: [(MonoNs, Vec6); MAX_MANOEUVRE_RUN],
+    run_len: usize,
     /// `Q_v`.
     r: Mat6,
 }
@@ -191,13 +251,14 @@ fn transition(dt: f64) -> Mat {
 
 /// `Q_w(Δt)`: white-jerk discretisation (see module doc).
 fn process_noise(cfg: &FilterConfig, dt: f64) -> Mat {
+    let (psd_position, psd_orientation) = (cfg.jerk_psd_position, cfg.jerk_psd_orientation);
     let g = [
         [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt.powi(3) / 6.0],
         [dt.powi(4) / 8.0, dt.powi(3) / 3.0, dt.powi(2) / 2.0],
         [dt.powi(3) / 6.0, dt.powi(2) / 2.0, dt],
     ];
     let mut q = Mat::zeros();
-    for (block, s) in [(0, cfg.jerk_psd_position), (9, cfg.jerk_psd_orientation)] {
+    for (block, s) in [(0, psd_position), (9, psd_orientation)] {
         for axis in 0..3 {
             for (i, row) in g.iter().enumerate() {
                 for (j, gij) in row.iter().enumerate() {
@@ -207,6 +268,20 @@ fn process_noise(cfg: &FilterConfig, dt: f64) -> Mat {
         }
     }
     q
+}
+
+/// What one prediction and update would do.
+enum Innovation {
+    /// `S` lost definiteness (numerical breakdown).
+    Breakdown,
+    /// Inside the gate: the updated state.
+    Fits { nis: f64, x: Vec18, p: Mat },
+    /// Gated out: the prediction only.
+    Outlier {
+        nis: f64,
+        x_pred: Vec18,
+        p_pred: Mat,
+    },
 }
 
 /// Rows of `H`: state indices of p and o.
@@ -223,11 +298,18 @@ impl PoseFilter {
             ("init_std_rate", cfg.init_std_rate),
             ("init_std_accel", cfg.init_std_accel),
             ("gate_nis", cfg.gate_nis),
+            ("manoeuvre_velocity_std", cfg.manoeuvre_velocity_std),
+            ("manoeuvre_accel_std", cfg.manoeuvre_accel_std),
             ("lost_after_s", cfg.lost_after_s),
             ("max_predict_s", cfg.max_predict_s),
         ];
         if let Some((name, _)) = checks.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(FilterError::BadConfig(name));
+        }
+        if cfg.manoeuvre_after_rejects as usize > MAX_MANOEUVRE_RUN {
+            return Err(FilterError::ManoeuvreRunTooLong(
+                cfg.manoeuvre_after_rejects,
+            ));
         }
         let mut r = Mat6::zeros();
         for i in 0..3 {
@@ -241,6 +323,10 @@ impl PoseFilter {
             t: None,
             last_accepted: None,
             rejects_in_row: 0,
+            accepted_x: Vec18::zeros(),
+            accepted_p: Mat::identity(),
+            run: [(MonoNs(0), Vec6::zeros()); MAX_MANOEUVRE_RUN],
+            run_len: 0,
             r,
         })
     }
@@ -255,6 +341,7 @@ impl PoseFilter {
         self.t = None;
         self.last_accepted = None;
         self.rejects_in_row = 0;
+        self.run_len = 0;
     }
 
     /// Whether a track exists and its last accepted measurement is younger than `lost_after_s`.
@@ -284,6 +371,9 @@ impl PoseFilter {
         self.t = Some(t);
         self.last_accepted = Some(t);
         self.rejects_in_row = 0;
+        self.run_len = 0;
+        self.accepted_x = self.x;
+        self.accepted_p = self.p;
     }
 
     /// Processes one measurement captured at `t` (position in m, orientation, base frame).
@@ -299,13 +389,13 @@ impl PoseFilter {
             return Err(FilterError::NonFinite);
         }
         let o = euler_zyx(orientation);
-        let mut z = Vec6::new(position.x, position.y, position.z, o.x, o.y, o.z);
-        let (t_state, last) = match (self.t, self.last_accepted) {
+        let z = Vec6::new(position.x, position.y, position.z, o.x, o.y, o.z);
+        let t_state = match (self.t, self.last_accepted) {
             (Some(ts), Some(la))
                 if t.secs_since(la) <= self.cfg.lost_after_s
                     && self.rejects_in_row < self.cfg.max_consecutive_rejects =>
             {
-                (ts, la)
+                ts
             }
             _ => {
                 // No track, track lost, or the object consistently elsewhere: start afresh.
@@ -319,12 +409,43 @@ impl PoseFilter {
                 state_ns: t_state.0,
             });
         }
-        let _ = last;
         let dt = t.secs_since(t_state);
+        let (x, p) = (self.x, self.p);
+        match self.step(&x, &p, dt, &process_noise(&self.cfg, dt), &z) {
+            Innovation::Breakdown => {
+                // S is R plus a covariance, so this means numerical breakdown: restart cleanly.
+                self.initialise(t, &z);
+                Ok(UpdateOutcome::Initialised)
+            }
+            Innovation::Fits { nis, x, p } => {
+                self.accept(t, x, p);
+                Ok(UpdateOutcome::Accepted { nis })
+            }
+            Innovation::Outlier {
+                nis,
+                x_pred,
+                p_pred,
+            } => {
+                // The prediction to `t` is kept even for a rejected measurement: time moves on.
+                self.x = x_pred;
+                self.p = p_pred;
+                self.t = Some(t);
+                self.rejects_in_row += 1;
+                self.push_rejected(t, z);
+                Ok(self
+                    .try_manoeuvre()
+                    .unwrap_or(UpdateOutcome::Rejected { nis }))
+            }
+        }
+    }
+
+    /// Predicts `(x, p)` by `dt` with process noise `q` and updates it with `z` (angles are
+    /// unwrapped against the prediction); the filter itself is not touched.
+    fn step(&self, x: &Vec18, p: &Mat, dt: f64, q: &Mat, z: &Vec6) -> Innovation {
         let a = transition(dt);
-        let x_pred = a * self.x;
-        let p_pred = a * self.p * a.transpose() + process_noise(&self.cfg, dt);
-        // Unwrap the measured angles against the prediction.
+        let x_pred = a * x;
+        let p_pred = a * p * a.transpose() + q;
+        let mut z = *z;
         for k in 3..6 {
             let pred = x_pred[H_IDX[k]];
             z[k] = pred + wrap_angle(z[k] - pred);
@@ -344,23 +465,20 @@ impl PoseFilter {
         s += self.r;
         let y = z - hx;
         let Some(chol) = s.cholesky() else {
-            // S is R plus a covariance, so this means numerical breakdown: restart cleanly.
-            self.initialise(t, &z);
-            return Ok(UpdateOutcome::Initialised);
+            return Innovation::Breakdown;
         };
         let nis = y.dot(&chol.solve(&y));
-        // The prediction to `t` is kept even for a rejected measurement: time moves on.
-        self.x = x_pred;
-        self.p = p_pred;
-        self.t = Some(t);
         // `nis > gate` written so that a NaN NIS is rejected too.
         if nis.is_nan() || nis > self.cfg.gate_nis {
-            self.rejects_in_row += 1;
-            return Ok(UpdateOutcome::Rejected { nis });
+            return Innovation::Outlier {
+                nis,
+                x_pred,
+                p_pred,
+            };
         }
         // K = P Hᵀ S⁻¹  (S symmetric: K = (S⁻¹ H P)ᵀ).
         let k = chol.solve(&pht.transpose()).transpose();
-        self.x += k * y;
+        let mut x = x_pred + k * y;
         let mut kh = Mat::zeros();
         for (c, ic) in H_IDX.iter().enumerate() {
             for row in 0..N {
@@ -369,13 +487,59 @@ impl PoseFilter {
         }
         let i_kh = Mat::identity() - kh;
         let kr = k * self.r * k.transpose();
-        self.p = i_kh * self.p * i_kh.transpose() + kr;
+        let p = i_kh * p_pred * i_kh.transpose() + kr;
         for idx in [9, 10, 11] {
-            self.x[idx] = wrap_angle(self.x[idx]);
+            x[idx] = wrap_angle(x[idx]);
         }
+        Innovation::Fits { nis, x, p }
+    }
+
+    /// Takes the updated `(x, p)` at `t` as the filter state after an accepted measurement.
+    fn accept(&mut self, t: MonoNs, x: Vec18, p: Mat) {
+        self.x = x;
+        self.p = p;
+        self.t = Some(t);
+        self.accepted_x = x;
+        self.accepted_p = p;
         self.last_accepted = Some(t);
         self.rejects_in_row = 0;
-        Ok(UpdateOutcome::Accepted { nis })
+        self.run_len = 0;
+    }
+
+    /// Keeps a rejected measurement for the manoeuvre test (the oldest is dropped when full).
+    fn push_rejected(&mut self, t: MonoNs, z: Vec6) {
+        if self.run_len == MAX_MANOEUVRE_RUN {
+            self.run.copy_within(1.., 0);
+            self.run_len -= 1;
+        }
+        self.run[self.run_len] = (t, z);
+        self.run_len += 1;
+    }
+
+    /// The manoeuvre test of the module doc: `Some` when the rejected run was accepted.
+    fn try_manoeuvre(&mut self) -> Option<UpdateOutcome> {
+        let after = self.cfg.manoeuvre_after_rejects;
+        if after == 0 || self.rejects_in_row < after {
+            return None;
+        }
+        let (mut t, mut x, mut p) = (self.last_accepted?, self.accepted_x, self.accepted_p);
+        for axis in 0..3 {
+            p[(axis + 3, axis + 3)] += self.cfg.manoeuvre_velocity_std.powi(2);
+            p[(axis + 6, axis + 6)] += self.cfg.manoeuvre_accel_std.powi(2);
+        }
+        let mut worst = 0.0f64;
+        for (tm, z) in self.run[..self.run_len].iter().copied() {
+            let dt = tm.secs_since(t);
+            let q = process_noise(&self.cfg, dt);
+            let Innovation::Fits { nis, x: xu, p: pu } = self.step(&x, &p, dt, &q, &z) else {
+                return None;
+            };
+            (t, x, p) = (tm, xu, pu);
+            worst = worst.max(nis);
+        }
+        let run = self.run_len as u32;
+        self.accept(t, x, p);
+        Some(UpdateOutcome::Manoeuvre { run, nis: worst })
     }
 
     /// The filtered pose predicted to `now` (latency compensation); `None` without a track or

@@ -278,3 +278,143 @@ fn euler_helpers_round_trip() {
     assert!((wrap_angle(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
     assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-15);
 }
+
+/// A hand moving at 0.2 m/s along x reverses at once (a bounce) and keeps going back; vision at
+/// 10 Hz with 6 mm noise. Returns the largest position error over the 0.8 s after the reversal,
+/// the velocity error 0.8 s after it, and the manoeuvres the filter reported.
+fn reversal(cfg: FilterConfig) -> (f64, f64, u32) {
+    const DT: u64 = 100_000_000;
+    let mut f = PoseFilter::new(cfg).unwrap();
+    let q = UnitQuaternion::identity();
+    let mut n = Noise(17);
+    let v = 0.2;
+    let t_rev = 2.0;
+    let truth = |ts: f64| {
+        let x = if ts < t_rev {
+            0.4 + v * ts
+        } else {
+            0.4 + v * t_rev - v * (ts - t_rev)
+        };
+        Vector3::new(x, 0.1, 0.05)
+    };
+    let (mut worst, mut vel_err, mut manoeuvres) = (0.0f64, f64::NAN, 0);
+    for k in 0..=28u64 {
+        let ts = k as f64 * 0.1;
+        let t = T0 + k * DT;
+        let z = truth(ts) + Vector3::new(n.gauss(), n.gauss(), n.gauss()) * 0.006;
+        let out = f.update(MonoNs(t), &z, &q).unwrap();
+        if matches!(out, UpdateOutcome::Manoeuvre { .. }) {
+            manoeuvres += 1;
+        }
+        if ts > t_rev && ts <= t_rev + 0.8 + 1e-9 {
+            let est = f.estimate_at(MonoNs(t)).unwrap();
+            worst = worst.max((est.position - truth(ts)).norm());
+            vel_err = (est.velocity - Vector3::new(-v, 0.0, 0.0)).norm();
+        }
+    }
+    (worst, vel_err, manoeuvres)
+}
+
+#[test]
+fn a_reversing_hand_is_followed_as_a_manoeuvre_not_coasted_past() {
+    let shipped = FilterConfig::default();
+    assert!(shipped.manoeuvre_after_rejects > 0);
+    let (worst_on, vel_on, count_on) = reversal(shipped);
+    let (worst_off, vel_off, count_off) = reversal(FilterConfig {
+        manoeuvre_after_rejects: 0,
+        ..shipped
+    });
+    println!(
+        "reversal at 0.2 m/s: largest error {:.1} mm with the manoeuvre test ({count_on} \
+         manoeuvres), {:.1} mm without; velocity error 0.8 s after {:.3} vs {:.3} m/s",
+        worst_on * 1e3,
+        worst_off * 1e3,
+        vel_on,
+        vel_off
+    );
+    assert_eq!(count_off, 0);
+    assert!(count_on >= 1);
+    assert!(worst_on < 0.7 * worst_off, "{worst_on} vs {worst_off}");
+    assert!(vel_on < 0.08, "{vel_on}");
+}
+
+#[test]
+fn a_steady_track_never_takes_the_manoeuvre_branch() {
+    // The 30 Hz constant-velocity track of the tuning test: no rejections in a row, so the
+    // manoeuvre test never runs and the estimate is the one of the plain filter.
+    let q = UnitQuaternion::identity();
+    let mut n = Noise(5);
+    let mut on = PoseFilter::new(FilterConfig::default()).unwrap();
+    let mut off = PoseFilter::new(FilterConfig {
+        manoeuvre_after_rejects: 0,
+        ..FilterConfig::default()
+    })
+    .unwrap();
+    let v = Vector3::new(0.1, 0.05, 0.0);
+    for k in 0..300u64 {
+        let t = T0 + k * DT_NS;
+        let p = Vector3::new(0.5, -0.2, 0.1) + v * ((t - T0) as f64 * 1e-9);
+        let z = p + Vector3::new(n.gauss(), n.gauss(), n.gauss()) * 0.006;
+        let a = on.update(MonoNs(t), &z, &q).unwrap();
+        let b = off.update(MonoNs(t), &z, &q).unwrap();
+        assert!(!matches!(a, UpdateOutcome::Manoeuvre { .. }), "{k}: {a:?}");
+        assert_eq!(a, b, "{k}");
+    }
+    let t = MonoNs(T0 + 300 * DT_NS);
+    assert_eq!(on.estimate_at(t), off.estimate_at(t));
+}
+
+#[test]
+fn outliers_in_a_row_are_not_a_manoeuvre() {
+    // Two and three samples 0.3 m away (another object, a wrong match): no hand gets there in
+    // 0.1 s, so they stay rejected and the estimate stays where the object is.
+    let (mut f, t) = tracked_filter(30);
+    let q = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4);
+    let wrong = Vector3::new(0.9, 0.0, 0.05);
+    for k in 0..3u64 {
+        let out = f.update(MonoNs(t + k * DT_NS), &wrong, &q).unwrap();
+        assert!(
+            matches!(out, UpdateOutcome::Rejected { .. }),
+            "{k}: {out:?}"
+        );
+    }
+    let est = f.estimate_at(MonoNs(t + 3 * DT_NS)).unwrap();
+    assert!((est.position - Vector3::new(0.6, 0.0, 0.05)).norm() < 1e-3);
+    // A flipped orientation twice in a row: the manoeuvre model raises the position density
+    // only, so it stays rejected too.
+    let (mut f, t) = tracked_filter(30);
+    let flipped = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4 + 2.5);
+    for k in 0..3u64 {
+        let out = f
+            .update(
+                MonoNs(t + k * DT_NS),
+                &Vector3::new(0.6, 0.0, 0.05),
+                &flipped,
+            )
+            .unwrap();
+        assert!(
+            matches!(out, UpdateOutcome::Rejected { .. }),
+            "{k}: {out:?}"
+        );
+    }
+}
+
+#[test]
+fn a_manoeuvre_run_longer_than_the_filter_keeps_is_a_config_error() {
+    let cfg = FilterConfig {
+        manoeuvre_after_rejects: 9,
+        ..FilterConfig::default()
+    };
+    assert_eq!(
+        PoseFilter::new(cfg).unwrap_err(),
+        FilterError::ManoeuvreRunTooLong(9)
+    );
+    let cfg = FilterConfig {
+        manoeuvre_velocity_std: f64::NAN,
+        ..FilterConfig::default()
+    };
+    assert_eq!(
+        PoseFilter::new(cfg).unwrap_err(),
+        FilterError::BadConfig("manoeuvre_velocity_std")
+    );
+}

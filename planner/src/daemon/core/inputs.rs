@@ -107,7 +107,10 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             .update(MonoNs(pose.capture_ns), &Vector3::from(pose.position), &q)
         {
             Ok(UpdateOutcome::Rejected { .. }) => self.counters.poses_rejected += 1,
-            Ok(_) => {
+            Ok(outcome) => {
+                if matches!(outcome, UpdateOutcome::Manoeuvre { .. }) {
+                    self.counters.manoeuvres += 1;
+                }
                 self.last_pose_capture = pose.capture_ns;
                 self.fresh_pose = true;
             }

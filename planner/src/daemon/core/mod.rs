@@ -42,6 +42,8 @@ pub struct Counters {
     pub invalid_input: u64,
     /// Poses gated out by the filter.
     pub poses_rejected: u64,
+    /// Runs of rejected poses the filter accepted as a manoeuvre of the object.
+    pub manoeuvres: u64,
     /// Poses with another label or query id.
     pub poses_ignored: u64,
     /// Re-solves dropped because they finished too close to their t0.
