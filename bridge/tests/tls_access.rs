@@ -31,98 +31,31 @@ const COMMAND: &str = "0/lbr/command/std_msgs::msg::dds_::String_/\
 const DETECTIONS: &str = "0/lbr/detections/vision_msgs::msg::dds_::Detection3DArray_/\
     RIHS01_793f5eab9595ac1c0da07873cc859db42eae51f0ee76056db8562515d830e018";
 
-fn openssl(dir: &Path, args: &[&str]) {
-    let out = Command::new("openssl")
+/// `deploy/make-certificates.sh` with `args`, the script the deployment uses (valid 2 days).
+fn make_certificates(args: &[&str]) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/make-certificates.sh");
+    let out = Command::new("bash")
+        .arg(&script)
         .args(args)
-        .current_dir(dir)
+        .env("DAYS", "2")
         .output()
         .unwrap();
     assert!(
         out.status.success(),
-        "openssl {args:?}: {}",
+        "make-certificates.sh {args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
 }
 
-/// `openssl req` with a new P-256 key in `key` and the request (or, with `-x509`, the
-/// certificate) in `out`, subject `subj`.
-fn new_key_request(dir: &Path, mode: &[&str], key: &str, out: &str, subj: &str, ext: &[&str]) {
-    let mut args = vec!["req"];
-    args.extend_from_slice(mode);
-    args.extend_from_slice(&[
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-        "-keyout",
-        key,
-        "-out",
-        out,
-        "-subj",
-        subj,
-    ]);
-    args.extend_from_slice(ext);
-    openssl(dir, &args);
-}
-
 /// A CA `name` (`name.pem`, `name.key`) in `dir`.
 fn make_ca(dir: &Path, name: &str) {
-    let (pem, key) = (format!("{name}.pem"), format!("{name}.key"));
-    let subj = format!("/CN={name}");
-    new_key_request(
-        dir,
-        &["-x509", "-days", "2"],
-        &key,
-        &pem,
-        &subj,
-        &[
-            "-addext",
-            "basicConstraints=critical,CA:TRUE",
-            "-addext",
-            "keyUsage=critical,keyCertSign,cRLSign",
-        ],
-    );
+    make_certificates(&["ca", &dir.to_string_lossy(), name]);
 }
 
-/// A host certificate with common name `cn` signed by CA `ca`: `cn.pem`, `cn.key`.
+/// A host certificate with common name `cn` signed by CA `ca`: `file.pem`, `file.key`.
 fn make_cert(dir: &Path, ca: &str, cn: &str, file: &str) {
-    let ext = dir.join(format!("{file}.ext"));
-    std::fs::write(
-        &ext,
-        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n\
-         keyUsage=critical,digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n",
-    )
-    .unwrap();
-    let (key, csr, pem) = (
-        format!("{file}.key"),
-        format!("{file}.csr"),
-        format!("{file}.pem"),
-    );
-    let subj = format!("/CN={cn}");
-    new_key_request(dir, &[], &key, &csr, &subj, &[]);
-    let (ca_pem, ca_key) = (format!("{ca}.pem"), format!("{ca}.key"));
-    let ext = ext.to_string_lossy().into_owned();
-    openssl(
-        dir,
-        &[
-            "x509",
-            "-req",
-            "-in",
-            &csr,
-            "-CA",
-            &ca_pem,
-            "-CAkey",
-            &ca_key,
-            "-CAcreateserial",
-            "-out",
-            &pem,
-            "-days",
-            "2",
-            "-extfile",
-            &ext,
-        ],
-    );
+    let dir = dir.to_string_lossy();
+    make_certificates(&["host", &dir, ca, file, cn, "DNS:localhost,IP:127.0.0.1"]);
 }
 
 fn certificates() -> Option<PathBuf> {

@@ -166,6 +166,27 @@ fn trial(object: &str, motion: &str, seed: u64) -> Vec<String> {
     ]
 }
 
+/// A trial over zenoh on loopback: the binaries, its report folder, a free endpoint and the
+/// rig's arguments for `object` in `motion` with `seed`.
+struct Loopback {
+    bin: PathBuf,
+    out: PathBuf,
+    endpoint: String,
+    args: Vec<String>,
+}
+
+fn loopback_trial(tag: &str, object: &str, motion: &str, seed: u64) -> Loopback {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = trial(object, motion, seed);
+    args.extend(zenoh_args(&endpoint));
+    Loopback {
+        bin: zenoh_binaries(),
+        out: out_dir(tag),
+        endpoint,
+        args,
+    }
+}
+
 /// `name=N` out of a counters line (0 when absent).
 fn counter(text: &str, name: &str) -> u64 {
     text.split([' ', ',', ';', '(', ')'])
@@ -195,11 +216,7 @@ fn assert_grasped(result: &str, lines: &[String]) {
 #[test]
 #[ignore = "builds zenoh: make test-zenoh"]
 fn the_zenoh_stand_in_drives_a_grasp_over_loopback() {
-    let bin = zenoh_binaries();
-    let out = out_dir("loopback");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = trial("orange drill", "linear", 1);
-    args.extend(zenoh_args(&endpoint));
+    let Loopback { bin, out, args, .. } = loopback_trial("loopback", "orange drill", "linear", 1);
     let (lines, result) = Rig::start(&bin, &out, &args).finish();
     assert_grasped(&result, &lines);
     let bridge = bridge_counters(&out);
@@ -230,11 +247,9 @@ fn a_detection_published_from_python_drives_a_grasp() {
         eprintln!("skipped: {why}");
         return;
     }
-    let bin = zenoh_binaries();
-    let out = out_dir("python");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = trial("orange drill", "static", 2);
-    args.extend(zenoh_args(&endpoint));
+    let Loopback {
+        bin, out, mut args, ..
+    } = loopback_trial("python", "orange drill", "static", 2);
     let script = repo_root().join("examples").join("vision_node_zenoh.py");
     args.extend([
         "--vision-program".into(),
@@ -251,11 +266,9 @@ fn a_detection_published_from_python_drives_a_grasp() {
 #[test]
 #[ignore = "builds zenoh: make test-zenoh"]
 fn a_flood_of_detections_does_not_starve_the_planner() {
-    let bin = zenoh_binaries();
-    let out = out_dir("flood");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = trial("orange drill", "linear", 1);
-    args.extend(zenoh_args(&endpoint));
+    let Loopback {
+        bin, out, mut args, ..
+    } = loopback_trial("flood", "orange drill", "linear", 1);
     // 500 arrays of 32 detections per second (16 000 detections/s) of a label nobody asked for.
     args.extend(["--vision-flood-hz".into(), "500".into()]);
     let (lines, result) = Rig::start(&bin, &out, &args).finish();
@@ -304,11 +317,12 @@ fn an_independent_decoder_reads_the_arms_state_from_the_key_expressions() {
         eprintln!("skipped: {why}");
         return;
     }
-    let bin = zenoh_binaries();
-    let out = out_dir("telemetry");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = trial("orange drill", "linear", 1);
-    args.extend(zenoh_args(&endpoint));
+    let Loopback {
+        bin,
+        out,
+        endpoint,
+        args,
+    } = loopback_trial("telemetry", "orange drill", "linear", 1);
     let rig = Rig::start(&bin, &out, &args);
     // rosbags' key expressions and CDR, no code of ours; it retries until the bridge listens
     // and stops when its stdin closes.
@@ -517,89 +531,29 @@ impl Drop for Netns {
     }
 }
 
-fn openssl(dir: &Path, args: &[&str]) {
-    let out = Command::new("openssl")
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("openssl runs");
-    assert!(
-        out.status.success(),
-        "openssl {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// CA, the bridge's certificate (CN lbr-bridge, SAN the veth address here) and the vision
-/// host's (CN lbr-vision, SAN the address in the namespace) in `dir`, as
-/// deploy/bridge-certificates.md makes them.
+/// host's (CN lbr-vision, SAN the address in the namespace) in `dir`, made by
+/// deploy/make-certificates.sh as deploy/bridge-certificates.md describes (valid 2 days).
 fn certificates(dir: &Path, host_ip: &str, ns_ip: &str) {
-    let key = [
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-    ];
-    let mut ca = vec!["req", "-x509"];
-    ca.extend_from_slice(&key);
-    ca.extend_from_slice(&[
-        "-keyout",
-        "ca.key",
-        "-out",
-        "ca.pem",
-        "-days",
-        "2",
-        "-subj",
-        "/CN=lbr-cell-ca",
-        "-addext",
-        "basicConstraints=critical,CA:TRUE",
-        "-addext",
-        "keyUsage=critical,keyCertSign,cRLSign",
-    ]);
-    openssl(dir, &ca);
-    for (file, cn, addr) in [
-        ("bridge", "lbr-bridge", host_ip),
-        ("vision", "lbr-vision", ns_ip),
+    let script = repo_root().join("deploy").join("make-certificates.sh");
+    let d = dir.to_string_lossy();
+    let bridge_san = format!("IP:{host_ip},IP:127.0.0.1");
+    let vision_san = format!("IP:{ns_ip},IP:127.0.0.1");
+    for args in [
+        vec!["ca", &d, "ca", "lbr-cell-ca"],
+        vec!["host", &d, "ca", "bridge", "lbr-bridge", &bridge_san],
+        vec!["host", &d, "ca", "vision", "lbr-vision", &vision_san],
     ] {
-        std::fs::write(
-            dir.join(format!("{file}.ext")),
-            format!(
-                "subjectAltName=IP:{addr},IP:127.0.0.1\nbasicConstraints=CA:FALSE\n\
-                 keyUsage=critical,digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n"
-            ),
-        )
-        .expect("ext");
-        let (k, csr, pem, ext) = (
-            format!("{file}.key"),
-            format!("{file}.csr"),
-            format!("{file}.pem"),
-            format!("{file}.ext"),
-        );
-        let subj = format!("/CN={cn}");
-        let mut req = vec!["req"];
-        req.extend_from_slice(&key);
-        req.extend_from_slice(&["-keyout", &k, "-out", &csr, "-subj", &subj]);
-        openssl(dir, &req);
-        openssl(
-            dir,
-            &[
-                "x509",
-                "-req",
-                "-in",
-                &csr,
-                "-CA",
-                "ca.pem",
-                "-CAkey",
-                "ca.key",
-                "-CAcreateserial",
-                "-out",
-                &pem,
-                "-days",
-                "2",
-                "-extfile",
-                &ext,
-            ],
+        let out = Command::new("bash")
+            .arg(&script)
+            .args(&args)
+            .env("DAYS", "2")
+            .output()
+            .expect("bash runs");
+        assert!(
+            out.status.success(),
+            "make-certificates.sh {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
         );
     }
 }
