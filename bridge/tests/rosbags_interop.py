@@ -7,32 +7,18 @@ of the type>`. Exits with status 3
 when rosbags is not installed, so the caller can skip.
 """
 
+import pathlib
 import sys
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "examples"))
 try:
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from ros2_types import typestore
 except ImportError:
     sys.exit(3)
 
-# vision_msgs 4.x (Jazzy) is not in rosbags' stores; its field lines, comments dropped.
-VISION_MSGS = {
-    "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
-    "vision_msgs/msg/ObjectHypothesisWithPose":
-        "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n",
-    "vision_msgs/msg/BoundingBox3D": "geometry_msgs/Pose center\ngeometry_msgs/Vector3 size\n",
-    "vision_msgs/msg/Detection3D":
-        "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox3D bbox\n"
-        "string id\n",
-    "vision_msgs/msg/Detection3DArray": "std_msgs/Header header\nDetection3D[] detections\n",
-}
-
 
 def main():
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types = {}
-    for name, text in VISION_MSGS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
+    store = typestore()
     for line in sys.stdin:
         type_name, payload = line.split()
         msg = store.deserialize_cdr(bytes.fromhex(payload), type_name)

@@ -20,31 +20,22 @@ is missing, so a caller can skip.
 import argparse
 import json
 import math
+import pathlib
 import signal
 import sys
 import threading
 import time
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "examples"))
 try:
     import zenoh
-    from rosbags.typesys import Stores, get_typestore
+    from ros2_types import topic_key, typestore
 except ImportError:  # pragma: no cover - depends on the machine
     sys.stderr.write("telemetry_listener.py: needs eclipse-zenoh and rosbags\n")
     sys.exit(3)
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
-
-
-def dds_name(ros_type):
-    """`pkg/msg/Name` -> `pkg::msg::dds_::Name_` (rmw_zenoh's type name)."""
-    pkg, sub, name = ros_type.split("/")
-    return f"{pkg}::{sub}::dds_::{name}_"
-
-
-def topic_key(store, domain, topic, ros_type):
-    """rmw_zenoh's key expression `<domain>/<topic>/<DDS type>/<RIHS01 hash>`."""
-    return f"{domain}/{topic.strip('/')}/{dds_name(ros_type)}/{store.hash_rihs01(ros_type)}"
 
 
 def stamp_s(header):
@@ -206,7 +197,7 @@ def main():
     args = ap.parse_args()
     endpoints = args.connect or ["tcp/127.0.0.1:7447"]
 
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = typestore()
     keys = {
         "joint_states": topic_key(store, args.domain_id, args.joint_states_topic, JOINT_STATE),
         "tcp_pose": topic_key(store, args.domain_id, args.tcp_pose_topic, POSE_STAMPED),
