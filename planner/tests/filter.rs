@@ -317,12 +317,16 @@ fn reversal(cfg: FilterConfig) -> (f64, f64, u32) {
 
 #[test]
 fn a_reversing_hand_is_followed_as_a_manoeuvre_not_coasted_past() {
-    let shipped = FilterConfig::default();
-    assert!(shipped.manoeuvre_after_rejects > 0);
-    let (worst_on, vel_on, count_on) = reversal(shipped);
+    // The quiet model alone (the agile one would take the reversal itself, next test).
+    let quiet = FilterConfig {
+        agile_jerk_psd_position: 0.0,
+        ..FilterConfig::default()
+    };
+    assert!(quiet.manoeuvre_after_rejects > 0);
+    let (worst_on, vel_on, count_on) = reversal(quiet);
     let (worst_off, vel_off, count_off) = reversal(FilterConfig {
         manoeuvre_after_rejects: 0,
-        ..shipped
+        ..quiet
     });
     println!(
         "reversal at 0.2 m/s: largest error {:.1} mm with the manoeuvre test ({count_on} \
@@ -417,4 +421,122 @@ fn a_manoeuvre_run_longer_than_the_filter_keeps_is_a_config_error() {
         PoseFilter::new(cfg).unwrap_err(),
         FilterError::BadConfig("manoeuvre_velocity_std")
     );
+}
+
+#[test]
+fn the_agile_model_takes_a_reversal_the_quiet_one_coasts_past() {
+    let two = FilterConfig::default();
+    assert!(two.agile_jerk_psd_position > two.jerk_psd_position);
+    let quiet = FilterConfig {
+        agile_jerk_psd_position: 0.0,
+        ..two
+    };
+    let (worst_two, vel_two, _) = reversal(two);
+    let (worst_quiet, _, _) = reversal(quiet);
+    println!(
+        "reversal at 0.2 m/s: largest error {:.1} mm with both models, {:.1} mm with the quiet \
+         one (and its manoeuvre test); velocity error 0.8 s after {:.3} m/s",
+        worst_two * 1e3,
+        worst_quiet * 1e3,
+        vel_two
+    );
+    assert!(worst_two < 0.5 * worst_quiet, "{worst_two} vs {worst_quiet}");
+    assert!(worst_two < 0.02, "{worst_two}");
+    assert!(vel_two < 0.08, "{vel_two}");
+}
+
+/// A hand at 10 Hz vision (6 mm noise): the velocity turns to a new random one (up to 0.2 m/s
+/// per axis) over about 0.2 s every 0.5 s. Returns the RMS horizontal position error of the
+/// estimate over the last 20 s and the mean agile weight over them.
+fn jerking_hand(cfg: FilterConfig, seed: u64) -> (f64, f64) {
+    const DT: u64 = 100_000_000;
+    let mut f = PoseFilter::new(cfg).unwrap();
+    let q = UnitQuaternion::identity();
+    let mut n = Noise(seed);
+    let (mut p, mut v, mut v_next) = (
+        Vector3::new(0.5, 0.0, 0.05),
+        Vector3::zeros(),
+        Vector3::zeros(),
+    );
+    let (mut sq, mut weight, mut count) = (0.0, 0.0, 0);
+    for k in 0..300u64 {
+        if k % 5 == 0 {
+            v_next = Vector3::new(n.uniform() - 0.5, n.uniform() - 0.5, 0.0) * 0.4;
+        }
+        for _ in 0..10 {
+            v += (v_next - v) * 0.05;
+            p += v * 0.01;
+        }
+        let t = MonoNs(T0 + k * DT);
+        let z = p + Vector3::new(n.gauss(), n.gauss(), 0.0) * 0.006;
+        f.update(t, &z, &q).unwrap();
+        if k >= 100 {
+            let e = f.estimate_at(t).unwrap().position - p;
+            sq += e.xy().norm_squared();
+            weight += f.agile_weight();
+            count += 1;
+        }
+    }
+    ((sq / count as f64).sqrt(), weight / count as f64)
+}
+
+/// A turntable at 10 Hz vision (6 mm noise): 0.15 m/s on a 0.2 m radius. Returns the RMS
+/// velocity error of the estimate over the last 20 s and the mean agile weight.
+fn turntable(cfg: FilterConfig, seed: u64) -> (f64, f64) {
+    let mut f = PoseFilter::new(cfg).unwrap();
+    let q = UnitQuaternion::identity();
+    let mut n = Noise(seed);
+    let (r, w) = (0.2, 0.75);
+    let (mut sq, mut weight, mut count) = (0.0, 0.0, 0);
+    for k in 0..300u64 {
+        let ts = k as f64 * 0.1;
+        let p = Vector3::new(0.6 + r * (w * ts).cos(), r * (w * ts).sin(), 0.05);
+        let v = Vector3::new(-r * w * (w * ts).sin(), r * w * (w * ts).cos(), 0.0);
+        let t = MonoNs(T0 + k * 100_000_000);
+        let z = p + Vector3::new(n.gauss(), n.gauss(), 0.0) * 0.006;
+        f.update(t, &z, &q).unwrap();
+        if k >= 100 {
+            sq += (f.estimate_at(t).unwrap().velocity - v).xy().norm_squared();
+            weight += f.agile_weight();
+            count += 1;
+        }
+    }
+    ((sq / count as f64).sqrt(), weight / count as f64)
+}
+
+#[test]
+fn a_jerking_hand_weighs_the_agile_model_and_a_turntable_the_quiet_one() {
+    let two = FilterConfig::default();
+    let quiet = FilterConfig {
+        agile_jerk_psd_position: 0.0,
+        ..two
+    };
+    let (mut hand_two, mut hand_quiet, mut hand_w) = (0.0, 0.0, 0.0);
+    let (mut turn_two, mut turn_quiet, mut turn_w) = (0.0, 0.0, 0.0);
+    for seed in 1..=5 {
+        let (e2, w2) = jerking_hand(two, seed);
+        let (e1, w1) = jerking_hand(quiet, seed);
+        assert_eq!(w1, 0.0);
+        hand_two += e2 / 5.0;
+        hand_quiet += e1 / 5.0;
+        hand_w += w2 / 5.0;
+        let (v2, tw) = turntable(two, seed);
+        let (v1, _) = turntable(quiet, seed);
+        turn_two += v2 / 5.0;
+        turn_quiet += v1 / 5.0;
+        turn_w += tw / 5.0;
+    }
+    println!(
+        "jerking hand: RMS position error {:.1} mm with both models, {:.1} mm quiet only, \
+         agile weight {hand_w:.2}; turntable: RMS velocity error {:.1} mm/s with both, {:.1} \
+         mm/s quiet only, agile weight {turn_w:.2}",
+        hand_two * 1e3,
+        hand_quiet * 1e3,
+        turn_two * 1e3,
+        turn_quiet * 1e3
+    );
+    assert!(hand_two < 0.75 * hand_quiet, "{hand_two} vs {hand_quiet}");
+    assert!(hand_w > 0.6, "{hand_w}");
+    assert!(turn_w < 0.3, "{turn_w}");
+    assert!(turn_two < 1.3 * turn_quiet, "{turn_two} vs {turn_quiet}");
 }
