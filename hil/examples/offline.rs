@@ -87,6 +87,9 @@ struct Follow {
     misses: u32,
     /// Optimiser steps run.
     solves: u64,
+    /// Poses the filter gated out, and runs of them it took as a manoeuvre.
+    rejected: u64,
+    manoeuvres: u64,
 }
 
 fn planner_config(path: &Path, scene: &SceneFileConfig, kind: ObjectKind) -> PlannerConfig {
@@ -120,18 +123,26 @@ struct Sim {
 }
 
 impl Sim {
+    /// Copies the planner's optimiser and filter counters into the trial's figures.
+    fn count_solves(&mut self) {
+        let c = self.core.counters();
+        self.follow.solves = c.solves;
+        self.follow.rejected = c.poses_rejected;
+        self.follow.manoeuvres = c.manoeuvres;
+    }
+
     /// Steps the trial to its outcome, or to the 90 s time limit.
     fn run(mut self, tune: &Tune) -> (Outcome, Follow) {
         let mut t = 0.0;
         while t < 90.0 {
             t += DT_S;
             if let Some(o) = self.step(t, tune) {
-                self.follow.solves = self.core.counters().solves;
+                self.count_solves();
                 return (o, self.follow);
             }
         }
         summary(&mut self.stats);
-        self.follow.solves = self.core.counters().solves;
+        self.count_solves();
         let o = Outcome {
             grasped: false,
             t_s: t,
@@ -614,12 +625,16 @@ struct Totals {
     solves: u64,
     hand_hits: u32,
     hand_closes: u32,
+    rejected: u64,
+    manoeuvres: u64,
 }
 
 impl Totals {
     fn add(&mut self, motion: MotionKind, t_s: f64, f: &Follow) {
         self.sim_s += t_s;
         self.solves += f.solves;
+        self.rejected += f.rejected;
+        self.manoeuvres += f.manoeuvres;
         if motion != MotionKind::Static {
             self.moving_dist.extend_from_slice(&f.tcp_to_object_m);
         }
@@ -634,7 +649,8 @@ impl Totals {
         println!(
             "following (moving objects, Approach): TCP to object p50 {:.1} mm, p90 {:.1} mm; \
              hand-held closes hit {}/{}; {} solves, {:.1} per simulated s; \
-             CPU {:.1} s for {:.0} simulated s ({:.1} % of one core)",
+             CPU {:.1} s for {:.0} simulated s ({:.1} % of one core); \
+             poses rejected {}, manoeuvres {}",
             quantile(&mut self.moving_dist, 0.5) * 1e3,
             quantile(&mut self.moving_dist, 0.9) * 1e3,
             self.hand_hits,
@@ -643,7 +659,9 @@ impl Totals {
             self.solves as f64 / sim_s,
             cpu_s,
             self.sim_s,
-            100.0 * cpu_s / sim_s
+            100.0 * cpu_s / sim_s,
+            self.rejected,
+            self.manoeuvres
         );
     }
 }

@@ -440,7 +440,10 @@ fn the_agile_model_takes_a_reversal_the_quiet_one_coasts_past() {
         worst_quiet * 1e3,
         vel_two
     );
-    assert!(worst_two < 0.5 * worst_quiet, "{worst_two} vs {worst_quiet}");
+    assert!(
+        worst_two < 0.5 * worst_quiet,
+        "{worst_two} vs {worst_quiet}"
+    );
     assert!(worst_two < 0.02, "{worst_two}");
     assert!(vel_two < 0.08, "{vel_two}");
 }

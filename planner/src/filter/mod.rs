@@ -24,13 +24,23 @@
 //!   new velocity); if not, they stay rejected. A single outlier, a flipped orientation or a
 //!   jump farther than such a velocity change carries the object stays rejected. (The
 //!   white-jerk model itself cannot explain a bounce: reversing 0.2 m/s within 0.1 s needs a
-//!   jerk density of ~500 m²/s⁵, which would let through outliers of 50 mm.) (A two-model IMM would blend the models on every sample and
-//!   make the conveyor's and turntable's velocity noisier; the re-run changes nothing while the
-//!   measurements fit the quiet model.)
+//!   jerk density of ~500 m²/s⁵, which would let through outliers of 50 mm.) The re-run changes
+//!   nothing while the measurements fit the model;
 //! - dropouts: no measurement means pure prediction; after `lost_after_s` without an accepted
 //!   measurement the track is lost and the next measurement re-initialises it;
 //! - [`PoseFilter::estimate_at`] predicts the state to "now" (vision latency compensation) without
-//!   changing the filter.
+//!   changing the filter;
+//! - two motion models: a hand jerks far more than a conveyor or a turntable, and one jerk
+//!   density cannot serve both (low: the estimate trails a hand by 10–15 mm and coasts past its
+//!   turns; high: the turntable's velocity, extrapolated by the task over 1.5 s, turns noisy).
+//!   The filter runs the quiet model (`jerk_psd_position`) and, unless
+//!   `agile_jerk_psd_position` is 0, an agile one beside it, each with its own gate and
+//!   manoeuvre test, and weighs them as a two-state Markov chain (switching with
+//!   `model_switch_probability` per measurement) by the Gaussian likelihood of each
+//!   measurement under each model's prediction. The estimate blends position, velocity and
+//!   acceleration by the weights and takes the orientation from the likelier model. The models
+//!   do not mix their states (an IMM would; here each stays the optimal filter of its own
+//!   hypothesis, and a wrong one cannot drag the other). Each model costs one update (~µs).
 //!
 //! Update in the Joseph form with a Cholesky solve for `S` (never an explicit inverse). Never
 //! allocates; one update is a few 18×18 products (~µs). Known limit of the seed's Euler
