@@ -64,6 +64,8 @@ struct Stat {
     te: f64,
     /// The task's unexplained acceleration, m/s².
     accel: f64,
+    /// The pose filter's weight of its agile model.
+    agile: f64,
 }
 
 struct Outcome {
@@ -410,6 +412,7 @@ impl Sim {
             ae,
             te,
             accel,
+            agile: core.filter().agile_weight(),
         });
     }
 
@@ -557,10 +560,11 @@ fn summary(stats: &mut Vec<Stat>) {
     let ae = pct(&|s| s.ae * 1e3);
     let te = pct(&|s| s.te * 1e3);
     let accel = pct(&|s| s.accel);
+    let agile = pct(&|s| s.agile);
     println!(
-        "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s²; graspable {:.1} %",
+        "  approach {:.1} s, p10/p50: error {:.1}/{:.1} mm (horizontal {:.1}/{:.1}, height {:.1}/{:.1}), relative speed {:.3}/{:.3} m/s, filter error {:.1}/{:.1} mm {:.3}/{:.3} m/s, aim error {:.1}/{:.1} mm, TCP to aim {:.1}/{:.1} mm, unexplained accel {:.3}/{:.3} m/s², agile weight {:.2}/{:.2}; graspable {:.1} %",
         n as f64 * DT_S,
-        e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, accel.0, accel.1,
+        e.0, e.1, h.0, h.1, dz.0, dz.1, v.0, v.1, fe.0, fe.1, fv.0, fv.1, ae.0, ae.1, te.0, te.1, accel.0, accel.1, agile.0, agile.1,
         100.0 * ok as f64 / n as f64
     );
     stats.clear();

@@ -541,5 +541,5 @@ fn a_jerking_hand_weighs_the_agile_model_and_a_turntable_the_quiet_one() {
     assert!(hand_two < 0.75 * hand_quiet, "{hand_two} vs {hand_quiet}");
     assert!(hand_w > 0.6, "{hand_w}");
     assert!(turn_w < 0.3, "{turn_w}");
-    assert!(turn_two < 1.3 * turn_quiet, "{turn_two} vs {turn_quiet}");
+    assert!(turn_two < 1.1 * turn_quiet, "{turn_two} vs {turn_quiet}");
 }

@@ -37,8 +37,9 @@
 //!   `agile_jerk_psd_position` is 0, an agile one beside it, each with its own gate and
 //!   manoeuvre test, and weighs them as a two-state Markov chain (switching with
 //!   `model_switch_probability` per measurement) by the Gaussian likelihood of each
-//!   measurement under each model's prediction. The estimate blends position, velocity and
-//!   acceleration by the weights and takes the orientation from the likelier model. The models
+//!   measurement under each model's prediction. The estimate is the quiet model's while the
+//!   agile weight is low and the agile model's while it is high, blended in between
+//!   (`AGILE_BLEND`); the orientation is the likelier model's. The models
 //!   do not mix their states (an IMM would; here each stays the optimal filter of its own
 //!   hypothesis, and a wrong one cannot drag the other). Each model costs one update (~µs).
 //!
@@ -243,6 +244,14 @@ pub fn from_euler_zyx(o: &Vector3<f64>) -> UnitQuaternion<f64> {
 const MAX_LOG_LIKELIHOOD_STEP: f64 = 6.0;
 /// Model weights stay inside `[this, 1 − this]` so either model can take over again.
 const MIN_MODEL_WEIGHT: f64 = 1e-4;
+/// The estimate is the quiet model's up to this agile weight and the agile model's from the
+/// second, blended linearly between. On the vision stand-in (6 mm, correlated over 0.1 s) the
+/// agile weight sits at 0.08 / 0.24 (p10 / p50) on a turntable and 0.19 / 0.85 on a hand at
+/// 1.5× speed: a plain blend by the weight let a quarter of the agile model's noise into the
+/// turntable's velocity, which the task extrapolates over 1.5 s.
+const AGILE_BLEND: [f64; 2] = [0.3, 0.7];
+/// The same for velocity and acceleration.
+const AGILE_RATE_BLEND: [f64; 2] = [0.6, 0.9];
 
 /// The pose filter: the quiet and the agile motion model (module doc) and the weight of the
 /// agile one.
@@ -369,8 +378,8 @@ impl PoseFilter {
 
     /// The filtered pose predicted to `now` (latency compensation); `None` without a track or
     /// when the track is lost. The prediction horizon is capped at `max_predict_s`. With two
-    /// models: position, velocity and acceleration weighted by the models' probabilities,
-    /// orientation from the more likely one.
+    /// models: position, velocity and acceleration blended by the agile weight mapped through
+    /// [`AGILE_BLEND`], orientation from the more likely model.
     pub fn estimate_at(&self, now: MonoNs) -> Option<PoseEstimate> {
         let quiet = self.quiet.estimate_at(now);
         let Some(agile_track) = &self.agile else {
@@ -381,13 +390,18 @@ impl PoseFilter {
             (Some(q), Some(a)) => (q, a),
             (q, a) => return q.or(a),
         };
-        let w = self.agile_weight;
+        let w = ((self.agile_weight - AGILE_BLEND[0]) / (AGILE_BLEND[1] - AGILE_BLEND[0]))
+            .clamp(0.0, 1.0);
         let mix = |x: Vector3<f64>, y: Vector3<f64>| x * (1.0 - w) + y * w;
         let gap = (a.position - q.position).norm_squared() / 3.0;
         let mut out = if w > 0.5 { a } else { q };
         out.position = mix(q.position, a.position);
-        out.velocity = mix(q.velocity, a.velocity);
-        out.acceleration = mix(q.acceleration, a.acceleration);
+        let wv = ((self.agile_weight - AGILE_RATE_BLEND[0])
+            / (AGILE_RATE_BLEND[1] - AGILE_RATE_BLEND[0]))
+            .clamp(0.0, 1.0);
+        let mix_rate = |x: Vector3<f64>, y: Vector3<f64>| x * (1.0 - wv) + y * wv;
+        out.velocity = mix_rate(q.velocity, a.velocity);
+        out.acceleration = mix_rate(q.acceleration, a.acceleration);
         out.age_s = q.age_s.min(a.age_s);
         out.std_position =
             ((1.0 - w) * q.std_position.powi(2) + w * a.std_position.powi(2) + w * (1.0 - w) * gap)
