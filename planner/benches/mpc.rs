@@ -447,7 +447,38 @@ fn print_lever(name: &str, st: &mut LeverStats, steps: usize) {
 
 criterion_group!(benches, bench);
 
+/// Fixed-count mode (`MPC_REPEAT=k`, for instruction counts under callgrind): sets up every case
+/// of `MPC_CASES` (all by default) and replays its step `k` times, without criterion. The counts
+/// of two runs with different `k` differ by the steps alone.
+fn repeat(k: usize) {
+    let only = std::env::var("MPC_CASES").ok();
+    for (name, params, mid) in variants() {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|c| c == name))
+        {
+            continue;
+        }
+        let (mut p, s) = setup(params, mid);
+        let mut iterations = 0;
+        for _ in 0..k {
+            p.set_state(&s);
+            if let Ok(r) = black_box(p.step()) {
+                iterations = r.iterations;
+            }
+        }
+        println!("mpc step {name}: {k} replays, iterations {iterations}");
+    }
+}
+
 fn main() {
+    if let Some(k) = std::env::var("MPC_REPEAT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        repeat(k);
+        return;
+    }
     if std::env::var_os("MPC_LEVERS").is_some() {
         levers();
         return;

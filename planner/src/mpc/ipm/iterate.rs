@@ -42,66 +42,75 @@ impl BandedSolver {
     /// Residuals of the current point into `self.res`, and the termination measures.
     pub(super) fn residuals(&mut self) -> Info {
         let p = &self.prob;
-        let m = p.stages.len();
+        let (pt, res) = (&self.pt, &mut self.res);
+        let m = p.m;
         let (mut pcost, mut dcost) = (0.0, 0.0);
         // A NaN anywhere reaches this sum (the norms below skip NaN).
         let mut check = 0.0;
         for i in 0..m {
-            let st = &p.stages[i];
-            let x = &self.pt.x[i];
-            let b = &st.b;
-            let mut rz = a_x(st, x);
-            axpy_cones(&mut rz, 1.0, &self.pt.s[i], st.count);
-            axpy_cones(&mut rz, -1.0, b, st.count);
-            self.res.rz[i] = rz;
-            let mut rx = a_t(st, &self.pt.z[i]);
-            let ety_r = dense::mat_t_vec(&p.r, &self.pt.y[i]);
-            let ety_l = dense::mat_t_vec(p.coupling(i), &self.pt.y[i + 1]);
+            let x = &pt.x[i];
+            let rows = p.rows(i);
+            a_x(&p.bern, x, &mut res.rz[rows.clone()]);
+            let (sc, zc, bc) = (&pt.sc[i], &pt.zc[i], p.b_soc(i));
+            let ac = a_x_soc(x);
+            res.rzc[i] = [
+                ac[0] + sc[0] - bc[0],
+                ac[1] + sc[1] - bc[1],
+                ac[2] + sc[2] - bc[2],
+            ];
+            let mut rx = a_t(&p.bern, &pt.z[rows]);
+            rx[4] -= zc[0];
+            rx[0] -= zc[1];
+            let ety_r = dense::mat_t_vec(&p.r, &pt.y[i]);
+            let ety_l = dense::mat_t_vec(p.coupling(i), &pt.y[i + 1]);
             for ((r, a), b) in rx.iter_mut().zip(ety_r).zip(ety_l) {
                 *r += a + b;
             }
             rx[3] += 2.0 * x[3];
-            rx[4] += st.weight;
+            rx[4] += p.weight[i];
             check += rx.iter().sum::<f64>() + x.iter().sum::<f64>();
-            self.res.rx[i] = rx;
+            res.rx[i] = rx;
             let quad = x[3] * x[3];
-            pcost += quad + st.weight * x[4];
-            let z = &self.pt.z[i];
-            let bz: f64 = (0..st.count)
-                .map(|k| b.hi[k] * z.hi[k] + b.lo[k] * z.lo[k])
-                .sum::<f64>()
-                + dot(&b.soc, &z.soc);
-            dcost -= quad + bz;
+            pcost += quad + p.weight[i] * x[4];
+            dcost -= quad + dot(&bc, zc);
         }
-        dcost -= dot(&p.d0, &self.pt.y[0]);
+        let mut bz = 0.0;
+        for (((r, s), b), z) in res.rz.iter_mut().zip(&pt.s).zip(&p.b).zip(&pt.z) {
+            *r = *r + s - b;
+            bz += b * z;
+        }
+        dcost -= bz;
+        dcost -= dot(&p.d0, &pt.y[0]);
         for b in 0..=m {
             let mut r = if b == 0 { p.d0.map(|v| -v) } else { [0.0; NE] };
             if b < m {
-                r = add3(r, mat_vec(&p.r, &self.pt.x[b]));
+                r = add3(r, mat_vec(&p.r, &pt.x[b]));
             }
             if b >= 1 {
-                r = add3(r, mat_vec(p.coupling(b - 1), &self.pt.x[b - 1]));
+                r = add3(r, mat_vec(p.coupling(b - 1), &pt.x[b - 1]));
             }
             check += r.iter().sum::<f64>();
-            self.res.ry[b] = r;
+            res.ry[b] = r;
         }
-        let mut info = self.info(pcost, dcost, p.norm_b, p.norm_c);
+        let mut info = self.info(pcost, dcost);
         info.finite = (check + pcost + dcost).is_finite();
         info
     }
 
-    fn info(&self, pcost: f64, dcost: f64, nb: f64, nc: f64) -> Info {
-        let st = &self.prob.stages;
-        let nx = max_abs(&self.pt.x);
-        let ns = max_abs_cones(&self.pt.s, st);
-        let nz = max_abs_cones(&self.pt.z, st);
-        let ny = max_abs(&self.pt.y);
-        let rp = max_abs(&self.res.ry).max(max_abs_cones(&self.res.rz, st));
-        let rd = max_abs(&self.res.rx);
+    fn info(&self, pcost: f64, dcost: f64) -> Info {
+        let (pt, res, p) = (&self.pt, &self.res, &self.prob);
+        let nx = max_abs(&pt.x);
+        let ns = max_abs_flat(&pt.s).max(max_abs(&pt.sc));
+        let nz = max_abs_flat(&pt.z).max(max_abs(&pt.zc));
+        let ny = max_abs(&pt.y);
+        let rp = max_abs(&res.ry)
+            .max(max_abs_flat(&res.rz))
+            .max(max_abs(&res.rzc));
+        let rd = max_abs(&res.rx);
         let gap_abs = (pcost - dcost).abs();
         Info {
-            res_primal: rp / (nb + nx + ns).max(1.0),
-            res_dual: rd / (nc + nx + ny + nz).max(1.0),
+            res_primal: rp / (p.norm_b + nx + ns).max(1.0),
+            res_dual: rd / (p.norm_c + nx + ny + nz).max(1.0),
             gap_abs,
             gap_rel: gap_abs / pcost.abs().min(dcost.abs()).max(1.0),
             size: nx.max(nz).max(ny).max(ns),
@@ -111,22 +120,23 @@ impl BandedSolver {
 
     /// Scaling at the current point and the stage Hessians `P + Aᵀ W⁻² A`; factorises.
     fn scale_and_factor(&mut self) -> bool {
-        for i in 0..self.prob.stages.len() {
-            let st = &self.prob.stages[i];
-            let (s, z) = (&self.pt.s[i], &self.pt.z[i]);
-            let sc = &mut self.scal[i];
-            for p in 0..st.count {
-                sc.inv_s.hi[p] = 1.0 / s.hi[p];
-                sc.inv_s.lo[p] = 1.0 / s.lo[p];
-                sc.inv_z.hi[p] = 1.0 / z.hi[p];
-                sc.inv_z.lo[p] = 1.0 / z.lo[p];
-                sc.d_hi[p] = z.hi[p] * sc.inv_s.hi[p];
-                sc.d_lo[p] = z.lo[p] * sc.inv_s.lo[p];
-            }
-            let Some(nt) = Nt::at(&s.soc, &z.soc) else {
+        let (pt, sc) = (&self.pt, &mut self.scal);
+        for ((((d, is), iz), s), z) in
+            sc.d.iter_mut()
+                .zip(sc.inv_s.iter_mut())
+                .zip(sc.inv_z.iter_mut())
+                .zip(&pt.s)
+                .zip(&pt.z)
+        {
+            *is = 1.0 / s;
+            *iz = 1.0 / z;
+            *d = z * *is;
+        }
+        for ((nt, s), z) in sc.nt.iter_mut().zip(&pt.sc).zip(&pt.zc) {
+            let Some(v) = Nt::at(s, z) else {
                 return false;
             };
-            sc.nt = nt;
+            *nt = v;
         }
         self.build_hessians(false);
         self.kkt.factor(&self.prob, &self.hess)
@@ -134,30 +144,40 @@ impl BandedSolver {
 
     /// The stage Hessians from `self.scal` (`identity`: `W = I`).
     pub(super) fn build_hessians(&mut self, identity: bool) {
-        for ((h, st), sc) in self.hess.iter_mut().zip(&self.prob.stages).zip(&self.scal) {
-            let mut h4 = [[0.0; 4]; 4];
-            h4[3][3] = 2.0;
-            for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
-                let d = if identity {
-                    2.0
-                } else {
-                    sc.d_hi[p] + sc.d_lo[p]
-                };
-                for r in 0..4 {
-                    for c in 0..=r {
-                        h4[r][c] += d * pair.g[r] * pair.g[c];
+        let p = &self.prob;
+        for (i, h) in self.hess.iter_mut().enumerate() {
+            let rows = p.rows(i);
+            let d = &self.scal.d[rows];
+            let weight = |k: usize, n: usize| if identity { 2.0 } else { d[k] + d[k + n] };
+            // Lower triangle row by row: (0,0), (1,0), (1,1), (2,0), …
+            let mut t = [0.0; 10];
+            t[9] = 2.0;
+            if d.len() == FULL {
+                for (pp, gg) in p.bern_gg.iter().enumerate() {
+                    let w = weight(LAST + pp, BERN);
+                    for (tv, g) in t.iter_mut().zip(gg) {
+                        *tv += w * g;
                     }
                 }
             }
+            for (k, e) in [0, 2, 5, 9].into_iter().enumerate() {
+                t[e] += weight(k, BOXES);
+            }
+            let big = [t[0], t[2], t[5], t[9]].into_iter().fold(1.0, f64::max);
+            for e in [0, 2, 5, 9] {
+                t[e] += REG * big;
+            }
+            let h4 = [
+                [t[0], 0.0, 0.0, 0.0],
+                [t[1], t[2], 0.0, 0.0],
+                [t[3], t[4], t[5], 0.0],
+                [t[6], t[7], t[8], t[9]],
+            ];
             let (wbar, eta) = if identity {
                 ([1.0, 0.0, 0.0], 1.0)
             } else {
-                (sc.nt.wbar, sc.nt.eta)
+                (self.scal.nt[i].wbar, self.scal.nt[i].eta)
             };
-            let big = (0..4).map(|r| h4[r][r]).fold(1.0, f64::max);
-            for (r, row) in h4.iter_mut().enumerate() {
-                row[r] += REG * big;
-            }
             *h = StageHessian { h4, wbar, eta };
         }
     }

@@ -30,8 +30,6 @@ pub(super) const NE: usize = 3;
 const NK: usize = NV + 3;
 
 type M3 = [[f64; NE]; NE];
-/// Three stage solutions: the stage system applied to the three rows of a coupling matrix.
-type Y = [[f64; NK]; NE];
 
 /// A stage's system: the condensed non-negative part on `(q, q̇, q̈, u)` (lower triangle,
 /// regularised) and the cone's NT scaling point `w̄` and `η` (`W = η W̄(w̄)`).
@@ -91,6 +89,29 @@ impl StageFactor {
         })
     }
 
+    /// `M` and the tail of [`StageInverse`]: the solutions for the unit right-hand sides of
+    /// `(q, q̇, q̈, u)` (then `κ = 0` and `ζ₀ = 0` in [`StageFactor::solve`]).
+    fn inverse(&self) -> StageInverse {
+        let mut m = [[0.0; 4]; 4];
+        for k in 0..4 {
+            let mut e = [0.0; 4];
+            e[k] = 1.0;
+            forward(&self.l4, &mut e);
+            backward(&self.l4, &mut e);
+            for (row, v) in m.iter_mut().zip(e) {
+                row[k] = v;
+            }
+        }
+        let w = &self.w2;
+        let z1 = -self.inv_sigma1;
+        let z2 = -(w[2][1] * z1) * self.inv_m22;
+        let s = -(w[0][1] * z1 + w[0][2] * z2);
+        StageInverse {
+            m,
+            tail: [s, z1, z2],
+        }
+    }
+
     /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
     fn solve(&self, r: &[f64; NV], c: &[f64; 3]) -> [f64; NK] {
         let m = &self.w2;
@@ -106,21 +127,56 @@ impl StageFactor {
     }
 }
 
-fn head(v: &[f64; NK]) -> [f64; NV] {
-    [v[0], v[1], v[2], v[3], v[4]]
-}
-
 /// Right-hand sides of a reduced solve: per stage the variables' and the cone rows', per block
 /// the equalities'.
 pub(super) type Rhs<'a> = (&'a [[f64; NV]], &'a [[f64; 3]], &'a [[f64; NE]]);
 
+type M4 = [[f64; 4]; 4];
+/// A coupling matrix without its (zero) column of `s`.
+type C4 = [[f64; 4]; NE];
+
+/// A stage's system applied to the coupling rows. The coupling rows involve `(q, q̇, q̈, u)`
+/// only, and for such a right-hand side `e` the stage solution is `x = M e` with `M` the inverse
+/// of the 4×4 matrix of [`StageFactor`], `ζ₀ = 0`, and `(s, ζ₁, ζ₂) = x₀ · tail`: so `M` and
+/// `tail` are all a stage keeps of the couplings.
+#[derive(Clone, Copy, Debug, Default)]
+struct StageInverse {
+    m: M4,
+    /// `(s, ζ₁, ζ₂)` of the stage solution per unit of `x₀`.
+    tail: [f64; 3],
+}
+
+/// The first four columns of a coupling matrix.
+fn c4(a: &[[f64; NV]; NE]) -> C4 {
+    a.map(|r| [r[0], r[1], r[2], r[3]])
+}
+
+/// `M Aᵀ` (4×3, stored by columns: row `j` is `M` times row `j` of `A`).
+fn m_at(m: &M4, a: &C4) -> C4 {
+    a.map(|row| {
+        let mut out = [0.0; 4];
+        for (o, mr) in out.iter_mut().zip(m) {
+            *o = mr[0] * row[0] + mr[1] * row[1] + mr[2] * row[2] + mr[3] * row[3];
+        }
+        out
+    })
+}
+
+/// `A B` for `B` given by columns (`bt`, as [`m_at`] returns it).
+fn a_b(a: &C4, bt: &C4) -> M3 {
+    let mut out = [[0.0; NE]; NE];
+    for (o, ar) in out.iter_mut().zip(a) {
+        for (oc, bc) in o.iter_mut().zip(bt) {
+            *oc = ar[0] * bc[0] + ar[1] * bc[1] + ar[2] * bc[2] + ar[3] * bc[3];
+        }
+    }
+    out
+}
+
 /// The factorisation of one iteration's reduced system (preallocated for a horizon).
 pub(super) struct Kkt {
     lh: Vec<StageFactor>,
-    /// The stage system applied to `[Rᵀ; 0]` (row `j`: row `j` of `R`).
-    yr: Vec<Y>,
-    /// The stage system applied to `[Lᵀ; 0]` (or `[Tᵀ; 0]` for the last stage).
-    yl: Vec<Y>,
+    inv: Vec<StageInverse>,
     /// Diagonal blocks of `S`, then their Cholesky factors.
     sd: Vec<M3>,
     /// `S_{b,b+1}`, then `C_{b+1}ᵀ = L_b⁻¹ S_{b,b+1}` (the sub-diagonal of 𝓛, transposed).
@@ -130,23 +186,11 @@ pub(super) struct Kkt {
     w: Vec<[f64; NE]>,
 }
 
-/// The 3×3 block `A H⁻¹ Bᵀ` from `A` and `Y = H⁻¹ Bᵀ` (variable part).
-fn couple(a: &[[f64; NV]; NE], y: &Y) -> M3 {
-    let mut out = [[0.0; NE]; NE];
-    for (o, ar) in out.iter_mut().zip(a) {
-        for (oc, yc) in o.iter_mut().zip(y) {
-            *oc = ar.iter().zip(yc).map(|(p, q)| p * q).sum();
-        }
-    }
-    out
-}
-
 impl Kkt {
     pub fn new(stages: usize) -> Kkt {
         Kkt {
             lh: vec![StageFactor::default(); stages],
-            yr: vec![[[0.0; NK]; NE]; stages],
-            yl: vec![[[0.0; NK]; NE]; stages],
+            inv: vec![StageInverse::default(); stages],
             sd: vec![[[0.0; NE]; NE]; stages + 1],
             so: vec![[[0.0; NE]; NE]; stages],
             v: vec![[0.0; NK]; stages],
@@ -157,43 +201,23 @@ impl Kkt {
     /// Factorises with the stage systems `hess[i]`. `false` if a stage system is singular or a
     /// Schur block is not positive definite.
     pub fn factor(&mut self, prob: &Problem, hess: &[StageHessian]) -> bool {
-        let m = prob.stages.len();
-        for s in self.sd.iter_mut() {
-            *s = [[0.0; NE]; NE];
-        }
-        for i in 0..m {
-            let Some(h) = StageFactor::of(&hess[i]) else {
+        let m = prob.m;
+        let r4 = c4(&prob.r);
+        let (l4, t4) = (c4(&prob.l), c4(&prob.t));
+        self.sd[0] = [[0.0; NE]; NE];
+        for (i, h) in hess.iter().enumerate().take(m) {
+            let Some(f) = StageFactor::of(h) else {
                 return false;
             };
-            let lmat = prob.coupling(i);
-            // The coupling rows involve (q, q̇, q̈, u) only: combine the four unit solves.
-            let mut unit = [[0.0; NK]; 4];
-            for (k, u) in unit.iter_mut().enumerate() {
-                let mut e = [0.0; NV];
-                e[k] = 1.0;
-                *u = h.solve(&e, &[0.0; 3]);
-            }
-            let combine = |row: &[f64; NV]| {
-                let mut y = [0.0; NK];
-                for (c, u) in row.iter().zip(&unit) {
-                    if *c != 0.0 {
-                        for (yv, uv) in y.iter_mut().zip(u) {
-                            *yv += c * uv;
-                        }
-                    }
-                }
-                y
-            };
-            for (yj, rj) in self.yr[i].iter_mut().zip(&prob.r) {
-                *yj = combine(rj);
-            }
-            for (yj, lj) in self.yl[i].iter_mut().zip(lmat) {
-                *yj = combine(lj);
-            }
-            self.lh[i] = h;
-            add(&mut self.sd[i], &couple(&prob.r, &self.yr[i]));
-            add(&mut self.sd[i + 1], &couple(lmat, &self.yl[i]));
-            self.so[i] = couple(&prob.r, &self.yl[i]);
+            let inv = f.inverse();
+            let lmat = if i + 1 < m { &l4 } else { &t4 };
+            let mr = m_at(&inv.m, &r4);
+            let ml = m_at(&inv.m, lmat);
+            add(&mut self.sd[i], &a_b(&r4, &mr));
+            self.sd[i + 1] = a_b(lmat, &ml);
+            self.so[i] = a_b(&r4, &ml);
+            self.lh[i] = f;
+            self.inv[i] = inv;
         }
         self.factor_schur(m)
     }
@@ -219,7 +243,7 @@ impl Kkt {
             let d = &mut self.sd[b];
             for a in 0..NE {
                 for c in 0..=a {
-                    d[a][c] -= (0..NE).map(|k| ct[k][a] * ct[k][c]).sum::<f64>();
+                    d[a][c] -= ct[0][a] * ct[0][c] + ct[1][a] * ct[1][c] + ct[2][a] * ct[2][c];
                 }
             }
             if !chol(d) {
@@ -240,21 +264,21 @@ impl Kkt {
         dc: &mut [[f64; 3]],
         dy: &mut [[f64; NE]],
     ) {
-        let m = prob.stages.len();
-        for i in 0..m {
-            self.v[i] = self.lh[i].solve(&rx[i], &rc[i]);
+        let m = prob.m;
+        for ((v, f), (r, c)) in self.v.iter_mut().zip(&self.lh).zip(rx.iter().zip(rc)) {
+            *v = f.solve(r, c);
         }
+        let r4 = c4(&prob.r);
+        let (l4, t4) = (c4(&prob.l), c4(&prob.t));
+        let lmat = |i: usize| if i + 1 < m { &l4 } else { &t4 };
         // S dy = E H⁻¹ rx − ry, forward through 𝓛.
         for b in 0..=m {
             let mut r = ry[b].map(|v| -v);
             if b < m {
-                add_vec(&mut r, &mat_vec(&prob.r, &head(&self.v[b])));
+                add_vec(&mut r, &apply4(&r4, &self.v[b]));
             }
             if b >= 1 {
-                add_vec(
-                    &mut r,
-                    &mat_vec(prob.coupling(b - 1), &head(&self.v[b - 1])),
-                );
+                add_vec(&mut r, &apply4(lmat(b - 1), &self.v[b - 1]));
                 let cw = mat_t_vec(&self.so[b - 1], &self.w[b - 1]);
                 for (x, c) in r.iter_mut().zip(cw) {
                     *x -= c;
@@ -275,22 +299,35 @@ impl Kkt {
             backward(&self.sd[b], &mut r);
             dy[b] = r;
         }
+        // Stage steps: v − K⁻¹ Eᵀ dy, with Eᵀ dy = R₄ᵀ dy_i + L₄ᵀ dy_{i+1} on (q, q̇, q̈, u).
         for i in 0..m {
-            let mut x = self.v[i];
-            for (yj, d) in self.yr[i].iter().zip(&dy[i]) {
-                for (xv, yv) in x.iter_mut().zip(yj) {
-                    *xv -= yv * d;
-                }
+            let (a, b) = (&dy[i], &dy[i + 1]);
+            let l = lmat(i);
+            let mut u = [0.0; 4];
+            for (k, uk) in u.iter_mut().enumerate() {
+                *uk = r4[0][k] * a[0]
+                    + r4[1][k] * a[1]
+                    + r4[2][k] * a[2]
+                    + (l[0][k] * b[0] + l[1][k] * b[1] + l[2][k] * b[2]);
             }
-            for (yj, d) in self.yl[i].iter().zip(&dy[i + 1]) {
-                for (xv, yv) in x.iter_mut().zip(yj) {
-                    *xv -= yv * d;
-                }
-            }
-            dx[i] = head(&x);
-            dc[i] = [x[5], x[6], x[7]];
+            let inv = &self.inv[i];
+            let mu = mat_vec(&inv.m, &u);
+            let v = &self.v[i];
+            dx[i] = [
+                v[0] - mu[0],
+                v[1] - mu[1],
+                v[2] - mu[2],
+                v[3] - mu[3],
+                v[4] - mu[0] * inv.tail[0],
+            ];
+            dc[i] = [v[5], v[6] - mu[0] * inv.tail[1], v[7] - mu[0] * inv.tail[2]];
         }
     }
+}
+
+/// `A v` of a coupling matrix on a stage solution's `(q, q̇, q̈, u)`.
+fn apply4(a: &C4, v: &[f64; NK]) -> [f64; NE] {
+    a.map(|r| r[0] * v[0] + r[1] * v[1] + r[2] * v[2] + r[3] * v[3])
 }
 
 fn add(a: &mut M3, b: &M3) {

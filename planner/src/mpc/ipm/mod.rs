@@ -52,9 +52,15 @@ use kkt::{Kkt, StageHessian, NE, NV};
 /// ones of a motion, with the goal box imposed) go to Clarabel.
 pub(crate) const BANDED_MIN_HORIZON: usize = 5;
 
-/// Inequality pairs `lo ≤ gᵀ(q, q̇, q̈, u) ≤ hi` per sample: six Bernstein control points and
-/// four boxes (module `problem`).
-const PAIRS: usize = 10;
+/// Box pairs per sample (`q`, `q̇`, `q̈`, `u` at the sample) and Bernstein pairs per interval
+/// (three position, two velocity and one acceleration control point, module `problem`).
+const BOXES: usize = 4;
+const BERN: usize = 6;
+/// Non-negative rows of a stage with its interval's Bernstein pairs (every stage but the last)
+/// and without. Layout of a stage's rows: the upper rows `gᵀx ≤ hi` of the boxes, their lower
+/// rows `−gᵀx ≤ −lo`, then the same for the Bernstein pairs.
+const FULL: usize = 2 * (BOXES + BERN);
+const LAST: usize = 2 * BOXES;
 /// Fraction of the step to the cone boundary.
 const STEP_FRACTION: f64 = 0.99;
 /// Static regularisation of the stage Hessians, relative to their largest diagonal entry.
@@ -79,27 +85,21 @@ pub enum BandedStatus {
     InfeasibleSuspected,
 }
 
-#[derive(Clone, Copy, Debug, Default)]
-struct Pair {
-    g: [f64; 4],
-    lo: f64,
-    hi: f64,
-}
-
-/// One sample's rows: the inequality pairs and the cone `s ≥ sqrt((q − target)² + γ²)`.
-#[derive(Clone, Copy, Debug, Default)]
-struct Stage {
-    pairs: [Pair; PAIRS],
-    count: usize,
-    target: f64,
-    weight: f64,
-    /// The right-hand side `b` of the stage's cone rows ([`b_of`]).
-    b: Cones,
-}
-
 /// The data of one solve: samples `1..N−1` as stages, the coupling matrices of the dynamics.
+/// The non-negative rows of all stages are stored flat (stage `i` at `FULL · i`, layout at
+/// [`FULL`]); each stage has one SOC(3) `s ≥ sqrt((q − target)² + γ²)` with the rows
+/// `(−s, −q, 0) + s_c = (0, −target, γ)`.
 pub(super) struct Problem {
-    stages: Vec<Stage>,
+    /// Stages (samples 1..N−1).
+    m: usize,
+    /// The Bernstein rows `g` of an interval (the same for every interval).
+    bern: [[f64; 4]; BERN],
+    /// `g gᵀ` of the Bernstein rows, lower triangle row by row.
+    bern_gg: [[f64; 10]; BERN],
+    /// `b` of the non-negative rows.
+    b: Vec<f64>,
+    target: Vec<f64>,
+    weight: Vec<f64>,
     /// `[I −Γ2 0]`: a stage in the dynamics block into its sample.
     r: [[f64; NV]; NE],
     /// `[−Φ −Γ1 0]`: a stage in the dynamics block out of its sample.
@@ -119,28 +119,39 @@ pub(super) struct Problem {
 impl Problem {
     /// The matrix through which stage `i` enters block `i + 1`.
     fn coupling(&self, i: usize) -> &[[f64; NV]; NE] {
-        if i + 1 < self.stages.len() {
+        if i + 1 < self.m {
             &self.l
         } else {
             &self.t
         }
     }
+
+    /// The non-negative rows of stage `i`.
+    fn rows(&self, i: usize) -> std::ops::Range<usize> {
+        let o = FULL * i;
+        o..o + if i + 1 < self.m { FULL } else { LAST }
+    }
+
+    /// `b` of stage `i`'s cone rows.
+    fn b_soc(&self, i: usize) -> [f64; 3] {
+        [0.0, -self.target[i], self.gamma]
+    }
 }
 
-/// Values per stage of the cone rows: the upper and lower row of every pair, the SOC(3).
-#[derive(Clone, Copy, Debug, Default)]
-struct Cones {
-    hi: [f64; PAIRS],
-    lo: [f64; PAIRS],
-    soc: [f64; 3],
+/// Non-negative rows of `m` stages.
+fn row_count(m: usize) -> usize {
+    FULL * m.saturating_sub(1) + LAST
 }
 
-/// Primal–dual point (or direction): stage variables, equality multipliers, slacks, duals.
+/// Primal–dual point (or direction): stage variables, equality multipliers, slacks and duals of
+/// the non-negative rows (flat) and of the cones.
 struct Point {
     x: Vec<[f64; NV]>,
     y: Vec<[f64; NE]>,
-    s: Vec<Cones>,
-    z: Vec<Cones>,
+    s: Vec<f64>,
+    z: Vec<f64>,
+    sc: Vec<[f64; 3]>,
+    zc: Vec<[f64; 3]>,
 }
 
 impl Point {
@@ -148,28 +159,29 @@ impl Point {
         Point {
             x: vec![[0.0; NV]; m],
             y: vec![[0.0; NE]; m + 1],
-            s: vec![Cones::default(); m],
-            z: vec![Cones::default(); m],
+            s: vec![0.0; row_count(m)],
+            z: vec![0.0; row_count(m)],
+            sc: vec![[0.0; 3]; m],
+            zc: vec![[0.0; 3]; m],
         }
     }
 }
 
-/// Residuals of the optimality conditions and what termination needs.
+/// Residuals of the optimality conditions.
 struct Residuals {
     rx: Vec<[f64; NV]>,
     ry: Vec<[f64; NE]>,
-    rz: Vec<Cones>,
+    rz: Vec<f64>,
+    rzc: Vec<[f64; 3]>,
 }
 
-/// Per-stage scaling of an iteration: `z/s` of the pair rows and the SOC's NT scaling.
-#[derive(Clone, Copy, Debug, Default)]
+/// The scaling of an iteration: `z/s`, `1/s` and `1/z` of the non-negative rows (steps and
+/// right-hand sides multiply by them) and each cone's NT scaling.
 struct Scaling {
-    d_hi: [f64; PAIRS],
-    d_lo: [f64; PAIRS],
-    /// `1/s` and `1/z` of the pair rows (steps and right-hand sides multiply by them).
-    inv_s: Cones,
-    inv_z: Cones,
-    nt: Nt,
+    d: Vec<f64>,
+    inv_s: Vec<f64>,
+    inv_z: Vec<f64>,
+    nt: Vec<Nt>,
 }
 
 /// The banded solver of one horizon N, with all its storage.
@@ -179,112 +191,82 @@ pub(crate) struct BandedSolver {
     aff: Point,
     dir: Point,
     res: Residuals,
-    /// Right-hand sides of a Newton solve: `bx`, `by`, `bz`, `ds`.
-    rhs: Residuals,
-    ds: Vec<Cones>,
+    /// Equality right-hand side of a Newton solve.
+    by: Vec<[f64; NE]>,
+    /// `d_s` of a Newton solve (non-negative rows, cones).
+    ds: Vec<f64>,
+    dsc: Vec<[f64; 3]>,
+    /// Work rows: `A Δx`, `W⁻² r'_z`.
+    ax: Vec<f64>,
+    wr: Vec<f64>,
     /// Right-hand side of the reduced system per stage: variables, cone rows; the cone
     /// multipliers' step.
     red: Vec<[f64; NV]>,
     rc: Vec<[f64; 3]>,
     dc: Vec<[f64; 3]>,
-    /// `b_z − W (λ \ d_s)` per stage during a Newton solve.
-    rzp: Vec<Cones>,
-    scal: Vec<Scaling>,
+    /// `b_z − W (λ \ d_s)` of the non-negative rows during a Newton solve (the cones': `rc`).
+    rzp: Vec<f64>,
+    scal: Scaling,
     hess: Vec<StageHessian>,
     kkt: Kkt,
     iterations: u32,
 }
 
-/// `A x` of a stage: `(gᵀx, −gᵀx)` per pair and `(−s, −q, 0)` for the cone.
-fn a_x(st: &Stage, x: &[f64; NV]) -> Cones {
-    let mut out = Cones::default();
-    let x4 = [x[0], x[1], x[2], x[3]];
-    for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
-        let v = dot(&pair.g, &x4);
-        out.hi[p] = v;
-        out.lo[p] = -v;
+/// `A x` of a stage's non-negative rows (`out`: `FULL` or `LAST` rows).
+fn a_x(bern: &[[f64; 4]; BERN], x: &[f64; NV], out: &mut [f64]) {
+    let (bx, rest) = out.split_at_mut(LAST);
+    for k in 0..BOXES {
+        bx[k] = x[k];
+        bx[BOXES + k] = -x[k];
     }
-    out.soc = [-x[4], -x[0], 0.0];
-    out
-}
-
-/// `Aᵀ v` of a stage's pair rows only.
-fn a_t_pairs(st: &Stage, v: &Cones) -> [f64; NV] {
-    let mut out = [0.0; NV];
-    for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
-        let c = v.hi[p] - v.lo[p];
-        for (o, g) in out.iter_mut().zip(&pair.g) {
-            *o += g * c;
+    if rest.len() == 2 * BERN {
+        for (p, g) in bern.iter().enumerate() {
+            let v = g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3];
+            rest[p] = v;
+            rest[BERN + p] = -v;
         }
     }
-    out
 }
 
-/// `Aᵀ v` of a stage.
-fn a_t(st: &Stage, v: &Cones) -> [f64; NV] {
+/// `Aᵀ v` of a stage's non-negative rows (`v`: `FULL` or `LAST` rows).
+fn a_t(bern: &[[f64; 4]; BERN], v: &[f64]) -> [f64; NV] {
     let mut out = [0.0; NV];
-    for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
-        let c = v.hi[p] - v.lo[p];
-        for (o, g) in out.iter_mut().zip(&pair.g) {
-            *o += g * c;
+    let (bx, rest) = v.split_at(LAST);
+    if rest.len() == 2 * BERN {
+        for (p, g) in bern.iter().enumerate() {
+            let c = rest[p] - rest[BERN + p];
+            for (o, gk) in out.iter_mut().zip(g) {
+                *o += gk * c;
+            }
         }
     }
-    out[4] -= v.soc[0];
-    out[0] -= v.soc[1];
+    for k in 0..BOXES {
+        out[k] += bx[k] - bx[BOXES + k];
+    }
     out
 }
 
-/// `b` of a stage: `(hi, −lo)` per pair and `(0, −target, γ)` for the cone.
-fn b_of(st: &Stage, gamma: f64) -> Cones {
-    let mut out = Cones::default();
-    for (p, pair) in st.pairs.iter().enumerate().take(st.count) {
-        out.hi[p] = pair.hi;
-        out.lo[p] = -pair.lo;
-    }
-    out.soc = [0.0, -st.target, gamma];
-    out
+/// `A x` of a stage's cone rows.
+fn a_x_soc(x: &[f64; NV]) -> [f64; 3] {
+    [-x[4], -x[0], 0.0]
 }
 
-/// `x ← x + α d` for cone vectors of `count` pairs.
-fn axpy_cones(x: &mut Cones, a: f64, d: &Cones, count: usize) {
-    for p in 0..count {
-        x.hi[p] += a * d.hi[p];
-        x.lo[p] += a * d.lo[p];
-    }
-    for (v, dv) in x.soc.iter_mut().zip(&d.soc) {
-        *v += a * dv;
-    }
-}
-
-/// Largest step keeping `x + α d` in the cones of a stage, with `inv` the reciprocals of `x`'s
-/// pair rows.
-fn cone_step(x: &Cones, inv: &Cones, d: &Cones, count: usize) -> f64 {
+/// Largest `α` with `x + α d ≥ 0` row by row, from the reciprocals `inv` of `x > 0`.
+fn orthant_rate(d: &[f64], inv: &[f64]) -> f64 {
     let mut rate = 0.0f64;
-    for p in 0..count {
-        rate = rate.max(-d.hi[p] * inv.hi[p]).max(-d.lo[p] * inv.lo[p]);
+    for (dv, iv) in d.iter().zip(inv) {
+        let r = -dv * iv;
+        if r > rate {
+            rate = r;
+        }
     }
-    let a = if rate > 0.0 {
-        1.0 / rate
-    } else {
-        f64::INFINITY
-    };
-    a.min(max_step(&x.soc, &d.soc))
-}
-
-/// Largest `max(−x_i)` over the pair rows and `−(x₀ − ‖x₁‖)` of the cone: the shift that puts a
-/// point on the boundary.
-fn worst_margin(x: &Cones, count: usize) -> f64 {
-    let mut w = -margin(&x.soc);
-    for p in 0..count {
-        w = w.max(-x.hi[p]).max(-x.lo[p]);
-    }
-    w
+    rate
 }
 
 /// `max |v|` (plain comparisons: a NaN is caught by the divergence test of the caller).
-fn max_abs<const K: usize>(v: &[[f64; K]]) -> f64 {
+fn max_abs_flat(v: &[f64]) -> f64 {
     let mut m = 0.0;
-    for x in v.iter().flatten() {
+    for x in v {
         let a = x.abs();
         if a > m {
             m = a;
@@ -293,18 +275,8 @@ fn max_abs<const K: usize>(v: &[[f64; K]]) -> f64 {
     m
 }
 
-fn max_abs_cones(v: &[Cones], stages: &[Stage]) -> f64 {
-    let mut m = 0.0;
-    for (c, st) in v.iter().zip(stages) {
-        let n = st.count;
-        for x in c.hi[..n].iter().chain(&c.lo[..n]).chain(&c.soc) {
-            let a = x.abs();
-            if a > m {
-                m = a;
-            }
-        }
-    }
-    m
+fn max_abs<const K: usize>(v: &[[f64; K]]) -> f64 {
+    max_abs_flat(v.as_flattened())
 }
 
 /// The termination measures of one iterate.
@@ -332,15 +304,15 @@ impl BandedSolver {
     /// The solver for horizon `n ≥ 2` (storage for `n − 1` stages).
     pub fn new(n: usize) -> BandedSolver {
         let m = n.max(2) - 1;
-        let stage_cones = || vec![Cones::default(); m];
-        let residuals = || Residuals {
-            rx: vec![[0.0; NV]; m],
-            ry: vec![[0.0; NE]; m + 1],
-            rz: vec![Cones::default(); m],
-        };
+        let rows = || vec![0.0; row_count(m)];
         BandedSolver {
             prob: Problem {
-                stages: vec![Stage::default(); m],
+                m,
+                bern: [[0.0; 4]; BERN],
+                bern_gg: [[0.0; 10]; BERN],
+                b: rows(),
+                target: vec![0.0; m],
+                weight: vec![0.0; m],
                 r: [[0.0; NV]; NE],
                 l: [[0.0; NV]; NE],
                 t: [
@@ -357,14 +329,27 @@ impl BandedSolver {
             pt: Point::new(m),
             aff: Point::new(m),
             dir: Point::new(m),
-            res: residuals(),
-            rhs: residuals(),
-            ds: stage_cones(),
+            res: Residuals {
+                rx: vec![[0.0; NV]; m],
+                ry: vec![[0.0; NE]; m + 1],
+                rz: rows(),
+                rzc: vec![[0.0; 3]; m],
+            },
+            by: vec![[0.0; NE]; m + 1],
+            ds: rows(),
+            dsc: vec![[0.0; 3]; m],
+            ax: rows(),
+            wr: rows(),
             red: vec![[0.0; NV]; m],
             rc: vec![[0.0; 3]; m],
             dc: vec![[0.0; 3]; m],
-            rzp: stage_cones(),
-            scal: vec![Scaling::default(); m],
+            rzp: rows(),
+            scal: Scaling {
+                d: rows(),
+                inv_s: rows(),
+                inv_z: rows(),
+                nt: vec![Nt::default(); m],
+            },
             hess: vec![StageHessian::default(); m],
             kkt: Kkt::new(m),
             iterations: 0,
@@ -373,7 +358,7 @@ impl BandedSolver {
 
     /// Horizon N of this solver.
     pub fn n(&self) -> usize {
-        self.prob.stages.len() + 1
+        self.prob.m + 1
     }
 
     /// Writes joint data (`problem::JointData`, the Bernstein rows) for sampling time `h` and
@@ -410,6 +395,23 @@ impl BandedSolver {
             [0.0, -1.0, -h, -g1[1], 0.0],
             [0.0, 0.0, -1.0, -g1[2], 0.0],
         ];
+        p.bern = [
+            [1.0, h / 4.0, 0.0, 0.0],
+            [1.0, h / 2.0, h2 / 12.0, 0.0],
+            [1.0, 0.75 * h, h2 / 4.0, h3 / 24.0],
+            [0.0, 1.0, h / 3.0, 0.0],
+            [0.0, 1.0, 2.0 * h / 3.0, h2 / 6.0],
+            [0.0, 0.0, 1.0, h / 2.0],
+        ];
+        for (gg, g) in p.bern_gg.iter_mut().zip(&p.bern) {
+            let mut e = 0;
+            for r in 0..4 {
+                for c in 0..=r {
+                    gg[e] = g[r] * g[c];
+                    e += 1;
+                }
+            }
+        }
         let [q0, v0, a0] = d.x0;
         p.x0 = [q0, v0, a0, d.u0];
         p.d0 = [
@@ -418,17 +420,17 @@ impl BandedSolver {
             a0 + g1[2] * d.u0,
         ];
         p.gamma = gamma;
-        p.norm_b = max_abs(&[p.d0]);
-        p.norm_c = 0.0;
-        for (i, st) in p.stages.iter_mut().enumerate() {
-            fill_stage(st, d, i + 1, n, h);
-            st.b = b_of(st, gamma);
-            p.norm_b = p.norm_b.max(max_abs_cones(
-                std::slice::from_ref(&st.b),
-                std::slice::from_ref(st),
-            ));
-            p.norm_c = p.norm_c.max(st.weight.abs());
+        for i in 0..p.m {
+            let rows = p.rows(i);
+            fill_stage(&mut p.b[rows], d, i + 1);
+            p.target[i] = d.target[i + 1];
+            p.weight[i] = d.weight[i + 1];
         }
+        p.norm_b = max_abs(&[p.d0])
+            .max(max_abs_flat(&p.b))
+            .max(max_abs_flat(&p.target))
+            .max(gamma.abs());
+        p.norm_c = max_abs_flat(&p.weight);
         true
     }
 
@@ -453,50 +455,25 @@ impl BandedSolver {
                 .pt
                 .x
                 .iter()
-                .zip(&self.prob.stages)
-                .map(|(x, st)| x[3] * x[3] + st.weight * x[4])
+                .zip(&self.prob.weight)
+                .map(|(x, w)| x[3] * x[3] + w * x[4])
                 .sum::<f64>()
     }
 }
 
-/// Stage data of sample `k` (`1 ≤ k ≤ N − 1`): the interior Bernstein control points of interval
-/// `k` (if `k < N − 1`) and the boxes at the sample, both tightened by the funnel, and the cone.
-fn fill_stage(st: &mut Stage, d: &JointData, k: usize, n: usize, h: f64) {
-    let (h2, h3) = (h * h, h * h * h);
+/// `b` of the non-negative rows of sample `k` (`1 ≤ k ≤ N − 1`, `b`: `FULL` or `LAST` rows):
+/// the boxes at the sample and the interior Bernstein control points of interval `k` (if it is
+/// not the last sample), both tightened by the funnel.
+fn fill_stage(b: &mut [f64], d: &JointData, k: usize) {
     let inset = FUNNEL * k as f64;
     let scale = 1.0 - inset;
     let (lo, hi) = (d.q_box.0 + inset, d.q_box.1 - inset);
     let (v, a, j) = (d.v_max * scale, d.a_max * scale, d.j_max * scale);
-    let pair = |g: [f64; 4], lo: f64, hi: f64| Pair { g, lo, hi };
-    let mut rows = [Pair::default(); PAIRS];
-    let mut count = 0;
-    if k + 1 < n {
-        for p in [
-            pair([1.0, h / 4.0, 0.0, 0.0], lo, hi),
-            pair([1.0, h / 2.0, h2 / 12.0, 0.0], lo, hi),
-            pair([1.0, 0.75 * h, h2 / 4.0, h3 / 24.0], lo, hi),
-            pair([0.0, 1.0, h / 3.0, 0.0], -v, v),
-            pair([0.0, 1.0, 2.0 * h / 3.0, h2 / 6.0], -v, v),
-            pair([0.0, 0.0, 1.0, h / 2.0], -a, a),
-        ] {
-            rows[count] = p;
-            count += 1;
-        }
-    }
+    let (bx, rest) = b.split_at_mut(LAST);
     let q_lo = d.q_lo.get(k).copied().unwrap_or(lo);
     let q_hi = d.q_hi.get(k).copied().unwrap_or(hi);
-    for p in [
-        pair([1.0, 0.0, 0.0, 0.0], q_lo, q_hi),
-        pair([0.0, 1.0, 0.0, 0.0], -v, v),
-        pair([0.0, 0.0, 1.0, 0.0], -a, a),
-        pair([0.0, 0.0, 0.0, 1.0], -j, j),
-    ] {
-        rows[count] = p;
-        count += 1;
+    bx.copy_from_slice(&[q_hi, v, a, j, -q_lo, v, a, j]);
+    if rest.len() == 2 * BERN {
+        rest.copy_from_slice(&[hi, hi, hi, v, v, a, -lo, -lo, -lo, v, v, a]);
     }
-    st.pairs = rows;
-    st.count = count;
-    st.b = Cones::default();
-    st.target = d.target.get(k).copied().unwrap_or(0.0);
-    st.weight = d.weight.get(k).copied().unwrap_or(0.0);
 }
