@@ -57,6 +57,9 @@ struct StageFactor {
     rho: f64,
     /// `1/(W²)₂₂`.
     inv_m22: f64,
+    /// `(s, ζ₁, ζ₂)` of the solution for a right-hand side on `(q, q̇, q̈, u)` only, per unit of
+    /// its `x₀` (then `κ = 0` and `ζ₀ = 0`).
+    tail: [f64; 3],
 }
 
 impl StageFactor {
@@ -79,37 +82,19 @@ impl StageFactor {
         let mut l4 = h.h4;
         l4[0][0] += 1.0 / sigma1;
         let inv_m22 = 1.0 / m[2][2];
+        let inv_sigma1 = 1.0 / sigma1;
+        let z1 = -inv_sigma1;
+        let z2 = -(m[2][1] * z1) * inv_m22;
+        let tail = [-(m[0][1] * z1 + m[0][2] * z2), z1, z2];
         chol(&mut l4).then_some(StageFactor {
             l4,
             w2: m,
-            inv_sigma1: 1.0 / sigma1,
+            inv_sigma1,
             tau: 2.0 * e2 * w0 * w1 / d2,
             rho: 2.0 * w1 * w2 / d2,
             inv_m22,
+            tail,
         })
-    }
-
-    /// `M` and the tail of [`StageInverse`]: the solutions for the unit right-hand sides of
-    /// `(q, q̇, q̈, u)` (then `κ = 0` and `ζ₀ = 0` in [`StageFactor::solve`]).
-    fn inverse(&self) -> StageInverse {
-        let mut m = [[0.0; 4]; 4];
-        for k in 0..4 {
-            let mut e = [0.0; 4];
-            e[k] = 1.0;
-            forward(&self.l4, &mut e);
-            backward(&self.l4, &mut e);
-            for (row, v) in m.iter_mut().zip(e) {
-                row[k] = v;
-            }
-        }
-        let w = &self.w2;
-        let z1 = -self.inv_sigma1;
-        let z2 = -(w[2][1] * z1) * self.inv_m22;
-        let s = -(w[0][1] * z1 + w[0][2] * z2);
-        StageInverse {
-            m,
-            tail: [s, z1, z2],
-        }
     }
 
     /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
@@ -135,39 +120,26 @@ type M4 = [[f64; 4]; 4];
 /// A coupling matrix without its (zero) column of `s`.
 type C4 = [[f64; 4]; NE];
 
-/// A stage's system applied to the coupling rows. The coupling rows involve `(q, q̇, q̈, u)`
-/// only, and for such a right-hand side `e` the stage solution is `x = M e` with `M` the inverse
-/// of the 4×4 matrix of [`StageFactor`], `ζ₀ = 0`, and `(s, ζ₁, ζ₂) = x₀ · tail`: so `M` and
-/// `tail` are all a stage keeps of the couplings.
-#[derive(Clone, Copy, Debug, Default)]
-struct StageInverse {
-    m: M4,
-    /// `(s, ζ₁, ζ₂)` of the stage solution per unit of `x₀`.
-    tail: [f64; 3],
-}
-
 /// The first four columns of a coupling matrix.
 fn c4(a: &[[f64; NV]; NE]) -> C4 {
     a.map(|r| [r[0], r[1], r[2], r[3]])
 }
 
-/// `M Aᵀ` (4×3, stored by columns: row `j` is `M` times row `j` of `A`).
-fn m_at(m: &M4, a: &C4) -> C4 {
-    a.map(|row| {
-        let mut out = [0.0; 4];
-        for (o, mr) in out.iter_mut().zip(m) {
-            *o = mr[0] * row[0] + mr[1] * row[1] + mr[2] * row[2] + mr[3] * row[3];
-        }
-        out
+/// `G = L₄⁻¹ Aᵀ` for a coupling matrix `A` (stored by columns: row `j` is `L₄⁻¹` times row `j`
+/// of `A`); then `A M Bᵀ = Gᵀ_A G_B` with `M = (L₄ L₄ᵀ)⁻¹`.
+fn l_inv_at(l4: &M4, a: &C4) -> C4 {
+    a.map(|mut row| {
+        forward(l4, &mut row);
+        row
     })
 }
 
-/// `A B` for `B` given by columns (`bt`, as [`m_at`] returns it).
-fn a_b(a: &C4, bt: &C4) -> M3 {
+/// `Gᵀ_A G_B` from the columns of `G_A` and `G_B`.
+fn gram(ga: &C4, gb: &C4) -> M3 {
     let mut out = [[0.0; NE]; NE];
-    for (o, ar) in out.iter_mut().zip(a) {
-        for (oc, bc) in o.iter_mut().zip(bt) {
-            *oc = ar[0] * bc[0] + ar[1] * bc[1] + ar[2] * bc[2] + ar[3] * bc[3];
+    for (o, a) in out.iter_mut().zip(ga) {
+        for (oc, b) in o.iter_mut().zip(gb) {
+            *oc = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
         }
     }
     out
@@ -176,7 +148,6 @@ fn a_b(a: &C4, bt: &C4) -> M3 {
 /// The factorisation of one iteration's reduced system (preallocated for a horizon).
 pub(super) struct Kkt {
     lh: Vec<StageFactor>,
-    inv: Vec<StageInverse>,
     /// Diagonal blocks of `S`, then their Cholesky factors.
     sd: Vec<M3>,
     /// `S_{b,b+1}`, then `C_{b+1}ᵀ = L_b⁻¹ S_{b,b+1}` (the sub-diagonal of 𝓛, transposed).
@@ -190,7 +161,6 @@ impl Kkt {
     pub fn new(stages: usize) -> Kkt {
         Kkt {
             lh: vec![StageFactor::default(); stages],
-            inv: vec![StageInverse::default(); stages],
             sd: vec![[[0.0; NE]; NE]; stages + 1],
             so: vec![[[0.0; NE]; NE]; stages],
             v: vec![[0.0; NK]; stages],
@@ -209,15 +179,13 @@ impl Kkt {
             let Some(f) = StageFactor::of(h) else {
                 return false;
             };
-            let inv = f.inverse();
             let lmat = if i + 1 < m { &l4 } else { &t4 };
-            let mr = m_at(&inv.m, &r4);
-            let ml = m_at(&inv.m, lmat);
-            add(&mut self.sd[i], &a_b(&r4, &mr));
-            self.sd[i + 1] = a_b(lmat, &ml);
-            self.so[i] = a_b(&r4, &ml);
+            let gr = l_inv_at(&f.l4, &r4);
+            let gl = l_inv_at(&f.l4, lmat);
+            add(&mut self.sd[i], &gram(&gr, &gr));
+            self.sd[i + 1] = gram(&gl, &gl);
+            self.so[i] = gram(&gr, &gl);
             self.lh[i] = f;
-            self.inv[i] = inv;
         }
         self.factor_schur(m)
     }
@@ -310,17 +278,19 @@ impl Kkt {
                     + r4[2][k] * a[2]
                     + (l[0][k] * b[0] + l[1][k] * b[1] + l[2][k] * b[2]);
             }
-            let inv = &self.inv[i];
-            let mu = mat_vec(&inv.m, &u);
+            let f = &self.lh[i];
+            forward(&f.l4, &mut u);
+            backward(&f.l4, &mut u);
+            let (mu, tail) = (u, f.tail);
             let v = &self.v[i];
             dx[i] = [
                 v[0] - mu[0],
                 v[1] - mu[1],
                 v[2] - mu[2],
                 v[3] - mu[3],
-                v[4] - mu[0] * inv.tail[0],
+                v[4] - mu[0] * tail[0],
             ];
-            dc[i] = [v[5], v[6] - mu[0] * inv.tail[1], v[7] - mu[0] * inv.tail[2]];
+            dc[i] = [v[5], v[6] - mu[0] * tail[1], v[7] - mu[0] * tail[2]];
         }
     }
 }

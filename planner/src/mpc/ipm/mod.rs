@@ -251,14 +251,26 @@ fn a_x_soc(x: &[f64; NV]) -> [f64; 3] {
     [-x[4], -x[0], 0.0]
 }
 
-/// Largest `α` with `x + α d ≥ 0` row by row, from the reciprocals `inv` of `x > 0`.
+/// `max(0, max −d/x)` over the rows, from the reciprocals `inv` of `x > 0`: the largest step
+/// keeping `x + α d ≥ 0` is its reciprocal. (Four lanes: the row count is a multiple of four.)
 fn orthant_rate(d: &[f64], inv: &[f64]) -> f64 {
-    let mut rate = 0.0f64;
-    for (dv, iv) in d.iter().zip(inv) {
-        let r = -dv * iv;
-        if r > rate {
-            rate = r;
+    let mut lanes = [0.0f64; 4];
+    for (dc, ic) in d.chunks_exact(4).zip(inv.chunks_exact(4)) {
+        for ((l, dv), iv) in lanes.iter_mut().zip(dc).zip(ic) {
+            let r = -dv * iv;
+            if r > *l {
+                *l = r;
+            }
         }
+    }
+    let mut rate = lanes[0].max(lanes[1]).max(lanes[2].max(lanes[3]));
+    for (dv, iv) in d
+        .chunks_exact(4)
+        .remainder()
+        .iter()
+        .zip(inv.chunks_exact(4).remainder())
+    {
+        rate = rate.max(-dv * iv);
     }
     rate
 }
