@@ -9,7 +9,8 @@ pub(super) type M3 = [[f64; 3]; 3];
 
 /// `sqrt(v₀² − ‖v₁‖²)`, or `None` if `v` is not in the interior of `K`.
 fn j_norm(v: &[f64; 3]) -> Option<f64> {
-    let r = v[1].hypot(v[2]);
+    // No overflow to guard against: the iterates are bounded far below 1e150 (`DIVERGED`).
+    let r = (v[1] * v[1] + v[2] * v[2]).sqrt();
     let d = (v[0] - r) * (v[0] + r);
     (v[0] > r && d > 0.0 && d.is_finite()).then(|| d.sqrt())
 }

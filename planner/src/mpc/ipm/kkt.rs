@@ -63,7 +63,8 @@ struct StageFactor {
 }
 
 impl StageFactor {
-    fn of(h: &StageHessian) -> Option<StageFactor> {
+    /// Factorises `h` into `self`; `false` if it is singular.
+    fn factor(&mut self, h: &StageHessian) -> bool {
         let [w0, w1, w2] = h.wbar;
         let e2 = h.eta * h.eta;
         let d2 = 1.0 + 2.0 * w2 * w2;
@@ -77,24 +78,22 @@ impl StageFactor {
         m[0][0] = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2));
         let sigma1 = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2)) / d2;
         if !(sigma1 > 0.0 && sigma1.is_finite()) {
-            return None;
+            return false;
         }
-        let mut l4 = h.h4;
-        l4[0][0] += 1.0 / sigma1;
+        self.l4 = h.h4;
+        self.l4[0][0] += 1.0 / sigma1;
         let inv_m22 = 1.0 / m[2][2];
         let inv_sigma1 = 1.0 / sigma1;
         let z1 = -inv_sigma1;
         let z2 = -(m[2][1] * z1) * inv_m22;
         let tail = [-(m[0][1] * z1 + m[0][2] * z2), z1, z2];
-        chol(&mut l4).then_some(StageFactor {
-            l4,
-            w2: m,
-            inv_sigma1,
-            tau: 2.0 * e2 * w0 * w1 / d2,
-            rho: 2.0 * w1 * w2 / d2,
-            inv_m22,
-            tail,
-        })
+        self.w2 = m;
+        self.inv_sigma1 = inv_sigma1;
+        self.tau = 2.0 * e2 * w0 * w1 / d2;
+        self.rho = 2.0 * w1 * w2 / d2;
+        self.inv_m22 = inv_m22;
+        self.tail = tail;
+        chol(&mut self.l4)
     }
 
     /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
@@ -145,6 +144,26 @@ fn gram(ga: &C4, gb: &C4) -> M3 {
     out
 }
 
+/// The lower triangle of `Gᵀ G` (the upper one is left zero: only the lower is read).
+fn gram_lower(g: &C4) -> M3 {
+    let mut out = [[0.0; NE]; NE];
+    for (r, (o, a)) in out.iter_mut().zip(g).enumerate() {
+        for (oc, b) in o.iter_mut().zip(g).take(r + 1) {
+            *oc = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+        }
+    }
+    out
+}
+
+/// `a += b` on the lower triangle.
+fn add_lower(a: &mut M3, b: &M3) {
+    for (r, (ar, br)) in a.iter_mut().zip(b).enumerate() {
+        for (x, y) in ar.iter_mut().zip(br).take(r + 1) {
+            *x += y;
+        }
+    }
+}
+
 /// The factorisation of one iteration's reduced system (preallocated for a horizon).
 pub(super) struct Kkt {
     lh: Vec<StageFactor>,
@@ -176,16 +195,16 @@ impl Kkt {
         let (l4, t4) = (c4(&prob.l), c4(&prob.t));
         self.sd[0] = [[0.0; NE]; NE];
         for (i, h) in hess.iter().enumerate().take(m) {
-            let Some(f) = StageFactor::of(h) else {
+            let f = &mut self.lh[i];
+            if !f.factor(h) {
                 return false;
-            };
+            }
             let lmat = if i + 1 < m { &l4 } else { &t4 };
             let gr = l_inv_at(&f.l4, &r4);
             let gl = l_inv_at(&f.l4, lmat);
-            add(&mut self.sd[i], &gram(&gr, &gr));
-            self.sd[i + 1] = gram(&gl, &gl);
+            add_lower(&mut self.sd[i], &gram_lower(&gr));
+            self.sd[i + 1] = gram_lower(&gl);
             self.so[i] = gram(&gr, &gl);
-            self.lh[i] = f;
         }
         self.factor_schur(m)
     }
@@ -298,12 +317,6 @@ impl Kkt {
 /// `A v` of a coupling matrix on a stage solution's `(q, q̇, q̈, u)`.
 fn apply4(a: &C4, v: &[f64; NK]) -> [f64; NE] {
     a.map(|r| r[0] * v[0] + r[1] * v[1] + r[2] * v[2] + r[3] * v[3])
-}
-
-fn add(a: &mut M3, b: &M3) {
-    for (ar, br) in a.iter_mut().zip(b) {
-        add_vec(ar, br);
-    }
 }
 
 fn add_vec<const K: usize>(a: &mut [f64; K], b: &[f64; K]) {
