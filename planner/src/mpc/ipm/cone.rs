@@ -125,6 +125,10 @@ impl Nt {
 
 /// Largest `α ≥ 0` with `x + α d ∈ K` for `x ∈ int K` (`+∞` if the ray stays inside).
 pub(super) fn max_step(x: &[f64; 3], d: &[f64; 3]) -> f64 {
+    if d[0] >= 0.0 && d[0] * d[0] >= d[1] * d[1] + d[2] * d[2] {
+        // `d ∈ K`: the ray stays inside (the cone is convex).
+        return f64::INFINITY;
+    }
     let a = d[0] * d[0] - d[1] * d[1] - d[2] * d[2];
     let b = 2.0 * (x[0] * d[0] - x[1] * d[1] - x[2] * d[2]);
     let c = (x[0] * x[0] - x[1] * x[1] - x[2] * x[2]).max(0.0);

@@ -275,10 +275,22 @@ fn orthant_rate(d: &[f64], inv: &[f64]) -> f64 {
     rate
 }
 
-/// `max |v|` (plain comparisons: a NaN is caught by the divergence test of the caller).
+/// `max |v|` (plain comparisons: a NaN is caught by the divergence test of the caller; four
+/// lanes).
 fn max_abs_flat(v: &[f64]) -> f64 {
-    let mut m = 0.0;
-    for x in v {
+    let mut lanes = [0.0f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (l, x) in lanes.iter_mut().zip(c) {
+            let a = x.abs();
+            if a > *l {
+                *l = a;
+            }
+        }
+    }
+    let mut m = lanes[0].max(lanes[1]).max(lanes[2].max(lanes[3]));
+    for x in rest {
         let a = x.abs();
         if a > m {
             m = a;
