@@ -153,12 +153,11 @@ impl BandedSolver {
             let mut t = [0.0; 10];
             t[9] = 2.0;
             if d.len() == FULL {
-                for (pp, gg) in p.bern_gg.iter().enumerate() {
-                    let w = weight(LAST + pp, BERN);
-                    for (tv, g) in t.iter_mut().zip(gg) {
-                        *tv += w * g;
-                    }
+                let mut w = [0.0; BERN];
+                for (pp, wp) in w.iter_mut().enumerate() {
+                    *wp = weight(LAST + pp, BERN);
                 }
+                bern_hessian(&mut t, &w, &p.bern_gg);
             }
             for (k, e) in [0, 2, 5, 9].into_iter().enumerate() {
                 t[e] += weight(k, BOXES);

@@ -212,16 +212,27 @@ pub(crate) struct BandedSolver {
     iterations: u32,
 }
 
+// The Bernstein rows `g` (set in `BandedSolver::load`) have the zero pattern
+// `[1 · 0 0] [1 · · 0] [1 · · ·] [0 1 · 0] [0 1 · ·] [0 0 1 ·]`: the products below skip the
+// zeros and ones (which leaves every sum exactly as the dense one).
+
 /// `A x` of a stage's non-negative rows (`out`: `FULL` or `LAST` rows).
-fn a_x(bern: &[[f64; 4]; BERN], x: &[f64; NV], out: &mut [f64]) {
+fn a_x(g: &[[f64; 4]; BERN], x: &[f64; NV], out: &mut [f64]) {
     let (bx, rest) = out.split_at_mut(LAST);
     for k in 0..BOXES {
         bx[k] = x[k];
         bx[BOXES + k] = -x[k];
     }
     if rest.len() == 2 * BERN {
-        for (p, g) in bern.iter().enumerate() {
-            let v = g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3];
+        let v = [
+            x[0] + g[0][1] * x[1],
+            x[0] + g[1][1] * x[1] + g[1][2] * x[2],
+            x[0] + g[2][1] * x[1] + g[2][2] * x[2] + g[2][3] * x[3],
+            x[1] + g[3][2] * x[2],
+            x[1] + g[4][2] * x[2] + g[4][3] * x[3],
+            x[2] + g[5][3] * x[3],
+        ];
+        for (p, v) in v.into_iter().enumerate() {
             rest[p] = v;
             rest[BERN + p] = -v;
         }
@@ -229,21 +240,50 @@ fn a_x(bern: &[[f64; 4]; BERN], x: &[f64; NV], out: &mut [f64]) {
 }
 
 /// `Aᵀ v` of a stage's non-negative rows (`v`: `FULL` or `LAST` rows).
-fn a_t(bern: &[[f64; 4]; BERN], v: &[f64]) -> [f64; NV] {
+fn a_t(g: &[[f64; 4]; BERN], v: &[f64]) -> [f64; NV] {
     let mut out = [0.0; NV];
     let (bx, rest) = v.split_at(LAST);
     if rest.len() == 2 * BERN {
-        for (p, g) in bern.iter().enumerate() {
-            let c = rest[p] - rest[BERN + p];
-            for (o, gk) in out.iter_mut().zip(g) {
-                *o += gk * c;
-            }
+        let mut c = [0.0; BERN];
+        for (p, cp) in c.iter_mut().enumerate() {
+            *cp = rest[p] - rest[BERN + p];
         }
+        out[0] = c[0] + c[1] + c[2];
+        out[1] = g[0][1] * c[0] + g[1][1] * c[1] + g[2][1] * c[2] + c[3] + c[4];
+        out[2] = g[1][2] * c[1] + g[2][2] * c[2] + g[3][2] * c[3] + g[4][2] * c[4] + c[5];
+        out[3] = g[2][3] * c[2] + g[4][3] * c[4] + g[5][3] * c[5];
     }
     for k in 0..BOXES {
         out[k] += bx[k] - bx[BOXES + k];
     }
     out
+}
+
+/// `t₀ + Σ_{p ∈ ps} w_p (g_p g_pᵀ)_e` over the pairs `ps` whose entry `e` is not zero.
+fn hess_entry<const K: usize>(
+    t0: f64,
+    w: &[f64; BERN],
+    gg: &[[f64; 10]; BERN],
+    e: usize,
+    ps: [usize; K],
+) -> f64 {
+    ps.iter().fold(t0, |t, &p| t + w[p] * gg[p][e])
+}
+
+/// The lower triangle (row by row) of `Σ_p w_p g_p g_pᵀ` over the Bernstein rows, plus `t`.
+fn bern_hessian(t: &mut [f64; 10], w: &[f64; BERN], gg: &[[f64; 10]; BERN]) {
+    *t = [
+        hess_entry(t[0], w, gg, 0, [0, 1, 2]),
+        hess_entry(t[1], w, gg, 1, [0, 1, 2]),
+        hess_entry(t[2], w, gg, 2, [0, 1, 2, 3, 4]),
+        hess_entry(t[3], w, gg, 3, [1, 2]),
+        hess_entry(t[4], w, gg, 4, [1, 2, 3, 4]),
+        hess_entry(t[5], w, gg, 5, [1, 2, 3, 4, 5]),
+        hess_entry(t[6], w, gg, 6, [2]),
+        hess_entry(t[7], w, gg, 7, [2, 4]),
+        hess_entry(t[8], w, gg, 8, [2, 4, 5]),
+        hess_entry(t[9], w, gg, 9, [2, 4, 5]),
+    ];
 }
 
 /// `A x` of a stage's cone rows.
