@@ -255,17 +255,21 @@ impl Kkt {
         for ((v, f), (r, c)) in self.v.iter_mut().zip(&self.lh).zip(rx.iter().zip(rc)) {
             *v = f.solve(r, c);
         }
-        let r4 = c4(&prob.r);
-        let (l4, t4) = (c4(&prob.l), c4(&prob.t));
-        let lmat = |i: usize| if i + 1 < m { &l4 } else { &t4 };
+        let (r4, l4) = (c4(&prob.r), c4(&prob.l));
         // S dy = E H⁻¹ rx − ry, forward through 𝓛.
         for b in 0..=m {
             let mut r = ry[b].map(|v| -v);
             if b < m {
-                add_vec(&mut r, &apply4(&r4, &self.v[b]));
+                add_vec(&mut r, &apply_r(&r4, &self.v[b]));
             }
             if b >= 1 {
-                add_vec(&mut r, &apply4(lmat(b - 1), &self.v[b - 1]));
+                let v = &self.v[b - 1];
+                let lv = if b < m {
+                    apply_l(&l4, v)
+                } else {
+                    [v[1], v[2], v[3]]
+                };
+                add_vec(&mut r, &lv);
                 let cw = mat_t_vec(&self.so[b - 1], &self.w[b - 1]);
                 for (x, c) in r.iter_mut().zip(cw) {
                     *x -= c;
@@ -289,14 +293,17 @@ impl Kkt {
         // Stage steps: v − K⁻¹ Eᵀ dy, with Eᵀ dy = R₄ᵀ dy_i + L₄ᵀ dy_{i+1} on (q, q̇, q̈, u).
         for i in 0..m {
             let (a, b) = (&dy[i], &dy[i + 1]);
-            let l = lmat(i);
-            let mut u = [0.0; 4];
-            for (k, uk) in u.iter_mut().enumerate() {
-                *uk = r4[0][k] * a[0]
-                    + r4[1][k] * a[1]
-                    + r4[2][k] * a[2]
-                    + (l[0][k] * b[0] + l[1][k] * b[1] + l[2][k] * b[2]);
-            }
+            let lb = if i + 1 < m {
+                apply_l_t(&l4, b)
+            } else {
+                [0.0, b[0], b[1], b[2]]
+            };
+            let mut u = [
+                a[0] + lb[0],
+                a[1] + lb[1],
+                a[2] + lb[2],
+                r4[0][3] * a[0] + r4[1][3] * a[1] + r4[2][3] * a[2] + lb[3],
+            ];
             let f = &self.lh[i];
             forward(&f.l4, &mut u);
             backward(&f.l4, &mut u);
@@ -314,9 +321,36 @@ impl Kkt {
     }
 }
 
-/// `A v` of a coupling matrix on a stage solution's `(q, q̇, q̈, u)`.
-fn apply4(a: &C4, v: &[f64; NK]) -> [f64; NE] {
-    a.map(|r| r[0] * v[0] + r[1] * v[1] + r[2] * v[2] + r[3] * v[3])
+// The coupling matrices on a stage solution's `(q, q̇, q̈, u)` without their structural zeros
+// and ones (set in `BandedSolver::load`; the sums are those of the dense products):
+// `R = [I −Γ2]`, `L = [−Φ −Γ1]` with `Φ` unit upper triangular, the terminal `T = [0 I]`.
+
+/// `R v`.
+fn apply_r(r: &C4, v: &[f64; NK]) -> [f64; NE] {
+    [
+        v[0] + r[0][3] * v[3],
+        v[1] + r[1][3] * v[3],
+        v[2] + r[2][3] * v[3],
+    ]
+}
+
+/// `L v`.
+fn apply_l(l: &C4, v: &[f64; NK]) -> [f64; NE] {
+    [
+        -v[0] + l[0][1] * v[1] + l[0][2] * v[2] + l[0][3] * v[3],
+        -v[1] + l[1][2] * v[2] + l[1][3] * v[3],
+        -v[2] + l[2][3] * v[3],
+    ]
+}
+
+/// `Lᵀ b`.
+fn apply_l_t(l: &C4, b: &[f64; NE]) -> [f64; 4] {
+    [
+        -b[0],
+        l[0][1] * b[0] - b[1],
+        l[0][2] * b[0] + l[1][2] * b[1] - b[2],
+        l[0][3] * b[0] + l[1][3] * b[1] + l[2][3] * b[2],
+    ]
 }
 
 fn add_vec<const K: usize>(a: &mut [f64; K], b: &[f64; K]) {
