@@ -1,5 +1,6 @@
 //! The iteration of [`BandedSolver`]: residuals, scaling, Newton directions, steps.
 
+use super::kkt::{apply_l, apply_l_t, apply_r, c4};
 use super::*;
 
 impl BandedSolver {
@@ -44,6 +45,7 @@ impl BandedSolver {
         let p = &self.prob;
         let (pt, res) = (&self.pt, &mut self.res);
         let m = p.m;
+        let (r4, l4) = (c4(&p.r), c4(&p.l));
         let (mut pcost, mut dcost) = (0.0, 0.0);
         // A NaN anywhere reaches this sum (the norms below skip NaN).
         let mut check = 0.0;
@@ -61,8 +63,18 @@ impl BandedSolver {
             let mut rx = a_t(&p.bern, &pt.z[rows]);
             rx[4] -= zc[0];
             rx[0] -= zc[1];
-            let ety_r = dense::mat_t_vec(&p.r, &pt.y[i]);
-            let ety_l = dense::mat_t_vec(p.coupling(i), &pt.y[i + 1]);
+            let (ya, yb) = (&pt.y[i], &pt.y[i + 1]);
+            let ety_r = [
+                ya[0],
+                ya[1],
+                ya[2],
+                r4[0][3] * ya[0] + r4[1][3] * ya[1] + r4[2][3] * ya[2],
+            ];
+            let ety_l = if i + 1 < m {
+                apply_l_t(&l4, yb)
+            } else {
+                [0.0, yb[0], yb[1], yb[2]]
+            };
             for ((r, a), b) in rx.iter_mut().zip(ety_r).zip(ety_l) {
                 *r += a + b;
             }
@@ -84,10 +96,16 @@ impl BandedSolver {
         for b in 0..=m {
             let mut r = if b == 0 { p.d0.map(|v| -v) } else { [0.0; NE] };
             if b < m {
-                r = add3(r, mat_vec(&p.r, &pt.x[b]));
+                r = add3(r, apply_r(&r4, &pt.x[b]));
             }
             if b >= 1 {
-                r = add3(r, mat_vec(p.coupling(b - 1), &pt.x[b - 1]));
+                let x = &pt.x[b - 1];
+                let lx = if b < m {
+                    apply_l(&l4, x)
+                } else {
+                    [x[1], x[2], x[3]]
+                };
+                r = add3(r, lx);
             }
             check += r.iter().sum::<f64>();
             res.ry[b] = r;

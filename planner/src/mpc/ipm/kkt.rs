@@ -117,10 +117,10 @@ pub(super) type Rhs<'a> = (&'a [[f64; NV]], &'a [[f64; 3]], &'a [[f64; NE]]);
 
 type M4 = [[f64; 4]; 4];
 /// A coupling matrix without its (zero) column of `s`.
-type C4 = [[f64; 4]; NE];
+pub(super) type C4 = [[f64; 4]; NE];
 
 /// The first four columns of a coupling matrix.
-fn c4(a: &[[f64; NV]; NE]) -> C4 {
+pub(super) fn c4(a: &[[f64; NV]; NE]) -> C4 {
     a.map(|r| [r[0], r[1], r[2], r[3]])
 }
 
@@ -326,7 +326,7 @@ impl Kkt {
 // `R = [I −Γ2]`, `L = [−Φ −Γ1]` with `Φ` unit upper triangular, the terminal `T = [0 I]`.
 
 /// `R v`.
-fn apply_r(r: &C4, v: &[f64; NK]) -> [f64; NE] {
+pub(super) fn apply_r<const N: usize>(r: &C4, v: &[f64; N]) -> [f64; NE] {
     [
         v[0] + r[0][3] * v[3],
         v[1] + r[1][3] * v[3],
@@ -335,7 +335,7 @@ fn apply_r(r: &C4, v: &[f64; NK]) -> [f64; NE] {
 }
 
 /// `L v`.
-fn apply_l(l: &C4, v: &[f64; NK]) -> [f64; NE] {
+pub(super) fn apply_l<const N: usize>(l: &C4, v: &[f64; N]) -> [f64; NE] {
     [
         -v[0] + l[0][1] * v[1] + l[0][2] * v[2] + l[0][3] * v[3],
         -v[1] + l[1][2] * v[2] + l[1][3] * v[3],
@@ -344,7 +344,7 @@ fn apply_l(l: &C4, v: &[f64; NK]) -> [f64; NE] {
 }
 
 /// `Lᵀ b`.
-fn apply_l_t(l: &C4, b: &[f64; NE]) -> [f64; 4] {
+pub(super) fn apply_l_t(l: &C4, b: &[f64; NE]) -> [f64; 4] {
     [
         -b[0],
         l[0][1] * b[0] - b[1],

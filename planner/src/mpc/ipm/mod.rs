@@ -117,15 +117,6 @@ pub(super) struct Problem {
 }
 
 impl Problem {
-    /// The matrix through which stage `i` enters block `i + 1`.
-    fn coupling(&self, i: usize) -> &[[f64; NV]; NE] {
-        if i + 1 < self.m {
-            &self.l
-        } else {
-            &self.t
-        }
-    }
-
     /// The non-negative rows of stage `i`.
     fn rows(&self, i: usize) -> std::ops::Range<usize> {
         let o = FULL * i;
