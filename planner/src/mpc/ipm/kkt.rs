@@ -16,8 +16,10 @@
 //! condensing it (`A_cᵀ W_c⁻² A_c`, and `W_c⁻²` times the right-hand side) loses the small
 //! curvature along the cone's surface to rounding, which stalled the iteration short of the
 //! tolerances. The 8×8 system is eliminated in a fixed order with closed-form pivots
-//! ([`StageFactor`]), down to a 4×4 Cholesky. The non-negative rows (`D = z/s`, diagonal) are
-//! condensed.
+//! ([`StageFactor`]), down to a 4×4 Cholesky `L₄ L₄ᵀ`. The non-negative rows (`D = z/s`,
+//! diagonal) are condensed. The couplings involve `(q, q̇, q̈, u)` only, on which the stage
+//! system's inverse is `M = (L₄ L₄ᵀ)⁻¹` (the cone's multipliers and `s` follow from `x₀` alone),
+//! so the Schur blocks are the Gram products `(L₄⁻¹ Aᵀ)ᵀ (L₄⁻¹ Bᵀ)` of the coupling rows.
 
 use super::dense::{backward, chol, forward, mat_t_vec, mat_vec};
 use super::Problem;

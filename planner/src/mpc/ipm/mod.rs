@@ -20,7 +20,11 @@
 //! complement `E H⁻¹ Eᵀ` (3×3 blocks) by a block Cholesky (module `kkt`): O(N) per iteration.
 //! The initial point is the usual one of cone QP solvers (the regularised least-squares point
 //! with `W = I`, shifted into the cones). All storage is allocated when the solver is built for
-//! a horizon; a solve allocates nothing.
+//! a horizon; a solve allocates nothing. The non-negative rows of all stages are stored flat in
+//! a fixed layout (boxes, then the interval's Bernstein pairs), so the element-wise work of an
+//! iteration (scaling, complementarity, steps) runs as plain loops over all rows, and the rows'
+//! matrices (`g` of the pairs, the couplings `R`, `L`, `T`) are applied without their structural
+//! zeros.
 //!
 //! Termination (the measures of Clarabel's settings, [`SolverSettings`]): primal residual
 //! `max(‖Ex − d‖∞, ‖Ax + s − b‖∞) ≤ tol_feas · max(1, ‖b‖∞ + ‖x‖∞ + ‖s‖∞)`, dual residual
