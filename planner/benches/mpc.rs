@@ -12,7 +12,9 @@
 //! single levers (loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
-//! `MPC_CASES=mid,mid_clarabel` restricts the run to the named cases.
+//! `MPC_CASES=mid,mid_clarabel` restricts the run to the named cases. `MPC_REPEAT=k` replays each
+//! case's step `k` times without criterion (for instruction counts: run it under
+//! `valgrind --tool=callgrind` for two `k` and take the difference).
 //!
 //! Lever table: with `MPC_LEVERS='k=v,k=v;k=v…'` set (keys `gap`, `feas`, `rabs`, `rrel`, `rit`,
 //! `reg`, `eq`, `thr`: see `levers`), the bench instead replays every step of whole motions (the
