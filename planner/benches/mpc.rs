@@ -12,7 +12,9 @@
 //! single levers (loose tolerances, Clarabel's iterative refinement back on, no
 //! equilibration).
 //!
-//! `MPC_CASES=mid,mid_clarabel` restricts the run to the named cases.
+//! `MPC_CASES=mid,mid_clarabel` restricts the run to the named cases. `MPC_REPEAT=k` replays each
+//! case's step `k` times without criterion (for instruction counts: run it under
+//! `valgrind --tool=callgrind` for two `k` and take the difference).
 //!
 //! Lever table: with `MPC_LEVERS='k=v,k=v;k=v…'` set (keys `gap`, `feas`, `rabs`, `rrel`, `rit`,
 //! `reg`, `eq`, `thr`: see `levers`), the bench instead replays every step of whole motions (the
@@ -447,7 +449,38 @@ fn print_lever(name: &str, st: &mut LeverStats, steps: usize) {
 
 criterion_group!(benches, bench);
 
+/// Fixed-count mode (`MPC_REPEAT=k`, for instruction counts under callgrind): sets up every case
+/// of `MPC_CASES` (all by default) and replays its step `k` times, without criterion. The counts
+/// of two runs with different `k` differ by the steps alone.
+fn repeat(k: usize) {
+    let only = std::env::var("MPC_CASES").ok();
+    for (name, params, mid) in variants() {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|c| c == name))
+        {
+            continue;
+        }
+        let (mut p, s) = setup(params, mid);
+        let mut iterations = 0;
+        for _ in 0..k {
+            p.set_state(&s);
+            if let Ok(r) = black_box(p.step()) {
+                iterations = r.iterations;
+            }
+        }
+        println!("mpc step {name}: {k} replays, iterations {iterations}");
+    }
+}
+
 fn main() {
+    if let Some(k) = std::env::var("MPC_REPEAT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        repeat(k);
+        return;
+    }
     if std::env::var_os("MPC_LEVERS").is_some() {
         levers();
         return;

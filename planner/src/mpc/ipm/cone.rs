@@ -9,7 +9,8 @@ pub(super) type M3 = [[f64; 3]; 3];
 
 /// `sqrt(v₀² − ‖v₁‖²)`, or `None` if `v` is not in the interior of `K`.
 fn j_norm(v: &[f64; 3]) -> Option<f64> {
-    let r = v[1].hypot(v[2]);
+    // No overflow to guard against: the iterates are bounded far below 1e150 (`DIVERGED`).
+    let r = (v[1] * v[1] + v[2] * v[2]).sqrt();
     let d = (v[0] - r) * (v[0] + r);
     (v[0] > r && d > 0.0 && d.is_finite()).then(|| d.sqrt())
 }
@@ -124,6 +125,10 @@ impl Nt {
 
 /// Largest `α ≥ 0` with `x + α d ∈ K` for `x ∈ int K` (`+∞` if the ray stays inside).
 pub(super) fn max_step(x: &[f64; 3], d: &[f64; 3]) -> f64 {
+    if d[0] >= 0.0 && d[0] * d[0] >= d[1] * d[1] + d[2] * d[2] {
+        // `d ∈ K`: the ray stays inside (the cone is convex).
+        return f64::INFINITY;
+    }
     let a = d[0] * d[0] - d[1] * d[1] - d[2] * d[2];
     let b = 2.0 * (x[0] * d[0] - x[1] * d[1] - x[2] * d[2]);
     let c = (x[0] * x[0] - x[1] * x[1] - x[2] * x[2]).max(0.0);

@@ -16,8 +16,10 @@
 //! condensing it (`A_cᵀ W_c⁻² A_c`, and `W_c⁻²` times the right-hand side) loses the small
 //! curvature along the cone's surface to rounding, which stalled the iteration short of the
 //! tolerances. The 8×8 system is eliminated in a fixed order with closed-form pivots
-//! ([`StageFactor`]), down to a 4×4 Cholesky. The non-negative rows (`D = z/s`, diagonal) are
-//! condensed.
+//! ([`StageFactor`]), down to a 4×4 Cholesky `L₄ L₄ᵀ`. The non-negative rows (`D = z/s`,
+//! diagonal) are condensed. The couplings involve `(q, q̇, q̈, u)` only, on which the stage
+//! system's inverse is `M = (L₄ L₄ᵀ)⁻¹` (the cone's multipliers and `s` follow from `x₀` alone),
+//! so the Schur blocks are the Gram products `(L₄⁻¹ Aᵀ)ᵀ (L₄⁻¹ Bᵀ)` of the coupling rows.
 
 use super::dense::{backward, chol, forward, mat_t_vec, mat_vec};
 use super::Problem;
@@ -30,8 +32,6 @@ pub(super) const NE: usize = 3;
 const NK: usize = NV + 3;
 
 type M3 = [[f64; NE]; NE];
-/// Three stage solutions: the stage system applied to the three rows of a coupling matrix.
-type Y = [[f64; NK]; NE];
 
 /// A stage's system: the condensed non-negative part on `(q, q̇, q̈, u)` (lower triangle,
 /// regularised) and the cone's NT scaling point `w̄` and `η` (`W = η W̄(w̄)`).
@@ -59,10 +59,14 @@ struct StageFactor {
     rho: f64,
     /// `1/(W²)₂₂`.
     inv_m22: f64,
+    /// `(s, ζ₁, ζ₂)` of the solution for a right-hand side on `(q, q̇, q̈, u)` only, per unit of
+    /// its `x₀` (then `κ = 0` and `ζ₀ = 0`).
+    tail: [f64; 3],
 }
 
 impl StageFactor {
-    fn of(h: &StageHessian) -> Option<StageFactor> {
+    /// Factorises `h` into `self`; `false` if it is singular.
+    fn factor(&mut self, h: &StageHessian) -> bool {
         let [w0, w1, w2] = h.wbar;
         let e2 = h.eta * h.eta;
         let d2 = 1.0 + 2.0 * w2 * w2;
@@ -76,19 +80,22 @@ impl StageFactor {
         m[0][0] = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2));
         let sigma1 = e2 * (1.0 + 2.0 * (w1 * w1 + w2 * w2)) / d2;
         if !(sigma1 > 0.0 && sigma1.is_finite()) {
-            return None;
+            return false;
         }
-        let mut l4 = h.h4;
-        l4[0][0] += 1.0 / sigma1;
+        self.l4 = h.h4;
+        self.l4[0][0] += 1.0 / sigma1;
         let inv_m22 = 1.0 / m[2][2];
-        chol(&mut l4).then_some(StageFactor {
-            l4,
-            w2: m,
-            inv_sigma1: 1.0 / sigma1,
-            tau: 2.0 * e2 * w0 * w1 / d2,
-            rho: 2.0 * w1 * w2 / d2,
-            inv_m22,
-        })
+        let inv_sigma1 = 1.0 / sigma1;
+        let z1 = -inv_sigma1;
+        let z2 = -(m[2][1] * z1) * inv_m22;
+        let tail = [-(m[0][1] * z1 + m[0][2] * z2), z1, z2];
+        self.w2 = m;
+        self.inv_sigma1 = inv_sigma1;
+        self.tau = 2.0 * e2 * w0 * w1 / d2;
+        self.rho = 2.0 * w1 * w2 / d2;
+        self.inv_m22 = inv_m22;
+        self.tail = tail;
+        chol(&mut self.l4)
     }
 
     /// `[x; ζ]` with `K [x; ζ] = [r; c]` (the equations of [`StageFactor`]).
@@ -106,21 +113,62 @@ impl StageFactor {
     }
 }
 
-fn head(v: &[f64; NK]) -> [f64; NV] {
-    [v[0], v[1], v[2], v[3], v[4]]
-}
-
 /// Right-hand sides of a reduced solve: per stage the variables' and the cone rows', per block
 /// the equalities'.
 pub(super) type Rhs<'a> = (&'a [[f64; NV]], &'a [[f64; 3]], &'a [[f64; NE]]);
 
+type M4 = [[f64; 4]; 4];
+/// A coupling matrix without its (zero) column of `s`.
+pub(super) type C4 = [[f64; 4]; NE];
+
+/// The first four columns of a coupling matrix.
+pub(super) fn c4(a: &[[f64; NV]; NE]) -> C4 {
+    a.map(|r| [r[0], r[1], r[2], r[3]])
+}
+
+/// `G = L₄⁻¹ Aᵀ` for a coupling matrix `A` (stored by columns: row `j` is `L₄⁻¹` times row `j`
+/// of `A`); then `A M Bᵀ = Gᵀ_A G_B` with `M = (L₄ L₄ᵀ)⁻¹`.
+fn l_inv_at(l4: &M4, a: &C4) -> C4 {
+    a.map(|mut row| {
+        forward(l4, &mut row);
+        row
+    })
+}
+
+/// `Gᵀ_A G_B` from the columns of `G_A` and `G_B`.
+fn gram(ga: &C4, gb: &C4) -> M3 {
+    let mut out = [[0.0; NE]; NE];
+    for (o, a) in out.iter_mut().zip(ga) {
+        for (oc, b) in o.iter_mut().zip(gb) {
+            *oc = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+        }
+    }
+    out
+}
+
+/// The lower triangle of `Gᵀ G` (the upper one is left zero: only the lower is read).
+fn gram_lower(g: &C4) -> M3 {
+    let mut out = [[0.0; NE]; NE];
+    for (r, (o, a)) in out.iter_mut().zip(g).enumerate() {
+        for (oc, b) in o.iter_mut().zip(g).take(r + 1) {
+            *oc = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+        }
+    }
+    out
+}
+
+/// `a += b` on the lower triangle.
+fn add_lower(a: &mut M3, b: &M3) {
+    for (r, (ar, br)) in a.iter_mut().zip(b).enumerate() {
+        for (x, y) in ar.iter_mut().zip(br).take(r + 1) {
+            *x += y;
+        }
+    }
+}
+
 /// The factorisation of one iteration's reduced system (preallocated for a horizon).
 pub(super) struct Kkt {
     lh: Vec<StageFactor>,
-    /// The stage system applied to `[Rᵀ; 0]` (row `j`: row `j` of `R`).
-    yr: Vec<Y>,
-    /// The stage system applied to `[Lᵀ; 0]` (or `[Tᵀ; 0]` for the last stage).
-    yl: Vec<Y>,
     /// Diagonal blocks of `S`, then their Cholesky factors.
     sd: Vec<M3>,
     /// `S_{b,b+1}`, then `C_{b+1}ᵀ = L_b⁻¹ S_{b,b+1}` (the sub-diagonal of 𝓛, transposed).
@@ -130,23 +178,10 @@ pub(super) struct Kkt {
     w: Vec<[f64; NE]>,
 }
 
-/// The 3×3 block `A H⁻¹ Bᵀ` from `A` and `Y = H⁻¹ Bᵀ` (variable part).
-fn couple(a: &[[f64; NV]; NE], y: &Y) -> M3 {
-    let mut out = [[0.0; NE]; NE];
-    for (o, ar) in out.iter_mut().zip(a) {
-        for (oc, yc) in o.iter_mut().zip(y) {
-            *oc = ar.iter().zip(yc).map(|(p, q)| p * q).sum();
-        }
-    }
-    out
-}
-
 impl Kkt {
     pub fn new(stages: usize) -> Kkt {
         Kkt {
             lh: vec![StageFactor::default(); stages],
-            yr: vec![[[0.0; NK]; NE]; stages],
-            yl: vec![[[0.0; NK]; NE]; stages],
             sd: vec![[[0.0; NE]; NE]; stages + 1],
             so: vec![[[0.0; NE]; NE]; stages],
             v: vec![[0.0; NK]; stages],
@@ -157,43 +192,21 @@ impl Kkt {
     /// Factorises with the stage systems `hess[i]`. `false` if a stage system is singular or a
     /// Schur block is not positive definite.
     pub fn factor(&mut self, prob: &Problem, hess: &[StageHessian]) -> bool {
-        let m = prob.stages.len();
-        for s in self.sd.iter_mut() {
-            *s = [[0.0; NE]; NE];
-        }
-        for i in 0..m {
-            let Some(h) = StageFactor::of(&hess[i]) else {
+        let m = prob.m;
+        let r4 = c4(&prob.r);
+        let (l4, t4) = (c4(&prob.l), c4(&prob.t));
+        self.sd[0] = [[0.0; NE]; NE];
+        for (i, h) in hess.iter().enumerate().take(m) {
+            let f = &mut self.lh[i];
+            if !f.factor(h) {
                 return false;
-            };
-            let lmat = prob.coupling(i);
-            // The coupling rows involve (q, q̇, q̈, u) only: combine the four unit solves.
-            let mut unit = [[0.0; NK]; 4];
-            for (k, u) in unit.iter_mut().enumerate() {
-                let mut e = [0.0; NV];
-                e[k] = 1.0;
-                *u = h.solve(&e, &[0.0; 3]);
             }
-            let combine = |row: &[f64; NV]| {
-                let mut y = [0.0; NK];
-                for (c, u) in row.iter().zip(&unit) {
-                    if *c != 0.0 {
-                        for (yv, uv) in y.iter_mut().zip(u) {
-                            *yv += c * uv;
-                        }
-                    }
-                }
-                y
-            };
-            for (yj, rj) in self.yr[i].iter_mut().zip(&prob.r) {
-                *yj = combine(rj);
-            }
-            for (yj, lj) in self.yl[i].iter_mut().zip(lmat) {
-                *yj = combine(lj);
-            }
-            self.lh[i] = h;
-            add(&mut self.sd[i], &couple(&prob.r, &self.yr[i]));
-            add(&mut self.sd[i + 1], &couple(lmat, &self.yl[i]));
-            self.so[i] = couple(&prob.r, &self.yl[i]);
+            let lmat = if i + 1 < m { &l4 } else { &t4 };
+            let gr = l_inv_at(&f.l4, &r4);
+            let gl = l_inv_at(&f.l4, lmat);
+            add_lower(&mut self.sd[i], &gram_lower(&gr));
+            self.sd[i + 1] = gram_lower(&gl);
+            self.so[i] = gram(&gr, &gl);
         }
         self.factor_schur(m)
     }
@@ -219,7 +232,7 @@ impl Kkt {
             let d = &mut self.sd[b];
             for a in 0..NE {
                 for c in 0..=a {
-                    d[a][c] -= (0..NE).map(|k| ct[k][a] * ct[k][c]).sum::<f64>();
+                    d[a][c] -= ct[0][a] * ct[0][c] + ct[1][a] * ct[1][c] + ct[2][a] * ct[2][c];
                 }
             }
             if !chol(d) {
@@ -240,21 +253,25 @@ impl Kkt {
         dc: &mut [[f64; 3]],
         dy: &mut [[f64; NE]],
     ) {
-        let m = prob.stages.len();
-        for i in 0..m {
-            self.v[i] = self.lh[i].solve(&rx[i], &rc[i]);
+        let m = prob.m;
+        for ((v, f), (r, c)) in self.v.iter_mut().zip(&self.lh).zip(rx.iter().zip(rc)) {
+            *v = f.solve(r, c);
         }
+        let (r4, l4) = (c4(&prob.r), c4(&prob.l));
         // S dy = E H⁻¹ rx − ry, forward through 𝓛.
         for b in 0..=m {
             let mut r = ry[b].map(|v| -v);
             if b < m {
-                add_vec(&mut r, &mat_vec(&prob.r, &head(&self.v[b])));
+                add_vec(&mut r, &apply_r(&r4, &self.v[b]));
             }
             if b >= 1 {
-                add_vec(
-                    &mut r,
-                    &mat_vec(prob.coupling(b - 1), &head(&self.v[b - 1])),
-                );
+                let v = &self.v[b - 1];
+                let lv = if b < m {
+                    apply_l(&l4, v)
+                } else {
+                    [v[1], v[2], v[3]]
+                };
+                add_vec(&mut r, &lv);
                 let cw = mat_t_vec(&self.so[b - 1], &self.w[b - 1]);
                 for (x, c) in r.iter_mut().zip(cw) {
                     *x -= c;
@@ -275,28 +292,67 @@ impl Kkt {
             backward(&self.sd[b], &mut r);
             dy[b] = r;
         }
+        // Stage steps: v − K⁻¹ Eᵀ dy, with Eᵀ dy = R₄ᵀ dy_i + L₄ᵀ dy_{i+1} on (q, q̇, q̈, u).
         for i in 0..m {
-            let mut x = self.v[i];
-            for (yj, d) in self.yr[i].iter().zip(&dy[i]) {
-                for (xv, yv) in x.iter_mut().zip(yj) {
-                    *xv -= yv * d;
-                }
-            }
-            for (yj, d) in self.yl[i].iter().zip(&dy[i + 1]) {
-                for (xv, yv) in x.iter_mut().zip(yj) {
-                    *xv -= yv * d;
-                }
-            }
-            dx[i] = head(&x);
-            dc[i] = [x[5], x[6], x[7]];
+            let (a, b) = (&dy[i], &dy[i + 1]);
+            let lb = if i + 1 < m {
+                apply_l_t(&l4, b)
+            } else {
+                [0.0, b[0], b[1], b[2]]
+            };
+            let mut u = [
+                a[0] + lb[0],
+                a[1] + lb[1],
+                a[2] + lb[2],
+                r4[0][3] * a[0] + r4[1][3] * a[1] + r4[2][3] * a[2] + lb[3],
+            ];
+            let f = &self.lh[i];
+            forward(&f.l4, &mut u);
+            backward(&f.l4, &mut u);
+            let (mu, tail) = (u, f.tail);
+            let v = &self.v[i];
+            dx[i] = [
+                v[0] - mu[0],
+                v[1] - mu[1],
+                v[2] - mu[2],
+                v[3] - mu[3],
+                v[4] - mu[0] * tail[0],
+            ];
+            dc[i] = [v[5], v[6] - mu[0] * tail[1], v[7] - mu[0] * tail[2]];
         }
     }
 }
 
-fn add(a: &mut M3, b: &M3) {
-    for (ar, br) in a.iter_mut().zip(b) {
-        add_vec(ar, br);
-    }
+// The coupling matrices on a stage solution's `(q, q̇, q̈, u)` without their structural zeros
+// and ones (set in `BandedSolver::load`; the sums are those of the dense products):
+// `R = [I −Γ2]`, `L = [−Φ −Γ1]` with `Φ` unit upper triangular, the terminal `T = [0 I]`.
+
+/// `R v`.
+pub(super) fn apply_r<const N: usize>(r: &C4, v: &[f64; N]) -> [f64; NE] {
+    [
+        v[0] + r[0][3] * v[3],
+        v[1] + r[1][3] * v[3],
+        v[2] + r[2][3] * v[3],
+    ]
+}
+
+/// `L v`.
+pub(super) fn apply_l<const N: usize>(l: &C4, v: &[f64; N]) -> [f64; NE] {
+    [
+        -v[0] + l[0][1] * v[1] + l[0][2] * v[2] + l[0][3] * v[3],
+        -v[1] + l[1][2] * v[2] + l[1][3] * v[3],
+        -v[2] + l[2][3] * v[3],
+    ]
+}
+
+/// `Lᵀ b`.
+pub(super) fn apply_l_t(l: &C4, b: &[f64; NE]) -> [f64; 4] {
+    [
+        -b[0],
+        l[0][1] * b[0] - b[1],
+        l[0][2] * b[0] + l[1][2] * b[1] - b[2],
+        l[0][3] * b[0] + l[1][3] * b[1] + l[2][3] * b[2],
+    ]
 }
 
 fn add_vec<const K: usize>(a: &mut [f64; K], b: &[f64; K]) {
