@@ -190,18 +190,22 @@ fn collision_params() -> Params {
     p
 }
 
+/// The cases of [`variants`] that `MPC_CASES=a,b` names (all without it).
+fn selected_variants() -> Vec<(&'static str, Params, bool)> {
+    let only = std::env::var("MPC_CASES").ok();
+    variants()
+        .into_iter()
+        .filter(|(name, ..)| {
+            only.as_deref()
+                .is_none_or(|o| o.split(',').any(|c| c == *name))
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("mpc_step_n20");
     g.sample_size(50);
-    // `MPC_CASES=a,b`: only these cases (all by default).
-    let only = std::env::var("MPC_CASES").ok();
-    for (name, params, mid) in variants() {
-        if only
-            .as_deref()
-            .is_some_and(|o| !o.split(',').any(|c| c == name))
-        {
-            continue;
-        }
+    for (name, params, mid) in selected_variants() {
         let (mut p, s) = setup(params, mid);
         let (p50, p99, cpu50, cpu99, failed) = percentiles(&mut p, &s, 300);
         let r = {
@@ -453,14 +457,7 @@ criterion_group!(benches, bench);
 /// of `MPC_CASES` (all by default) and replays its step `k` times, without criterion. The counts
 /// of two runs with different `k` differ by the steps alone.
 fn repeat(k: usize) {
-    let only = std::env::var("MPC_CASES").ok();
-    for (name, params, mid) in variants() {
-        if only
-            .as_deref()
-            .is_some_and(|o| !o.split(',').any(|c| c == name))
-        {
-            continue;
-        }
+    for (name, params, mid) in selected_variants() {
         let (mut p, s) = setup(params, mid);
         let mut iterations = 0;
         for _ in 0..k {

@@ -390,18 +390,16 @@ impl PoseFilter {
             (Some(q), Some(a)) => (q, a),
             (q, a) => return q.or(a),
         };
-        let w = ((self.agile_weight - AGILE_BLEND[0]) / (AGILE_BLEND[1] - AGILE_BLEND[0]))
-            .clamp(0.0, 1.0);
-        let mix = |x: Vector3<f64>, y: Vector3<f64>| x * (1.0 - w) + y * w;
+        // The share of the agile model in a quantity blended over `band`.
+        let share =
+            |band: [f64; 2]| ((self.agile_weight - band[0]) / (band[1] - band[0])).clamp(0.0, 1.0);
+        let mix = |w: f64, x: Vector3<f64>, y: Vector3<f64>| x * (1.0 - w) + y * w;
+        let (w, wv) = (share(AGILE_BLEND), share(AGILE_RATE_BLEND));
         let gap = (a.position - q.position).norm_squared() / 3.0;
         let mut out = if w > 0.5 { a } else { q };
-        out.position = mix(q.position, a.position);
-        let wv = ((self.agile_weight - AGILE_RATE_BLEND[0])
-            / (AGILE_RATE_BLEND[1] - AGILE_RATE_BLEND[0]))
-            .clamp(0.0, 1.0);
-        let mix_rate = |x: Vector3<f64>, y: Vector3<f64>| x * (1.0 - wv) + y * wv;
-        out.velocity = mix_rate(q.velocity, a.velocity);
-        out.acceleration = mix_rate(q.acceleration, a.acceleration);
+        out.position = mix(w, q.position, a.position);
+        out.velocity = mix(wv, q.velocity, a.velocity);
+        out.acceleration = mix(wv, q.acceleration, a.acceleration);
         out.age_s = q.age_s.min(a.age_s);
         out.std_position =
             ((1.0 - w) * q.std_position.powi(2) + w * a.std_position.powi(2) + w * (1.0 - w) * gap)
