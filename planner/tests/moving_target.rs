@@ -175,6 +175,55 @@ fn turning_object_gets_the_fold_with_wrist_travel() {
     }
 }
 
+#[test]
+fn a_slowly_turning_object_never_winds_the_wrist_into_its_limit() {
+    // A hand turns the object slower than the turntable branch notices; each re-target keeps
+    // the fold nearest the last one, so a long chase winds A7 up until the grasp is out of
+    // reach. Near the limit the fold with the most travel is taken instead.
+    let lo = -175f64.to_radians();
+    let hi = 175f64.to_radians();
+    let mut k = kin();
+    let mut task = Task::new(TaskConfig::default(), PLACE);
+    task.start("block", PLACE, MonoNs(0)).unwrap();
+    let (w, dt) = (0.15, 0.1);
+    let mut switches = 0;
+    let mut last_a7: Option<f64> = None;
+    // Two and a half turns of the object.
+    for i in 0..((5.0 * std::f64::consts::PI / w / dt) as u64) {
+        let t = i as f64 * dt;
+        let yaw = (w * t + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+            - std::f64::consts::PI;
+        let o = estimate(
+            Vector3::new(0.55, 0.05, 0.03),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            yaw,
+            w,
+        );
+        task.step(
+            &mut k,
+            &at_rest(MonoNs(1_000_000 + i * 100_000_000), &o, true, home(), false),
+        );
+        assert_eq!(
+            *task.state(),
+            TaskState::Approach,
+            "at {t:.1} s: {}",
+            task.note()
+        );
+        let a7 = task.goal().expect("a goal").goal[6];
+        let room = (hi - a7).min(a7 - lo);
+        assert!(
+            room >= 0.5,
+            "at {t:.1} s, yaw {yaw:.2}: A7 {a7:.2} has {room:.2} rad left"
+        );
+        if last_a7.is_some_and(|l| (a7 - l).abs() > 2.0) {
+            switches += 1;
+        }
+        last_a7 = Some(a7);
+    }
+    assert!(switches >= 1, "the chase never changed fold");
+}
+
 /// Runs the task and MP-TrajOpt on a perfect estimate of `object(t)` under ideal tracking;
 /// returns the time of the close command, if any within `seconds`.
 fn closes_within(object: impl Fn(f64) -> PoseEstimate, seconds: f64) -> Option<(f64, TaskState)> {

@@ -4,7 +4,7 @@
 use lbrgrasp_planner::filter::{from_euler_zyx, MonoNs, PoseEstimate};
 use lbrgrasp_planner::task::{
     fold_yaw, posture_seed, tcp_yaw, top_down, FailReason, GripperAction, GripperFeedback,
-    Kinematics, Place, Task, TaskConfig, TaskInput, TaskState,
+    Kinematics, ObjectGrip, Place, Task, TaskConfig, TaskInput, TaskState,
 };
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -100,6 +100,16 @@ fn input(now: MonoNs, o: Option<&PoseEstimate>, at_goal: bool) -> TaskInput<'_> 
     }
 }
 
+/// The input of a step with the arm at rest at the task's current goal (the reference there).
+fn resting<'a>(t: &Task, now: MonoNs, o: Option<&'a PoseEstimate>) -> TaskInput<'a> {
+    let q = t.goal().map_or_else(home, |g| g.goal);
+    TaskInput {
+        q,
+        q_ref: q,
+        ..input(now, o, true)
+    }
+}
+
 fn started() -> (Task, FakeKin) {
     let mut t = Task::new(TaskConfig::default(), PLACE);
     t.start("orange drill", PLACE, ms(0)).unwrap();
@@ -137,7 +147,7 @@ fn happy_path_through_every_state() {
     let out = t.step(&mut k, &input(ms(300), Some(&o), false));
     assert_eq!(out, Default::default());
     // At the grasp: close the gripper.
-    let out = t.step(&mut k, &input(ms(400), Some(&o), true));
+    let out = t.step(&mut k, &resting(&t, ms(400), Some(&o)));
     assert_eq!(*t.state(), TaskState::Grasp);
     assert!(matches!(out.gripper, Some(GripperAction::Close { force_n }) if force_n > 0.0));
     // Waits for the gripper (0.8 s), object pose no longer matters.
@@ -490,7 +500,7 @@ fn unreachable_place_fails_after_grasp() {
     t.start("blue block", far, ms(0)).unwrap();
     let o = obj(0.5, 0.1, 0.3);
     t.step(&mut k, &input(ms(10), Some(&o), false));
-    t.step(&mut k, &input(ms(20), Some(&o), true));
+    t.step(&mut k, &resting(&t, ms(20), Some(&o)));
     assert_eq!(*t.state(), TaskState::Grasp);
     t.step(&mut k, &input(ms(1000), None, true));
     match t.state() {
@@ -511,7 +521,7 @@ fn unreachable_place_fails_after_grasp() {
     let mut t = Task::new(cfg, edge);
     t.start("blue block", edge, ms(0)).unwrap();
     t.step(&mut k, &input(ms(10), Some(&o), false));
-    t.step(&mut k, &input(ms(20), Some(&o), true));
+    t.step(&mut k, &resting(&t, ms(20), Some(&o)));
     t.step(&mut k, &input(ms(1000), None, true));
     assert_eq!(*t.state(), TaskState::Transport);
     t.step(&mut k, &input(ms(2000), None, true));
@@ -526,7 +536,7 @@ fn stop_holds_and_busy_refuses_a_new_task() {
     let (mut t, mut k) = started();
     let o = obj(0.5, 0.1, 0.3);
     t.step(&mut k, &input(ms(10), Some(&o), false));
-    t.step(&mut k, &input(ms(20), Some(&o), true));
+    t.step(&mut k, &resting(&t, ms(20), Some(&o)));
     assert_eq!(*t.state(), TaskState::Grasp);
     let err = t.start("plier", PLACE, ms(30)).unwrap_err().to_string();
     assert!(err.contains("busy"), "{err}");
@@ -654,22 +664,24 @@ fn an_empty_close_re_approaches_and_the_attempts_are_bounded() {
     t.start("orange drill", PLACE, ms(0)).unwrap();
     let mut k = FakeKin::default();
     let o = obj(0.5, 0.1, 0.3);
-    let with = |now: MonoNs, at_goal: bool, g: Option<GripperFeedback>| TaskInput {
-        gripper: g,
-        ..input(now, None, at_goal)
-    };
     t.step(&mut k, &input(ms(100), Some(&o), false));
     assert_eq!(*t.state(), TaskState::Approach);
-    let out = t.step(&mut k, &input(ms(200), Some(&o), true));
+    let out = t.step(&mut k, &resting(&t, ms(200), Some(&o)));
     assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
     assert_eq!((t.state().clone(), t.attempts()), (TaskState::Grasp, 1));
 
     // Still closing, then closed on nothing: open, back to Approach through the pre-grasp.
-    let mut inp = with(ms(300), true, Some(GripperFeedback::Moving));
+    let mut inp = TaskInput {
+        gripper: Some(GripperFeedback::Moving),
+        ..input(ms(300), None, true)
+    };
     inp.object = Some(&o);
     t.step(&mut k, &inp);
     assert_eq!(*t.state(), TaskState::Grasp);
-    let mut inp = with(ms(500), true, Some(GripperFeedback::Empty));
+    let mut inp = TaskInput {
+        gripper: Some(GripperFeedback::Empty),
+        ..input(ms(500), None, true)
+    };
     inp.object = Some(&o);
     let out = t.step(&mut k, &inp);
     assert!(matches!(out.gripper, Some(GripperAction::Open { .. })));
@@ -682,20 +694,32 @@ fn an_empty_close_re_approaches_and_the_attempts_are_bounded() {
     );
 
     // At the grasp again, but the jaws have not opened yet: no close.
-    let mut inp = with(ms(700), true, Some(GripperFeedback::Moving));
+    let mut inp = TaskInput {
+        gripper: Some(GripperFeedback::Moving),
+        ..resting(&t, ms(700), None)
+    };
     inp.object = Some(&o);
     inp.fresh = false;
     let out = t.step(&mut k, &inp);
     assert!(out.gripper.is_none() && *t.state() == TaskState::Approach);
     // Opened and the release time passed: the second attempt.
-    let mut inp = with(ms(1200), true, Some(GripperFeedback::Opened));
+    let mut inp = TaskInput {
+        gripper: Some(GripperFeedback::Opened),
+        ..resting(&t, ms(1200), None)
+    };
     inp.object = Some(&o);
     inp.fresh = false;
     let out = t.step(&mut k, &inp);
     assert!(matches!(out.gripper, Some(GripperAction::Close { .. })));
     assert_eq!(t.attempts(), 2);
     // Empty again: attempts exhausted.
-    let out = t.step(&mut k, &with(ms(1500), true, Some(GripperFeedback::Empty)));
+    let out = t.step(
+        &mut k,
+        &TaskInput {
+            gripper: Some(GripperFeedback::Empty),
+            ..resting(&t, ms(1500), None)
+        },
+    );
     assert!(out.state_changed);
     assert_eq!(*t.state(), TaskState::Failed(FailReason::GraspFailed(2)));
 }
@@ -705,7 +729,7 @@ fn a_held_object_goes_on_and_one_lost_while_carried_is_approached_again() {
     let (mut t, mut k) = started();
     let o = obj(0.5, 0.1, 0.3);
     t.step(&mut k, &input(ms(100), Some(&o), false));
-    t.step(&mut k, &input(ms(200), Some(&o), true));
+    t.step(&mut k, &resting(&t, ms(200), Some(&o)));
     assert_eq!(*t.state(), TaskState::Grasp);
     let held = |now| TaskInput {
         gripper: Some(GripperFeedback::Holding),
@@ -807,4 +831,124 @@ fn the_grasp_point_never_lies_below_the_tcp_floor() {
     t.set_tcp_floor(0.003);
     t.step(&mut k, &input(ms(200), Some(&obj(0.5, 0.1, 0.3)), false));
     assert!((t.goal().expect("a goal").goal[2] - 0.02).abs() < 1e-12);
+}
+
+#[test]
+fn no_close_at_rest_away_from_the_object() {
+    let (mut t, mut k) = started();
+    let o = obj(0.5, 0.1, 0.3);
+    t.step(&mut k, &input(ms(100), Some(&o), false));
+    assert_eq!(*t.state(), TaskState::Approach);
+    // The object goes out of reach: the goal stays and the arm comes to rest at it.
+    let far = obj(0.95, 0.1, 0.3);
+    t.step(&mut k, &resting(&t, ms(200), Some(&far)));
+    let mut inp = resting(&t, ms(300), Some(&far));
+    inp.fresh = false;
+    let out = t.step(&mut k, &inp);
+    assert!(
+        out.gripper.is_none() && *t.state() == TaskState::Approach,
+        "closed at rest on nothing: {}",
+        t.note()
+    );
+    // Seen again within reach, at the arm's grasp: it closes.
+    let back = obj(0.505, 0.1, 0.3);
+    let out = t.step(&mut k, &resting(&t, ms(400), Some(&back)));
+    assert!(
+        matches!(out.gripper, Some(GripperAction::Close { .. })),
+        "{}",
+        t.note()
+    );
+}
+
+/// Whether the task on `object` closes at rest with the TCP `off_m` across the jaws from the
+/// grasp of a still object.
+fn closes_at_rest_off_across(object: &str, off_m: f64) -> bool {
+    let mut t = Task::new(TaskConfig::default(), PLACE);
+    let objects = [
+        (
+            "plier",
+            ObjectGrip {
+                grasp_width_m: 0.018,
+                handle_half_length_m: 0.03,
+            },
+        ),
+        (
+            "Scale",
+            ObjectGrip {
+                grasp_width_m: 0.05,
+                handle_half_length_m: 0.0,
+            },
+        ),
+    ];
+    t.set_objects(
+        objects
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect(),
+    );
+    t.start(object, PLACE, ms(0)).unwrap();
+    let mut k = FakeKin::default();
+    let yaw = 0.3;
+    let o = obj(0.5, 0.1, yaw);
+    t.step(&mut k, &input(ms(100), Some(&o), false));
+    let mut inp = resting(&t, ms(200), Some(&o));
+    inp.fresh = false;
+    // Across the jaws is the TCP's x axis (at the gripper's yaw).
+    inp.q_ref[0] += off_m * yaw.cos();
+    inp.q_ref[1] += off_m * yaw.sin();
+    t.step(&mut k, &inp).gripper.is_some()
+}
+
+#[test]
+fn a_listed_object_closes_within_what_the_jaws_capture_on_it() {
+    let cfg = TaskConfig::default();
+    let mut t = Task::new(cfg, PLACE);
+    let scale = ObjectGrip {
+        grasp_width_m: 0.05,
+        handle_half_length_m: 0.0,
+    };
+    t.set_objects([("the scale".to_string(), scale)].into_iter().collect());
+    // Unlisted: the [task] tolerances.
+    t.start("plier", PLACE, ms(0)).unwrap();
+    let (across, along, z) = t.close_tolerances();
+    assert_eq!(
+        (across, along, z),
+        (
+            cfg.grasp_close_tol_m,
+            cfg.grasp_close_along_tol_m,
+            cfg.grasp_close_tol_m
+        )
+    );
+    // Listed (the phrase as a command gives it): margin inside the pads' half-width across,
+    // inside half the free opening along.
+    t.start("The Scale", PLACE, ms(0)).unwrap();
+    let (across, along, z) = t.close_tolerances();
+    let m = cfg.grasp_close_margin_m;
+    assert!((across - (cfg.gripper_pad_half_width_m - m)).abs() < 1e-12);
+    assert!((along - (0.5 * (cfg.gripper_open_width_m - 0.05) - m)).abs() < 1e-12);
+    assert_eq!(z, cfg.grasp_close_tol_m);
+    assert!(across < cfg.grasp_close_tol_m && along < cfg.grasp_close_along_tol_m);
+
+    // 10 mm off across the jaws: inside the plier's handle, outside the scale's capture.
+    assert!(closes_at_rest_off_across("plier", 0.010));
+    assert!(!closes_at_rest_off_across("scale", 0.010));
+    assert!(closes_at_rest_off_across("scale", 0.005));
+
+    // Figures the gripper cannot take are refused by name.
+    let wide = ObjectGrip {
+        grasp_width_m: 0.09,
+        handle_half_length_m: 0.0,
+    };
+    let e = wide
+        .validate("crate", cfg.gripper_open_width_m)
+        .unwrap_err();
+    assert!(
+        e.contains("\"crate\"") && e.contains("grasp_width_m"),
+        "{e}"
+    );
+    let bad = ObjectGrip {
+        grasp_width_m: 0.02,
+        handle_half_length_m: -0.01,
+    };
+    assert!(bad.validate("x", 0.08).unwrap_err().contains("handle"));
 }

@@ -165,6 +165,35 @@ mod tests {
     }
 
     #[test]
+    fn the_planner_knows_every_object_as_the_scene_builds_it() {
+        // The planner's [objects] (what a deployment takes from the object models) must match
+        // the rig's catalogue, or the closing test would aim at a capture region the jaws do not
+        // have.
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/planner.toml");
+        let cfg = lbrgrasp_planner::daemon::PlannerConfig::load(path).expect("shipped config");
+        assert_eq!(cfg.objects.len(), ObjectKind::ALL.len());
+        let scene = SceneFileConfig::from_toml_str(include_str!("../../../config/scene.toml"))
+            .expect("shipped scene config");
+        assert_eq!(
+            cfg.task.gripper_pad_half_width_m,
+            scene.gripper.across_jaw_tolerance_m
+        );
+        for kind in ObjectKind::ALL {
+            let spec = kind.spec();
+            let g = cfg
+                .objects
+                .get(spec.phrase)
+                .unwrap_or_else(|| panic!("\"{}\" not in [objects]", spec.phrase));
+            assert_eq!(g.grasp_width_m, spec.grasp.width_m, "{}", spec.phrase);
+            assert_eq!(
+                g.handle_half_length_m, spec.grasp.handle_half_length_m,
+                "{}",
+                spec.phrase
+            );
+        }
+    }
+
+    #[test]
     fn missing_binaries_are_named_with_the_build_command() {
         let d = temp_dir("bin");
         let paths = RigPaths {

@@ -21,7 +21,7 @@ use crate::rig::torque::TorqueTracker;
 use crate::robot::lockstep::Pacer;
 use crate::robot::recorder::Direction;
 use crate::robot::{MockRobotHandle, RobotState};
-use crate::world::gripper::{Gripper, GripperCommand, GripperEventKind, Payload};
+use crate::world::gripper::{GraspCheck, Gripper, GripperCommand, GripperEventKind, Payload};
 use crate::world::post::ContactWatch;
 use crate::world::scene::Scene;
 use crate::world::vision::SceneClock;
@@ -392,6 +392,20 @@ fn drive_gripper(
 }
 
 /// The driver's report on `gripper/state`: at 50 Hz, and at once when it changes.
+/// The TCP offset of a grasp check in the grasp frame against its allowances, in mm: "across
+/// 4.1/15.0, closing 12.3/10.0, approach -5.0".
+fn grasp_offsets(c: &GraspCheck) -> String {
+    let [x, y, z] = c.offset_in_grasp_m;
+    format!(
+        "across {:.1}/{:.1}, closing {:.1}/{:.1}, approach {:.1} mm",
+        x * 1e3,
+        c.across_allowance_m * 1e3,
+        y * 1e3,
+        c.closing_allowance_m * 1e3,
+        z * 1e3
+    )
+}
+
 fn report_gripper(io: &mut WorldIo<'_>, ls: &mut LoopState, t: f64) {
     let report = (ls.gripper_command_seq, io.gripper.status());
     if report != ls.last_gripper_report || t >= ls.next_gripper_report {
@@ -521,8 +535,10 @@ fn on_gripper_event(
             trial.record.outcome.grasped = true;
             trial.record.outcome.time_to_grasp_s.get_or_insert(t_s);
             format!(
-                "grasped: position error {:.1} mm, yaw error {:.3} rad, relative speed {:.3} m/s",
+                "grasped: position error {:.1} mm ({}), yaw error {:.3} rad, relative speed \
+                 {:.3} m/s",
                 check.position_error_m * 1e3,
+                grasp_offsets(check),
                 check.yaw_error_rad,
                 check.relative_speed_mps
             )
@@ -530,9 +546,10 @@ fn on_gripper_event(
         GripperEventKind::Missed { reason, check, .. } => {
             let why = match check {
                 Some(c) => format!(
-                    "grasp missed ({reason:?}): position error {:.1} mm, yaw error {:.3} rad, \
-                     tilt {:.3} rad, relative speed {:.3} m/s",
+                    "grasp missed ({reason:?}): position error {:.1} mm ({}), yaw error {:.3} \
+                     rad, tilt {:.3} rad, relative speed {:.3} m/s",
                     c.position_error_m * 1e3,
+                    grasp_offsets(c),
                     c.yaw_error_rad,
                     c.tilt_rad,
                     c.relative_speed_mps

@@ -7,7 +7,7 @@ pub use super::collision_config::{
 };
 use crate::filter::{FilterConfig, PoseFilter};
 use crate::ipc::Prefix;
-use crate::task::{Place, TaskConfig};
+use crate::task::{ObjectGrip, Place, TaskConfig};
 use lbrgrasp_shared::msg::{self};
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
@@ -317,6 +317,10 @@ pub struct PlannerConfig {
     pub default_place: String,
     /// Named places ("box", "tray", …).
     pub places: BTreeMap<String, Place>,
+    /// Grasp geometry of the objects the detector knows, by phrase ("orange drill", …);
+    /// objects not listed close with the `[task]` tolerances alone.
+    #[serde(default)]
+    pub objects: BTreeMap<String, ObjectGrip>,
     /// Collision avoidance.
     #[serde(default)]
     pub collision: CollisionConfig,
@@ -491,6 +495,10 @@ impl PlannerConfig {
             if !(p.position.iter().all(|v| v.is_finite()) && p.yaw.is_finite()) {
                 return Err(ConfigError::Invalid(format!("place \"{name}\" not finite")));
             }
+        }
+        for (name, g) in &self.objects {
+            g.validate(name, self.task.gripper_open_width_m)
+                .map_err(ConfigError::Invalid)?;
         }
         Prefix::new(&self.prefix).map_err(|e| ConfigError::Invalid(e.to_string()))?;
         self.collision_params()?;

@@ -15,15 +15,20 @@ const TURN_MIN_RATE_RAD_S: f64 = 0.3;
 /// Time in s the object's turning must stay followable by A7 on the current fold; less, and
 /// the fold with the most travel left is taken (a grasp needs 1–3 s of following).
 const A7_ROOM_S: f64 = 1.5;
+/// Travel in rad A7 must keep to either limit on the nearest fold while the object turns
+/// slower than `TURN_MIN_RATE_RAD_S`; less, and the fold with the most travel is taken (a π
+/// swing of the wrist, once, instead of a chase that ends at the limit).
+const A7_MIN_ROOM_RAD: f64 = 0.5;
 
 impl Task {
     /// Gripper yaw (rad) for the object yaw `yaw_obj` (rad, offset included) at the grasp
     /// point `aim` (m): the fold nearest `reference` (continuity), unless the object turns
     /// (turntable, hand): then the first target takes the fold (±π, ±2π for a symmetric
     /// gripper) with the most A7 travel left in the turning direction, and later ones keep the
-    /// fold until A7 would reach its limit within `A7_ROOM_S` at the object's yaw rate. A turning object otherwise drives A7 into its limit,
-    /// where the IK jumps to another arm branch mid-chase. `switch = false` keeps continuity
-    /// (while the jaws close).
+    /// fold until A7 would reach its limit within `A7_ROOM_S` at the object's yaw rate; slower,
+    /// the nearest fold unless A7 would come within `A7_MIN_ROOM_RAD` of a limit. A turning
+    /// object otherwise drives A7 into its limit, where the IK jumps to another arm branch
+    /// mid-chase. `switch = false` keeps continuity (while the jaws close).
     // Private helper: the inputs are the aimed point's figures, bundling them buys nothing.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn choose_yaw<K: Kinematics + ?Sized>(
@@ -37,10 +42,10 @@ impl Task {
         switch: bool,
     ) -> f64 {
         let near = fold_yaw(yaw_obj, reference, self.cfg.symmetric_gripper);
-        let w = obj.euler_rate.x;
-        if !switch || !w.is_finite() || w.abs() < TURN_MIN_RATE_RAD_S {
+        if !switch {
             return near;
         }
+        let w = obj.euler_rate.x;
         let grasp_p = self.grasp_point(aim);
         let a7_near = seed.get(6).copied().unwrap_or(0.0);
         let mut a7 = |y: f64| {
@@ -48,11 +53,35 @@ impl Task {
                 .ok()
                 .and_then(|q| q.get(6).copied())
         };
+        let lo = self.a7_limits.0;
+        let hi = self.a7_limits.1;
+        let period = if self.cfg.symmetric_gripper {
+            PI
+        } else {
+            2.0 * PI
+        };
+        if !w.is_finite() || w.abs() < TURN_MIN_RATE_RAD_S {
+            // Slow yaw drift (a hand) still winds the wrist up over a long chase: near a limit
+            // (or past the IK's reach) the fold with the most travel to either side is taken.
+            let room = |q: f64| (hi - q).min(q - lo);
+            let near_room = a7(near).map_or(f64::NEG_INFINITY, room);
+            if near_room >= A7_MIN_ROOM_RAD {
+                return near;
+            }
+            let mut best = (near_room, near);
+            for k in [-2.0, -1.0, 1.0, 2.0] {
+                let y = near + k * period;
+                if let Some(r) = a7(y).map(room) {
+                    if r > best.0 {
+                        best = (r, y);
+                    }
+                }
+            }
+            return best.1;
+        }
         let (Some(q7), Some(q7_turned)) = (a7(near), a7(near + 0.05 * w.signum())) else {
             return near;
         };
-        let lo = self.a7_limits.0;
-        let hi = self.a7_limits.1;
         let up = q7_turned > q7;
         let room = |q: f64| if up { hi - q } else { q - lo };
         // The first target takes the fold with the most travel; later the fold is kept (a
@@ -60,11 +89,6 @@ impl Task {
         if self.grasp_yaw.is_some() && room(q7) >= A7_ROOM_S * w.abs() {
             return near;
         }
-        let period = if self.cfg.symmetric_gripper {
-            PI
-        } else {
-            2.0 * PI
-        };
         let mut best = (room(q7), near);
         for k in [-2.0, -1.0, 1.0, 2.0] {
             let y = near + k * period;

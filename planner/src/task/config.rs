@@ -9,6 +9,43 @@ pub struct Place {
     pub yaw: f64,
 }
 
+/// Grasp geometry of one object the detector knows (config `[objects]`, by phrase), as its
+/// model gives it: the closing test narrows to what the jaws capture on it.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectGrip {
+    /// Width in m of the part the jaws close on (below `task.gripper_open_width_m`).
+    pub grasp_width_m: f64,
+    /// Half-length in m of that part across the jaws (a handle): the TCP may sit this much
+    /// farther off across the jaws and still close on it. 0 for compact objects.
+    #[serde(default)]
+    pub handle_half_length_m: f64,
+}
+
+impl ObjectGrip {
+    /// Checks the figures against the gripper's opening `open_width_m` (m); the error names
+    /// the object.
+    pub fn validate(&self, name: &str, open_width_m: f64) -> Result<(), String> {
+        if !(self.grasp_width_m.is_finite()
+            && self.grasp_width_m > 0.0
+            && self.grasp_width_m < open_width_m)
+        {
+            return Err(format!(
+                "objects.\"{name}\".grasp_width_m must be in (0, task.gripper_open_width_m = \
+                 {open_width_m}) m (got {})",
+                self.grasp_width_m
+            ));
+        }
+        if !(self.handle_half_length_m.is_finite() && self.handle_half_length_m >= 0.0) {
+            return Err(format!(
+                "objects.\"{name}\".handle_half_length_m must be >= 0 m (got {})",
+                self.handle_half_length_m
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Task parameters (config section `[task]`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
@@ -56,6 +93,22 @@ pub struct TaskConfig {
     /// (1.5 times each now) instead of `grasp_close_tol_m` on the distance. 0 = the distance test.
     #[serde(default = "default_close_along_tol_m")]
     pub grasp_close_along_tol_m: f64,
+    /// Factor on the closing tolerances for the TCP's error now (the predicted error at contact
+    /// takes them as they are): 1 asks the TCP to be inside the capture region now and at
+    /// contact, and so (relative motion over the lead being nearly straight, the region
+    /// convex) all the way in between; above 1 lets a TCP still closing in decide.
+    #[serde(default = "default_close_now_factor")]
+    pub grasp_close_now_factor: f64,
+    /// Half the finger pads' width in m: an object this far off-centre across the jaws is
+    /// still held (plus its handle, [`ObjectGrip`]). With the object's grasp width, this bounds
+    /// the closing tolerances of a listed object (`grasp_close_margin_m` inside its capture).
+    #[serde(default = "default_pad_half_width_m")]
+    pub gripper_pad_half_width_m: f64,
+    /// Margin in m kept inside a listed object's capture region by the closing tolerances:
+    /// the error of the object estimate at contact (the vision's error on a moving object is
+    /// ~6 mm per axis, correlated over ~0.1 s, so the filter cannot average it away).
+    #[serde(default = "default_close_margin_m")]
+    pub grasp_close_margin_m: f64,
     /// Largest gripper yaw error in rad (mod π for a symmetric gripper) against the object's yaw
     /// predicted to contact at which the gripper closes on a moving object (below the
     /// gripper's own limit at contact, 0.2 rad in the rig).
@@ -171,6 +224,15 @@ fn default_close_along_tol_m() -> f64 {
 fn default_close_yaw_rad() -> f64 {
     0.1
 }
+fn default_pad_half_width_m() -> f64 {
+    0.015
+}
+fn default_close_margin_m() -> f64 {
+    0.006
+}
+fn default_close_now_factor() -> f64 {
+    1.5
+}
 fn default_close_lead_s() -> f64 {
     0.2
 }
@@ -263,6 +325,7 @@ impl TaskConfig {
             ("pre_place_height_m", self.pre_place_height_m),
             ("retreat_height_m", self.retreat_height_m),
             ("grasp_close_lead_s", self.grasp_close_lead_s),
+            ("grasp_close_margin_m", self.grasp_close_margin_m),
             ("approach_lead_s", self.approach_lead_s),
             ("lead_adapt_time_s", self.lead_adapt_time_s),
             ("lead_adapt_max_s", self.lead_adapt_max_s),
@@ -286,6 +349,8 @@ impl TaskConfig {
             ("grasp_close_tol_m", self.grasp_close_tol_m),
             ("grasp_close_speed_mps", self.grasp_close_speed_mps),
             ("grasp_close_yaw_rad", self.grasp_close_yaw_rad),
+            ("grasp_close_now_factor", self.grasp_close_now_factor),
+            ("gripper_pad_half_width_m", self.gripper_pad_half_width_m),
             ("descend_tol_m", self.descend_tol_m),
             ("intercept_tol_m", self.intercept_tol_m),
             ("intercept_close_speed_mps", self.intercept_close_speed_mps),
@@ -359,6 +424,9 @@ impl Default for TaskConfig {
             grasp_close_yaw_rad: default_close_yaw_rad(),
             grasp_close_along_tol_m: default_close_along_tol_m(),
             grasp_close_lead_s: default_close_lead_s(),
+            grasp_close_now_factor: default_close_now_factor(),
+            gripper_pad_half_width_m: default_pad_half_width_m(),
+            grasp_close_margin_m: default_close_margin_m(),
             approach_lead_s: default_approach_lead_s(),
             descend_tol_m: default_descend_tol_m(),
             lead_adapt_time_s: default_lead_adapt_time_s(),

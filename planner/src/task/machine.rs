@@ -3,8 +3,8 @@
 use super::predict::yaw_ahead;
 use super::{fold_yaw, tcp_yaw};
 use super::{
-    FailReason, GoalMotion, GripperAction, GripperFeedback, Kinematics, MotionGoal, Place, Task,
-    TaskConfig, TaskError, TaskInput, TaskOutput, TaskState,
+    FailReason, GoalMotion, GripperAction, GripperFeedback, Kinematics, MotionGoal, ObjectGrip,
+    Place, Task, TaskConfig, TaskError, TaskInput, TaskOutput, TaskState,
 };
 use crate::filter::{MonoNs, PoseEstimate};
 use lbrgrasp_shared::model::JointVector;
@@ -44,7 +44,39 @@ impl Task {
             unexplained_accel: 0.0,
             accel_updated: None,
             velocity_history: std::collections::VecDeque::new(),
+            objects: std::collections::BTreeMap::new(),
+            grip: None,
         }
+    }
+
+    /// Sets the grasp geometry of the objects the detector knows, by phrase (config
+    /// `[objects]`); a task on a listed object closes within what the jaws capture on it.
+    /// Takes effect from the next [`Task::start`].
+    pub fn set_objects(&mut self, objects: std::collections::BTreeMap<String, ObjectGrip>) {
+        self.objects = objects
+            .into_iter()
+            .map(|(k, v)| (object_key(&k), v))
+            .collect();
+    }
+
+    /// The closing tolerances in m (across the jaws, along them, vertical): the configured
+    /// ones, narrowed for a listed object to `grasp_close_margin_m` inside what the jaws
+    /// capture on it (across: the pads' half-width plus its handle; along: half the free
+    /// opening), never below 2 mm.
+    pub fn close_tolerances(&self) -> (f64, f64, f64) {
+        const MIN_TOL_M: f64 = 0.002;
+        let c = &self.cfg;
+        let (mut across, mut along) = (c.grasp_close_tol_m, c.grasp_close_along_tol_m);
+        if let Some(g) = self.grip {
+            let m = c.grasp_close_margin_m;
+            let across_capture = c.gripper_pad_half_width_m + g.handle_half_length_m;
+            let along_capture = 0.5 * (c.gripper_open_width_m - g.grasp_width_m);
+            across = across.min(across_capture - m).max(MIN_TOL_M);
+            if along > 0.0 {
+                along = along.min(along_capture - m).max(MIN_TOL_M);
+            }
+        }
+        (across, along, c.grasp_close_tol_m)
     }
 
     /// Sets the lowest TCP height (m, base frame) of every grasp target: the planner's table
@@ -101,6 +133,7 @@ impl Task {
             });
         }
         self.object = object.to_string();
+        self.grip = self.objects.get(&object_key(object)).copied();
         self.place = place;
         self.target = None;
         self.grasp_yaw = None;
@@ -202,20 +235,10 @@ impl Task {
         // Matched motion (following), or a TCP at rest that the object runs into (intercept:
         // the object's own speed at contact stays below the gripper's limit).
         let at_rest = v_tcp.norm() <= TCP_AT_REST_MPS;
-        // Within the capture region, scaled by `k`: a ball, or a box aligned with the jaws.
-        let tol = self.cfg.grasp_close_tol_m;
-        let along_tol = self.cfg.grasp_close_along_tol_m;
-        let (sy, cy) = tcp_yaw(&tcp).sin_cos();
-        let inside = |e: &Vector3<f64>, k: f64| {
-            if along_tol > 0.0 {
-                let along = -sy * e.x + cy * e.y;
-                let across = cy * e.x + sy * e.y;
-                across.abs() <= k * tol && along.abs() <= k * along_tol && e.z.abs() <= k * tol
-            } else {
-                e.norm() <= k * tol
-            }
-        };
-        let following = inside(&err_now, 1.5) && rel.norm() <= self.cfg.grasp_close_speed_mps;
+        let yaw = tcp_yaw(&tcp);
+        let inside = |e: &Vector3<f64>, k: f64| self.in_capture(yaw, e, k);
+        let following = inside(&err_now, self.cfg.grasp_close_now_factor)
+            && rel.norm() <= self.cfg.grasp_close_speed_mps;
         // Only when intercepting: a TCP that merely paused above a slow object is not meeting it.
         let meeting = self.intercept.is_some()
             && at_rest
@@ -244,6 +267,40 @@ impl Task {
             );
         }
         ok
+    }
+
+    /// Whether the TCP-to-grasp error `e` (m, base frame) lies in the closing region scaled by
+    /// `k`, for a TCP at yaw `tcp_yaw` (rad): a box of [`Task::close_tolerances`] aligned with
+    /// the jaws, or a ball of `grasp_close_tol_m` (narrowed across for a listed object) when
+    /// `grasp_close_along_tol_m` is 0.
+    fn in_capture(&self, tcp_yaw: f64, e: &Vector3<f64>, k: f64) -> bool {
+        let (across_tol, along_tol, z_tol) = self.close_tolerances();
+        if along_tol > 0.0 {
+            let (sy, cy) = tcp_yaw.sin_cos();
+            let along = -sy * e.x + cy * e.y;
+            let across = cy * e.x + sy * e.y;
+            across.abs() <= k * across_tol && along.abs() <= k * along_tol && e.z.abs() <= k * z_tol
+        } else {
+            e.norm() <= k * across_tol
+        }
+    }
+
+    /// Whether the arm at rest may close on `obj`: a target is set and reachable, and the TCP
+    /// of the reference is at the object's grasp point (the closing region, as now). A goal
+    /// kept while the object is out of reach, or left from a missed attempt, ends at rest
+    /// elsewhere: closing there would close on nothing, attempt after attempt.
+    fn at_grasp_at_rest<K: Kinematics + ?Sized>(
+        &self,
+        kin: &mut K,
+        obj: &PoseEstimate,
+        input: &TaskInput<'_>,
+    ) -> bool {
+        if self.target.is_none() || self.unreachable_since.is_some() {
+            return false;
+        }
+        let tcp = kin.fk(&input.q_ref);
+        let e = tcp.translation.vector - self.grasp_point(&obj.position);
+        self.in_capture(tcp_yaw(&tcp), &e, 1.0)
     }
 
     /// Why the last transition happened, for `planner/status` ("" when nothing to add).
@@ -396,7 +453,7 @@ impl Task {
             self.close(out, now);
         } else if reacquired || (input.fresh && self.moved(obj)) {
             self.retarget(kin, obj, &input.q, &input.q_ref, out, now);
-        } else if input.at_goal && may_close {
+        } else if input.at_goal && may_close && self.at_grasp_at_rest(kin, obj, input) {
             self.note = "closing at rest at the grasp".into();
             self.close(out, now);
         }
@@ -492,4 +549,11 @@ impl Task {
             self.head_for_place(kin, input, None, h, TaskState::Retreat, out);
         }
     }
+}
+
+/// An object phrase as the objects table is keyed: lower case, surrounding whitespace and a
+/// leading "the " dropped ("The Scale " → "scale").
+fn object_key(phrase: &str) -> String {
+    let p = phrase.trim().to_lowercase();
+    p.strip_prefix("the ").unwrap_or(&p).trim().to_string()
 }

@@ -30,7 +30,7 @@ mod config;
 mod machine;
 mod predict;
 
-pub use config::{Place, TaskConfig, TaskConfigError};
+pub use config::{ObjectGrip, Place, TaskConfig, TaskConfigError};
 
 use crate::filter::{MonoNs, PoseEstimate};
 use crate::mpc::MOTION_POINTS;
@@ -392,6 +392,10 @@ pub struct Task {
     velocity_history: std::collections::VecDeque<(MonoNs, nalgebra::Vector2<f64>, f64)>,
     /// When the gripper was told to open again after a missed grasp (no close before it is).
     reopened: Option<MonoNs>,
+    /// Grasp geometry of the objects known by phrase ([`Task::set_objects`]), and that of the
+    /// current task's object, if listed.
+    objects: std::collections::BTreeMap<String, ObjectGrip>,
+    grip: Option<ObjectGrip>,
 }
 
 /// Yaw in rad of a top-down TCP (angle of its x axis in the base xy plane).

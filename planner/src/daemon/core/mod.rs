@@ -176,6 +176,7 @@ impl<O: Optimizer, K: Kinematics> Core<O, K> {
             .ok_or_else(|| ConfigError::Invalid("default place missing".into()))?;
         let mut task = Task::new(cfg.task, place);
         task.set_tcp_floor(cfg.daemon.table_tcp_z_min_m);
+        task.set_objects(cfg.objects.clone());
         Ok(Self {
             task,
             cfg,
