@@ -418,6 +418,26 @@ impl PlannerConfig {
         Self::from_toml(&text)
     }
 
+    /// The default place is listed, every place is finite, every object fits the gripper.
+    fn validate_places_and_objects(&self) -> Result<(), ConfigError> {
+        if !self.places.contains_key(&self.default_place) {
+            return Err(ConfigError::Invalid(format!(
+                "default_place \"{}\" is not in [places]",
+                self.default_place
+            )));
+        }
+        for (name, p) in &self.places {
+            if !(p.position.iter().all(|v| v.is_finite()) && p.yaw.is_finite()) {
+                return Err(ConfigError::Invalid(format!("place \"{name}\" not finite")));
+            }
+        }
+        for (name, g) in &self.objects {
+            g.validate(name, self.task.gripper_open_width_m)
+                .map_err(ConfigError::Invalid)?;
+        }
+        Ok(())
+    }
+
     pub(super) fn validate(&self) -> Result<(), ConfigError> {
         let d = &self.daemon;
         let pos = |name: &str, v: f64| {
@@ -485,21 +505,7 @@ impl PlannerConfig {
         self.task.validate()?;
         self.lockstep
             .validate(d.replan_period_s, d.publish_lead_s)?;
-        if !self.places.contains_key(&self.default_place) {
-            return Err(ConfigError::Invalid(format!(
-                "default_place \"{}\" is not in [places]",
-                self.default_place
-            )));
-        }
-        for (name, p) in &self.places {
-            if !(p.position.iter().all(|v| v.is_finite()) && p.yaw.is_finite()) {
-                return Err(ConfigError::Invalid(format!("place \"{name}\" not finite")));
-            }
-        }
-        for (name, g) in &self.objects {
-            g.validate(name, self.task.gripper_open_width_m)
-                .map_err(ConfigError::Invalid)?;
-        }
+        self.validate_places_and_objects()?;
         Prefix::new(&self.prefix).map_err(|e| ConfigError::Invalid(e.to_string()))?;
         self.collision_params()?;
         Ok(())
