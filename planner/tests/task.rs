@@ -929,6 +929,23 @@ fn a_listed_object_closes_within_what_the_jaws_capture_on_it() {
     assert_eq!(z, cfg.grasp_close_tol_m);
     assert!(across < cfg.grasp_close_tol_m && along < cfg.grasp_close_along_tol_m);
 
+    // Contact comes when the jaws have travelled from the open width to the grasp width.
+    assert_eq!(
+        t.close_lead_s(),
+        cfg.grasp_close_lead_s,
+        "no closing speed set"
+    );
+    let fast = TaskConfig {
+        gripper_close_speed_mps: 0.2,
+        ..cfg
+    };
+    let mut t = Task::new(fast, PLACE);
+    t.set_objects([("scale".to_string(), scale)].into_iter().collect());
+    t.start("plier", PLACE, ms(0)).unwrap();
+    assert_eq!(t.close_lead_s(), cfg.grasp_close_lead_s, "unlisted");
+    t.start("scale", PLACE, ms(0)).unwrap();
+    assert!((t.close_lead_s() - (cfg.gripper_open_width_m - 0.05) / 0.2).abs() < 1e-12);
+
     // 10 mm off across the jaws: inside the plier's handle, outside the scale's capture.
     assert!(closes_at_rest_off_across("plier", 0.010));
     assert!(!closes_at_rest_off_across("scale", 0.010));

@@ -178,6 +178,8 @@ mod tests {
             cfg.task.gripper_pad_half_width_m,
             scene.gripper.across_jaw_tolerance_m
         );
+        let close_speed = scene.gripper.stroke_m / scene.gripper.close_time_s;
+        assert!((cfg.task.gripper_close_speed_mps - close_speed).abs() < 1e-12);
         for kind in ObjectKind::ALL {
             let spec = kind.spec();
             let g = cfg

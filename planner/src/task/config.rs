@@ -79,8 +79,9 @@ pub struct TaskConfig {
     /// Gripper force in N when closing.
     pub gripper_force_n: f64,
     /// Largest distance in m of the TCP from the grasp pose, both predicted
-    /// `grasp_close_lead_s` ahead, at which the gripper closes on a moving object (and 1.5
-    /// times this now).
+    /// `grasp_close_lead_s` ahead, at which the gripper closes on a moving object
+    /// (`grasp_close_now_factor` times this now); across the jaws at most
+    /// `grasp_close_margin_m` inside a listed object's capture.
     #[serde(default = "default_close_tol_m")]
     pub grasp_close_tol_m: f64,
     /// Largest TCP speed in m/s relative to the object at which the gripper closes on a moving
@@ -90,7 +91,9 @@ pub struct TaskConfig {
     /// Tolerance in m along the jaws' closing axis (the TCP's y axis), where a parallel gripper
     /// centres the object as it closes and so captures more than across the jaws: with it, the
     /// closing test is `grasp_close_tol_m` across the jaws and vertically and this along them
-    /// (1.5 times each now) instead of `grasp_close_tol_m` on the distance. 0 = the distance test.
+    /// (`grasp_close_now_factor` times each now) instead of `grasp_close_tol_m` on the
+    /// distance; at most `grasp_close_margin_m` inside half a listed object's free opening.
+    /// 0 = the distance test.
     #[serde(default = "default_close_along_tol_m")]
     pub grasp_close_along_tol_m: f64,
     /// Factor on the closing tolerances for the TCP's error now (the predicted error at contact
@@ -104,6 +107,11 @@ pub struct TaskConfig {
     /// the closing tolerances of a listed object (`grasp_close_margin_m` inside its capture).
     #[serde(default = "default_pad_half_width_m")]
     pub gripper_pad_half_width_m: f64,
+    /// Closing speed of the jaws in m/s (stroke over closing time): for a listed object the
+    /// closing decision looks ahead by the time the jaws take from the open width to its grasp
+    /// width, instead of `grasp_close_lead_s`. 0 = `grasp_close_lead_s` for every object.
+    #[serde(default)]
+    pub gripper_close_speed_mps: f64,
     /// Margin in m kept inside a listed object's capture region by the closing tolerances:
     /// the error of the object estimate at contact (the vision's error on a moving object is
     /// ~6 mm per axis, correlated over ~0.1 s, so the filter cannot average it away).
@@ -326,6 +334,7 @@ impl TaskConfig {
             ("retreat_height_m", self.retreat_height_m),
             ("grasp_close_lead_s", self.grasp_close_lead_s),
             ("grasp_close_margin_m", self.grasp_close_margin_m),
+            ("gripper_close_speed_mps", self.gripper_close_speed_mps),
             ("approach_lead_s", self.approach_lead_s),
             ("lead_adapt_time_s", self.lead_adapt_time_s),
             ("lead_adapt_max_s", self.lead_adapt_max_s),
@@ -427,6 +436,7 @@ impl Default for TaskConfig {
             grasp_close_now_factor: default_close_now_factor(),
             gripper_pad_half_width_m: default_pad_half_width_m(),
             grasp_close_margin_m: default_close_margin_m(),
+            gripper_close_speed_mps: 0.0,
             approach_lead_s: default_approach_lead_s(),
             descend_tol_m: default_descend_tol_m(),
             lead_adapt_time_s: default_lead_adapt_time_s(),

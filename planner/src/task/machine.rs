@@ -202,7 +202,7 @@ impl Task {
     }
 
     /// Whether to close now: the TCP of the controller reference and the grasp point, both
-    /// predicted `grasp_close_lead_s` ahead (constant velocity), are within `grasp_close_tol_m`,
+    /// predicted [`Task::close_lead_s`] ahead (constant velocity), are within `grasp_close_tol_m`,
     /// their relative speed is below `grasp_close_speed_mps` and the yaw is within
     /// `grasp_close_yaw_rad` (mod π for a symmetric gripper). This closes on a moving object while
     /// the arm moves with it, where `at_goal` (at rest at a goal) never holds.
@@ -220,7 +220,7 @@ impl Task {
         let tcp = kin.fk(&input.q_ref);
         let tcp_ahead = kin.fk(&(input.q_ref + input.qd_ref * DT_S));
         let v_tcp = (tcp_ahead.translation.vector - tcp.translation.vector) / DT_S;
-        let lead = self.cfg.grasp_close_lead_s;
+        let lead = self.close_lead_s();
         let grasp = self.grasp_point(&obj.position);
         let err = (tcp.translation.vector + v_tcp * lead) - (grasp + obj.velocity * lead);
         let rel = v_tcp - obj.velocity;
@@ -250,8 +250,8 @@ impl Task {
             let (t, o) = (tcp.translation.vector, obj.position);
             self.note = format!(
                 "closing ({}): TCP [{:.3}, {:.3}, {:.3}] object [{:.3}, {:.3}, {:.3}] m, error \
-                 {:.1} mm now, {:.1} mm predicted, relative speed {:.3} m/s, yaw error {:.3} rad, \
-                 lead {:.2} s",
+                 {:.1} mm now, {:.1} mm predicted {:.2} s ahead, relative speed {:.3} m/s, yaw \
+                 error {:.3} rad, aim lead {:.2} s",
                 if following { "following" } else { "meeting" },
                 t.x,
                 t.y,
@@ -261,12 +261,25 @@ impl Task {
                 o.z,
                 err_now.norm() * 1e3,
                 err.norm() * 1e3,
+                lead,
                 rel.norm(),
                 yaw_err,
                 self.lead_s(obj)
             );
         }
         ok
+    }
+
+    /// Time in s from the close command to jaw contact: the jaws' travel from the open width to
+    /// a listed object's grasp width at `gripper_close_speed_mps`, else `grasp_close_lead_s`.
+    pub fn close_lead_s(&self) -> f64 {
+        let c = &self.cfg;
+        match self.grip {
+            Some(g) if c.gripper_close_speed_mps > 0.0 => {
+                (c.gripper_open_width_m - g.grasp_width_m).max(0.0) / c.gripper_close_speed_mps
+            }
+            _ => c.grasp_close_lead_s,
+        }
     }
 
     /// Whether the TCP-to-grasp error `e` (m, base frame) lies in the closing region scaled by
