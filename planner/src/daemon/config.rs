@@ -1,6 +1,6 @@
 //! The daemon's configuration: the whole `config/planner.toml` (daemon timing, filter, task,
-//! TCP, places, the test rig's lockstep clock, collision avoidance and the cell's obstacles), its
-//! defaults and its validation.
+//! TCP, places, the known objects' grasp geometry, the test rig's lockstep clock, collision
+//! avoidance and the cell's obstacles), its defaults and its validation.
 
 pub use super::collision_config::{
     CollisionConfig, ObstacleConfig, ObstacleConfigError, ObstacleKind,
