@@ -36,8 +36,10 @@ impl Kinematics for FakeKin {
         q[6] += tcp_yaw(pose) * 0.1;
         Ok(q)
     }
-    fn fk(&mut self, _q: &JointVector) -> Isometry3<f64> {
-        top_down(&Vector3::new(0.5, 0.0, 0.3), 0.0)
+    /// The inverse of `ik` (a top-down TCP where `ik` put it).
+    fn fk(&mut self, q: &JointVector) -> Isometry3<f64> {
+        let d = |i: usize| (q[i] - Q0[i]) * 10.0;
+        top_down(&Vector3::new(d(0), d(1), d(2)), d(6))
     }
 }
 
