@@ -136,12 +136,25 @@ fn place_phrase(words: &[&str]) -> Option<Result<String, LanguageError>> {
     }
 }
 
-/// Drops a leading determiner and checks the words; `Ok(None)` when nothing is left.
-fn phrase(words: &[&str]) -> Result<Option<String>, LanguageError> {
-    let words = match words.split_first() {
+/// An object or place phrase in the form [`parse`] gives it: lower case, single spaces, a
+/// leading determiner dropped ("The  Scale " → "scale"); for keys of configured tables.
+pub fn canonical_phrase(text: &str) -> String {
+    let lower = text.to_ascii_lowercase();
+    let words: Vec<&str> = lower.split_whitespace().collect();
+    strip_determiner(&words).join(" ")
+}
+
+/// The words without a leading determiner.
+fn strip_determiner<'a, 'w>(words: &'a [&'w str]) -> &'a [&'w str] {
+    match words.split_first() {
         Some((d, r)) if DETERMINERS.contains(d) => r,
         _ => words,
-    };
+    }
+}
+
+/// Drops a leading determiner and checks the words; `Ok(None)` when nothing is left.
+fn phrase(words: &[&str]) -> Result<Option<String>, LanguageError> {
+    let words = strip_determiner(words);
     if words.is_empty() {
         return Ok(None);
     }

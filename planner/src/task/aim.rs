@@ -20,6 +20,27 @@ const A7_ROOM_S: f64 = 1.5;
 /// swing of the wrist, once, instead of a chase that ends at the limit).
 const A7_MIN_ROOM_RAD: f64 = 0.5;
 
+/// The gripper yaw among `near` and its folds `near + k·period` (k = ±1, ±2) whose A7 (`a7`,
+/// None where the IK has no solution) has the most `room`; `near_room` is `near`'s.
+fn fold_with_most_room(
+    near: f64,
+    near_room: f64,
+    period: f64,
+    a7: &mut impl FnMut(f64) -> Option<f64>,
+    room: impl Fn(f64) -> f64,
+) -> f64 {
+    let mut best = (near_room, near);
+    for k in [-2.0, -1.0, 1.0, 2.0] {
+        let y = near + k * period;
+        if let Some(r) = a7(y).map(&room) {
+            if r > best.0 {
+                best = (r, y);
+            }
+        }
+    }
+    best.1
+}
+
 impl Task {
     /// Gripper yaw (rad) for the object yaw `yaw_obj` (rad, offset included) at the grasp
     /// point `aim` (m): the fold nearest `reference` (continuity), unless the object turns
@@ -68,16 +89,7 @@ impl Task {
             if near_room >= A7_MIN_ROOM_RAD {
                 return near;
             }
-            let mut best = (near_room, near);
-            for k in [-2.0, -1.0, 1.0, 2.0] {
-                let y = near + k * period;
-                if let Some(r) = a7(y).map(room) {
-                    if r > best.0 {
-                        best = (r, y);
-                    }
-                }
-            }
-            return best.1;
+            return fold_with_most_room(near, near_room, period, &mut a7, room);
         }
         let (Some(q7), Some(q7_turned)) = (a7(near), a7(near + 0.05 * w.signum())) else {
             return near;
@@ -89,16 +101,7 @@ impl Task {
         if self.grasp_yaw.is_some() && room(q7) >= A7_ROOM_S * w.abs() {
             return near;
         }
-        let mut best = (room(q7), near);
-        for k in [-2.0, -1.0, 1.0, 2.0] {
-            let y = near + k * period;
-            if let Some(q) = a7(y) {
-                if room(q) > best.0 {
-                    best = (room(q), y);
-                }
-            }
-        }
-        best.1
+        fold_with_most_room(near, room(q7), period, &mut a7, room)
     }
 
     /// Pre-grasp and grasp solutions (rad) for the grasp point `grasp_xy` (m, on the object's

@@ -7,6 +7,7 @@ use super::{
     Place, Task, TaskConfig, TaskError, TaskInput, TaskOutput, TaskState,
 };
 use crate::filter::{MonoNs, PoseEstimate};
+use crate::language::canonical_phrase;
 use lbrgrasp_shared::model::JointVector;
 use nalgebra::Vector3;
 
@@ -55,7 +56,7 @@ impl Task {
     pub fn set_objects(&mut self, objects: std::collections::BTreeMap<String, ObjectGrip>) {
         self.objects = objects
             .into_iter()
-            .map(|(k, v)| (object_key(&k), v))
+            .map(|(k, v)| (canonical_phrase(&k), v))
             .collect();
     }
 
@@ -133,7 +134,7 @@ impl Task {
             });
         }
         self.object = object.to_string();
-        self.grip = self.objects.get(&object_key(object)).copied();
+        self.grip = self.objects.get(&canonical_phrase(object)).copied();
         self.place = place;
         self.target = None;
         self.grasp_yaw = None;
@@ -562,11 +563,4 @@ impl Task {
             self.head_for_place(kin, input, None, h, TaskState::Retreat, out);
         }
     }
-}
-
-/// An object phrase as the objects table is keyed: lower case, surrounding whitespace and a
-/// leading "the " dropped ("The Scale " → "scale").
-fn object_key(phrase: &str) -> String {
-    let p = phrase.trim().to_lowercase();
-    p.strip_prefix("the ").unwrap_or(&p).trim().to_string()
 }
