@@ -53,6 +53,7 @@ e2e-realtime: setup
 	$(CARGO) test --release -p lbrgrasp-hil --test mock_fri -- --ignored
 	$(CARGO) test --release -p lbrgrasp-hil --lib -- --ignored robot::timing
 	$(CARGO) test --release -p lbrgrasp-planner --test daemon -- --include-ignored
+	$(CARGO) test --release -p lbrgrasp-controller --test loopback -- --ignored
 
 # The seed's 10 objects x 5 motions on the rig. The campaign JSON (one object per trial, and the
 # success rate) goes to target/hil/campaign.json; the per-trial reports and the summary table

@@ -2,7 +2,8 @@
 //! loopback UDP, with segments and state over iceoryx2 under a per-test prefix: the session
 //! reaches COMMANDING_ACTIVE, the arm holds its pose with no segment, tracks a published segment,
 //! and the binary's recv → send latency histogram (printed at SIGTERM) has p99 < 100 µs under
-//! `--rt try`. One scenario per test process step, in order, because they share the binary run.
+//! `--rt try` (judged only by the ignored latency test, `make e2e-realtime`). One scenario per
+//! test process step, in order, because they share the binary run.
 // The binary run is one scenario whose steps depend on each other: it reads best top to bottom.
 #![allow(clippy::too_many_lines)]
 use iceoryx2::prelude::*;
@@ -103,6 +104,20 @@ fn start(mode: Mode) -> (MockRobotHandle, Ctl, u16, String) {
 
 #[test]
 fn controller_binary_against_mock_robot() {
+    against_mock_robot(false);
+}
+
+/// The same scenario, with the recv → send latency judged: a verdict on the host's timing, so
+/// not in `make test` (a shared VM stalls for milliseconds).
+#[test]
+#[ignore = "judges the host's timing: make e2e-realtime"]
+fn controller_latency_against_mock_robot() {
+    against_mock_robot(true);
+}
+
+/// Runs the scenario; `judge_latency`: the latency histogram's p99 must be below the bound
+/// (else it is printed only).
+fn against_mock_robot(judge_latency: bool) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let (robot, mut child, port, prefix) = start(Mode::Torque);
 
@@ -258,7 +273,10 @@ fn controller_binary_against_mock_robot() {
     // The 100 µs figure is for the release build (`cargo test --release`); an unoptimised debug
     // build (plain `cargo test --workspace`) is held to 1 ms, one FRI period.
     let bound = if cfg!(debug_assertions) { 1000 } else { 100 };
-    assert!(p99 < bound, "recv→send p99 {p99} µs (bound {bound} µs)");
+    println!("recv→send p99 {p99} µs (bound {bound} µs when judged)");
+    if judge_latency {
+        assert!(p99 < bound, "recv→send p99 {p99} µs (bound {bound} µs)");
+    }
     assert!(summary.segments_in == 2, "bridge received both segments");
     assert!(
         summary.foreign_dropped == 5,
